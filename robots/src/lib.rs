@@ -1,0 +1,1 @@
+//! TurtleBot3 robots: profiles, base_ctrl, the backend trait and the simulated backend.

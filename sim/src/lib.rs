@@ -1,0 +1,4 @@
+//! The AcoustoBots digital twin: the world (map, field φ, coverage Ψ), scenarios, planning,
+//! the multi-rate loop and its nodes, telemetry and the `acoustobots` command line.
+
+pub mod mapper;

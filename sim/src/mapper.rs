@@ -1,0 +1,1 @@
+//! The floor map of the UK: projection, occupancy grid, cities, field layers φ and coverage Ψ.
