@@ -1,1 +1,36 @@
 //! Acoustics of an ultrasonic phased array and a levitated bead. Knows nothing of robots or maps.
+//!
+//! - [`board`]: boards as data (presets AcoustoBots 8×8, OpenMPD 16×16), board files.
+//! - [`medium`]: every physical constant, with defaults and sources.
+//! - [`field`]: the piston field, its analytic gradient and Hessian.
+//! - [`gorkov`]: Gor'kov potential, radiation force, stiffness; EPS bead presets.
+//! - [`gspat`]: GS-PAT and the naive focus; [`signature`]: twin, vortex, none.
+//! - [`frame`]: quantisation and the board's wire frame.
+//! - [`trap`]: the trap planner (focus for a height, what can be held).
+//! - [`bead`]: the bead's dynamics in the world frame, with drop detection.
+//! - [`controller`]: the acoustic controller (height command → phases).
+
+pub mod bead;
+pub mod board;
+pub mod controller;
+pub mod directivity;
+pub mod error;
+pub mod field;
+pub mod frame;
+pub mod gorkov;
+pub mod gspat;
+pub mod medium;
+pub mod signature;
+pub mod trap;
+
+pub use bead::{ArrayMotion, BeadConfig, BeadSim, BeadState, DropCause, Dropped, Integrator, PoseState, StaticArray};
+pub use board::{Board, FrameFormat, Transducer};
+pub use controller::{AcousticController, ControllerConfig, PhaseUpdate};
+pub use error::{AcousticsError, Result};
+pub use field::{Activation, ArrayField, FieldDerivs, C64};
+pub use frame::{dequantise, quantise, wire_frame, QuantiseOptions, Quantised};
+pub use gorkov::{Gorkov, Particle};
+pub use gspat::{AmplitudeMode, GsPat, GsPatOptions};
+pub use medium::{Acoustic, Medium, TransducerModel};
+pub use signature::Signature;
+pub use trap::{HeightReport, Trap, TrapModel};

@@ -1,0 +1,372 @@
+//! The bead's dynamics in the world frame.
+//!
+//! m·a = m·g + R(t)·F_rad(R(t)ᵀ(x − o(t))) + F_drag(v)
+//!
+//! x, v are world position and velocity; (o(t), R(t)) the array pose the caller supplies as a
+//! function of time ([`ArrayMotion`]); F_rad the Gor'kov force of the current activations,
+//! evaluated in the array frame; F_drag = −6πμR·(1 + 0.15 Re^0.687)·v (Stokes with the
+//! Schiller–Naumann correction, Re = ρ0|v|2R/μ, air still in the world). Braking, turning,
+//! centrifugal, Coriolis and Euler effects follow from integrating in the world frame.
+//!
+//! Integrators (fixed step `dt`, default 0.1 ms):
+//! - [`Integrator::VelocityVerlet`] (default): kick–drift–kick, 2nd order, one force evaluation
+//!   per step; the drag in the closing kick uses a predicted velocity, which keeps 2nd order.
+//!   Symplectic for the conservative part: no numerical damping or energy drift of the trap
+//!   oscillation; stable for ω·dt < 2 (trap frequencies ≲ 3 kHz at 0.1 ms; real traps ~10–200 Hz).
+//! - [`Integrator::Rk4`]: classical 4th order, four force evaluations per step.
+//!
+//! The bead is "dropped" when it touches the board (array-frame z ≤ radius) or leaves the capture
+//! region around the trap centre (defaults: λ/2 laterally and axially), with the time and cause.
+
+use nalgebra::{UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::board::Board;
+use crate::error::{AcousticsError, Result};
+use crate::field::{Activation, ArrayField};
+use crate::gorkov::{Gorkov, Particle};
+use crate::medium::Acoustic;
+use crate::trap::G0;
+
+/// Pose of the array in the world and its rates (world frame).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseState {
+    /// Array-frame origin in the world, m.
+    pub position: Vector3<f64>,
+    /// Rotation array → world.
+    pub orientation: UnitQuaternion<f64>,
+    /// Velocity of the origin, m/s.
+    pub velocity: Vector3<f64>,
+    /// Angular velocity, rad/s, world frame.
+    pub angular_velocity: Vector3<f64>,
+}
+
+impl PoseState {
+    /// An upright array at rest at `position`.
+    pub fn at_rest(position: Vector3<f64>) -> Self {
+        PoseState {
+            position,
+            orientation: UnitQuaternion::identity(),
+            velocity: Vector3::zeros(),
+            angular_velocity: Vector3::zeros(),
+        }
+    }
+    /// World point of an array-frame point.
+    pub fn to_world(&self, r: Vector3<f64>) -> Vector3<f64> {
+        self.position + self.orientation * r
+    }
+    /// Array-frame point of a world point.
+    pub fn to_array(&self, x: Vector3<f64>) -> Vector3<f64> {
+        self.orientation.inverse() * (x - self.position)
+    }
+    /// World velocity of a point fixed in the array frame at `r`.
+    pub fn point_velocity(&self, r: Vector3<f64>) -> Vector3<f64> {
+        self.velocity + self.angular_velocity.cross(&(self.orientation * r))
+    }
+}
+
+/// The array's motion: its pose as a function of time. Implemented for closures.
+pub trait ArrayMotion {
+    fn pose_at(&self, t: f64) -> PoseState;
+}
+
+impl<F: Fn(f64) -> PoseState> ArrayMotion for F {
+    fn pose_at(&self, t: f64) -> PoseState {
+        self(t)
+    }
+}
+
+/// An array that never moves.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StaticArray(pub PoseState);
+
+impl ArrayMotion for StaticArray {
+    fn pose_at(&self, _t: f64) -> PoseState {
+        self.0
+    }
+}
+
+/// Time integrator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Integrator {
+    #[default]
+    VelocityVerlet,
+    Rk4,
+}
+
+impl Integrator {
+    /// Order of accuracy.
+    pub fn order(&self) -> u32 {
+        match self {
+            Integrator::VelocityVerlet => 2,
+            Integrator::Rk4 => 4,
+        }
+    }
+}
+
+/// Bead simulation settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BeadConfig {
+    /// Fixed step, s.
+    pub dt: f64,
+    pub integrator: Integrator,
+    /// Gravity in the world frame, m/s².
+    pub gravity: [f64; 3],
+    /// Capture region half-widths around the trap centre (array frame), m: lateral, axial.
+    pub capture_lateral: f64,
+    pub capture_axial: f64,
+    /// Include drag.
+    pub drag: bool,
+}
+
+impl BeadConfig {
+    /// Defaults for a model: dt 0.1 ms, Verlet, g = 9.80665 down, capture λ/2.
+    pub fn for_model(model: &Acoustic) -> Self {
+        let l = model.wavelength();
+        BeadConfig {
+            dt: 1e-4,
+            integrator: Integrator::VelocityVerlet,
+            gravity: [0.0, 0.0, -G0],
+            capture_lateral: 0.5 * l,
+            capture_axial: 0.5 * l,
+            drag: true,
+        }
+    }
+}
+
+/// Bead state in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BeadState {
+    pub t: f64,
+    pub position: Vector3<f64>,
+    pub velocity: Vector3<f64>,
+}
+
+/// Why the bead was lost.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "cause", rename_all = "snake_case")]
+pub enum DropCause {
+    /// It touched the board surface.
+    TouchedBoard,
+    /// It left the capture region; offsets from the trap centre (array frame), m.
+    LeftCaptureRegion { lateral: f64, axial: f64 },
+    /// The state became NaN/∞; where.
+    NonFinite { context: String },
+}
+
+/// The drop event.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Dropped {
+    pub t: f64,
+    pub cause: DropCause,
+    /// Array-frame position at the drop, m.
+    pub position_array: [f64; 3],
+}
+
+/// A bead in the field of one board.
+#[derive(Debug, Clone)]
+pub struct BeadSim {
+    field: ArrayField,
+    gorkov: Gorkov,
+    particle: Particle,
+    mass: f64,
+    drag_coef: f64,
+    re_coef: f64,
+    gravity: Vector3<f64>,
+    pub config: BeadConfig,
+    /// Trap centre for the capture test (array frame).
+    pub capture_centre: [f64; 3],
+    pub state: BeadState,
+    acc: Option<Vector3<f64>>,
+    dropped: Option<Dropped>,
+}
+
+impl BeadSim {
+    /// A bead of `particle` in the field of `board` driven with `activations`.
+    pub fn new(
+        board: &Board,
+        model: &Acoustic,
+        particle: &Particle,
+        activations: &[Activation],
+        config: BeadConfig,
+        state: BeadState,
+    ) -> Result<BeadSim> {
+        crate::error::positive("dt", config.dt)?;
+        let field = ArrayField::new(board, model, activations)?;
+        let gorkov = Gorkov::new(particle, model)?;
+        let mu = model.medium.viscosity;
+        let r = particle.radius;
+        if !state.position.iter().chain(state.velocity.iter()).all(|v| v.is_finite()) {
+            return Err(AcousticsError::NonFinite {
+                context: "initial bead state".into(),
+            });
+        }
+        Ok(BeadSim {
+            field,
+            gorkov,
+            particle: *particle,
+            mass: particle.mass(),
+            drag_coef: 6.0 * std::f64::consts::PI * mu * r,
+            re_coef: model.medium.density * 2.0 * r / mu,
+            gravity: Vector3::from(config.gravity),
+            config,
+            capture_centre: [0.0, 0.0, 0.0],
+            state,
+            acc: None,
+            dropped: None,
+        })
+    }
+
+    /// New activations (e.g. from the controller). No allocation.
+    pub fn set_activations(&mut self, activations: &[Activation]) -> Result<()> {
+        self.field.set_activations(activations)?;
+        self.acc = None;
+        Ok(())
+    }
+
+    /// The current field.
+    pub fn field(&self) -> &ArrayField {
+        &self.field
+    }
+
+    /// The drop event, if any.
+    pub fn dropped(&self) -> Option<&Dropped> {
+        self.dropped.as_ref()
+    }
+
+    /// Drag force on a bead moving at `v` through still air.
+    #[inline]
+    pub fn drag(&self, v: Vector3<f64>) -> Vector3<f64> {
+        if !self.config.drag {
+            return Vector3::zeros();
+        }
+        let s = v.norm();
+        let re = self.re_coef * s;
+        -self.drag_coef * (1.0 + 0.15 * re.powf(0.687)) * v
+    }
+
+    /// World acceleration at (t, x, v).
+    #[inline]
+    pub fn acceleration(
+        &self,
+        pose: &PoseState,
+        x: Vector3<f64>,
+        v: Vector3<f64>,
+    ) -> Vector3<f64> {
+        let ra = pose.to_array(x);
+        let fa = Vector3::from(self.gorkov.force(&self.field.derivs([ra.x, ra.y, ra.z])));
+        let fw = pose.orientation * fa;
+        self.gravity + (fw + self.drag(v)) / self.mass
+    }
+
+    /// Radiation force (array frame) at an array-frame point.
+    pub fn radiation_force(&self, r: [f64; 3]) -> Result<[f64; 3]> {
+        self.gorkov.force_at(&self.field, r)
+    }
+
+    /// One step of `config.dt`. Returns the drop event when the bead is (or already was) lost.
+    pub fn step(&mut self, motion: &impl ArrayMotion) -> Result<Option<Dropped>> {
+        if let Some(d) = &self.dropped {
+            return Ok(Some(d.clone()));
+        }
+        let dt = self.config.dt;
+        let BeadState { t, position: x, velocity: v } = self.state;
+        let (x1, v1) = match self.config.integrator {
+            Integrator::VelocityVerlet => {
+                let a0 = match self.acc {
+                    Some(a) => a,
+                    None => self.acceleration(&motion.pose_at(t), x, v),
+                };
+                let vh = v + 0.5 * dt * a0;
+                let x1 = x + dt * vh;
+                let v_pred = v + dt * a0;
+                let a1 = self.acceleration(&motion.pose_at(t + dt), x1, v_pred);
+                let v1 = vh + 0.5 * dt * a1;
+                self.acc = Some(a1);
+                (x1, v1)
+            }
+            Integrator::Rk4 => {
+                let p0 = motion.pose_at(t);
+                let ph = motion.pose_at(t + 0.5 * dt);
+                let p1 = motion.pose_at(t + dt);
+                let k1v = self.acceleration(&p0, x, v);
+                let k1x = v;
+                let k2v = self.acceleration(&ph, x + 0.5 * dt * k1x, v + 0.5 * dt * k1v);
+                let k2x = v + 0.5 * dt * k1v;
+                let k3v = self.acceleration(&ph, x + 0.5 * dt * k2x, v + 0.5 * dt * k2v);
+                let k3x = v + 0.5 * dt * k2v;
+                let k4v = self.acceleration(&p1, x + dt * k3x, v + dt * k3v);
+                let k4x = v + dt * k3v;
+                (
+                    x + dt / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x),
+                    v + dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v),
+                )
+            }
+        };
+        let t1 = t + dt;
+        self.state = BeadState {
+            t: t1,
+            position: x1,
+            velocity: v1,
+        };
+        let pose = motion.pose_at(t1);
+        let ra = pose.to_array(x1);
+        let finite = x1.iter().chain(v1.iter()).all(|c| c.is_finite());
+        let cause = if !finite {
+            Some(DropCause::NonFinite {
+                context: format!(
+                    "bead state after the step at t = {t:.6} s (array-frame position before it {:?})",
+                    pose.to_array(x).as_slice()
+                ),
+            })
+        } else if ra.z <= self.particle.radius {
+            Some(DropCause::TouchedBoard)
+        } else {
+            let c = self.capture_centre;
+            let lateral = ((ra.x - c[0]).powi(2) + (ra.y - c[1]).powi(2)).sqrt();
+            let axial = ra.z - c[2];
+            if lateral > self.config.capture_lateral || axial.abs() > self.config.capture_axial {
+                Some(DropCause::LeftCaptureRegion { lateral, axial })
+            } else {
+                None
+            }
+        };
+        if let Some(cause) = cause {
+            let d = Dropped {
+                t: t1,
+                cause,
+                position_array: [ra.x, ra.y, ra.z],
+            };
+            self.dropped = Some(d.clone());
+            return Ok(Some(d));
+        }
+        Ok(None)
+    }
+
+    /// Steps until `t_end` (or a drop). Returns the drop event, if any.
+    pub fn run_until(&mut self, t_end: f64, motion: &impl ArrayMotion) -> Result<Option<Dropped>> {
+        while self.state.t + 0.5 * self.config.dt < t_end {
+            if let Some(d) = self.step(motion)? {
+                return Ok(Some(d));
+            }
+        }
+        Ok(None)
+    }
+
+    /// State for a bead at rest relative to the array at array-frame point `r` at time `t`.
+    pub fn release_in_array(motion: &impl ArrayMotion, t: f64, r: [f64; 3]) -> BeadState {
+        let pose = motion.pose_at(t);
+        let ra = Vector3::from(r);
+        BeadState {
+            t,
+            position: pose.to_world(ra),
+            velocity: pose.point_velocity(ra),
+        }
+    }
+
+    /// Array-frame position of the bead now.
+    pub fn position_in_array(&self, motion: &impl ArrayMotion) -> Vector3<f64> {
+        motion.pose_at(self.state.t).to_array(self.state.position)
+    }
+}

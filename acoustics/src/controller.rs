@@ -1,0 +1,249 @@
+//! acoustic_controller: height command → trap → phases, at a capped rate (physics.md §6, the
+//! paper's `acoustic_controller`).
+//!
+//! - Update rate: `update_rate_hz`, capped by the board link (≈ 1300 Hz for AcoustoBots).
+//! - The focus for a height comes from the trap planner (physics, not a fixed offset), tabulated
+//!   at start-up every `table_step` over the planner's range and interpolated.
+//! - On a height change the focus moves in steps of at most `max_focus_step` per update.
+//! - Feedback: a measured height ĥ = h + N(0, σ²) (seeded) drives a slow integral correction of
+//!   the focus (gain `feedback_gain` 1/s, clamped to ±`max_correction`), so ĥ → h*.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+
+use crate::board::Board;
+use crate::error::{positive, AcousticsError, Result};
+use crate::field::Activation;
+use crate::frame::{quantise, wire_frame, QuantiseOptions, Quantised};
+use crate::gorkov::Particle;
+use crate::medium::Acoustic;
+use crate::signature::Signature;
+use crate::trap::TrapModel;
+
+/// Controller settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ControllerConfig {
+    /// Requested phase-update rate, Hz (capped by the board's link).
+    pub update_rate_hz: f64,
+    /// Largest focus move per update, m.
+    pub max_focus_step: f64,
+    /// Standard deviation of the height measurement, m.
+    pub measurement_noise: f64,
+    /// Integral feedback gain on the focus, 1/s (0: open loop).
+    pub feedback_gain: f64,
+    /// Clamp of the feedback correction, m.
+    pub max_correction: f64,
+    /// Heights tabulated by the planner: [min, max] and step, m.
+    pub table_range: [f64; 2],
+    pub table_step: f64,
+    pub signature: Signature,
+    pub seed: u64,
+}
+
+impl Default for ControllerConfig {
+    fn default() -> Self {
+        ControllerConfig {
+            update_rate_hz: 1300.0,
+            max_focus_step: 1e-4,
+            measurement_noise: 2e-4,
+            feedback_gain: 2.0,
+            max_correction: 3e-3,
+            table_range: [0.01, 0.10],
+            table_step: 0.0025,
+            signature: Signature::default(),
+            seed: 1,
+        }
+    }
+}
+
+/// One phase update sent to the board.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PhaseUpdate {
+    pub t: f64,
+    pub focus: [f64; 3],
+    /// What the board emits (quantised, calibration included).
+    pub activations: Vec<Activation>,
+    pub quantised: Quantised,
+    /// Wire frame, when the board has a format.
+    pub frame: Option<Vec<u8>>,
+    /// The measured height used for this update, if any.
+    pub measured_height: Option<f64>,
+}
+
+/// The acoustic controller of one board.
+#[derive(Debug, Clone)]
+pub struct AcousticController {
+    planner: TrapModel,
+    config: ControllerConfig,
+    rate: f64,
+    /// (height, focus − height) for heights that can be held.
+    table: Vec<(f64, f64)>,
+    command: f64,
+    focus_z: f64,
+    correction: f64,
+    next_t: f64,
+    rng: ChaCha8Rng,
+    noise: Normal<f64>,
+}
+
+impl AcousticController {
+    /// Builds the controller and its focus table (runs the planner; ~0.1–1 s).
+    pub fn new(
+        board: Board,
+        model: Acoustic,
+        particle: Particle,
+        config: ControllerConfig,
+    ) -> Result<Self> {
+        positive("update_rate_hz", config.update_rate_hz)?;
+        positive("max_focus_step", config.max_focus_step)?;
+        positive("table_step", config.table_step)?;
+        let noise = Normal::new(0.0, config.measurement_noise.max(0.0)).map_err(|_| {
+            AcousticsError::InvalidParameter {
+                name: "measurement_noise",
+                value: config.measurement_noise,
+                reason: "must be finite and ≥ 0",
+            }
+        })?;
+        let rate = match board.max_update_rate_hz {
+            Some(cap) => config.update_rate_hz.min(cap),
+            None => config.update_rate_hz,
+        };
+        let mut planner = TrapModel::new(board, model, particle, config.signature)?;
+        let [lo, hi] = config.table_range;
+        let mut table = Vec::new();
+        let n = ((hi - lo) / config.table_step).round().max(0.0) as usize;
+        for i in 0..=n {
+            let h = lo + i as f64 * config.table_step;
+            if let Ok((trap, _eq)) = planner.plan(h) {
+                table.push((h, trap.focus[2] - h));
+            }
+        }
+        if table.is_empty() {
+            return Err(AcousticsError::NoSolution(
+                "no height in the table range can be held".into(),
+            ));
+        }
+        let h0 = table[0].0;
+        Ok(AcousticController {
+            focus_z: h0 + table[0].1,
+            command: h0,
+            planner,
+            config,
+            rate,
+            table,
+            correction: 0.0,
+            next_t: 0.0,
+            rng: ChaCha8Rng::seed_from_u64(config.seed),
+            noise,
+        })
+    }
+
+    /// Effective update rate, Hz.
+    pub fn update_rate(&self) -> f64 {
+        self.rate
+    }
+    /// Heights the planner could hold, with their focus offsets (m).
+    pub fn table(&self) -> &[(f64, f64)] {
+        &self.table
+    }
+    /// Current commanded height.
+    pub fn command(&self) -> f64 {
+        self.command
+    }
+    /// Current focus height.
+    pub fn focus_z(&self) -> f64 {
+        self.focus_z
+    }
+
+    /// Whether the planner found `h` holdable (within the tabulated range).
+    pub fn can_hold(&self, h: f64) -> bool {
+        let first = self.table[0].0;
+        let last = self.table[self.table.len() - 1].0;
+        h >= first - 1e-12 && h <= last + 1e-12
+    }
+
+    /// Sets the height command h*. Errors (and keeps the old command) outside what can be held.
+    pub fn command_height(&mut self, h: f64) -> Result<()> {
+        if !h.is_finite() || !self.can_hold(h) {
+            return Err(AcousticsError::InvalidParameter {
+                name: "height command",
+                value: h,
+                reason: "outside the heights the planner can hold for this board and bead",
+            });
+        }
+        self.command = h;
+        Ok(())
+    }
+
+    /// Focus offset (focus − bead) interpolated from the table.
+    pub fn focus_offset(&self, h: f64) -> f64 {
+        let t = &self.table;
+        if h <= t[0].0 {
+            return t[0].1;
+        }
+        for w in t.windows(2) {
+            if h <= w[1].0 {
+                let s = (h - w[0].0) / (w[1].0 - w[0].0);
+                return w[0].1 + s * (w[1].1 - w[0].1);
+            }
+        }
+        t[t.len() - 1].1
+    }
+
+    /// A noisy measurement of a true height.
+    pub fn measure(&mut self, true_height: f64) -> f64 {
+        true_height + self.noise.sample(&mut self.rng)
+    }
+
+    /// Called at any rate; returns a phase update when one is due at time `t`.
+    /// `true_height` (array-frame bead z), when given, is measured with noise and used for feedback.
+    pub fn update(&mut self, t: f64, true_height: Option<f64>) -> Result<Option<PhaseUpdate>> {
+        if !t.is_finite() {
+            return Err(AcousticsError::NonFinite {
+                context: "controller time".into(),
+            });
+        }
+        if t + 1e-12 < self.next_t {
+            return Ok(None);
+        }
+        let period = 1.0 / self.rate;
+        self.next_t = if self.next_t + period > t { self.next_t + period } else { t + period };
+        let measured = match true_height {
+            Some(h) if h.is_finite() => Some(self.measure(h)),
+            Some(_) => {
+                return Err(AcousticsError::NonFinite {
+                    context: "true height given to the controller".into(),
+                })
+            }
+            None => None,
+        };
+        if let Some(hm) = measured {
+            let mc = self.config.max_correction;
+            self.correction = (self.correction
+                + self.config.feedback_gain * (self.command - hm) * period)
+                .clamp(-mc, mc);
+        }
+        let target = self.command + self.focus_offset(self.command) + self.correction;
+        let step = self.config.max_focus_step;
+        self.focus_z += (target - self.focus_z).clamp(-step, step);
+        let c = self.planner.board.centre();
+        let focus = [c[0], c[1], self.focus_z];
+        let q_opts = QuantiseOptions::default();
+        self.planner.quantise = false;
+        let emitted_ideal = self.planner.activations(focus)?;
+        self.planner.quantise = true;
+        let quantised = quantise(&self.planner.board, &emitted_ideal, q_opts)?;
+        let activations = crate::frame::dequantise(&self.planner.board, &quantised, q_opts)?;
+        let frame = wire_frame(&self.planner.board, &quantised).ok();
+        Ok(Some(PhaseUpdate {
+            t,
+            focus,
+            activations,
+            quantised,
+            frame,
+            measured_height: measured,
+        }))
+    }
+}

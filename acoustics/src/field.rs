@@ -1,0 +1,323 @@
+//! The piston field of a board and its analytic first and second derivatives.
+//!
+//! p(r) = Σ_t P_ref · g_t · A_t · D(θ_t) / d_t · exp(i(k d_t + φ_t))  (physics.md §1)
+//!
+//! with g_t the channel's `amplitude_gain`, (A_t, φ_t) the *emitted* activation, d_t the distance
+//! and θ_t the angle from the transducer's normal. The time convention is exp(−iωt): a wave
+//! travelling away from the source has phase +k·d. Everything is in the array frame.
+//!
+//! The hot path ([`ArrayField::derivs`]) allocates nothing; per transducer it costs one sqrt,
+//! one sin_cos, one directivity evaluation and ~200 flops.
+
+use nalgebra::Complex;
+use serde::{Deserialize, Serialize};
+
+use crate::board::Board;
+use crate::directivity::directivity_q;
+use crate::error::{AcousticsError, Result};
+use crate::medium::Acoustic;
+
+/// Complex number, f64.
+pub type C64 = Complex<f64>;
+
+/// What one transducer emits: amplitude A ∈ [0, 1] and phase φ (rad).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct Activation {
+    pub amplitude: f64,
+    pub phase: f64,
+}
+
+impl Activation {
+    /// Full amplitude with the given phase.
+    pub fn on(phase: f64) -> Self {
+        Activation {
+            amplitude: 1.0,
+            phase,
+        }
+    }
+}
+
+/// Indices of the 6 independent Hessian components: xx, yy, zz, xy, xz, yz.
+pub const SYM: [(usize, usize); 6] = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)];
+
+/// Pressure, its gradient and its Hessian at one point (Pa, Pa/m, Pa/m²).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FieldDerivs {
+    pub p: C64,
+    pub grad: [C64; 3],
+    pub hess: [[C64; 3]; 3],
+}
+
+impl FieldDerivs {
+    /// True when every component is finite.
+    pub fn is_finite(&self) -> bool {
+        self.p.re.is_finite()
+            && self.p.im.is_finite()
+            && self.grad.iter().all(|c| c.re.is_finite() && c.im.is_finite())
+            && self
+                .hess
+                .iter()
+                .flatten()
+                .all(|c| c.re.is_finite() && c.im.is_finite())
+    }
+}
+
+/// A board with its activations, precomputed for fast evaluation (structure of arrays).
+#[derive(Debug, Clone)]
+pub struct ArrayField {
+    k: f64,
+    ka2: f64,
+    pos: Vec<[f64; 3]>,
+    normal: Vec<[f64; 3]>,
+    gain: Vec<f64>,
+    p_ref: f64,
+    coef: Vec<C64>,
+    min_d2: f64,
+}
+
+impl ArrayField {
+    /// Builds the field of `board` under `model` for `activations` (one per transducer).
+    pub fn new(board: &Board, model: &Acoustic, activations: &[Activation]) -> Result<Self> {
+        model.validate()?;
+        board.validate()?;
+        let k = model.wavenumber();
+        let a = model.transducer.piston_radius;
+        let mut f = ArrayField {
+            k,
+            ka2: (k * a) * (k * a),
+            pos: board.transducers.iter().map(|t| t.position).collect(),
+            normal: board.transducers.iter().map(|t| t.normal).collect(),
+            gain: board.transducers.iter().map(|t| t.amplitude_gain).collect(),
+            p_ref: model.transducer.p_ref,
+            coef: vec![C64::new(0.0, 0.0); board.len()],
+            min_d2: 1e-18,
+        };
+        f.set_activations(activations)?;
+        Ok(f)
+    }
+
+    /// Replaces the activations (no allocation).
+    pub fn set_activations(&mut self, activations: &[Activation]) -> Result<()> {
+        if activations.len() != self.pos.len() {
+            return Err(AcousticsError::LengthMismatch {
+                context: "activations vs transducers",
+                expected: self.pos.len(),
+                got: activations.len(),
+            });
+        }
+        for a in activations {
+            if !a.phase.is_finite() {
+                return Err(AcousticsError::InvalidParameter {
+                    name: "activation.phase",
+                    value: a.phase,
+                    reason: "must be finite",
+                });
+            }
+            if !(0.0..=1.0).contains(&a.amplitude) {
+                return Err(AcousticsError::InvalidParameter {
+                    name: "activation.amplitude",
+                    value: a.amplitude,
+                    reason: "must be in [0, 1]",
+                });
+            }
+        }
+        for ((c, a), g) in self.coef.iter_mut().zip(activations).zip(&self.gain) {
+            *c = C64::from_polar(self.p_ref * g * a.amplitude, a.phase);
+        }
+        Ok(())
+    }
+
+    /// Number of transducers.
+    pub fn len(&self) -> usize {
+        self.pos.len()
+    }
+    /// True when there are no transducers.
+    pub fn is_empty(&self) -> bool {
+        self.pos.is_empty()
+    }
+    /// Wavenumber used, 1/m.
+    pub fn wavenumber(&self) -> f64 {
+        self.k
+    }
+
+    /// Unit-drive propagator of transducer `t` to point `r`: D(θ)/d · exp(i k d) (1/m).
+    #[inline]
+    pub fn propagator(&self, t: usize, r: [f64; 3]) -> C64 {
+        let p = self.pos[t];
+        let n = self.normal[t];
+        let (rx, ry, rz) = (r[0] - p[0], r[1] - p[1], r[2] - p[2]);
+        let d2 = (rx * rx + ry * ry + rz * rz).max(self.min_d2);
+        let d = d2.sqrt();
+        let z = n[0] * rx + n[1] * ry + n[2] * rz;
+        let q = self.ka2 * (1.0 - z * z / d2);
+        let g = if q < 1.0 {
+            directivity_q(q).0
+        } else {
+            crate::directivity::directivity(q.sqrt())
+        };
+        C64::from_polar(g / d, self.k * d)
+    }
+
+    /// Complex pressure at `r` (Pa).
+    #[inline]
+    pub fn pressure(&self, r: [f64; 3]) -> C64 {
+        let mut acc = C64::new(0.0, 0.0);
+        for t in 0..self.pos.len() {
+            acc += self.coef[t] * self.propagator(t, r);
+        }
+        acc
+    }
+
+    /// Pressure, gradient and Hessian at `r`, analytic. Allocation-free.
+    #[inline]
+    pub fn derivs(&self, r: [f64; 3]) -> FieldDerivs {
+        let k = self.k;
+        let ka2 = self.ka2;
+        let mut p = C64::new(0.0, 0.0);
+        let mut gp = [C64::new(0.0, 0.0); 3];
+        let mut hp = [C64::new(0.0, 0.0); 6];
+        for t in 0..self.pos.len() {
+            let pt = self.pos[t];
+            let n = self.normal[t];
+            let rv = [r[0] - pt[0], r[1] - pt[1], r[2] - pt[2]];
+            let d2 = (rv[0] * rv[0] + rv[1] * rv[1] + rv[2] * rv[2]).max(self.min_d2);
+            let inv_d2 = 1.0 / d2;
+            let d = d2.sqrt();
+            let inv_d = 1.0 / d;
+            let z = n[0] * rv[0] + n[1] * rv[1] + n[2] * rv[2];
+            let z2 = z * z;
+            let q = ka2 * (1.0 - z2 * inv_d2);
+            let (g, g1, g2) = directivity_q(q);
+            // u = cos²θ = z²/d²; q = ka²(1 − u)
+            let inv_d4 = inv_d2 * inv_d2;
+            let a1 = 2.0 * z * inv_d2;
+            let a2 = 2.0 * z2 * inv_d4;
+            let mut gq = [0.0; 3];
+            for i in 0..3 {
+                gq[i] = -ka2 * (a1 * n[i] - a2 * rv[i]);
+            }
+            let c_nn = 2.0 * inv_d2;
+            let c_nr = -4.0 * z * inv_d4;
+            let c_id = -2.0 * z2 * inv_d4;
+            let c_rr = 8.0 * z2 * inv_d4 * inv_d2;
+            // E = exp(ikd)/d and its radial derivatives
+            let (s, c) = (k * d).sin_cos();
+            let e = C64::new(c * inv_d, s * inv_d);
+            let w = C64::new(-inv_d, k); // ik − 1/d
+            let e1 = e * w;
+            let e2 = e * (w * w + inv_d2);
+            let rh = [rv[0] * inv_d, rv[1] * inv_d, rv[2] * inv_d];
+            let e1_over_d = e1 * inv_d;
+            // f = G E
+            let mut gf = [C64::new(0.0, 0.0); 3];
+            let mut ge = [C64::new(0.0, 0.0); 3];
+            for i in 0..3 {
+                ge[i] = e1 * rh[i];
+                gf[i] = ge[i] * g + e * (g1 * gq[i]);
+            }
+            let mut hf = [C64::new(0.0, 0.0); 6];
+            for (m, &(i, j)) in SYM.iter().enumerate() {
+                let delta = if i == j { 1.0 } else { 0.0 };
+                let rr = rh[i] * rh[j];
+                let h_e = e2 * rr + e1_over_d * (delta - rr);
+                let hu = c_nn * n[i] * n[j]
+                    + c_nr * (n[i] * rv[j] + rv[i] * n[j])
+                    + c_id * delta
+                    + c_rr * rv[i] * rv[j];
+                let h_g = g2 * gq[i] * gq[j] - g1 * ka2 * hu;
+                let gg_i = g1 * gq[i];
+                let gg_j = g1 * gq[j];
+                hf[m] = h_e * g + e * h_g + ge[j] * gg_i + ge[i] * gg_j;
+            }
+            let cf = self.coef[t];
+            p += cf * (e * g);
+            for i in 0..3 {
+                gp[i] += cf * gf[i];
+            }
+            for m in 0..6 {
+                hp[m] += cf * hf[m];
+            }
+        }
+        let mut hess = [[C64::new(0.0, 0.0); 3]; 3];
+        for (m, &(i, j)) in SYM.iter().enumerate() {
+            hess[i][j] = hp[m];
+            hess[j][i] = hp[m];
+        }
+        FieldDerivs { p, grad: gp, hess }
+    }
+
+    /// Checks the point is not on a transducer and finite.
+    pub fn check_point(&self, r: [f64; 3]) -> Result<()> {
+        if !r.iter().all(|v| v.is_finite()) {
+            return Err(AcousticsError::NonFinite {
+                context: format!("field point {r:?}"),
+            });
+        }
+        for (t, p) in self.pos.iter().enumerate() {
+            let d2 = (r[0] - p[0]).powi(2) + (r[1] - p[1]).powi(2) + (r[2] - p[2]).powi(2);
+            if d2 < 1e-12 {
+                return Err(AcousticsError::OnTransducer {
+                    point: r,
+                    transducer: t,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Complex pressure at a batch of points, checked.
+    pub fn pressure_batch(&self, points: &[[f64; 3]]) -> Result<Vec<C64>> {
+        points
+            .iter()
+            .map(|&r| {
+                self.check_point(r)?;
+                let p = self.pressure(r);
+                if p.re.is_finite() && p.im.is_finite() {
+                    Ok(p)
+                } else {
+                    Err(AcousticsError::NonFinite {
+                        context: format!("pressure at {r:?}"),
+                    })
+                }
+            })
+            .collect()
+    }
+
+    /// Pressure, gradient and Hessian at a batch of points, checked.
+    pub fn derivs_batch(&self, points: &[[f64; 3]]) -> Result<Vec<FieldDerivs>> {
+        points
+            .iter()
+            .map(|&r| {
+                self.check_point(r)?;
+                let d = self.derivs(r);
+                if d.is_finite() {
+                    Ok(d)
+                } else {
+                    Err(AcousticsError::NonFinite {
+                        context: format!("field derivatives at {r:?}"),
+                    })
+                }
+            })
+            .collect()
+    }
+}
+
+/// Complex pressure at `points` for `board` driven with `activations` (AcousTools-style API).
+pub fn pressure(
+    board: &Board,
+    model: &Acoustic,
+    activations: &[Activation],
+    points: &[[f64; 3]],
+) -> Result<Vec<C64>> {
+    ArrayField::new(board, model, activations)?.pressure_batch(points)
+}
+
+/// Pressure, gradient and Hessian at `points`.
+pub fn pressure_derivs(
+    board: &Board,
+    model: &Acoustic,
+    activations: &[Activation],
+    points: &[[f64; 3]],
+) -> Result<Vec<FieldDerivs>> {
+    ArrayField::new(board, model, activations)?.derivs_batch(points)
+}

@@ -1,0 +1,255 @@
+//! GS-PAT (Plasencia et al., ACM TOG 39(4):138, 2020) and a naive single focus.
+//!
+//! For N points and M transducers (physics.md §5, with the conjugation made explicit):
+//! 1. F[j,t] = g_t · D(θ)/d · exp(+i k d) (this crate's convention, see `field`);
+//!    B[j,t] = conj(F[j,t]) / Σ_t |F[j,t]|², so a point's back-propagated hologram alone gives
+//!    exactly 1 at that point (p = P_ref · Σ_t F h).
+//! 2. R = F·Bᵀ, R[j,l] = Σ_t F[j,t] B[l,t] (N×N).
+//! 3. x_j = a_j (a_j = target_j / P_ref); repeat `iterations` times: y = R x, x_j = a_j y_j/|y_j|.
+//!    Phases referenced to point 0.
+//! 4. h_t = Σ_j B[j,t] x_j; amplitude mode: A_t = min(|h_t|, 1); phase-only: A_t = 1;
+//!    φ_t = arg h_t.
+//! Signatures, calibration and quantisation are applied afterwards (see `trap`, `frame`).
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::board::Board;
+use crate::error::{AcousticsError, Result};
+use crate::field::{Activation, ArrayField, C64};
+use crate::medium::Acoustic;
+
+/// How the transducer amplitudes are chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum AmplitudeMode {
+    /// Every transducer at full amplitude; only phases solved (targets are relative).
+    #[default]
+    PhaseOnly,
+    /// A_t = min(|h_t|, 1): absolute targets in Pa, clipped where the board cannot reach them.
+    Amplitude,
+}
+
+/// GS-PAT options.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GsPatOptions {
+    /// Number of R-multiplications (20 in OpenMPD).
+    pub iterations: usize,
+    pub mode: AmplitudeMode,
+}
+
+impl Default for GsPatOptions {
+    fn default() -> Self {
+        GsPatOptions {
+            iterations: 20,
+            mode: AmplitudeMode::PhaseOnly,
+        }
+    }
+}
+
+/// A reusable GS-PAT solver for one board (buffers kept between solves).
+#[derive(Debug, Clone)]
+pub struct GsPat {
+    field: ArrayField,
+    p_ref: f64,
+    gain: Vec<f64>,
+    f: Vec<C64>,
+    b: Vec<C64>,
+    r: Vec<C64>,
+    x: Vec<C64>,
+    y: Vec<C64>,
+}
+
+impl GsPat {
+    /// Solver for `board` under `model`.
+    pub fn new(board: &Board, model: &Acoustic) -> Result<GsPat> {
+        let acts = vec![Activation::on(0.0); board.len()];
+        Ok(GsPat {
+            field: ArrayField::new(board, model, &acts)?,
+            p_ref: model.transducer.p_ref,
+            gain: board.transducers.iter().map(|t| t.amplitude_gain).collect(),
+            f: Vec::new(),
+            b: Vec::new(),
+            r: Vec::new(),
+            x: Vec::new(),
+            y: Vec::new(),
+        })
+    }
+
+    /// Number of transducers.
+    pub fn transducers(&self) -> usize {
+        self.field.len()
+    }
+
+    /// Solves for `points` (array frame, m) with `targets` (Pa). Writes one activation per
+    /// transducer into `out` (cleared first).
+    pub fn solve_into(
+        &mut self,
+        points: &[[f64; 3]],
+        targets: &[f64],
+        opts: &GsPatOptions,
+        out: &mut Vec<Activation>,
+    ) -> Result<()> {
+        let n = points.len();
+        let m = self.field.len();
+        if n == 0 {
+            return Err(AcousticsError::InvalidParameter {
+                name: "points",
+                value: 0.0,
+                reason: "need at least one point",
+            });
+        }
+        if targets.len() != n {
+            return Err(AcousticsError::LengthMismatch {
+                context: "targets vs points",
+                expected: n,
+                got: targets.len(),
+            });
+        }
+        for (&p, &a) in points.iter().zip(targets) {
+            self.field.check_point(p)?;
+            if !(a.is_finite() && a > 0.0) {
+                return Err(AcousticsError::InvalidParameter {
+                    name: "target amplitude",
+                    value: a,
+                    reason: "must be > 0 (Pa)",
+                });
+            }
+        }
+        self.f.clear();
+        self.b.clear();
+        self.f.reserve(n * m);
+        self.b.reserve(n * m);
+        for p in points {
+            let start = self.f.len();
+            let mut s = 0.0;
+            for t in 0..m {
+                let v = self.field.propagator(t, *p) * self.gain[t];
+                s += v.norm_sqr();
+                self.f.push(v);
+            }
+            if !(s.is_finite() && s > 0.0) {
+                return Err(AcousticsError::NonFinite {
+                    context: format!("GS-PAT propagation to point {p:?}"),
+                });
+            }
+            let inv = 1.0 / s;
+            for t in 0..m {
+                self.b.push(self.f[start + t].conj() * inv);
+            }
+        }
+        // R[j,l] = Σ_t F[j,t] B[l,t]
+        self.r.clear();
+        self.r.resize(n * n, C64::new(0.0, 0.0));
+        for j in 0..n {
+            let fj = &self.f[j * m..(j + 1) * m];
+            for l in 0..n {
+                let bl = &self.b[l * m..(l + 1) * m];
+                let mut acc = C64::new(0.0, 0.0);
+                for (a, b) in fj.iter().zip(bl) {
+                    acc += a * b;
+                }
+                self.r[j * n + l] = acc;
+            }
+        }
+        let a: Vec<f64> = targets.iter().map(|t| t / self.p_ref).collect();
+        self.x.clear();
+        self.x.extend(a.iter().map(|&v| C64::new(v, 0.0)));
+        self.y.clear();
+        self.y.resize(n, C64::new(0.0, 0.0));
+        for _ in 0..opts.iterations {
+            for j in 0..n {
+                let row = &self.r[j * n..(j + 1) * n];
+                let mut acc = C64::new(0.0, 0.0);
+                for (rv, xv) in row.iter().zip(&self.x) {
+                    acc += rv * xv;
+                }
+                self.y[j] = acc;
+            }
+            for j in 0..n {
+                let mag = self.y[j].norm();
+                self.x[j] = if mag > 0.0 {
+                    self.y[j] * (a[j] / mag)
+                } else {
+                    C64::new(a[j], 0.0)
+                };
+            }
+        }
+        let x0 = self.x[0];
+        let rot = if x0.norm() > 0.0 {
+            x0.conj() / x0.norm()
+        } else {
+            C64::new(1.0, 0.0)
+        };
+        for v in self.x.iter_mut() {
+            *v *= rot;
+        }
+        out.clear();
+        out.reserve(m);
+        for t in 0..m {
+            let mut h = C64::new(0.0, 0.0);
+            for j in 0..n {
+                h += self.b[j * m + t] * self.x[j];
+            }
+            let amp = match opts.mode {
+                AmplitudeMode::PhaseOnly => 1.0,
+                AmplitudeMode::Amplitude => h.norm().min(1.0),
+            };
+            let phase = h.arg();
+            if !phase.is_finite() || !amp.is_finite() {
+                return Err(AcousticsError::NonFinite {
+                    context: format!("GS-PAT activation of transducer {t}"),
+                });
+            }
+            out.push(Activation {
+                amplitude: amp,
+                phase,
+            });
+        }
+        Ok(())
+    }
+
+    /// Solves and returns the activations.
+    pub fn solve(
+        &mut self,
+        points: &[[f64; 3]],
+        targets: &[f64],
+        opts: &GsPatOptions,
+    ) -> Result<Vec<Activation>> {
+        let mut out = Vec::new();
+        self.solve_into(points, targets, opts, &mut out)?;
+        Ok(out)
+    }
+
+    /// The naive single focus: φ_t = −arg F_t (= −k d_t), full amplitude.
+    pub fn naive_focus(&self, focus: [f64; 3]) -> Result<Vec<Activation>> {
+        self.field.check_point(focus)?;
+        Ok((0..self.field.len())
+            .map(|t| Activation::on(-self.field.propagator(t, focus).arg()))
+            .collect())
+    }
+}
+
+/// One GS-PAT problem of a batch.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Problem {
+    pub points: Vec<[f64; 3]>,
+    pub targets: Vec<f64>,
+}
+
+/// Solves independent problems on all cores (rayon), one solver per worker.
+pub fn solve_batch(
+    board: &Board,
+    model: &Acoustic,
+    problems: &[Problem],
+    opts: &GsPatOptions,
+) -> Result<Vec<Vec<Activation>>> {
+    let proto = GsPat::new(board, model)?;
+    problems
+        .par_iter()
+        .map_init(
+            || proto.clone(),
+            |s, pr| s.solve(&pr.points, &pr.targets, opts),
+        )
+        .collect()
+}

@@ -1,0 +1,111 @@
+//! Physical constants of the air and of the transducer, every one a parameter.
+//!
+//! Defaults follow AcousTools (UCL, the AcoustoBots lab) as one consistent set, because the
+//! sources disagree (see `shared/docs/physics.md` §1):
+//!
+//! | constant | default | source | alternatives |
+//! |---|---|---|---|
+//! | frequency | 40 kHz | Murata MA40S4S | — |
+//! | c0 | 343 m/s | AcousTools (air, 20 °C) | 346 (OpenMPD), 343.24 (levitate) |
+//! | ρ0 | 1.2 kg/m³ | AcousTools | 1.184 (OpenMPD), 1.2041 (levitate) |
+//! | μ (air viscosity) | 1.81e-5 Pa·s | air at 20 °C | — |
+//! | P_ref | 3.4 Pa·m (peak, at 1 m on axis) | AcousTools: 0.17 Pa·m/V × 20 Vpp | 8.02 (OpenMPD), ≈8.5 peak (levitate 6 rms) |
+//! | piston radius a | 4.5 mm | AcousTools | 5 mm (OpenMPD) |
+//!
+//! P_ref is the largest uncertainty: forces scale with P_ref², so 8.02 gives 5.6× the forces of 3.4.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{positive, Result};
+
+/// The propagation medium (air).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Medium {
+    /// Speed of sound c0, m/s.
+    pub sound_speed: f64,
+    /// Density ρ0, kg/m³.
+    pub density: f64,
+    /// Dynamic viscosity μ, Pa·s (for drag).
+    pub viscosity: f64,
+}
+
+impl Default for Medium {
+    fn default() -> Self {
+        Medium {
+            sound_speed: 343.0,
+            density: 1.2,
+            viscosity: 1.81e-5,
+        }
+    }
+}
+
+impl Medium {
+    /// Checks every field is finite and positive.
+    pub fn validate(&self) -> Result<()> {
+        positive("medium.sound_speed", self.sound_speed)?;
+        positive("medium.density", self.density)?;
+        positive("medium.viscosity", self.viscosity)?;
+        Ok(())
+    }
+}
+
+/// The transducer's far-field piston model.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TransducerModel {
+    /// Drive frequency, Hz.
+    pub frequency: f64,
+    /// Peak pressure amplitude on axis at 1 m for full drive (A = 1), Pa·m.
+    pub p_ref: f64,
+    /// Effective piston radius a, m.
+    pub piston_radius: f64,
+}
+
+impl Default for TransducerModel {
+    fn default() -> Self {
+        TransducerModel {
+            frequency: 40_000.0,
+            p_ref: 3.4,
+            piston_radius: 0.0045,
+        }
+    }
+}
+
+impl TransducerModel {
+    /// Checks every field is finite and positive.
+    pub fn validate(&self) -> Result<()> {
+        positive("transducer.frequency", self.frequency)?;
+        positive("transducer.p_ref", self.p_ref)?;
+        positive("transducer.piston_radius", self.piston_radius)?;
+        Ok(())
+    }
+}
+
+/// Medium and transducer together: the whole acoustic model, with derived constants.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Acoustic {
+    pub medium: Medium,
+    pub transducer: TransducerModel,
+}
+
+impl Acoustic {
+    /// Validates both parts.
+    pub fn validate(&self) -> Result<()> {
+        self.medium.validate()?;
+        self.transducer.validate()
+    }
+    /// Wavenumber k = 2π f / c0, 1/m.
+    pub fn wavenumber(&self) -> f64 {
+        2.0 * std::f64::consts::PI * self.transducer.frequency / self.medium.sound_speed
+    }
+    /// Angular frequency ω = 2π f, rad/s.
+    pub fn omega(&self) -> f64 {
+        2.0 * std::f64::consts::PI * self.transducer.frequency
+    }
+    /// Wavelength λ = c0 / f, m.
+    pub fn wavelength(&self) -> f64 {
+        self.medium.sound_speed / self.transducer.frequency
+    }
+}
