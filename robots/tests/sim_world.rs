@@ -1,0 +1,146 @@
+//! The simulated backend through its public API: contacts, bumper stops, determinism, sensors.
+
+use robots::*;
+
+fn burger(id: &str, x: f64, y: f64, theta: f64) -> SimRobotConfig {
+    SimRobotConfig {
+        id: id.into(),
+        profile: RobotProfile::burger(),
+        start: Pose2::new(x, y, theta),
+        odometry: OdometryNoise::default(),
+        mocap: MocapConfig::default(),
+    }
+}
+
+fn drive(world: &mut SimWorld, cmds: &[Twist], seconds: f64) {
+    let steps = (seconds / world.dt()).round() as usize;
+    for _ in 0..steps {
+        for (i, c) in cmds.iter().enumerate() {
+            world.robot(i).send_cmd(*c).unwrap();
+        }
+        world.step();
+    }
+}
+
+#[test]
+fn two_robots_driven_into_each_other_count_one_collision_each() {
+    let robots = vec![
+        burger("a", 1.0, 1.0, 0.0),
+        burger("b", 2.0, 1.0, std::f64::consts::PI),
+    ];
+    let mut w = SimWorld::new(SimWorldConfig::default(), &[], robots, 7).unwrap();
+    let fwd = Twist { v: 0.2, w: 0.0 };
+    drive(&mut w, &[fwd, fwd], 6.0);
+    let events = w.drain_events();
+    assert_eq!(w.contacts(0), 1, "events: {events:?}");
+    assert_eq!(w.contacts(1), 1);
+    assert!(events
+        .iter()
+        .any(|e| e.robot == "a" && e.other == ContactKind::Robot("b".into())));
+    // They pressed on, but never passed through each other.
+    let gap = w.true_pose(0).distance_to(w.true_pose(1).xy());
+    assert!(gap > 0.2 - 0.002, "discs overlap: centre distance {gap}");
+    assert!(gap < 0.2 + 0.01, "they should be touching: {gap}");
+}
+
+#[test]
+fn a_robot_driven_into_the_coast_is_stopped_and_the_contact_counted() {
+    // A wall of sea: a box from x = 1.5 onwards.
+    let wall = [([2.0, 1.0], [0.5, 1.0])];
+    let mut w = SimWorld::new(
+        SimWorldConfig::default(),
+        &wall,
+        vec![burger("a", 1.0, 1.0, 0.0)],
+        1,
+    )
+    .unwrap();
+    drive(&mut w, &[Twist { v: 0.22, w: 0.0 }], 5.0);
+    let p = w.true_pose(0);
+    assert!(
+        p.x + 0.10 <= 1.5 + 0.001 + 1e-6,
+        "robot edge passed the coast: x = {}",
+        p.x
+    );
+    assert!(
+        p.x + 0.10 > 1.5 - 0.01,
+        "robot stopped short of the coast: x = {}",
+        p.x
+    );
+    assert_eq!(w.contacts(0), 1);
+    let ev = w.drain_events();
+    assert_eq!(ev.iter().filter(|e| e.counted).count(), 1);
+    assert_eq!(ev[0].other, ContactKind::Coast);
+    assert!(ev[0].speed > 0.1, "it hit at speed: {:?}", ev[0]);
+    assert!(w.robot(0).health().blocked || w.true_velocity(0).v.abs() < 0.05);
+}
+
+#[test]
+fn same_seed_same_world_and_different_seed_different_noise() {
+    let run = |seed| {
+        let mut w = SimWorld::new(
+            SimWorldConfig::default(),
+            &[],
+            vec![burger("a", 1.0, 1.0, 0.3)],
+            seed,
+        )
+        .unwrap();
+        drive(&mut w, &[Twist { v: 0.15, w: 0.4 }], 3.0);
+        let r = w.robot(0);
+        (r.odometry(), r.tracked_pose())
+    };
+    assert_eq!(run(3), run(3));
+    assert_ne!(run(3).0, run(4).0);
+}
+
+#[test]
+fn odometry_drifts_but_tracks_and_mocap_is_millimetre_close() {
+    let mut w = SimWorld::new(
+        SimWorldConfig::default(),
+        &[],
+        vec![burger("a", 1.0, 1.0, 0.0)],
+        11,
+    )
+    .unwrap();
+    drive(&mut w, &[Twist { v: 0.2, w: 0.5 }], 4.0);
+    let truth = w.true_pose(0);
+    let r = w.robot(0);
+    let odo = r.odometry().pose;
+    let drift = odo.distance_to(truth.xy());
+    assert!(
+        drift > 0.0 && drift < 0.05,
+        "odometry drift {drift} m after 0.8 m"
+    );
+    let m = r.tracked_pose().unwrap();
+    // The sample is at most one mocap period old: compare with the truth at its time.
+    assert!(w.time() - m.t <= 1.0 / 240.0 + 1e-9);
+    assert!(m.pose.distance_to(truth.xy()) < 0.01, "{m:?} vs {truth:?}");
+    assert!(m.cond > 0.8);
+}
+
+#[test]
+fn bad_inputs_are_refused_not_panicked() {
+    let dup = vec![burger("a", 1.0, 1.0, 0.0), burger("a", 2.0, 1.0, 0.0)];
+    assert!(matches!(
+        SimWorld::new(SimWorldConfig::default(), &[], dup, 0),
+        Err(WorldError::DuplicateId(_))
+    ));
+    let overlap = vec![burger("a", 1.0, 1.0, 0.0), burger("b", 1.05, 1.0, 0.0)];
+    assert!(matches!(
+        SimWorld::new(SimWorldConfig::default(), &[], overlap, 0),
+        Err(WorldError::StartsInContact { .. })
+    ));
+    let mut w = SimWorld::new(
+        SimWorldConfig::default(),
+        &[],
+        vec![burger("a", 1.0, 1.0, 0.0)],
+        0,
+    )
+    .unwrap();
+    assert!(w
+        .robot(0)
+        .send_cmd(Twist {
+            v: f64::NAN,
+            w: 0.0
+        })
+        .is_err());
+}
