@@ -117,7 +117,7 @@ impl Mocap {
 
     /// Emits every sample due in (t0, t1], sampling the true pose along the step's arc.
     pub fn sample_step(&mut self, t0: f64, t1: f64, start: Pose2, vel: Twist) {
-        if !(self.cfg.rate_hz > 0.0) {
+        if self.cfg.rate_hz.is_nan() || self.cfg.rate_hz <= 0.0 {
             return;
         }
         loop {
