@@ -2,3 +2,4 @@
 //! the multi-rate loop and its nodes, telemetry and the `acoustobots` command line.
 
 pub mod mapper;
+pub mod planner;
