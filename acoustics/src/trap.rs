@@ -174,6 +174,28 @@ impl TrapModel {
     /// board axis through the centre). Returns (trap, equilibrium z).
     pub fn plan(&mut self, height: f64) -> Result<(Trap, f64)> {
         crate::error::positive("height", height)?;
+        let quantised = self.quantise;
+        // Root-find on the continuous phases (quantisation makes eq(z_f) a staircase), then
+        // evaluate the quantised trap the board really emits at that focus.
+        self.quantise = false;
+        let found = self.plan_continuous(height);
+        self.quantise = quantised;
+        let (trap, eq) = found?;
+        if !quantised {
+            return Ok((trap, eq));
+        }
+        let c = self.board.centre();
+        let qt = self.trap(trap.focus)?;
+        match self.equilibrium(&qt, [c[0], c[1]])? {
+            Some(qeq) => Ok((qt, qeq)),
+            None => Err(AcousticsError::NoSolution(format!(
+                "the quantised trap at focus {:.2} mm has no stable equilibrium",
+                trap.focus[2] * 1e3
+            ))),
+        }
+    }
+
+    fn plan_continuous(&mut self, height: f64) -> Result<(Trap, f64)> {
         let c = self.board.centre();
         let mut zf = height;
         let mut last_err = f64::INFINITY;
@@ -181,12 +203,13 @@ impl TrapModel {
             let trap = self.trap([c[0], c[1], zf])?;
             let eq = self.equilibrium(&trap, [c[0], c[1]])?.ok_or_else(|| {
                 AcousticsError::NoSolution(format!(
-                    "no stable axial equilibrium near a focus at {:.2} mm (weight not held)",
+                    "no stable axial equilibrium near a focus at {:.2} mm: the axial radiation force \
+                     never balances the weight",
                     zf * 1e3
                 ))
             })?;
             let err = height - eq;
-            if err.abs() < 1e-7 {
+            if err.abs() < 1e-8 {
                 return Ok((trap, eq));
             }
             last_err = err;

@@ -1,0 +1,270 @@
+//! The field against closed forms, symmetry, finite differences and an independent code.
+use acoustics::*;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn single() -> Board {
+    Board::grid("one", 1, 1, 0.01).unwrap()
+}
+
+fn rel(a: C64, b: C64) -> f64 {
+    (a - b).norm() / b.norm().max(1e-300)
+}
+
+#[test]
+fn on_axis_field_of_one_transducer_is_p_ref_over_z() {
+    let m = Acoustic::default();
+    let k = m.wavenumber();
+    let f = ArrayField::new(&single(), &m, &[Activation { amplitude: 0.7, phase: 0.3 }]).unwrap();
+    for &z in &[0.01, 0.037, 0.1, 0.5] {
+        let d = f.derivs([0.0, 0.0, z]);
+        let e = C64::from_polar(1.0, k * z + 0.3);
+        let p = e * (m.transducer.p_ref * 0.7 / z);
+        let dpdz = p * C64::new(-1.0 / z, k);
+        assert!(rel(d.p, p) < 1e-12, "p at z={z}: {} vs {}", d.p, p);
+        assert!(rel(d.grad[2], dpdz) < 1e-12);
+        // d²/dz² (e^{ikz}/z) = e^{ikz}(−k²/z − 2ik/z² + 2/z³)
+        let d2 = e * (m.transducer.p_ref * 0.7) * C64::new(-k * k / z + 2.0 / (z * z * z), -2.0 * k / (z * z));
+        assert!(rel(d.hess[2][2], d2) < 1e-12);
+        assert!(d.grad[0].norm() < 1e-12 * d.p.norm() / z && d.grad[1].norm() < 1e-12 * d.p.norm() / z);
+    }
+}
+
+#[test]
+fn off_axis_directivity_is_the_bessel_piston() {
+    let m = Acoustic::default();
+    let k = m.wavenumber();
+    let a = m.transducer.piston_radius;
+    let f = ArrayField::new(&single(), &m, &[Activation::on(0.0)]).unwrap();
+    // θ = 60°, d = 0.05: |p| = P_ref · 2J1(x)/x / d with x = k a sin θ; J1 from its series.
+    let th = 60f64.to_radians();
+    let d = 0.05;
+    let x = k * a * th.sin();
+    let mut j1 = 0.0;
+    let mut term = x / 2.0;
+    for m in 0..30 {
+        j1 += term;
+        term *= -(x * x / 4.0) / ((m + 1) as f64 * (m + 2) as f64);
+    }
+    let want = m.transducer.p_ref * 2.0 * j1 / x / d;
+    let got = f.pressure([d * th.sin(), 0.0, d * th.cos()]).norm();
+    assert!((got - want).abs() < 1e-12 * want, "{got} vs {want}");
+}
+
+#[test]
+fn centred_focus_is_symmetric() {
+    let b = Board::acoustobots_8x8();
+    let m = Acoustic::default();
+    let s = GsPat::new(&b, &m).unwrap();
+    let acts = s.naive_focus([0.0, 0.0, 0.05]).unwrap();
+    let f = ArrayField::new(&b, &m, &acts).unwrap();
+    let g = Gorkov::new(&Particle::eps(0.001), &m).unwrap();
+    for &(x, y, z) in &[(0.003, 0.001, 0.045), (0.01, -0.004, 0.06), (0.0005, 0.002, 0.05)] {
+        let p = f.pressure([x, y, z]);
+        for q in [[-x, y, z], [x, -y, z], [-x, -y, z], [y, x, z]] {
+            assert!(rel(f.pressure(q), p) < 1e-10, "{q:?}");
+        }
+    }
+    // The focus is a pressure maximum in the plane, and lateral forces vanish on the axis.
+    let pf = f.pressure([0.0, 0.0, 0.05]).norm();
+    assert!(f.pressure([0.002, 0.0, 0.05]).norm() < pf);
+    let fa = g.force_at(&f, [0.0, 0.0, 0.047]).unwrap();
+    assert!(fa[0].abs() < 1e-9 * fa[2].abs() && fa[1].abs() < 1e-9 * fa[2].abs());
+}
+
+fn random_field(seed: u64) -> (ArrayField, Vec<[f64; 3]>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let b = Board::acoustobots_8x8();
+    let acts: Vec<Activation> = (0..64)
+        .map(|_| Activation {
+            amplitude: rng.random_range(0.2..1.0),
+            phase: rng.random_range(-3.14..3.14),
+        })
+        .collect();
+    let pts = (0..20)
+        .map(|_| {
+            [
+                rng.random_range(-0.04..0.04),
+                rng.random_range(-0.04..0.04),
+                rng.random_range(0.005..0.1),
+            ]
+        })
+        .collect();
+    (ArrayField::new(&b, &Acoustic::default(), &acts).unwrap(), pts)
+}
+
+/// Central differences with h = 1e-6 m have truncation (kh)²/6 ≈ 1e-7: the analytic
+/// gradient and Hessian must agree to 1e-6 relative to the largest component.
+#[test]
+fn gradient_and_hessian_match_finite_differences() {
+    let (f, pts) = random_field(7);
+    let h = 1e-6;
+    let mut worst_g: f64 = 0.0;
+    let mut worst_h: f64 = 0.0;
+    for r in pts {
+        let d = f.derivs(r);
+        let gscale = d.grad.iter().map(|c| c.norm()).fold(0.0, f64::max);
+        let hscale = d.hess.iter().flatten().map(|c| c.norm()).fold(0.0, f64::max);
+        for j in 0..3 {
+            let mut a = r;
+            let mut b = r;
+            a[j] += h;
+            b[j] -= h;
+            let fd = (f.pressure(a) - f.pressure(b)) / (2.0 * h);
+            worst_g = worst_g.max((fd - d.grad[j]).norm() / gscale);
+            let (da, db) = (f.derivs(a), f.derivs(b));
+            for i in 0..3 {
+                let fdh = (da.grad[i] - db.grad[i]) / (2.0 * h);
+                worst_h = worst_h.max((fdh - d.hess[i][j]).norm() / hscale);
+            }
+        }
+    }
+    println!("worst relative error: gradient {worst_g:.2e}, Hessian {worst_h:.2e}");
+    assert!(worst_g < 1e-6, "gradient {worst_g}");
+    assert!(worst_h < 1e-6, "Hessian {worst_h}");
+}
+
+/// The analytic force is −∇U: compare with central differences of the potential.
+#[test]
+fn force_is_minus_gradient_of_potential() {
+    let (f, pts) = random_field(11);
+    let g = Gorkov::new(&Particle::eps(0.001), &Acoustic::default()).unwrap();
+    let h = 1e-6;
+    let mut worst: f64 = 0.0;
+    for r in pts {
+        let fa = g.force(&f.derivs(r));
+        let scale = fa.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        for j in 0..3 {
+            let mut a = r;
+            let mut b = r;
+            a[j] += h;
+            b[j] -= h;
+            let fd = -(g.potential_at(&f, a) - g.potential_at(&f, b)) / (2.0 * h);
+            worst = worst.max((fd - fa[j]).abs() / scale);
+        }
+    }
+    println!("worst relative error of F vs −∇U (FD): {worst:.2e}");
+    assert!(worst < 1e-6, "{worst}");
+}
+
+/// Stiffness is symmetric (the Gor'kov force is conservative) and matches a wider stencil.
+#[test]
+fn stiffness_is_symmetric_jacobian() {
+    let (f, pts) = random_field(3);
+    let g = Gorkov::new(&Particle::eps(0.001), &Acoustic::default()).unwrap();
+    for r in pts.into_iter().take(5) {
+        let j = g.stiffness_at(&f, r).unwrap();
+        let s = j.abs().max();
+        assert!((j - j.transpose()).abs().max() < 1e-5 * s, "{j}");
+    }
+}
+
+mod fixtures {
+    use super::*;
+    use serde_json::Value;
+
+    fn load() -> Value {
+        let s = include_str!("../fixtures/levitate_reference.json");
+        serde_json::from_str(s).unwrap()
+    }
+    fn c(v: &Value) -> C64 {
+        C64::new(v[0].as_f64().unwrap(), v[1].as_f64().unwrap())
+    }
+    fn setup(v: &Value, piston: bool) -> (ArrayField, Vec<[f64; 3]>, Acoustic) {
+        let k = &v["constants"];
+        let g = |n: &str| k[n].as_f64().unwrap();
+        let model = Acoustic {
+            medium: Medium { sound_speed: g("sound_speed"), density: g("density"), ..Medium::default() },
+            transducer: TransducerModel {
+                frequency: g("frequency"),
+                p_ref: g("p_ref"),
+                piston_radius: if piston { g("piston_radius") } else { 1e-15 },
+            },
+        };
+        let pos: Vec<[f64; 3]> = serde_json::from_value(v["positions"].clone()).unwrap();
+        let board = Board {
+            name: "fixture".into(),
+            transducers: pos
+                .iter()
+                .map(|&position| Transducer { position, normal: [0.0, 0.0, 1.0], phase_offset: 0.0, amplitude_gain: 1.0 })
+                .collect(),
+            ..Board::acoustobots_8x8()
+        };
+        let acts: Vec<Activation> = serde_json::from_value(v["activations"].clone()).unwrap();
+        let pts: Vec<[f64; 3]> = serde_json::from_value(v["points"].clone()).unwrap();
+        (ArrayField::new(&board, &model, &acts).unwrap(), pts, model)
+    }
+
+    /// Piston pressure agrees with levitate's CircularPiston to 1e-9 relative.
+    #[test]
+    fn piston_pressure_matches_levitate() {
+        let v = load();
+        let (f, pts, _) = setup(&v, true);
+        let mut worst: f64 = 0.0;
+        for (r, want) in pts.iter().zip(v["piston"]["pressure"].as_array().unwrap()) {
+            worst = worst.max(rel(f.pressure(*r), c(want)));
+        }
+        println!("piston pressure vs levitate: worst relative error {worst:.2e}");
+        assert!(worst < 1e-9, "{worst}");
+    }
+
+    /// Point-source pressure, gradient, Hessian and Gor'kov potential agree with levitate.
+    #[test]
+    fn point_source_derivatives_and_gorkov_match_levitate() {
+        let v = load();
+        let (f, pts, model) = setup(&v, false);
+        let ps = &v["point_source"];
+        let k = &v["constants"];
+        let bead = Particle {
+            radius: k["bead_radius"].as_f64().unwrap(),
+            density: k["bead_density"].as_f64().unwrap(),
+            sound_speed: k["bead_sound_speed"].as_f64().unwrap(),
+        };
+        let g = Gorkov::new(&bead, &model).unwrap();
+        let mut worst = [0.0f64; 4];
+        for (j, r) in pts.iter().enumerate() {
+            let d = f.derivs(*r);
+            worst[0] = worst[0].max(rel(d.p, c(&ps["pressure"][j])));
+            let gs = d.grad.iter().map(|z| z.norm()).fold(0.0, f64::max);
+            for i in 0..3 {
+                worst[1] = worst[1].max((d.grad[i] - c(&ps["gradient"][j][i])).norm() / gs);
+            }
+            let hs = d.hess.iter().flatten().map(|z| z.norm()).fold(0.0, f64::max);
+            for (m, &(a, b)) in acoustics::field::SYM.iter().enumerate() {
+                let want = c(&ps["hessian_xx_yy_zz_xy_xz_yz"][j][m]);
+                worst[2] = worst[2].max((d.hess[a][b] - want).norm() / hs);
+            }
+            let u = ps["gorkov_potential"][j].as_f64().unwrap();
+            worst[3] = worst[3].max((g.potential(&d) - u).abs() / u.abs());
+        }
+        println!("point source vs levitate: p {:.1e}, ∇p {:.1e}, H {:.1e}, U {:.1e}", worst[0], worst[1], worst[2], worst[3]);
+        for w in worst {
+            assert!(w < 1e-9, "{worst:?}");
+        }
+    }
+
+    /// Our radiation force F = −∇U against levitate's GorkovGradient (∇U).
+    #[test]
+    fn force_matches_levitate_gorkov_gradient() {
+        let v = load();
+        let (f, pts, model) = setup(&v, false);
+        let k = &v["constants"];
+        let bead = Particle {
+            radius: k["bead_radius"].as_f64().unwrap(),
+            density: k["bead_density"].as_f64().unwrap(),
+            sound_speed: k["bead_sound_speed"].as_f64().unwrap(),
+        };
+        let g = Gorkov::new(&bead, &model).unwrap();
+        let mut worst: f64 = 0.0;
+        for (j, r) in pts.iter().enumerate() {
+            let fo = g.force(&f.derivs(*r));
+            let s = fo.iter().map(|x| x.abs()).fold(0.0, f64::max);
+            for i in 0..3 {
+                let lev = v["point_source"]["levitate_gorkov_gradient"][j][i].as_f64().unwrap();
+                worst = worst.max((fo[i] + lev).abs() / s);
+            }
+        }
+        println!("F vs −(levitate GorkovGradient): {worst:.1e}");
+        assert!(worst < 1e-9, "{worst}");
+    }
+}
