@@ -10,7 +10,7 @@ import { readFileSync, writeFileSync } from "node:fs";
 import { join } from "node:path";
 import { createRequire } from "node:module";
 
-const [modules, out, scale = "50m", minKm2Arg = "30"] = process.argv.slice(2);
+const [modules, out, scale = "50m", minKm2Arg = "0"] = process.argv.slice(2);
 if (!modules || !out) {
   console.error("usage: make-uk-geojson.mjs <node_modules dir> <output file> [scale] [min island km²]");
   process.exit(2);
@@ -62,7 +62,7 @@ const feature = {
   id: "826",
   properties: {
     name: "United Kingdom",
-    source: `Natural Earth ${scale} Admin 0 countries via world-atlas ${atlasPkg.version}`,
+    source: `Natural Earth 4.1.0 (per world-atlas's README) ${scale} Admin 0 countries via world-atlas ${atlasPkg.version}`,
     licence: "public domain (Natural Earth)",
     min_island_km2: minKm2,
     polygons_kept: kept.length,

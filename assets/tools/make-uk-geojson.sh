@@ -11,4 +11,4 @@ if [ ! -f "$cache/node_modules/world-atlas/package.json" ] ||
   (cd "$cache" && [ -f package.json ] || echo '{"private":true}' >"$cache/package.json")
   (cd "$cache" && npm install --no-audit --no-fund --no-save world-atlas@2.0.2 topojson-client@3.1.0)
 fi
-node "$here/make-uk-geojson.mjs" "$cache/node_modules" "$root/assets/uk.geojson" "${1:-50m}" "${2:-30}"
+node "$here/make-uk-geojson.mjs" "$cache/node_modules" "$root/assets/uk.geojson" "${1:-50m}" "${2:-0}"
