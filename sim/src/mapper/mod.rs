@@ -238,6 +238,29 @@ impl FloorMap {
         self.cities.iter().filter(|c| c.moved_from.is_some())
     }
 
+    /// One line per moved city for the run to print, e.g. "Aberdeen was on a sea cell: moved
+    /// 0.077 m (24 km) from (1.709, 2.599) to (1.650, 2.550), cell (16, 25)".
+    pub fn moved_city_notes(&self) -> Vec<String> {
+        let km = self.projection.km_per_floor_metre();
+        self.moved_cities()
+            .map(|c| {
+                let from = c.moved_from.unwrap_or(c.pos);
+                format!(
+                    "{} was on a sea cell: moved {:.3} m ({:.0} km) from ({:.3}, {:.3}) to ({:.3}, {:.3}), cell ({}, {})",
+                    c.name,
+                    c.moved_by(),
+                    c.moved_by() * km,
+                    from[0],
+                    from[1],
+                    c.pos[0],
+                    c.pos[1],
+                    c.cell.0,
+                    c.cell.1
+                )
+            })
+            .collect()
+    }
+
     /// The population layer φ.
     pub fn population(&self) -> &FieldLayer {
         &self.layers[POPULATION_LAYER]

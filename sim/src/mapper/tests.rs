@@ -67,6 +67,19 @@ fn table_has_the_required_cities_on_free_cells() {
 }
 
 #[test]
+fn moved_cities_are_reported() {
+    let m = uk();
+    let notes = m.moved_city_notes();
+    assert_eq!(notes.len(), m.moved_cities().count());
+    for (note, city) in notes.iter().zip(m.moved_cities()) {
+        assert!(
+            note.starts_with(&city.name) && note.contains("sea cell"),
+            "{note}"
+        );
+    }
+}
+
+#[test]
 fn geography_is_the_right_way_round() {
     let (london, liverpool, edinburgh) = (at("London"), at("Liverpool"), at("Edinburgh"));
     assert!(london[0] > liverpool[0], "London east of Liverpool");
