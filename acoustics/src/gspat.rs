@@ -36,6 +36,13 @@ pub struct GsPatOptions {
     /// Number of R-multiplications (20 in OpenMPD).
     pub iterations: usize,
     pub mode: AmplitudeMode,
+    /// Extension, off by default (not in the published algorithm): weighted GS. Each iteration
+    /// propagates the *actual* activations (amplitudes clipped or set to 1 as `mode` says) and
+    /// multiplies each point's weight by target/achieved, so achieved amplitudes converge on the
+    /// targets (absolute in amplitude mode, relative in phase-only mode). Costs 2·N·M per
+    /// iteration instead of N².
+    #[serde(default)]
+    pub weighted: bool,
 }
 
 impl Default for GsPatOptions {
@@ -43,6 +50,7 @@ impl Default for GsPatOptions {
         GsPatOptions {
             iterations: 20,
             mode: AmplitudeMode::PhaseOnly,
+            weighted: false,
         }
     }
 }
@@ -157,22 +165,26 @@ impl GsPat {
         self.x.extend(a.iter().map(|&v| C64::new(v, 0.0)));
         self.y.clear();
         self.y.resize(n, C64::new(0.0, 0.0));
-        for _ in 0..opts.iterations {
-            for j in 0..n {
-                let row = &self.r[j * n..(j + 1) * n];
-                let mut acc = C64::new(0.0, 0.0);
-                for (rv, xv) in row.iter().zip(&self.x) {
-                    acc += rv * xv;
+        if opts.weighted {
+            self.weighted_iterations(&a, opts, m);
+        } else {
+            for _ in 0..opts.iterations {
+                for j in 0..n {
+                    let row = &self.r[j * n..(j + 1) * n];
+                    let mut acc = C64::new(0.0, 0.0);
+                    for (rv, xv) in row.iter().zip(&self.x) {
+                        acc += rv * xv;
+                    }
+                    self.y[j] = acc;
                 }
-                self.y[j] = acc;
-            }
-            for j in 0..n {
-                let mag = self.y[j].norm();
-                self.x[j] = if mag > 0.0 {
-                    self.y[j] * (a[j] / mag)
-                } else {
-                    C64::new(a[j], 0.0)
-                };
+                for j in 0..n {
+                    let mag = self.y[j].norm();
+                    self.x[j] = if mag > 0.0 {
+                        self.y[j] * (a[j] / mag)
+                    } else {
+                        C64::new(a[j], 0.0)
+                    };
+                }
             }
         }
         let x0 = self.x[0];
@@ -207,6 +219,45 @@ impl GsPat {
             });
         }
         Ok(())
+    }
+
+    fn weighted_iterations(&mut self, a: &[f64], opts: &GsPatOptions, m: usize) {
+        let n = a.len();
+        let mut w = vec![1.0; n];
+        let mut h = vec![C64::new(0.0, 0.0); m];
+        for _ in 0..opts.iterations {
+            for (t, ht) in h.iter_mut().enumerate() {
+                let mut acc = C64::new(0.0, 0.0);
+                for j in 0..n {
+                    acc += self.b[j * m + t] * self.x[j];
+                }
+                let mag = acc.norm();
+                *ht = match opts.mode {
+                    AmplitudeMode::PhaseOnly if mag > 0.0 => acc / mag,
+                    AmplitudeMode::PhaseOnly => C64::new(1.0, 0.0),
+                    AmplitudeMode::Amplitude if mag > 1.0 => acc / mag,
+                    AmplitudeMode::Amplitude => acc,
+                };
+            }
+            for j in 0..n {
+                let row = &self.f[j * m..(j + 1) * m];
+                self.y[j] = row.iter().zip(&h).map(|(f, h)| f * h).sum();
+            }
+            // achieved/target, normalised by its mean in phase-only mode (relative targets)
+            let norm = match opts.mode {
+                AmplitudeMode::Amplitude => 1.0,
+                AmplitudeMode::PhaseOnly => {
+                    (0..n).map(|j| self.y[j].norm() / a[j]).sum::<f64>() / n as f64
+                }
+            };
+            for j in 0..n {
+                let mag = self.y[j].norm();
+                if mag > 0.0 {
+                    w[j] = (w[j] * a[j] * norm / mag).clamp(1e-3, 1e3);
+                    self.x[j] = self.y[j] * (w[j] * a[j] / mag);
+                }
+            }
+        }
     }
 
     /// Solves and returns the activations.

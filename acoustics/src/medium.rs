@@ -1,7 +1,6 @@
 //! Physical constants of the air and of the transducer, every one a parameter.
 //!
-//! Defaults follow AcousTools (UCL, the AcoustoBots lab) as one consistent set, because the
-//! sources disagree (see `shared/docs/physics.md` §1):
+//! The sources disagree (see `shared/docs/physics.md` §1); defaults are chosen per constant:
 //!
 //! | constant | default | source | alternatives |
 //! |---|---|---|---|
@@ -9,10 +8,14 @@
 //! | c0 | 343 m/s | AcousTools (air, 20 °C) | 346 (OpenMPD), 343.24 (levitate) |
 //! | ρ0 | 1.2 kg/m³ | AcousTools | 1.184 (OpenMPD), 1.2041 (levitate) |
 //! | μ (air viscosity) | 1.81e-5 Pa·s | air at 20 °C | — |
-//! | P_ref | 3.4 Pa·m (peak, at 1 m on axis) | AcousTools: 0.17 Pa·m/V × 20 Vpp | 8.02 (OpenMPD), ≈8.5 peak (levitate 6 rms) |
+//! | P_ref | 8.02 Pa·m (peak, at 1 m on axis) | OpenMPD (the GS-PAT code the paper uses) | 3.4 (AcousTools: 0.17 Pa·m/V × 20 Vpp), 6 (levitate, documented there as *not* rms) |
 //! | piston radius a | 4.5 mm | AcousTools | 5 mm (OpenMPD) |
 //!
 //! P_ref is the largest uncertainty: forces scale with P_ref², so 8.02 gives 5.6× the forces of 3.4.
+//! 8.02 is the default because it agrees with the Murata MA40S4S datasheet (120 dB SPL at 0.3 m for
+//! 10 Vrms ⇒ 6 Pa·m rms ⇒ 8.5 Pa·m peak; a 20 Vpp square drive has a 12.7 V-peak fundamental
+//! ⇒ ≈ 7.6 Pa·m), whereas with 3.4 the model cannot hold a 1 mm EPS bead above ~2.5 cm on an 8×8
+//! twin trap, against the paper's 1–10 cm. Set it to your board's measured value.
 
 use serde::{Deserialize, Serialize};
 
@@ -66,7 +69,7 @@ impl Default for TransducerModel {
     fn default() -> Self {
         TransducerModel {
             frequency: 40_000.0,
-            p_ref: 3.4,
+            p_ref: 8.02,
             piston_radius: 0.0045,
         }
     }

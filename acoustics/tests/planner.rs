@@ -12,11 +12,39 @@ fn model() -> TrapModel {
 }
 
 #[test]
-fn print_table() {
+fn table_reports_every_height_and_reasons_for_the_unholdable() {
     let mut m = model();
-    for r in m.table(&trap::standard_heights()).unwrap() {
-        println!("{}", serde_json::to_string(&r).unwrap());
+    let t = m.table(&trap::standard_heights()).unwrap();
+    assert_eq!(t.len(), 10);
+    for r in &t {
+        println!("{}", serde_json::to_string(r).unwrap());
+        assert_eq!(r.holdable, r.reason.is_none());
+        if r.holdable {
+            let a = r.accel_lateral.unwrap();
+            assert!(r.accel_up.unwrap() > 0.0 && r.accel_down.unwrap() > 0.0 && a[0] > 0.0 && a[1] > 0.0);
+        }
     }
+    // The trap weakens with height: stiffness falls monotonically over the holdable heights.
+    let kz: Vec<f64> = t.iter().filter_map(|r| r.stiffness.map(|k| k[2])).collect();
+    assert!(kz.len() >= 2);
+    assert!(kz.windows(2).all(|w| w[1] < w[0]), "{kz:?}");
+}
+
+#[test]
+fn planner_uses_physics_not_an_offset() {
+    // Doubling the bead density (twice the weight, same acoustic contrast to first order) must
+    // make the bead sag further below the focus.
+    let mut light = model();
+    let mut heavy = TrapModel::new(
+        Board::acoustobots_8x8(),
+        Acoustic::default(),
+        Particle { density: 2.0 * 29.36, ..Particle::eps(0.001) },
+        Signature::default(),
+    )
+    .unwrap();
+    let a = light.report(0.02).unwrap().sag.unwrap();
+    let b = heavy.report(0.02).unwrap().sag.unwrap();
+    assert!(b > a, "sag light {a}, heavy {b}");
 }
 
 #[test]
@@ -26,7 +54,9 @@ fn equilibrium_at_commanded_height_and_bead_sags_below_focus() {
     let rep = m.report(h).unwrap();
     assert!(rep.holdable, "{rep:?}");
     let eq = rep.equilibrium_z.unwrap();
-    assert!((eq - h).abs() < 1e-6, "equilibrium {eq} vs {h}");
+    // Continuous phases put it within 10 nm; 128-level quantisation moves it by ≲ 50 µm.
+    assert!((eq - h).abs() < 5e-5, "equilibrium {eq} vs {h}");
+    assert!(rep.sag.unwrap() > 0.0, "the bead should hang below the focus");
     // At the equilibrium the net force vanishes: radiation balances weight.
     let (trap, _) = m.plan(h).unwrap();
     let f = m.gorkov().force_at(&trap.field, [0.0, 0.0, eq]).unwrap();
