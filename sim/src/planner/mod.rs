@@ -20,11 +20,16 @@
 
 pub mod astar;
 pub mod conflict;
+pub mod coverage;
 pub mod route;
 pub mod smoothing;
 
 pub use astar::{astar, octile_distance, reachable_cells, CostModel};
 pub use conflict::{find_conflicts, Conflict, ConflictCheck};
+pub use coverage::{
+    baseline_plan, plan_coverage, Budget, CoverageConfig, CoveragePlan, CoverageProblem,
+    CoverageRobot, RobotRoute,
+};
 pub use route::{plan_leg, plan_route, plan_route_with, PlannerConfig, RouteLeg, RoutePlan};
 pub use smoothing::{
     bresenham, line_of_sight, path_length, point_at, resample, resample_spacing, segment_cells,
