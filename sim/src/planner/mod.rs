@@ -256,3 +256,5 @@ mod tests {
         assert!(Footprint::new(-0.1).is_err());
     }
 }
+#[cfg(test)]
+mod uk_tests;
