@@ -23,6 +23,8 @@ pub mod conflict;
 pub mod coverage;
 pub mod route;
 pub mod smoothing;
+#[cfg(test)]
+mod uk_tests;
 
 pub use astar::{astar, octile_distance, reachable_cells, CostModel};
 pub use conflict::{find_conflicts, Conflict, ConflictCheck};
@@ -256,5 +258,3 @@ mod tests {
         assert!(Footprint::new(-0.1).is_err());
     }
 }
-#[cfg(test)]
-mod uk_tests;
