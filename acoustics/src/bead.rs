@@ -225,6 +225,13 @@ impl BeadSim {
         Ok(())
     }
 
+    /// Restarts from `state`: clears the drop event and the cached acceleration.
+    pub fn reset(&mut self, state: BeadState) {
+        self.state = state;
+        self.acc = None;
+        self.dropped = None;
+    }
+
     /// The current field.
     pub fn field(&self) -> &ArrayField {
         &self.field

@@ -1,0 +1,383 @@
+//! `acoustobots field`, `acoustobots trap`, `acoustobots solve`: the acoustics crate on the
+//! command line. Every constant can be set by a flag or a board/medium file; `--json` prints
+//! machine-readable output (documented in acoustics/README.md).
+
+use acoustics::frame::{dequantise, quantise, to_hex, wire_frame, QuantiseOptions};
+use acoustics::{
+    Acoustic, Activation, AmplitudeMode, ArrayField, Board, Gorkov, GsPat, GsPatOptions, Particle,
+    Signature, TrapModel,
+};
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use serde_json::{json, Value};
+use std::path::PathBuf;
+
+/// Board, medium, transducer and bead: shared by the three commands.
+#[derive(Args, Debug, Clone)]
+pub struct ModelArgs {
+    /// Board preset (acoustobots-8x8, openmpd-16x16, openmpd-pair) or a board JSON file
+    #[arg(long, default_value = "acoustobots-8x8")]
+    pub board: String,
+    /// Replace the board by a centred N×N grid (same levels and link) …
+    #[arg(long)]
+    pub grid: Option<usize>,
+    /// … at this pitch, m (default 0.0105)
+    #[arg(long)]
+    pub pitch: Option<f64>,
+    /// Medium/transducer JSON file: {"medium":{"sound_speed","density","viscosity"},"transducer":{"frequency","p_ref","piston_radius"}}
+    #[arg(long)]
+    pub medium: Option<PathBuf>,
+    /// Frequency, Hz [default 40000]
+    #[arg(long)]
+    pub frequency: Option<f64>,
+    /// P_ref, peak Pa at 1 m on axis for full drive [default 8.02]
+    #[arg(long)]
+    pub p_ref: Option<f64>,
+    /// Effective piston radius, m [default 0.0045]
+    #[arg(long)]
+    pub piston_radius: Option<f64>,
+    /// Speed of sound in air c0, m/s [default 343]
+    #[arg(long)]
+    pub c0: Option<f64>,
+    /// Air density ρ0, kg/m³ [default 1.2]
+    #[arg(long)]
+    pub rho0: Option<f64>,
+    /// Bead preset: eps-0.5mm, eps-0.75mm, eps-1mm, eps-1.25mm, eps-1.5mm
+    #[arg(long, default_value = "eps-1mm")]
+    pub bead: String,
+    /// Bead radius, m (overrides the preset)
+    #[arg(long)]
+    pub bead_radius: Option<f64>,
+    /// Bead density, kg/m³ [EPS 29.36]
+    #[arg(long)]
+    pub bead_density: Option<f64>,
+    /// Speed of sound in the bead, m/s [EPS 1052]
+    #[arg(long)]
+    pub bead_sound_speed: Option<f64>,
+    /// Print JSON
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl ModelArgs {
+    fn board(&self) -> Result<Board> {
+        let mut b = if self.board.ends_with(".json") || std::path::Path::new(&self.board).exists() {
+            Board::load(std::path::Path::new(&self.board))?
+        } else {
+            Board::preset(&self.board)?
+        };
+        if self.grid.is_some() || self.pitch.is_some() {
+            let n = self.grid.unwrap_or(((b.len() as f64).sqrt()) as usize);
+            let g = Board::grid(&format!("{n}x{n}"), n, n, self.pitch.unwrap_or(0.0105))?;
+            b.transducers = g.transducers;
+            b.name = format!("{}-{}x{}", b.name, n, n);
+        }
+        Ok(b)
+    }
+    fn acoustic(&self) -> Result<Acoustic> {
+        let mut m = match &self.medium {
+            Some(p) => {
+                let s = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+                serde_json::from_str::<Acoustic>(&s).with_context(|| format!("parsing {}", p.display()))?
+            }
+            None => Acoustic::default(),
+        };
+        if let Some(v) = self.frequency {
+            m.transducer.frequency = v;
+        }
+        if let Some(v) = self.p_ref {
+            m.transducer.p_ref = v;
+        }
+        if let Some(v) = self.piston_radius {
+            m.transducer.piston_radius = v;
+        }
+        if let Some(v) = self.c0 {
+            m.medium.sound_speed = v;
+        }
+        if let Some(v) = self.rho0 {
+            m.medium.density = v;
+        }
+        m.validate()?;
+        Ok(m)
+    }
+    fn particle(&self) -> Result<Particle> {
+        let mut p = Particle::preset(&self.bead)?;
+        if let Some(v) = self.bead_radius {
+            p.radius = v;
+        }
+        if let Some(v) = self.bead_density {
+            p.density = v;
+        }
+        if let Some(v) = self.bead_sound_speed {
+            p.sound_speed = v;
+        }
+        p.validate()?;
+        Ok(p)
+    }
+}
+
+fn parse_point(s: &str) -> Result<[f64; 3]> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|t| t.trim().parse::<f64>())
+        .collect::<std::result::Result<_, _>>()
+        .with_context(|| format!("point `{s}`: expected x,y,z in metres"))?;
+    if v.len() != 3 || !v.iter().all(|x| x.is_finite()) {
+        bail!("point `{s}`: expected three finite numbers x,y,z (m)");
+    }
+    Ok([v[0], v[1], v[2]])
+}
+
+fn model_json(board: &Board, m: &Acoustic, p: Option<&Particle>) -> Value {
+    json!({
+        "board": {"name": board.name, "phase_levels": board.phase_levels,
+                  "amplitude_levels": board.amplitude_levels,
+                  "transducers": board.transducers},
+        "acoustic": m,
+        "wavenumber": m.wavenumber(),
+        "bead": p.map(|p| json!({"radius": p.radius, "density": p.density,
+                                  "sound_speed": p.sound_speed, "mass": p.mass()})),
+    })
+}
+
+fn c(z: acoustics::C64) -> Value {
+    json!([z.re, z.im])
+}
+
+/// `acoustobots field`
+#[derive(Args, Debug, Clone)]
+pub struct FieldArgs {
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Focus x,y,z (m, array frame)
+    #[arg(long, default_value = "0,0,0.02", allow_hyphen_values = true)]
+    pub focus: String,
+    /// Levitation signature: twin[:angle_deg], vortex[:charge], none
+    #[arg(long, default_value = "twin")]
+    pub signature: String,
+    /// Emit the continuous phases instead of the board's quantised ones
+    #[arg(long)]
+    pub no_quantise: bool,
+    /// Evaluation point x,y,z (m); repeat for several [default: the focus]
+    #[arg(long = "point", allow_hyphen_values = true)]
+    pub points: Vec<String>,
+}
+
+/// Prints pressure, potential and force at the points.
+pub fn run_field(a: &FieldArgs) -> Result<()> {
+    let board = a.model.board()?;
+    let m = a.model.acoustic()?;
+    let bead = a.model.particle()?;
+    let focus = parse_point(&a.focus)?;
+    let sig = Signature::parse(&a.signature)?;
+    let mut tm = TrapModel::new(board.clone(), m, bead, sig)?;
+    tm.quantise = !a.no_quantise;
+    let trap = tm.trap(focus)?;
+    let g = Gorkov::new(&bead, &m)?;
+    let pts: Vec<[f64; 3]> = if a.points.is_empty() {
+        vec![focus]
+    } else {
+        a.points.iter().map(|s| parse_point(s)).collect::<Result<_>>()?
+    };
+    let d = trap.field.derivs_batch(&pts)?;
+    let rows: Vec<Value> = pts
+        .iter()
+        .zip(&d)
+        .map(|(p, d)| {
+            json!({"point": p, "pressure": c(d.p), "abs_pressure": d.p.norm(),
+                   "gradient": d.grad.iter().map(|z| c(*z)).collect::<Vec<_>>(),
+                   "potential": g.potential(d), "force": g.force(d)})
+        })
+        .collect();
+    if a.model.json {
+        let mut out = model_json(&board, &m, Some(&bead));
+        out["focus"] = json!(focus);
+        out["signature"] = json!(sig);
+        out["activations"] = json!(trap.activations);
+        out["gorkov"] = json!({"k1": g.k1, "k2": g.k2});
+        out["points"] = json!(rows);
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        println!("board {} ({} transducers), focus {:?} m, signature {:?}", board.name, board.len(), focus, sig);
+        println!("{:>28} {:>12} {:>14} {:>36}", "point (m)", "|p| (Pa)", "U (J)", "F (N)");
+        for (p, d) in pts.iter().zip(&d) {
+            let f = g.force(d);
+            println!(
+                "{:>28} {:>12.2} {:>14.4e} {:>36}",
+                format!("({:.4},{:.4},{:.4})", p[0], p[1], p[2]),
+                d.p.norm(),
+                g.potential(d),
+                format!("({:.3e},{:.3e},{:.3e})", f[0], f[1], f[2])
+            );
+        }
+    }
+    Ok(())
+}
+
+/// `acoustobots trap`
+#[derive(Args, Debug, Clone)]
+pub struct TrapArgs {
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Commanded bead height h*, m
+    #[arg(long)]
+    pub height: Option<f64>,
+    /// The whole 1–10 cm table (1 cm steps)
+    #[arg(long)]
+    pub table: bool,
+    /// Levitation signature: twin[:angle_deg], vortex[:charge], none
+    #[arg(long, default_value = "twin")]
+    pub signature: String,
+}
+
+/// Prints the planner's answer for one height or the table.
+pub fn run_trap(a: &TrapArgs) -> Result<()> {
+    let board = a.model.board()?;
+    let m = a.model.acoustic()?;
+    let bead = a.model.particle()?;
+    let sig = Signature::parse(&a.signature)?;
+    let mut tm = TrapModel::new(board.clone(), m, bead, sig)?;
+    let heights = match (a.height, a.table) {
+        (Some(h), false) => vec![h],
+        (None, true) => acoustics::trap::standard_heights(),
+        _ => bail!("give exactly one of --height H or --table"),
+    };
+    let reports = tm.table(&heights)?;
+    if a.model.json {
+        let mut out = model_json(&board, &m, Some(&bead));
+        out["signature"] = json!(sig);
+        out["weight"] = json!(bead.mass() * acoustics::trap::G0);
+        if let [r] = reports.as_slice() {
+            out["report"] = json!(r);
+            if let Some(zf) = r.focus_z {
+                let cc = board.centre();
+                out["activations"] = json!(tm.activations([cc[0], cc[1], zf])?);
+            }
+        } else {
+            out["table"] = json!(reports);
+        }
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        println!(
+            "board {}, bead r = {} mm, P_ref = {} Pa·m, signature {:?}",
+            board.name,
+            bead.radius * 1e3,
+            m.transducer.p_ref,
+            sig
+        );
+        println!(
+            "{:>6} {:>5} {:>8} {:>8} {:>7} {:>24} {:>8} {:>8} {:>16}",
+            "h(mm)", "hold", "focus", "eq(mm)", "sag", "k x,y,z (N/m)", "a_up", "a_down", "a_lat x,y (m/s²)"
+        );
+        for r in &reports {
+            if r.holdable || r.focus_z.is_some() {
+                let k = r.stiffness.unwrap_or_default();
+                let l = r.accel_lateral.unwrap_or_default();
+                println!(
+                    "{:>6.1} {:>5} {:>8.2} {:>8.3} {:>7.2} {:>24} {:>8.1} {:>8.1} {:>16}",
+                    r.height * 1e3,
+                    if r.holdable { "yes" } else { "NO" },
+                    r.focus_z.unwrap_or(f64::NAN) * 1e3,
+                    r.equilibrium_z.unwrap_or(f64::NAN) * 1e3,
+                    r.sag.unwrap_or(f64::NAN) * 1e3,
+                    format!("{:.2e},{:.2e},{:.2e}", k[0], k[1], k[2]),
+                    r.accel_up.unwrap_or(f64::NAN),
+                    r.accel_down.unwrap_or(f64::NAN),
+                    format!("{:.0},{:.0}", l[0], l[1]),
+                );
+            }
+            if let Some(why) = &r.reason {
+                println!("{:>6.1}  NO   {}", r.height * 1e3, why);
+            }
+        }
+    }
+    Ok(())
+}
+
+/// `acoustobots solve`
+#[derive(Args, Debug, Clone)]
+pub struct SolveArgs {
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Target point x,y,z (m); repeat for several
+    #[arg(long = "point", required = true, allow_hyphen_values = true)]
+    pub points: Vec<String>,
+    /// Target |p| in Pa: one for all points, or one per point
+    #[arg(long = "amplitude", default_value = "1000")]
+    pub amplitudes: Vec<f64>,
+    /// GS-PAT iterations
+    #[arg(long, default_value_t = 20)]
+    pub iterations: usize,
+    /// phase-only or amplitude
+    #[arg(long, default_value = "phase-only")]
+    pub mode: String,
+    /// Weighted-GS extension (amplitudes converge on the targets)
+    #[arg(long)]
+    pub weighted: bool,
+    /// Signature added after solving (none, twin[:deg], vortex[:charge])
+    #[arg(long, default_value = "none")]
+    pub signature: String,
+}
+
+/// Solves GS-PAT and prints phases, amplitudes, achieved |p| and the board frame.
+pub fn run_solve(a: &SolveArgs) -> Result<()> {
+    let board = a.model.board()?;
+    let m = a.model.acoustic()?;
+    let pts: Vec<[f64; 3]> = a.points.iter().map(|s| parse_point(s)).collect::<Result<_>>()?;
+    let targets: Vec<f64> = match a.amplitudes.len() {
+        1 => vec![a.amplitudes[0]; pts.len()],
+        n if n == pts.len() => a.amplitudes.clone(),
+        n => bail!("{n} amplitudes for {} points: give one, or one per point", pts.len()),
+    };
+    let mode = match a.mode.as_str() {
+        "phase-only" => AmplitudeMode::PhaseOnly,
+        "amplitude" => AmplitudeMode::Amplitude,
+        o => bail!("--mode `{o}`: expected phase-only or amplitude"),
+    };
+    let opts = GsPatOptions { iterations: a.iterations, mode, weighted: a.weighted };
+    let mut s = GsPat::new(&board, &m)?;
+    let mut acts = s.solve(&pts, &targets, &opts)?;
+    let sig = Signature::parse(&a.signature)?;
+    if sig != Signature::None {
+        let c0 = pts[0];
+        for (x, p) in acts.iter_mut().zip(sig.phases(&board, [c0[0], c0[1]])) {
+            x.phase += p;
+        }
+    }
+    let q = quantise(&board, &acts, QuantiseOptions::default())?;
+    let emitted: Vec<Activation> = dequantise(&board, &q, QuantiseOptions::default())?;
+    let f_ideal = ArrayField::new(&board, &m, &acts)?;
+    let f_q = ArrayField::new(&board, &m, &emitted)?;
+    let achieved: Vec<f64> = pts.iter().map(|p| f_ideal.pressure(*p).norm()).collect();
+    let achieved_q: Vec<f64> = pts.iter().map(|p| f_q.pressure(*p).norm()).collect();
+    let frame = wire_frame(&board, &q).ok().map(|f| to_hex(&f));
+    if a.model.json {
+        let mut out = model_json(&board, &m, None);
+        out["points"] = json!(pts);
+        out["targets"] = json!(targets);
+        out["options"] = json!(opts);
+        out["signature"] = json!(sig);
+        out["activations"] = json!(acts);
+        out["achieved_abs_pressure"] = json!(achieved);
+        out["quantised"] = json!(q);
+        out["emitted_activations"] = json!(emitted);
+        out["achieved_abs_pressure_quantised"] = json!(achieved_q);
+        out["frame_hex"] = json!(frame);
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        println!("GS-PAT on {} ({} transducers), {} points, {:?}", board.name, board.len(), pts.len(), opts);
+        for (i, p) in pts.iter().enumerate() {
+            println!(
+                "  point {i} ({:.4},{:.4},{:.4}) m: target {:.1} Pa, |p| {:.1} Pa ({:.1} Pa quantised)",
+                p[0], p[1], p[2], targets[i], achieved[i], achieved_q[i]
+            );
+        }
+        println!("phases (rad): {}", acts.iter().map(|a| format!("{:.3}", a.phase)).collect::<Vec<_>>().join(" "));
+        println!("amplitudes:   {}", acts.iter().map(|a| format!("{:.3}", a.amplitude)).collect::<Vec<_>>().join(" "));
+        match frame {
+            Some(h) => println!("frame ({} bytes): {h}", h.len() / 2),
+            None => println!("frame: board has no wire format"),
+        }
+    }
+    Ok(())
+}
