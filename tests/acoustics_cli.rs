@@ -3,8 +3,15 @@ use serde_json::Value;
 use std::process::Command;
 
 fn run(args: &[&str]) -> (bool, String, String) {
-    let o = Command::new(env!("CARGO_BIN_EXE_acoustobots")).args(args).output().expect("runs");
-    (o.status.success(), String::from_utf8_lossy(&o.stdout).into(), String::from_utf8_lossy(&o.stderr).into())
+    let o = Command::new(env!("CARGO_BIN_EXE_acoustobots"))
+        .args(args)
+        .output()
+        .expect("runs");
+    (
+        o.status.success(),
+        String::from_utf8_lossy(&o.stdout).into(),
+        String::from_utf8_lossy(&o.stderr).into(),
+    )
 }
 
 fn json(args: &[&str]) -> Value {
@@ -15,7 +22,16 @@ fn json(args: &[&str]) -> Value {
 
 #[test]
 fn field_json_has_positions_activations_and_a_field_other_tools_can_recompute() {
-    let v = json(&["field", "--json", "--focus", "0,0,0.02", "--point", "0,0,0.018", "--point", "0.002,0,0.02"]);
+    let v = json(&[
+        "field",
+        "--json",
+        "--focus",
+        "0,0,0.02",
+        "--point",
+        "0,0,0.018",
+        "--point",
+        "0.002,0,0.02",
+    ]);
     let tr = v["board"]["transducers"].as_array().unwrap();
     let acts = v["activations"].as_array().unwrap();
     assert_eq!(tr.len(), 64);
@@ -23,11 +39,18 @@ fn field_json_has_positions_activations_and_a_field_other_tools_can_recompute() 
     // Recompute p at the first point from the JSON alone: Σ P_ref A D/d e^{i(kd+φ)}.
     let k = v["wavenumber"].as_f64().unwrap();
     let pref = v["acoustic"]["transducer"]["p_ref"].as_f64().unwrap();
-    let a = v["acoustic"]["transducer"]["piston_radius"].as_f64().unwrap();
+    let a = v["acoustic"]["transducer"]["piston_radius"]
+        .as_f64()
+        .unwrap();
     let pt = [0.002, 0.0, 0.02];
     let (mut re, mut im) = (0.0, 0.0);
     for (t, act) in tr.iter().zip(acts) {
-        let pos: Vec<f64> = t["position"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+        let pos: Vec<f64> = t["position"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
         let r = [pt[0] - pos[0], pt[1] - pos[1], pt[2] - pos[2]];
         let d = (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt();
         let x = k * a * (1.0 - (r[2] / d).powi(2)).sqrt();
@@ -68,7 +91,14 @@ fn trap_height_and_table() {
     }
     // Constants change the answer: a weaker transducer holds less.
     let weak = json(&["trap", "--json", "--table", "--p-ref", "3.4"]);
-    let n = |v: &Value| v["table"].as_array().unwrap().iter().filter(|r| r["holdable"].as_bool().unwrap()).count();
+    let n = |v: &Value| {
+        v["table"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|r| r["holdable"].as_bool().unwrap())
+            .count()
+    };
     assert!(n(&weak) < n(&t), "{} vs {}", n(&weak), n(&t));
     let (ok, out, _) = run(&["trap", "--table"]);
     assert!(ok && out.contains("h(mm)"));
@@ -76,7 +106,14 @@ fn trap_height_and_table() {
 
 #[test]
 fn solve_reports_phases_amplitudes_pressure_and_frame() {
-    let v = json(&["solve", "--json", "--point", "0,0,0.05", "--amplitude", "1000"]);
+    let v = json(&[
+        "solve",
+        "--json",
+        "--point",
+        "0,0,0.05",
+        "--amplitude",
+        "1000",
+    ]);
     assert_eq!(v["activations"].as_array().unwrap().len(), 64);
     let frame = v["frame_hex"].as_str().unwrap();
     assert_eq!(frame.len(), 256, "128 bytes");
@@ -87,7 +124,19 @@ fn solve_reports_phases_amplitudes_pressure_and_frame() {
         assert_eq!(&frame[2 * i..2 * i + 2], "40");
     }
     assert!(v["achieved_abs_pressure"][0].as_f64().unwrap() > 1000.0);
-    let w = json(&["solve", "--json", "--mode", "amplitude", "--weighted", "--point", "0.01,0,0.05", "--point", "-0.01,0,0.05", "--amplitude", "800"]);
+    let w = json(&[
+        "solve",
+        "--json",
+        "--mode",
+        "amplitude",
+        "--weighted",
+        "--point",
+        "0.01,0,0.05",
+        "--point",
+        "-0.01,0,0.05",
+        "--amplitude",
+        "800",
+    ]);
     for a in w["achieved_abs_pressure"].as_array().unwrap() {
         assert!((a.as_f64().unwrap() / 800.0 - 1.0).abs() < 0.02, "{a}");
     }

@@ -144,3 +144,28 @@ fn bad_inputs_are_refused_not_panicked() {
         })
         .is_err());
 }
+
+#[test]
+fn a_robot_stopped_at_the_coast_can_back_away_and_turn() {
+    let wall = [([2.0, 1.0], [0.5, 1.0])];
+    let mut w = SimWorld::new(
+        SimWorldConfig::default(),
+        &wall,
+        vec![burger("a", 1.0, 1.0, 0.0)],
+        1,
+    )
+    .unwrap();
+    drive(&mut w, &[Twist { v: 0.22, w: 0.0 }], 5.0);
+    let at_wall = w.true_pose(0);
+    drive(&mut w, &[Twist { v: 0.0, w: 1.0 }], 1.0);
+    assert!(
+        (w.true_pose(0).theta - at_wall.theta).abs() > 0.5,
+        "could not turn in place at the coast"
+    );
+    drive(&mut w, &[Twist { v: -0.1, w: 0.0 }], 2.0);
+    assert!(
+        w.true_pose(0).distance_to(at_wall.xy()) > 0.1,
+        "could not back away"
+    );
+    assert!(!w.robot(0).health().blocked);
+}

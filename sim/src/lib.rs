@@ -1,5 +1,10 @@
 //! The AcoustoBots digital twin: the world (map, field φ, coverage Ψ), scenarios, planning,
 //! the multi-rate loop and its nodes, telemetry and the `acoustobots` command line.
 
+pub mod cli;
 pub mod mapper;
 pub mod planner;
+pub mod policy_node;
+pub mod scenario;
+pub mod telemetry_logger;
+pub mod twin;

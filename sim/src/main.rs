@@ -1,1 +1,59 @@
-fn main() {}
+//! `acoustobots`: the AcoustoBots digital twin on the command line.
+
+use clap::{Parser, Subcommand};
+use sim::cli;
+
+#[derive(Parser)]
+#[command(
+    name = "acoustobots",
+    version,
+    about = "Physics-based digital twin of AcoustoBots: TurtleBot3 robots levitating a bead over a floor map of the UK",
+    long_about = "Physics-based digital twin of AcoustoBots: TurtleBot3 robots carrying an 8×8 array of \
+40 kHz transducers that levitate a bead while they drive over a 4 m × 3 m floor map of the UK.\n\n\
+Start with:\n  acoustobots run scenarios/london-liverpool-edinburgh.toml\n\n\
+Scenario files are TOML; see the README for every key."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a scenario headless at full speed and print a summary per robot
+    #[command(
+        long_about = "Run a scenario headless at full speed. Prints, per robot, the waypoints reached and \
+when, success, distance driven and collisions, and the run's real-time factor.\n\n\
+Examples:\n  acoustobots run scenarios/london-liverpool-edinburgh.toml\n  \
+acoustobots run scenarios/crossing-routes.toml --out out/crossing\n  \
+acoustobots run scenarios/london-liverpool-edinburgh.toml --trials 20 --json"
+    )]
+    Run(cli::run_cmd::RunArgs),
+    /// Pressure, Gor'kov potential and radiation force at points, for a board, a trap and a bead
+    Field(cli::acoustics_cmds::FieldArgs),
+    /// Trap planner: focus, equilibrium, stiffness and holding accelerations for a height (or 1–10 cm)
+    Trap(cli::acoustics_cmds::TrapArgs),
+    /// GS-PAT for given points and amplitudes: phases, amplitudes, |p| achieved, board frame in hex
+    Solve(cli::acoustics_cmds::SolveArgs),
+    /// Print the floor map (land, sea, cities), optionally with planned routes and driven paths
+    Map(cli::map_cmd::MapArgs),
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Run(a) => cli::run_cmd::run(&a),
+        Command::Field(a) => cli::acoustics_cmds::run_field(&a),
+        Command::Trap(a) => cli::acoustics_cmds::run_trap(&a),
+        Command::Solve(a) => cli::acoustics_cmds::run_solve(&a),
+        Command::Map(a) => cli::map_cmd::run(&a),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            // `{:#}` prints the whole chain of causes on one line, without a backtrace.
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::from(2)
+        }
+    }
+}

@@ -77,8 +77,10 @@ impl ModelArgs {
     fn acoustic(&self) -> Result<Acoustic> {
         let mut m = match &self.medium {
             Some(p) => {
-                let s = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-                serde_json::from_str::<Acoustic>(&s).with_context(|| format!("parsing {}", p.display()))?
+                let s = std::fs::read_to_string(p)
+                    .with_context(|| format!("reading {}", p.display()))?;
+                serde_json::from_str::<Acoustic>(&s)
+                    .with_context(|| format!("parsing {}", p.display()))?
             }
             None => Acoustic::default(),
         };
@@ -177,7 +179,10 @@ pub fn run_field(a: &FieldArgs) -> Result<()> {
     let pts: Vec<[f64; 3]> = if a.points.is_empty() {
         vec![focus]
     } else {
-        a.points.iter().map(|s| parse_point(s)).collect::<Result<_>>()?
+        a.points
+            .iter()
+            .map(|s| parse_point(s))
+            .collect::<Result<_>>()?
     };
     let d = trap.field.derivs_batch(&pts)?;
     let rows: Vec<Value> = pts
@@ -198,8 +203,17 @@ pub fn run_field(a: &FieldArgs) -> Result<()> {
         out["points"] = json!(rows);
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
-        println!("board {} ({} transducers), focus {:?} m, signature {:?}", board.name, board.len(), focus, sig);
-        println!("{:>28} {:>12} {:>14} {:>36}", "point (m)", "|p| (Pa)", "U (J)", "F (N)");
+        println!(
+            "board {} ({} transducers), focus {:?} m, signature {:?}",
+            board.name,
+            board.len(),
+            focus,
+            sig
+        );
+        println!(
+            "{:>28} {:>12} {:>14} {:>36}",
+            "point (m)", "|p| (Pa)", "U (J)", "F (N)"
+        );
         for (p, d) in pts.iter().zip(&d) {
             let f = g.force(d);
             println!(
@@ -267,7 +281,15 @@ pub fn run_trap(a: &TrapArgs) -> Result<()> {
         );
         println!(
             "{:>6} {:>5} {:>8} {:>8} {:>7} {:>24} {:>8} {:>8} {:>16}",
-            "h(mm)", "hold", "focus", "eq(mm)", "sag", "k x,y,z (N/m)", "a_up", "a_down", "a_lat x,y (m/s²)"
+            "h(mm)",
+            "hold",
+            "focus",
+            "eq(mm)",
+            "sag",
+            "k x,y,z (N/m)",
+            "a_up",
+            "a_down",
+            "a_lat x,y (m/s²)"
         );
         for r in &reports {
             if r.holdable || r.focus_z.is_some() {
@@ -323,18 +345,29 @@ pub struct SolveArgs {
 pub fn run_solve(a: &SolveArgs) -> Result<()> {
     let board = a.model.board()?;
     let m = a.model.acoustic()?;
-    let pts: Vec<[f64; 3]> = a.points.iter().map(|s| parse_point(s)).collect::<Result<_>>()?;
+    let pts: Vec<[f64; 3]> = a
+        .points
+        .iter()
+        .map(|s| parse_point(s))
+        .collect::<Result<_>>()?;
     let targets: Vec<f64> = match a.amplitudes.len() {
         1 => vec![a.amplitudes[0]; pts.len()],
         n if n == pts.len() => a.amplitudes.clone(),
-        n => bail!("{n} amplitudes for {} points: give one, or one per point", pts.len()),
+        n => bail!(
+            "{n} amplitudes for {} points: give one, or one per point",
+            pts.len()
+        ),
     };
     let mode = match a.mode.as_str() {
         "phase-only" => AmplitudeMode::PhaseOnly,
         "amplitude" => AmplitudeMode::Amplitude,
         o => bail!("--mode `{o}`: expected phase-only or amplitude"),
     };
-    let opts = GsPatOptions { iterations: a.iterations, mode, weighted: a.weighted };
+    let opts = GsPatOptions {
+        iterations: a.iterations,
+        mode,
+        weighted: a.weighted,
+    };
     let mut s = GsPat::new(&board, &m)?;
     let mut acts = s.solve(&pts, &targets, &opts)?;
     let sig = Signature::parse(&a.signature)?;
@@ -365,15 +398,33 @@ pub fn run_solve(a: &SolveArgs) -> Result<()> {
         out["frame_hex"] = json!(frame);
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
-        println!("GS-PAT on {} ({} transducers), {} points, {:?}", board.name, board.len(), pts.len(), opts);
+        println!(
+            "GS-PAT on {} ({} transducers), {} points, {:?}",
+            board.name,
+            board.len(),
+            pts.len(),
+            opts
+        );
         for (i, p) in pts.iter().enumerate() {
             println!(
                 "  point {i} ({:.4},{:.4},{:.4}) m: target {:.1} Pa, |p| {:.1} Pa ({:.1} Pa quantised)",
                 p[0], p[1], p[2], targets[i], achieved[i], achieved_q[i]
             );
         }
-        println!("phases (rad): {}", acts.iter().map(|a| format!("{:.3}", a.phase)).collect::<Vec<_>>().join(" "));
-        println!("amplitudes:   {}", acts.iter().map(|a| format!("{:.3}", a.amplitude)).collect::<Vec<_>>().join(" "));
+        println!(
+            "phases (rad): {}",
+            acts.iter()
+                .map(|a| format!("{:.3}", a.phase))
+                .collect::<Vec<_>>()
+                .join(" ")
+        );
+        println!(
+            "amplitudes:   {}",
+            acts.iter()
+                .map(|a| format!("{:.3}", a.amplitude))
+                .collect::<Vec<_>>()
+                .join(" ")
+        );
         match frame {
             Some(h) => println!("frame ({} bytes): {h}", h.len() / 2),
             None => println!("frame: board has no wire format"),

@@ -1,0 +1,5 @@
+//! The `acoustobots` subcommands (the binary in main.rs only parses and dispatches).
+
+pub mod acoustics_cmds;
+pub mod map_cmd;
+pub mod run_cmd;

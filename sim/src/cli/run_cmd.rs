@@ -1,0 +1,198 @@
+//! `acoustobots run`: a scenario headless at full speed, with a summary and optional files.
+
+use crate::mapper::FloorMap;
+use crate::scenario::Scenario;
+use crate::telemetry_logger::write_csv;
+use crate::twin::{RunOptions, RunOutput, RunSummary, Twin};
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, clap::Args)]
+pub struct RunArgs {
+    /// Scenario file (TOML), e.g. scenarios/london-liverpool-edinburgh.toml
+    pub file: PathBuf,
+    /// Write telemetry.csv, events.csv and summary.json here (created if missing)
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Print one JSON object instead of the human summary
+    #[arg(long)]
+    pub json: bool,
+    /// Repeat with seeds seed, seed+1, …, seed+N−1 (in parallel) and report rates
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=100_000))]
+    pub trials: u64,
+    /// Override the scenario's seed
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// No progress bar
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// Success rate and collisions over a set of trials (the paper's Table 1 columns).
+#[derive(Debug, Clone, Serialize)]
+pub struct TrialSet {
+    pub scenario: String,
+    pub trials: usize,
+    pub seeds: [u64; 2],
+    pub success_rate: f64,
+    pub collisions_per_trial: f64,
+    pub mean_sim_time: f64,
+    pub mean_real_time_factor: f64,
+    pub runs: Vec<RunSummary>,
+}
+
+fn bar(len: u64, quiet: bool, msg: &str) -> ProgressBar {
+    if quiet {
+        return ProgressBar::hidden();
+    }
+    let pb = ProgressBar::new(len);
+    let style =
+        ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} {elapsed_precise} eta {eta}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> ");
+    pb.set_style(style);
+    pb.set_message(msg.to_string());
+    pb
+}
+
+fn write_outputs(dir: &Path, out: &RunOutput, telemetry: bool) -> Result<()> {
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("creating output folder {}", dir.display()))?;
+    if telemetry {
+        write_csv(&dir.join("telemetry.csv"), &out.telemetry)?;
+        write_csv(&dir.join("events.csv"), &out.events)?;
+    }
+    let json = serde_json::to_string_pretty(&out.summary)?;
+    std::fs::write(dir.join("summary.json"), json + "\n")
+        .with_context(|| format!("writing {}", dir.join("summary.json").display()))?;
+    Ok(())
+}
+
+pub fn print_summary(s: &RunSummary) {
+    println!(
+        "{} — seed {} — {}",
+        s.scenario,
+        s.seed,
+        if s.success {
+            "SUCCESS"
+        } else {
+            "NOT COMPLETED"
+        }
+    );
+    for n in &s.notes {
+        println!("  note: {n}");
+    }
+    for r in &s.robots {
+        println!(
+            "  robot {} ({}): {}",
+            r.id,
+            r.profile,
+            if r.success { "success" } else { "failed" }
+        );
+        for w in &r.waypoints {
+            match w.t {
+                Some(t) => println!("    reached {:<12} at {:7.2} s", w.name, t),
+                None => println!("    missed  {}", w.name),
+            }
+        }
+        if let Some(p) = r.planned_length {
+            println!("    planned {:.2} m, driven {:.2} m", p, r.distance);
+        } else {
+            println!("    driven {:.2} m", r.distance);
+        }
+        println!(
+            "    collisions: {} ({} coast, {} robot)",
+            r.collisions, r.coast_collisions, r.robot_collisions
+        );
+        if let Some(t) = r.finish_time {
+            println!("    finished at {t:.2} s");
+        }
+    }
+    println!(
+        "  simulated {:.1} s in {:.3} s wall: {:.0}× real time ({} steps)",
+        s.sim_time, s.wall_time, s.real_time_factor, s.steps
+    );
+}
+
+pub fn run(args: &RunArgs) -> Result<()> {
+    let (scenario, map): (Scenario, FloorMap) = Scenario::load(&args.file)?;
+    let seed = args.seed.unwrap_or(scenario.seed);
+    let telemetry = scenario.outputs.telemetry && args.out.is_some();
+    let twin = Twin::new(scenario, &map)?;
+    let sc = twin.scenario();
+    if args.trials == 1 {
+        let steps = (sc.duration * 10.0).ceil() as u64;
+        let pb = bar(steps, args.quiet || args.json, "simulating (0.1 s)");
+        let out = twin.run(seed, RunOptions { telemetry }, |t, _| {
+            pb.set_position((t * 10.0) as u64)
+        })?;
+        pb.finish_and_clear();
+        if let Some(dir) = &args.out {
+            write_outputs(dir, &out, telemetry)?;
+        }
+        if args.json {
+            println!("{}", serde_json::to_string(&out.summary)?);
+        } else {
+            print_summary(&out.summary);
+            if let Some(dir) = &args.out {
+                println!("  wrote {}", dir.display());
+            }
+        }
+        return Ok(());
+    }
+    let pb = bar(args.trials, args.quiet || args.json, "trials");
+    let results: Vec<Result<RunOutput>> = (0..args.trials)
+        .into_par_iter()
+        .map(|k| {
+            let out = twin.run(seed + k, RunOptions { telemetry }, |_, _| {})?;
+            if let Some(dir) = &args.out {
+                write_outputs(&dir.join(format!("seed-{}", seed + k)), &out, telemetry)?;
+            }
+            pb.inc(1);
+            Ok(out)
+        })
+        .collect();
+    pb.finish_and_clear();
+    let runs: Vec<RunSummary> = results
+        .into_iter()
+        .map(|r| r.map(|o| o.summary))
+        .collect::<Result<_>>()?;
+    let n = runs.len() as f64;
+    let set = TrialSet {
+        scenario: sc.name.clone(),
+        trials: runs.len(),
+        seeds: [seed, seed + args.trials - 1],
+        success_rate: runs.iter().filter(|r| r.success).count() as f64 / n,
+        collisions_per_trial: runs
+            .iter()
+            .map(|r| r.robots.iter().map(|x| x.collisions as f64).sum::<f64>())
+            .sum::<f64>()
+            / n,
+        mean_sim_time: runs.iter().map(|r| r.sim_time).sum::<f64>() / n,
+        mean_real_time_factor: runs.iter().map(|r| r.real_time_factor).sum::<f64>() / n,
+        runs,
+    };
+    if let Some(dir) = &args.out {
+        std::fs::create_dir_all(dir)?;
+        std::fs::write(
+            dir.join("trials.json"),
+            serde_json::to_string_pretty(&set)? + "\n",
+        )?;
+    }
+    if args.json {
+        println!("{}", serde_json::to_string(&set)?);
+    } else {
+        println!(
+            "{} — {} trials, seeds {}..={}",
+            set.scenario, set.trials, set.seeds[0], set.seeds[1]
+        );
+        println!("  success rate        {:.1} %", 100.0 * set.success_rate);
+        println!("  collisions / trial  {:.2}", set.collisions_per_trial);
+        println!("  mean sim time       {:.1} s", set.mean_sim_time);
+        println!("  mean real-time      {:.0}×", set.mean_real_time_factor);
+    }
+    Ok(())
+}

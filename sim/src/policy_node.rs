@@ -1,0 +1,254 @@
+//! policy_node: the decision makers, written against [`RobotBackend`] only so the same code
+//! drives a simulated or a real robot. For now: a waypoint follower along a planned polyline
+//! (the baseline policy) and a script player (timed commands, for tests and manoeuvres).
+
+use robots::backend::wrap_angle;
+use robots::{Pose2, RobotBackend, Twist};
+
+/// Tracker poses older than this (s), or with confidence at or below `MIN_COND`, are not used;
+/// the controller falls back to wheel odometry.
+pub const MAX_POSE_AGE: f64 = 0.05;
+pub const MIN_COND: f64 = 0.8;
+
+/// The controller's pose estimate: the tracker's when fresh and confident, else odometry.
+pub fn estimate_pose(robot: &dyn RobotBackend) -> Pose2 {
+    match robot.tracked_pose() {
+        Some(s) if robot.now() - s.t <= MAX_POSE_AGE && s.cond > MIN_COND => s.pose,
+        _ => robot.odometry().pose,
+    }
+}
+
+/// Gains and geometry of the follower.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FollowerConfig {
+    /// Pure-pursuit look-ahead along the path (m).
+    pub lookahead: f64,
+    /// Turn in place above this heading error (rad).
+    pub turn_in_place: f64,
+    /// ω = gain · heading error, clamped by the robot.
+    pub heading_gain: f64,
+    /// Speed is scaled down within this distance of the final waypoint (m).
+    pub slow_radius: f64,
+    pub v_max: f64,
+    pub w_max: f64,
+}
+
+impl FollowerConfig {
+    pub fn for_limits(v_max: f64, w_max: f64) -> Self {
+        Self {
+            lookahead: 0.15,
+            turn_in_place: 0.35,
+            heading_gain: 2.5,
+            slow_radius: 0.3,
+            v_max,
+            w_max,
+        }
+    }
+}
+
+/// Follows a polyline through waypoints in order: a waypoint counts as passed when the estimate
+/// comes within `tolerance`; after the last one it stops and reports done.
+#[derive(Debug, Clone)]
+pub struct WaypointFollower {
+    cfg: FollowerConfig,
+    path: Vec<[f64; 2]>,
+    /// Arc length along `path` of each waypoint.
+    waypoint_s: Vec<f64>,
+    /// Cumulative arc length at each path vertex.
+    cum: Vec<f64>,
+    /// Per waypoint: it counts as passed when the estimate comes this close (m).
+    tolerances: Vec<f64>,
+    next: usize,
+    /// Progress along the path (m): the projection never moves backwards.
+    s: f64,
+}
+
+impl WaypointFollower {
+    /// `waypoint_indices[k]` is the index in `path` of waypoint k, passed within `tolerances[k]`.
+    pub fn new(
+        cfg: FollowerConfig,
+        path: Vec<[f64; 2]>,
+        waypoint_indices: &[usize],
+        tolerances: Vec<f64>,
+    ) -> Self {
+        let mut cum = vec![0.0; path.len()];
+        for i in 1..path.len() {
+            cum[i] = cum[i - 1] + (path[i][0] - path[i - 1][0]).hypot(path[i][1] - path[i - 1][1]);
+        }
+        let waypoint_s = waypoint_indices
+            .iter()
+            .map(|&i| cum[i.min(path.len().saturating_sub(1))])
+            .collect();
+        Self {
+            cfg,
+            path,
+            waypoint_s,
+            cum,
+            tolerances,
+            next: 0,
+            s: 0.0,
+        }
+    }
+
+    /// Index of the next waypoint to reach (== count when done).
+    pub fn next_waypoint(&self) -> usize {
+        self.next
+    }
+    pub fn done(&self) -> bool {
+        self.next >= self.waypoint_s.len()
+    }
+    pub fn path(&self) -> &[[f64; 2]] {
+        &self.path
+    }
+
+    fn point_at(&self, s: f64) -> [f64; 2] {
+        let i = self
+            .cum
+            .partition_point(|&c| c <= s)
+            .clamp(1, self.path.len().max(2) - 1);
+        if self.path.len() < 2 {
+            return self.path.first().copied().unwrap_or([0.0, 0.0]);
+        }
+        let (a, b) = (self.path[i - 1], self.path[i]);
+        let len = self.cum[i] - self.cum[i - 1];
+        let u = if len > 0.0 {
+            ((s - self.cum[i - 1]) / len).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        [a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1])]
+    }
+
+    /// Projects `p` on the path, searching forward from the current progress within a window.
+    fn project(&mut self, p: [f64; 2]) {
+        let window = self.s + 2.0 * self.cfg.lookahead + 0.2;
+        let mut best = (f64::INFINITY, self.s);
+        for i in 1..self.path.len() {
+            if self.cum[i] < self.s {
+                continue;
+            }
+            if self.cum[i - 1] > window {
+                break;
+            }
+            let (a, b) = (self.path[i - 1], self.path[i]);
+            let d = [b[0] - a[0], b[1] - a[1]];
+            let len2 = d[0] * d[0] + d[1] * d[1];
+            let u = if len2 > 0.0 {
+                (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / len2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let q = [a[0] + u * d[0], a[1] + u * d[1]];
+            let dist = (p[0] - q[0]).hypot(p[1] - q[1]);
+            let s = self.cum[i - 1] + u * len2.sqrt();
+            if dist < best.0 && s >= self.s {
+                best = (dist, s);
+            }
+        }
+        self.s = best.1;
+    }
+
+    /// The command for estimated pose `pose`.
+    pub fn command(&mut self, pose: Pose2) -> Twist {
+        if self.done() || self.path.is_empty() {
+            return Twist::default();
+        }
+        let wp = self.point_at(self.waypoint_s[self.next]);
+        if pose.distance_to(wp) <= self.tolerances.get(self.next).copied().unwrap_or(0.0) {
+            self.s = self.s.max(self.waypoint_s[self.next]);
+            self.next += 1;
+            if self.done() {
+                return Twist::default();
+            }
+        }
+        self.project(pose.xy());
+        let s_wp = self.waypoint_s[self.next];
+        let target = if self.s + self.cfg.lookahead >= s_wp {
+            self.point_at(s_wp)
+        } else {
+            self.point_at(self.s + self.cfg.lookahead)
+        };
+        let err = wrap_angle((target[1] - pose.y).atan2(target[0] - pose.x) - pose.theta);
+        let w = (self.cfg.heading_gain * err).clamp(-self.cfg.w_max, self.cfg.w_max);
+        if err.abs() > self.cfg.turn_in_place {
+            return Twist { v: 0.0, w };
+        }
+        let last = self.next + 1 == self.waypoint_s.len();
+        let slow = if last {
+            (pose.distance_to(wp) / self.cfg.slow_radius).clamp(0.25, 1.0)
+        } else {
+            1.0
+        };
+        Twist {
+            v: self.cfg.v_max * err.cos() * slow,
+            w,
+        }
+    }
+
+    /// One policy tick against a backend.
+    pub fn tick(&mut self, robot: &mut dyn RobotBackend) -> Result<Twist, robots::BackendError> {
+        let cmd = self.command(estimate_pose(robot));
+        robot.send_cmd(cmd)?;
+        Ok(cmd)
+    }
+}
+
+/// Plays timed [t, v, ω] commands: each holds from its time until the next one's.
+#[derive(Debug, Clone)]
+pub struct ScriptPlayer {
+    script: Vec<[f64; 3]>,
+}
+
+impl ScriptPlayer {
+    pub fn new(script: Vec<[f64; 3]>) -> Self {
+        Self { script }
+    }
+    pub fn command_at(&self, t: f64) -> Twist {
+        let n = self.script.partition_point(|c| c[0] <= t);
+        n.checked_sub(1).map_or(Twist::default(), |i| Twist {
+            v: self.script[i][1],
+            w: self.script[i][2],
+        })
+    }
+    /// The script is over once its last command (held forever) has started and is a stop.
+    pub fn done(&self, t: f64) -> bool {
+        self.script
+            .last()
+            .is_none_or(|c| t >= c[0] && c[1] == 0.0 && c[2] == 0.0)
+    }
+    pub fn tick(&mut self, robot: &mut dyn RobotBackend) -> Result<Twist, robots::BackendError> {
+        let cmd = self.command_at(robot.now());
+        robot.send_cmd(cmd)?;
+        Ok(cmd)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn follower_heads_for_the_path_and_turns_in_place_when_facing_away() {
+        let cfg = FollowerConfig::for_limits(0.22, 2.84);
+        let mut f = WaypointFollower::new(cfg, vec![[0.0, 0.0], [1.0, 0.0]], &[1], vec![0.1]);
+        let c = f.command(Pose2::new(0.0, 0.0, 0.0));
+        assert!(c.v > 0.2 && c.w.abs() < 1e-9, "{c:?}");
+        let c = f.command(Pose2::new(0.0, 0.0, std::f64::consts::PI));
+        assert_eq!(c.v, 0.0);
+        assert!(c.w.abs() > 1.0);
+        // Left of the path, facing along it: steer right (negative ω).
+        let c = f.command(Pose2::new(0.3, 0.1, 0.0));
+        assert!(c.w < 0.0, "{c:?}");
+        let c = f.command(Pose2::new(0.95, 0.0, 0.0));
+        assert_eq!(c, Twist::default());
+        assert!(f.done());
+    }
+
+    #[test]
+    fn script_holds_each_command_until_the_next() {
+        let p = ScriptPlayer::new(vec![[0.0, 0.1, 0.0], [2.0, 0.0, 1.0], [3.0, 0.0, 0.0]]);
+        assert_eq!(p.command_at(1.99), Twist { v: 0.1, w: 0.0 });
+        assert_eq!(p.command_at(2.0), Twist { v: 0.0, w: 1.0 });
+        assert!(!p.done(2.5) && p.done(3.0));
+    }
+}
