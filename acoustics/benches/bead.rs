@@ -14,9 +14,12 @@ fn bench(c: &mut Criterion) {
     let mut tm = TrapModel::new(board.clone(), model, bead, Signature::default()).unwrap();
     let (trap, eq) = tm.plan(0.02).unwrap();
     let mut g = c.benchmark_group("bead");
-    g.measurement_time(Duration::from_secs(2)).warm_up_time(Duration::from_millis(500));
+    g.measurement_time(Duration::from_secs(2))
+        .warm_up_time(Duration::from_millis(500));
     g.throughput(Throughput::Elements(1));
-    g.bench_function("field_derivs_64", |b| b.iter(|| black_box(trap.field.derivs(black_box([0.0005, 0.0, eq])))));
+    g.bench_function("field_derivs_64", |b| {
+        b.iter(|| black_box(trap.field.derivs(black_box([0.0005, 0.0, eq]))))
+    });
     let motion = |t: f64| PoseState {
         position: Vector3::new(0.1 * t, 0.0, 0.0),
         velocity: Vector3::new(0.1, 0.0, 0.0),

@@ -12,7 +12,13 @@ use std::time::Duration;
 
 fn points(rng: &mut ChaCha8Rng, n: usize, z: (f64, f64)) -> Vec<[f64; 3]> {
     (0..n)
-        .map(|_| [rng.random_range(-0.04..0.04), rng.random_range(-0.04..0.04), rng.random_range(z.0..z.1)])
+        .map(|_| {
+            [
+                rng.random_range(-0.04..0.04),
+                rng.random_range(-0.04..0.04),
+                rng.random_range(z.0..z.1),
+            ]
+        })
         .collect()
 }
 
@@ -28,7 +34,9 @@ fn bench(c: &mut Criterion) {
     let m = Acoustic::default();
     let opts = GsPatOptions::default();
     let mut g = c.benchmark_group("gspat_one_core");
-    g.measurement_time(Duration::from_secs(2)).warm_up_time(Duration::from_millis(500)).sample_size(20);
+    g.measurement_time(Duration::from_secs(2))
+        .warm_up_time(Duration::from_millis(500))
+        .sample_size(20);
     for (b, z) in boards() {
         for n in [1usize, 8, 32] {
             let mut rng = ChaCha8Rng::seed_from_u64(n as u64);
@@ -37,27 +45,39 @@ fn bench(c: &mut Criterion) {
             let mut s = GsPat::new(&b, &m).unwrap();
             let mut out = Vec::new();
             g.throughput(Throughput::Elements(1));
-            g.bench_with_input(BenchmarkId::new(format!("M{}", b.len()), format!("N{n}")), &n, |bch, _| {
-                bch.iter(|| {
-                    s.solve_into(black_box(&pts), &t, &opts, &mut out).unwrap();
-                    black_box(&out);
-                })
-            });
+            g.bench_with_input(
+                BenchmarkId::new(format!("M{}", b.len()), format!("N{n}")),
+                &n,
+                |bch, _| {
+                    bch.iter(|| {
+                        s.solve_into(black_box(&pts), &t, &opts, &mut out).unwrap();
+                        black_box(&out);
+                    })
+                },
+            );
         }
     }
     g.finish();
     let mut g = c.benchmark_group("gspat_all_cores");
-    g.measurement_time(Duration::from_secs(2)).warm_up_time(Duration::from_millis(500)).sample_size(10);
+    g.measurement_time(Duration::from_secs(2))
+        .warm_up_time(Duration::from_millis(500))
+        .sample_size(10);
     let batch = 64;
     for (b, z) in boards() {
         for n in [1usize, 8, 32] {
             let mut rng = ChaCha8Rng::seed_from_u64(100 + n as u64);
-            let probs: Vec<gspat::Problem> =
-                (0..batch).map(|_| gspat::Problem { points: points(&mut rng, n, z), targets: vec![1000.0; n] }).collect();
+            let probs: Vec<gspat::Problem> = (0..batch)
+                .map(|_| gspat::Problem {
+                    points: points(&mut rng, n, z),
+                    targets: vec![1000.0; n],
+                })
+                .collect();
             g.throughput(Throughput::Elements(batch as u64));
-            g.bench_with_input(BenchmarkId::new(format!("M{}", b.len()), format!("N{n}")), &n, |bch, _| {
-                bch.iter(|| black_box(gspat::solve_batch(&b, &m, &probs, &opts).unwrap()))
-            });
+            g.bench_with_input(
+                BenchmarkId::new(format!("M{}", b.len()), format!("N{n}")),
+                &n,
+                |bch, _| bch.iter(|| black_box(gspat::solve_batch(&b, &m, &probs, &opts).unwrap())),
+            );
         }
     }
     g.finish();

@@ -197,7 +197,12 @@ impl BeadSim {
         let gorkov = Gorkov::new(particle, model)?;
         let mu = model.medium.viscosity;
         let r = particle.radius;
-        if !state.position.iter().chain(state.velocity.iter()).all(|v| v.is_finite()) {
+        if !state
+            .position
+            .iter()
+            .chain(state.velocity.iter())
+            .all(|v| v.is_finite())
+        {
             return Err(AcousticsError::NonFinite {
                 context: "initial bead state".into(),
             });
@@ -255,12 +260,7 @@ impl BeadSim {
 
     /// World acceleration at (t, x, v).
     #[inline]
-    pub fn acceleration(
-        &self,
-        pose: &PoseState,
-        x: Vector3<f64>,
-        v: Vector3<f64>,
-    ) -> Vector3<f64> {
+    pub fn acceleration(&self, pose: &PoseState, x: Vector3<f64>, v: Vector3<f64>) -> Vector3<f64> {
         let ra = pose.to_array(x);
         let fa = Vector3::from(self.gorkov.force(&self.field.derivs([ra.x, ra.y, ra.z])));
         let fw = pose.orientation * fa;
@@ -278,7 +278,11 @@ impl BeadSim {
             return Ok(Some(d.clone()));
         }
         let dt = self.config.dt;
-        let BeadState { t, position: x, velocity: v } = self.state;
+        let BeadState {
+            t,
+            position: x,
+            velocity: v,
+        } = self.state;
         let (x1, v1) = match self.config.integrator {
             Integrator::VelocityVerlet => {
                 let a0 = match self.acc {

@@ -226,7 +226,11 @@ impl Board {
             transducers = Board::grid("", g.nx, g.ny, g.pitch)?.transducers;
         }
         let b = Board {
-            name: if f.name.is_empty() { "custom".into() } else { f.name },
+            name: if f.name.is_empty() {
+                "custom".into()
+            } else {
+                f.name
+            },
             transducers,
             phase_levels: f.phase_levels,
             amplitude_levels: f.amplitude_levels,
@@ -270,10 +274,14 @@ impl Board {
                 "acoustobots frame needs phase_levels ≤ 128 (bit 7 of byte 0 is the flag)".into(),
             ));
         }
-        if matches!(self.frame_format, FrameFormat::AcoustoBots | FrameFormat::OpenMpd)
-            && (self.phase_levels > 256 || self.amplitude_levels > 256)
+        if matches!(
+            self.frame_format,
+            FrameFormat::AcoustoBots | FrameFormat::OpenMpd
+        ) && (self.phase_levels > 256 || self.amplitude_levels > 256)
         {
-            return Err(AcousticsError::InvalidBoard("byte frames need levels ≤ 256".into()));
+            return Err(AcousticsError::InvalidBoard(
+                "byte frames need levels ≤ 256".into(),
+            ));
         }
         if let Some(r) = self.max_update_rate_hz {
             crate::error::positive("max_update_rate_hz", r)?;
@@ -290,8 +298,7 @@ impl Board {
                     "transducer {i}: normal must be a unit vector (|n| = {n})"
                 )));
             }
-            if !(t.amplitude_gain > 0.0 && t.amplitude_gain <= 1.0) || !t.phase_offset.is_finite()
-            {
+            if !(t.amplitude_gain > 0.0 && t.amplitude_gain <= 1.0 && t.phase_offset.is_finite()) {
                 return Err(AcousticsError::InvalidBoard(format!(
                     "transducer {i}: amplitude_gain must be in (0,1], phase_offset finite"
                 )));

@@ -209,7 +209,11 @@ impl AcousticController {
             return Ok(None);
         }
         let period = 1.0 / self.rate;
-        self.next_t = if self.next_t + period > t { self.next_t + period } else { t + period };
+        self.next_t = if self.next_t + period > t {
+            self.next_t + period
+        } else {
+            t + period
+        };
         let measured = match true_height {
             Some(h) if h.is_finite() => Some(self.measure(h)),
             Some(_) => {

@@ -17,7 +17,7 @@ pub fn directivity_q(q: f64) -> (f64, f64, f64) {
         // G'' = J3/(2x³) = Σ w^m/(16 m!(m+3)!)
         let (mut g, mut g1, mut g2) = (0.0, 0.0, 0.0);
         let mut wm = 1.0; // w^m / m!
-        // (m+1)!, (m+2)!, (m+3)!
+                          // (m+1)!, (m+2)!, (m+3)!
         let (mut f1, mut f2, mut f3) = (1.0, 2.0, 6.0);
         for m in 0..12 {
             g += wm / f1;

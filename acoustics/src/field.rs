@@ -53,7 +53,10 @@ impl FieldDerivs {
     pub fn is_finite(&self) -> bool {
         self.p.re.is_finite()
             && self.p.im.is_finite()
-            && self.grad.iter().all(|c| c.re.is_finite() && c.im.is_finite())
+            && self
+                .grad
+                .iter()
+                .all(|c| c.re.is_finite() && c.im.is_finite())
             && self
                 .hess
                 .iter()

@@ -9,6 +9,7 @@
 //!    Phases referenced to point 0.
 //! 4. h_t = Σ_j B[j,t] x_j; amplitude mode: A_t = min(|h_t|, 1); phase-only: A_t = 1;
 //!    φ_t = arg h_t.
+//!
 //! Signatures, calibration and quantisation are applied afterwards (see `trap`, `frame`).
 
 use rayon::prelude::*;
@@ -177,12 +178,12 @@ impl GsPat {
                     }
                     self.y[j] = acc;
                 }
-                for j in 0..n {
-                    let mag = self.y[j].norm();
-                    self.x[j] = if mag > 0.0 {
-                        self.y[j] * (a[j] / mag)
+                for ((x, y), &aj) in self.x.iter_mut().zip(&self.y).zip(&a) {
+                    let mag = y.norm();
+                    *x = if mag > 0.0 {
+                        y * (aj / mag)
                     } else {
-                        C64::new(a[j], 0.0)
+                        C64::new(aj, 0.0)
                     };
                 }
             }

@@ -23,7 +23,10 @@ pub mod medium;
 pub mod signature;
 pub mod trap;
 
-pub use bead::{ArrayMotion, BeadConfig, BeadSim, BeadState, DropCause, Dropped, Integrator, PoseState, StaticArray};
+pub use bead::{
+    ArrayMotion, BeadConfig, BeadSim, BeadState, DropCause, Dropped, Integrator, PoseState,
+    StaticArray,
+};
 pub use board::{Board, FrameFormat, Transducer};
 pub use controller::{AcousticController, ControllerConfig, PhaseUpdate};
 pub use error::{AcousticsError, Result};

@@ -14,7 +14,11 @@ fn setup(cfg: impl FnOnce(&mut BeadConfig)) -> (BeadSim, f64, nalgebra::Matrix3<
     let k = tm.stiffness(&trap, [0.0, 0.0, eq]).unwrap();
     let mut c = BeadConfig::for_model(&model);
     cfg(&mut c);
-    let state = BeadState { t: 0.0, position: Vector3::new(0.0, 0.0, eq), velocity: Vector3::zeros() };
+    let state = BeadState {
+        t: 0.0,
+        position: Vector3::new(0.0, 0.0, eq),
+        velocity: Vector3::zeros(),
+    };
     let mut sim = BeadSim::new(&board, &model, &bead, &trap.activations, c, state).unwrap();
     sim.capture_centre = [0.0, 0.0, eq];
     (sim, eq, k)
@@ -99,7 +103,10 @@ fn integrator_error_falls_at_its_order() {
         let e3 = (run(1e-4) - reference).norm();
         let order = (e2 / e3).log2();
         println!("{integ:?}: |error| at dt 0.4/0.2/0.1 ms = {e1:.2e}/{e2:.2e}/{e3:.2e} m, observed order {order:.2}");
-        assert!(order > integ.order() as f64 - 0.4, "{integ:?} order {order}");
+        assert!(
+            order > integ.order() as f64 - 0.4,
+            "{integ:?} order {order}"
+        );
         assert!(e3 < 5e-6, "error at 0.1 ms {e3}"); // 1 % of the 0.5 mm amplitude
     }
 }
@@ -107,7 +114,13 @@ fn integrator_error_falls_at_its_order() {
 #[test]
 fn sustained_acceleration_beyond_the_hold_drops_the_bead_with_time_and_cause() {
     let (mut sim, eq, _) = setup(|_| {});
-    let mut tm = TrapModel::new(Board::acoustobots_8x8(), Acoustic::default(), Particle::eps(0.001), Signature::default()).unwrap();
+    let mut tm = TrapModel::new(
+        Board::acoustobots_8x8(),
+        Acoustic::default(),
+        Particle::eps(0.001),
+        Signature::default(),
+    )
+    .unwrap();
     let hold = tm.report(H).unwrap().accel_lateral.unwrap()[0];
     // At rest until 0.05 s, then accelerating along x at 1.5× the planner's lateral hold.
     let a = 1.5 * hold;
@@ -124,7 +137,13 @@ fn sustained_acceleration_beyond_the_hold_drops_the_bead_with_time_and_cause() {
     let d = sim.run_until(0.3, &motion).unwrap().expect("should drop");
     println!("lateral hold {hold:.1} m/s², accelerated at {a:.1}: {d:?}");
     assert!(d.t > t0 && d.t < t0 + 0.05, "{d:?}");
-    assert!(matches!(d.cause, DropCause::LeftCaptureRegion { .. } | DropCause::TouchedBoard), "{d:?}");
+    assert!(
+        matches!(
+            d.cause,
+            DropCause::LeftCaptureRegion { .. } | DropCause::TouchedBoard
+        ),
+        "{d:?}"
+    );
     // Below the hold it stays. Drag off: at this acceleration the array would reach several m/s
     // and the head wind, not the inertia, would blow the bead out (that is physics, not tested here).
     // A step onset overshoots to twice the static offset in a lightly damped trap: use 0.35×.
@@ -166,10 +185,17 @@ fn non_finite_input_is_an_error() {
     let board = Board::acoustobots_8x8();
     let model = Acoustic::default();
     let c = BeadConfig::for_model(&model);
-    let s = BeadState { t: 0.0, position: Vector3::new(f64::NAN, 0.0, 0.02), velocity: Vector3::zeros() };
+    let s = BeadState {
+        t: 0.0,
+        position: Vector3::new(f64::NAN, 0.0, 0.02),
+        velocity: Vector3::zeros(),
+    };
     let acts = vec![Activation::on(0.0); 64];
     assert!(BeadSim::new(&board, &model, &Particle::eps(0.001), &acts, c, s).is_err());
     let bad = BeadConfig { dt: -1.0, ..c };
-    let ok = BeadState { position: Vector3::new(0.0, 0.0, 0.02), ..s };
+    let ok = BeadState {
+        position: Vector3::new(0.0, 0.0, 0.02),
+        ..s
+    };
     assert!(BeadSim::new(&board, &model, &Particle::eps(0.001), &acts, bad, ok).is_err());
 }

@@ -4,12 +4,21 @@ use acoustics::*;
 use nalgebra::Vector3;
 
 fn controller(cfg: ControllerConfig) -> AcousticController {
-    AcousticController::new(Board::acoustobots_8x8(), Acoustic::default(), Particle::eps(0.001), cfg).unwrap()
+    AcousticController::new(
+        Board::acoustobots_8x8(),
+        Acoustic::default(),
+        Particle::eps(0.001),
+        cfg,
+    )
+    .unwrap()
 }
 
 #[test]
 fn rate_is_capped_by_the_board_link_and_steps_are_rate_limited() {
-    let mut c = controller(ControllerConfig { update_rate_hz: 5000.0, ..Default::default() });
+    let mut c = controller(ControllerConfig {
+        update_rate_hz: 5000.0,
+        ..Default::default()
+    });
     assert_eq!(c.update_rate(), 1300.0);
     c.command_height(0.015).unwrap();
     let mut n = 0;
@@ -46,8 +55,20 @@ fn bead_follows_a_height_change_in_the_closed_loop() {
     let mut tm = TrapModel::new(board.clone(), model, bead, Signature::default()).unwrap();
     // The controller starts with its focus at the lowest table height (1 cm).
     let (_, eq0) = tm.plan(0.01).unwrap();
-    let st = BeadState { t: 0.0, position: Vector3::new(0.0, 0.0, eq0), velocity: Vector3::zeros() };
-    let mut sim = BeadSim::new(&board, &model, &bead, &first.activations, BeadConfig::for_model(&model), st).unwrap();
+    let st = BeadState {
+        t: 0.0,
+        position: Vector3::new(0.0, 0.0, eq0),
+        velocity: Vector3::zeros(),
+    };
+    let mut sim = BeadSim::new(
+        &board,
+        &model,
+        &bead,
+        &first.activations,
+        BeadConfig::for_model(&model),
+        st,
+    )
+    .unwrap();
     sim.capture_centre = [0.0, 0.0, eq0];
     let mut t = 0.0;
     let mut switched = false;
@@ -68,6 +89,10 @@ fn bead_follows_a_height_change_in_the_closed_loop() {
         t = sim.state.t;
     }
     let h = sim.state.position.z;
-    println!("after the step: h = {:.3} mm (command 25 mm), focus {:.3} mm", h * 1e3, c.focus_z() * 1e3);
+    println!(
+        "after the step: h = {:.3} mm (command 25 mm), focus {:.3} mm",
+        h * 1e3,
+        c.focus_z() * 1e3
+    );
     assert!((h - 0.025).abs() < 1e-3, "h = {h}"); // measured 0.44 mm: residual axial oscillation (17 Hz, lightly damped)
 }

@@ -15,7 +15,15 @@ fn rel(a: C64, b: C64) -> f64 {
 fn on_axis_field_of_one_transducer_is_p_ref_over_z() {
     let m = Acoustic::default();
     let k = m.wavenumber();
-    let f = ArrayField::new(&single(), &m, &[Activation { amplitude: 0.7, phase: 0.3 }]).unwrap();
+    let f = ArrayField::new(
+        &single(),
+        &m,
+        &[Activation {
+            amplitude: 0.7,
+            phase: 0.3,
+        }],
+    )
+    .unwrap();
     for &z in &[0.01, 0.037, 0.1, 0.5] {
         let d = f.derivs([0.0, 0.0, z]);
         let e = C64::from_polar(1.0, k * z + 0.3);
@@ -24,9 +32,13 @@ fn on_axis_field_of_one_transducer_is_p_ref_over_z() {
         assert!(rel(d.p, p) < 1e-12, "p at z={z}: {} vs {}", d.p, p);
         assert!(rel(d.grad[2], dpdz) < 1e-12);
         // d²/dz² (e^{ikz}/z) = e^{ikz}(−k²/z − 2ik/z² + 2/z³)
-        let d2 = e * (m.transducer.p_ref * 0.7) * C64::new(-k * k / z + 2.0 / (z * z * z), -2.0 * k / (z * z));
+        let d2 = e
+            * (m.transducer.p_ref * 0.7)
+            * C64::new(-k * k / z + 2.0 / (z * z * z), -2.0 * k / (z * z));
         assert!(rel(d.hess[2][2], d2) < 1e-12);
-        assert!(d.grad[0].norm() < 1e-12 * d.p.norm() / z && d.grad[1].norm() < 1e-12 * d.p.norm() / z);
+        assert!(
+            d.grad[0].norm() < 1e-12 * d.p.norm() / z && d.grad[1].norm() < 1e-12 * d.p.norm() / z
+        );
     }
 }
 
@@ -59,7 +71,11 @@ fn centred_focus_is_symmetric() {
     let acts = s.naive_focus([0.0, 0.0, 0.05]).unwrap();
     let f = ArrayField::new(&b, &m, &acts).unwrap();
     let g = Gorkov::new(&Particle::eps(0.001), &m).unwrap();
-    for &(x, y, z) in &[(0.003, 0.001, 0.045), (0.01, -0.004, 0.06), (0.0005, 0.002, 0.05)] {
+    for &(x, y, z) in &[
+        (0.003, 0.001, 0.045),
+        (0.01, -0.004, 0.06),
+        (0.0005, 0.002, 0.05),
+    ] {
         let p = f.pressure([x, y, z]);
         for q in [[-x, y, z], [x, -y, z], [-x, -y, z], [y, x, z]] {
             assert!(rel(f.pressure(q), p) < 1e-10, "{q:?}");
@@ -78,7 +94,7 @@ fn random_field(seed: u64) -> (ArrayField, Vec<[f64; 3]>) {
     let acts: Vec<Activation> = (0..64)
         .map(|_| Activation {
             amplitude: rng.random_range(0.2..1.0),
-            phase: rng.random_range(-3.14..3.14),
+            phase: rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
         })
         .collect();
     let pts = (0..20)
@@ -90,7 +106,10 @@ fn random_field(seed: u64) -> (ArrayField, Vec<[f64; 3]>) {
             ]
         })
         .collect();
-    (ArrayField::new(&b, &Acoustic::default(), &acts).unwrap(), pts)
+    (
+        ArrayField::new(&b, &Acoustic::default(), &acts).unwrap(),
+        pts,
+    )
 }
 
 /// Central differences with h = 1e-6 m have truncation (kh)²/6 ≈ 1e-7: the analytic
@@ -104,7 +123,12 @@ fn gradient_and_hessian_match_finite_differences() {
     for r in pts {
         let d = f.derivs(r);
         let gscale = d.grad.iter().map(|c| c.norm()).fold(0.0, f64::max);
-        let hscale = d.hess.iter().flatten().map(|c| c.norm()).fold(0.0, f64::max);
+        let hscale = d
+            .hess
+            .iter()
+            .flatten()
+            .map(|c| c.norm())
+            .fold(0.0, f64::max);
         for j in 0..3 {
             let mut a = r;
             let mut b = r;
@@ -174,7 +198,11 @@ mod fixtures {
         let k = &v["constants"];
         let g = |n: &str| k[n].as_f64().unwrap();
         let model = Acoustic {
-            medium: Medium { sound_speed: g("sound_speed"), density: g("density"), ..Medium::default() },
+            medium: Medium {
+                sound_speed: g("sound_speed"),
+                density: g("density"),
+                ..Medium::default()
+            },
             transducer: TransducerModel {
                 frequency: g("frequency"),
                 p_ref: g("p_ref"),
@@ -186,7 +214,12 @@ mod fixtures {
             name: "fixture".into(),
             transducers: pos
                 .iter()
-                .map(|&position| Transducer { position, normal: [0.0, 0.0, 1.0], phase_offset: 0.0, amplitude_gain: 1.0 })
+                .map(|&position| Transducer {
+                    position,
+                    normal: [0.0, 0.0, 1.0],
+                    phase_offset: 0.0,
+                    amplitude_gain: 1.0,
+                })
                 .collect(),
             ..Board::acoustobots_8x8()
         };
@@ -229,7 +262,12 @@ mod fixtures {
             for i in 0..3 {
                 worst[1] = worst[1].max((d.grad[i] - c(&ps["gradient"][j][i])).norm() / gs);
             }
-            let hs = d.hess.iter().flatten().map(|z| z.norm()).fold(0.0, f64::max);
+            let hs = d
+                .hess
+                .iter()
+                .flatten()
+                .map(|z| z.norm())
+                .fold(0.0, f64::max);
             for (m, &(a, b)) in acoustics::field::SYM.iter().enumerate() {
                 let want = c(&ps["hessian_xx_yy_zz_xy_xz_yz"][j][m]);
                 worst[2] = worst[2].max((d.hess[a][b] - want).norm() / hs);
@@ -237,7 +275,10 @@ mod fixtures {
             let u = ps["gorkov_potential"][j].as_f64().unwrap();
             worst[3] = worst[3].max((g.potential(&d) - u).abs() / u.abs());
         }
-        println!("point source vs levitate: p {:.1e}, ∇p {:.1e}, H {:.1e}, U {:.1e}", worst[0], worst[1], worst[2], worst[3]);
+        println!(
+            "point source vs levitate: p {:.1e}, ∇p {:.1e}, H {:.1e}, U {:.1e}",
+            worst[0], worst[1], worst[2], worst[3]
+        );
         for w in worst {
             assert!(w < 1e-9, "{worst:?}");
         }
@@ -260,7 +301,9 @@ mod fixtures {
             let fo = g.force(&f.derivs(*r));
             let s = fo.iter().map(|x| x.abs()).fold(0.0, f64::max);
             for i in 0..3 {
-                let lev = v["point_source"]["levitate_gorkov_gradient"][j][i].as_f64().unwrap();
+                let lev = v["point_source"]["levitate_gorkov_gradient"][j][i]
+                    .as_f64()
+                    .unwrap();
                 worst = worst.max((fo[i] + lev).abs() / s);
             }
         }

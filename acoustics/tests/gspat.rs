@@ -5,14 +5,29 @@ use rand_chacha::ChaCha8Rng;
 
 fn random_points(rng: &mut ChaCha8Rng, n: usize, spread: f64, z: (f64, f64)) -> Vec<[f64; 3]> {
     (0..n)
-        .map(|_| [rng.random_range(-spread..spread), rng.random_range(-spread..spread), rng.random_range(z.0..z.1)])
+        .map(|_| {
+            [
+                rng.random_range(-spread..spread),
+                rng.random_range(-spread..spread),
+                rng.random_range(z.0..z.1),
+            ]
+        })
         .collect()
 }
 
 /// Achieved |p|/target at each point, for the board the solution was made for.
-fn ratios(board: &Board, m: &Acoustic, acts: &[Activation], pts: &[[f64; 3]], targets: &[f64]) -> Vec<f64> {
+fn ratios(
+    board: &Board,
+    m: &Acoustic,
+    acts: &[Activation],
+    pts: &[[f64; 3]],
+    targets: &[f64],
+) -> Vec<f64> {
     let f = ArrayField::new(board, m, acts).unwrap();
-    pts.iter().zip(targets).map(|(p, t)| f.pressure(*p).norm() / t).collect()
+    pts.iter()
+        .zip(targets)
+        .map(|(p, t)| f.pressure(*p).norm() / t)
+        .collect()
 }
 
 fn spread(r: &[f64]) -> f64 {
@@ -33,18 +48,35 @@ fn one_point_is_the_naive_focus_and_hits_the_target() {
     assert!((f1 - f2).abs() < 1e-9 * f1);
     // Amplitude mode: a reachable target is met exactly (single point, no crosstalk).
     let amp = s
-        .solve(&[p], &[0.5 * f1], &GsPatOptions { mode: AmplitudeMode::Amplitude, iterations: 20, weighted: false })
+        .solve(
+            &[p],
+            &[0.5 * f1],
+            &GsPatOptions {
+                mode: AmplitudeMode::Amplitude,
+                iterations: 20,
+                weighted: false,
+            },
+        )
         .unwrap();
     let r = ratios(&b, &m, &amp, &[p], &[0.5 * f1]);
     println!("1 point, amplitude mode: |p|/target = {:.6}", r[0]);
     assert!((r[0] - 1.0).abs() < 1e-9);
 }
 
-fn separated_points(rng: &mut ChaCha8Rng, n: usize, spread: f64, z: (f64, f64), min_sep: f64) -> Vec<[f64; 3]> {
+fn separated_points(
+    rng: &mut ChaCha8Rng,
+    n: usize,
+    spread: f64,
+    z: (f64, f64),
+    min_sep: f64,
+) -> Vec<[f64; 3]> {
     let mut v: Vec<[f64; 3]> = Vec::new();
     while v.len() < n {
         let p = random_points(rng, 1, spread, z)[0];
-        if v.iter().all(|q| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt() >= min_sep) {
+        if v.iter().all(|q| {
+            ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+                >= min_sep
+        }) {
             v.push(p);
         }
     }
@@ -53,16 +85,30 @@ fn separated_points(rng: &mut ChaCha8Rng, n: usize, spread: f64, z: (f64, f64), 
 
 /// Worst |p|/target − 1 over 20 random problems, for (plain GS-PAT, weighted extension), in
 /// amplitude mode with reachable targets, and the phase-only uniformity (max deviation from the mean).
-fn measure(board: &Board, n: usize, spread_xy: f64, z: (f64, f64), min_sep: f64, target: f64, seed: u64) -> [f64; 3] {
+fn measure(
+    board: &Board,
+    n: usize,
+    spread_xy: f64,
+    z: (f64, f64),
+    min_sep: f64,
+    target: f64,
+    seed: u64,
+) -> [f64; 3] {
     let m = Acoustic::default();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut s = GsPat::new(board, &m).unwrap();
     let mut worst = [0.0f64; 3];
     for _ in 0..20 {
         let pts = separated_points(&mut rng, n, spread_xy, z, min_sep);
-        let targets: Vec<f64> = (0..n).map(|_| target * rng.random_range(0.8..1.2)).collect();
+        let targets: Vec<f64> = (0..n)
+            .map(|_| target * rng.random_range(0.8..1.2))
+            .collect();
         for (k, weighted) in [false, true].into_iter().enumerate() {
-            let o = GsPatOptions { mode: AmplitudeMode::Amplitude, iterations: 20, weighted };
+            let o = GsPatOptions {
+                mode: AmplitudeMode::Amplitude,
+                iterations: 20,
+                weighted,
+            };
             let acts = s.solve(&pts, &targets, &o).unwrap();
             let r = ratios(board, &m, &acts, &pts, &targets);
             worst[k] = worst[k].max(r.iter().map(|v| (v - 1.0).abs()).fold(0.0, f64::max));
@@ -83,8 +129,24 @@ fn measure(board: &Board, n: usize, spread_xy: f64, z: (f64, f64), min_sep: f64,
 /// bounds are those measurements with margin (see the crate README).
 #[test]
 fn four_and_thirty_two_points_reach_their_targets() {
-    let w4 = measure(&Board::acoustobots_8x8(), 4, 0.02, (0.05, 0.08), 0.02, 300.0, 42);
-    let w32 = measure(&Board::openmpd_pair(0.2388), 32, 0.06, (0.06, 0.18), 0.02, 300.0, 43);
+    let w4 = measure(
+        &Board::acoustobots_8x8(),
+        4,
+        0.02,
+        (0.05, 0.08),
+        0.02,
+        300.0,
+        42,
+    );
+    let w32 = measure(
+        &Board::openmpd_pair(0.2388),
+        32,
+        0.06,
+        (0.06, 0.18),
+        0.02,
+        300.0,
+        43,
+    );
     assert!(w4[0] < 0.65, "plain 4: {w4:?}");
     assert!(w4[1] < 0.03, "weighted 4: {w4:?}");
     assert!(w32[0] < 1.5, "plain 32: {w32:?}");
@@ -97,7 +159,10 @@ fn batch_solves_equal_single_solves() {
     let m = Acoustic::default();
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let problems: Vec<gspat::Problem> = (0..8)
-        .map(|_| gspat::Problem { points: random_points(&mut rng, 8, 0.03, (0.05, 0.1)), targets: vec![1.0; 8] })
+        .map(|_| gspat::Problem {
+            points: random_points(&mut rng, 8, 0.03, (0.05, 0.1)),
+            targets: vec![1.0; 8],
+        })
         .collect();
     let opts = GsPatOptions::default();
     let batch = gspat::solve_batch(&b, &m, &problems, &opts).unwrap();

@@ -21,7 +21,12 @@ fn table_reports_every_height_and_reasons_for_the_unholdable() {
         assert_eq!(r.holdable, r.reason.is_none());
         if r.holdable {
             let a = r.accel_lateral.unwrap();
-            assert!(r.accel_up.unwrap() > 0.0 && r.accel_down.unwrap() > 0.0 && a[0] > 0.0 && a[1] > 0.0);
+            assert!(
+                r.accel_up.unwrap() > 0.0
+                    && r.accel_down.unwrap() > 0.0
+                    && a[0] > 0.0
+                    && a[1] > 0.0
+            );
         }
     }
     // The trap weakens with height: stiffness falls monotonically over the holdable heights.
@@ -38,7 +43,10 @@ fn planner_uses_physics_not_an_offset() {
     let mut heavy = TrapModel::new(
         Board::acoustobots_8x8(),
         Acoustic::default(),
-        Particle { density: 2.0 * 29.36, ..Particle::eps(0.001) },
+        Particle {
+            density: 2.0 * 29.36,
+            ..Particle::eps(0.001)
+        },
         Signature::default(),
     )
     .unwrap();
@@ -56,7 +64,10 @@ fn equilibrium_at_commanded_height_and_bead_sags_below_focus() {
     let eq = rep.equilibrium_z.unwrap();
     // Continuous phases put it within 10 nm; 128-level quantisation moves it by ≲ 50 µm.
     assert!((eq - h).abs() < 5e-5, "equilibrium {eq} vs {h}");
-    assert!(rep.sag.unwrap() > 0.0, "the bead should hang below the focus");
+    assert!(
+        rep.sag.unwrap() > 0.0,
+        "the bead should hang below the focus"
+    );
     // At the equilibrium the net force vanishes: radiation balances weight.
     let (trap, _) = m.plan(h).unwrap();
     let f = m.gorkov().force_at(&trap.field, [0.0, 0.0, eq]).unwrap();
