@@ -254,7 +254,8 @@ pub struct Scenario {
     pub task: TaskKind,
     pub tolerance: f64,
     pub clearance_margin: f64,
-    pub targets: Vec<(String, [f64; 2])>,
+    /// Coverage task: the shared targets (approach points fitted for the widest robot).
+    pub targets: Vec<Waypoint>,
     pub budget: Option<f64>,
     pub sensing_radius: f64,
     pub robots: Vec<RobotSpec>,
@@ -637,12 +638,23 @@ impl Scenario {
                 mocap: r.mocap,
             });
         }
-        let targets = sf
-            .task
-            .targets
+        let widest = robots
             .iter()
-            .map(|t| city(t, "task.targets"))
-            .collect::<Result<Vec<_>, _>>()?;
+            .map(|r| r.profile.footprint_radius)
+            .fold(0.0, f64::max)
+            + margin;
+        let mut targets = Vec::new();
+        for t in &sf.task.targets {
+            let (name, pos) = city(t, "task.targets")?;
+            let approach = fit_point(&map.grid, pos, widest)
+                .filter(|a| (a[0] - pos[0]).hypot(a[1] - pos[1]) <= tolerance - crate::twin::FOLLOWER_MIN_TOLERANCE)
+                .ok_or_else(|| cx.err(t.span(), "task.targets", format!("no robot body of radius {widest:.2} m (with the clearance margin) fits within the task tolerance of {tolerance} m of {name}")))?;
+            targets.push(Waypoint {
+                name,
+                pos,
+                approach,
+            });
+        }
         let budget = match &sf.task.budget {
             Some(b) => Some(cx.positive(b, "task.budget")?),
             None => None,
@@ -658,7 +670,7 @@ impl Scenario {
         for c in map.moved_cities() {
             let used = robots.iter().any(|r| {
                 r.start_name.as_deref() == Some(&c.name) || r.route.iter().any(|w| w.name == c.name)
-            }) || targets.iter().any(|t| t.0 == c.name);
+            }) || targets.iter().any(|t| t.name == c.name);
             if used {
                 notes.push(format!("{} lies on a sea cell of the 10 cm grid; it was moved {:.2} m to the nearest land cell", c.name, c.moved_by()));
             }

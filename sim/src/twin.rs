@@ -3,9 +3,12 @@
 //! world; the referee (not the controllers) judges waypoints from the true pose.
 
 use crate::mapper::{Coverage, FloorMap, OccupancyGrid};
-use crate::planner::{plan_route_with, PlannerConfig, RoutePlan};
+use crate::planner::{
+    plan_coverage, plan_route_with, Budget, CoverageConfig, CoveragePlan, CoverageProblem,
+    CoverageRobot, PlannerConfig, RoutePlan,
+};
 use crate::policy_node::{estimate_pose, FollowerConfig, ScriptPlayer, WaypointFollower};
-use crate::scenario::{Scenario, TaskKind};
+use crate::scenario::{Scenario, TaskKind, Waypoint};
 use crate::telemetry_logger::{Event, TelemetryRow};
 use robots::{ContactKind, Pose2, RobotBackend, SimRobotConfig, SimWorld, Twist};
 use serde::{Deserialize, Serialize};
@@ -33,8 +36,6 @@ pub enum TwinError {
         #[source]
         source: robots::BackendError,
     },
-    #[error("{0}")]
-    Unsupported(String),
 }
 
 /// The follower passes an approach point at least this close (m).
@@ -98,6 +99,8 @@ pub struct RunSummary {
     pub real_time_factor: f64,
     pub steps: u64,
     pub robots: Vec<RobotSummary>,
+    /// The coverage task's figures (coverage task only).
+    pub coverage: Option<CoverageSummary>,
     pub notes: Vec<String>,
 }
 
@@ -136,6 +139,23 @@ impl Controller {
     }
 }
 
+/// Marks the cells whose centre is within `radius` of `p` (the planner's coverage definition).
+fn mark_covered(grid: &OccupancyGrid, p: [f64; 2], radius: f64, covered: &mut [bool]) {
+    let s = grid.cell_size();
+    let reach = (radius / s).ceil() as i64 + 1;
+    let (c0, r0) = ((p[0] / s).floor() as i64, (p[1] / s).floor() as i64);
+    for r in r0 - reach..=r0 + reach {
+        for c in c0 - reach..=c0 + reach {
+            if grid.contains(c, r) {
+                let cell = (c as usize, r as usize);
+                if dist(grid.cell_center(cell), p) <= radius {
+                    covered[grid.index(cell)] = true;
+                }
+            }
+        }
+    }
+}
+
 /// Boxes (centre, half extents) covering the sea cells, merged along rows, plus walls just
 /// outside the floor: the coast colliders of the rigid-body world.
 pub fn coast_boxes(grid: &OccupancyGrid) -> Vec<([f64; 2], [f64; 2])> {
@@ -165,16 +185,70 @@ pub fn coast_boxes(grid: &OccupancyGrid) -> Vec<([f64; 2], [f64; 2])> {
     out
 }
 
+/// The coverage task's outcome: the plan's figures and what the robots really drove.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CoverageSummary {
+    pub targets: Vec<String>,
+    pub reached: Vec<String>,
+    /// Informative coverage the plan promised: Σ |∇φ| over covered land cells.
+    pub planned_coverage: f64,
+    /// The same measure over the paths actually driven.
+    pub driven_coverage: f64,
+    /// Upper bound: what any reachable path could cover (planner's definition).
+    pub achievable: f64,
+    pub driven_fraction: f64,
+    pub budget: f64,
+    pub planned_length: f64,
+    pub budget_used: f64,
+    /// All targets reached, within budget, without collisions.
+    pub success: bool,
+}
+
 /// A scenario ready to run: its world, plans and controllers. Build with [`Twin::new`].
 pub struct Twin<'m> {
     scenario: Scenario,
     map: &'m FloorMap,
     plans: Vec<Option<RoutePlan>>,
+    /// Each robot's waypoints in order (its route, or its share of the coverage targets).
+    routes: Vec<Vec<Waypoint>>,
+    coverage_plan: Option<CoveragePlan>,
+    /// |∇φ| per cell: the coverage task's weights.
+    weights: Vec<f64>,
+}
+
+/// Splits a joined polyline at the given waypoint positions, in order: the legs of a plan.
+fn legs_at(path: &[[f64; 2]], points: &[[f64; 2]]) -> RoutePlan {
+    let mut legs = Vec::new();
+    let mut from = 0;
+    for p in points {
+        let to = (from..path.len())
+            .find(|&j| dist(path[j], *p) < 1e-9 && j > from)
+            .unwrap_or(path.len() - 1);
+        let pts = path[from..=to].to_vec();
+        let length = crate::planner::path_length(&pts);
+        legs.push(crate::planner::RouteLeg {
+            from: path[from],
+            to: path[to],
+            cells: Vec::new(),
+            points: pts,
+            length,
+        });
+        from = to;
+    }
+    let length = legs.iter().map(|l| l.length).sum();
+    RoutePlan { legs, length }
 }
 
 impl<'m> Twin<'m> {
     /// Plans every robot's task; a task that cannot be planned is refused here, before the run.
     pub fn new(scenario: Scenario, map: &'m FloorMap) -> Result<Self, TwinError> {
+        let field = map
+            .layer(&scenario.field)
+            .unwrap_or_else(|| map.population());
+        let weights = field.gradient_magnitudes().values().to_vec();
+        if scenario.task == TaskKind::Coverage {
+            return Self::new_coverage(scenario, map, weights);
+        }
         let mut plans = Vec::new();
         for r in &scenario.robots {
             plans.push(match scenario.task {
@@ -196,19 +270,89 @@ impl<'m> Twin<'m> {
                         })?,
                     )
                 }
-                TaskKind::Script => None,
-                TaskKind::Coverage => {
-                    return Err(TwinError::Unsupported(
-                        "the coverage task is not wired into `run` yet".into(),
-                    ))
-                }
+                TaskKind::Script | TaskKind::Coverage => None,
             });
         }
+        let routes = scenario.robots.iter().map(|r| r.route.clone()).collect();
         Ok(Self {
             scenario,
             map,
             plans,
+            routes,
+            coverage_plan: None,
+            weights,
         })
+    }
+
+    fn new_coverage(
+        scenario: Scenario,
+        map: &'m FloorMap,
+        weights: Vec<f64>,
+    ) -> Result<Self, TwinError> {
+        let robots: Vec<CoverageRobot> = scenario
+            .robots
+            .iter()
+            .map(|r| CoverageRobot {
+                start: r.start.xy(),
+                footprint_radius: r.profile.footprint_radius + scenario.clearance_margin,
+            })
+            .collect();
+        let targets: Vec<[f64; 2]> = scenario.targets.iter().map(|t| t.approach).collect();
+        let budget = scenario.budget.unwrap_or(f64::INFINITY);
+        let problem = CoverageProblem {
+            grid: &map.grid,
+            robots: &robots,
+            targets: &targets,
+            weights: &weights,
+            budget: Budget::total(budget),
+        };
+        let cfg = CoverageConfig {
+            sensing_radius: scenario.sensing_radius,
+            relax_radius: Some(0.0),
+            ..CoverageConfig::default()
+        };
+        let plan = plan_coverage(&problem, &cfg).map_err(|source| TwinError::Plan {
+            file: scenario.file.clone(),
+            robot: "team".into(),
+            source,
+        })?;
+        let routes: Vec<Vec<Waypoint>> = plan
+            .robots
+            .iter()
+            .map(|r| {
+                r.targets
+                    .iter()
+                    .map(|&k| scenario.targets[k].clone())
+                    .collect()
+            })
+            .collect();
+        let plans = plan
+            .robots
+            .iter()
+            .zip(&routes)
+            .map(|(r, wps)| {
+                (!wps.is_empty())
+                    .then(|| legs_at(&r.path, &wps.iter().map(|w| w.approach).collect::<Vec<_>>()))
+            })
+            .collect();
+        Ok(Self {
+            scenario,
+            map,
+            plans,
+            routes,
+            coverage_plan: Some(plan),
+            weights,
+        })
+    }
+
+    /// The coverage task's plan, if this is one.
+    pub fn coverage_plan(&self) -> Option<&CoveragePlan> {
+        self.coverage_plan.as_ref()
+    }
+
+    /// Each robot's waypoints in order.
+    pub fn routes(&self) -> &[Vec<Waypoint>] {
+        &self.routes
     }
 
     pub fn scenario(&self) -> &Scenario {
@@ -249,14 +393,14 @@ impl<'m> Twin<'m> {
         let mut controllers: Vec<Controller> = sc
             .robots
             .iter()
-            .zip(&self.plans)
-            .map(|(r, plan)| match plan {
+            .zip(self.plans.iter().zip(&self.routes))
+            .map(|(r, (plan, route))| match plan {
                 Some(p) => Controller::Follower(WaypointFollower::new(
                     FollowerConfig::for_limits(r.profile.v_max, r.profile.w_max),
                     p.polyline(),
                     &p.waypoint_indices(),
                     // Pass each approach point close enough that the city is within tolerance.
-                    r.route
+                    route
                         .iter()
                         .map(|w| {
                             (sc.tolerance - dist(w.approach, w.pos)).max(FOLLOWER_MIN_TOLERANCE)
@@ -271,11 +415,12 @@ impl<'m> Twin<'m> {
             .layer(&sc.field)
             .unwrap_or_else(|| self.map.population());
         let n = sc.robots.len();
-        let mut referee: Vec<Vec<WaypointResult>> = sc
-            .robots
+        let mut covered = vec![false; self.map.grid.cols() * self.map.grid.rows()];
+        let mut referee: Vec<Vec<WaypointResult>> = self
+            .routes
             .iter()
-            .map(|r| {
-                r.route
+            .map(|route| {
+                route
                     .iter()
                     .map(|w| WaypointResult {
                         name: w.name.clone(),
@@ -355,9 +500,12 @@ impl<'m> Twin<'m> {
                 distance[i] += pose.distance_to(before[i].xy());
                 coverage.visit(pose.xy());
                 per_robot_cov[i].visit(pose.xy());
+                if sc.task == TaskKind::Coverage {
+                    mark_covered(&self.map.grid, pose.xy(), sc.sensing_radius, &mut covered);
+                }
                 if let Some(k) = referee[i].iter().position(|w| !w.reached) {
                     let next = &mut referee[i][k];
-                    if pose.distance_to(sc.robots[i].route[k].pos) <= sc.tolerance {
+                    if pose.distance_to(self.routes[i][k].pos) <= sc.tolerance {
                         next.reached = true;
                         next.t = Some(t);
                         events.push(Event {
@@ -432,8 +580,8 @@ impl<'m> Twin<'m> {
                 let r = &sc.robots[i];
                 let wps = referee[i].clone();
                 let success = match sc.task {
-                    TaskKind::Route => wps.iter().all(|w| w.reached),
-                    _ => finish[i].is_some(),
+                    TaskKind::Route | TaskKind::Coverage => wps.iter().all(|w| w.reached),
+                    TaskKind::Script => finish[i].is_some(),
                 };
                 RobotSummary {
                     id: r.id.clone(),
@@ -451,12 +599,53 @@ impl<'m> Twin<'m> {
                 }
             })
             .collect();
+        let coverage_summary = self.coverage_plan.as_ref().map(|plan| {
+            let reached: Vec<String> = referee
+                .iter()
+                .flatten()
+                .filter(|w| w.reached)
+                .map(|w| w.name.clone())
+                .collect();
+            let driven: f64 = covered
+                .iter()
+                .enumerate()
+                .filter(|&(k, &c)| {
+                    c && self
+                        .map
+                        .grid
+                        .is_free((k % self.map.grid.cols(), k / self.map.grid.cols()))
+                })
+                .map(|(k, _)| self.weights[k])
+                .sum();
+            let used: f64 = robots.iter().map(|r| r.distance).sum();
+            let budget = sc.budget.unwrap_or(f64::INFINITY);
+            CoverageSummary {
+                targets: sc.targets.iter().map(|t| t.name.clone()).collect(),
+                success: reached.len() == sc.targets.len()
+                    && used <= budget
+                    && robots.iter().all(|r| r.collisions == 0),
+                reached,
+                planned_coverage: plan.coverage,
+                driven_coverage: driven,
+                achievable: plan.achievable,
+                driven_fraction: if plan.achievable > 0.0 {
+                    driven / plan.achievable
+                } else {
+                    0.0
+                },
+                budget,
+                planned_length: plan.budget_used,
+                budget_used: used,
+            }
+        });
         let summary = RunSummary {
             scenario: sc.name.clone(),
             file,
             seed,
             task: sc.task,
-            success: robots.iter().all(|r| r.success),
+            success: coverage_summary
+                .as_ref()
+                .map_or(robots.iter().all(|r| r.success), |c| c.success),
             sim_time,
             wall_time: wall,
             real_time_factor: if wall > 0.0 {
@@ -466,6 +655,7 @@ impl<'m> Twin<'m> {
             },
             steps: step,
             robots,
+            coverage: coverage_summary,
             notes: sc.notes.clone(),
         };
         Ok(RunOutput {

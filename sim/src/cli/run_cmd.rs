@@ -111,6 +111,21 @@ pub fn print_summary(s: &RunSummary) {
             println!("    finished at {t:.2} s");
         }
     }
+    if let Some(c) = &s.coverage {
+        println!(
+            "  coverage: {}/{} targets ({}), informative coverage {:.2} driven ({:.0} % of achievable {:.2}; plan {:.2}), budget {:.2}/{:.2} m (plan {:.2} m)",
+            c.reached.len(),
+            c.targets.len(),
+            c.reached.join(", "),
+            c.driven_coverage,
+            100.0 * c.driven_fraction,
+            c.achievable,
+            c.planned_coverage,
+            c.budget_used,
+            c.budget,
+            c.planned_length
+        );
+    }
     println!(
         "  simulated {:.1} s in {:.3} s wall: {:.0}× real time ({} steps)",
         s.sim_time, s.wall_time, s.real_time_factor, s.steps
