@@ -530,7 +530,7 @@ impl<'m> Twin<'m> {
                         detail: "task finished, robot stopped".into(),
                     });
                 }
-                if opts.telemetry && step % telemetry_every == 0 {
+                if opts.telemetry && step.is_multiple_of(telemetry_every) {
                     let base = world.base_ctrl(i);
                     let (acc, ang_acc) = base.acceleration();
                     let (wl, wr) = base.wheel_speeds();
@@ -565,7 +565,7 @@ impl<'m> Twin<'m> {
                     });
                 }
             }
-            if step % 1000 == 0 {
+            if step.is_multiple_of(1000) {
                 progress(t, sc.duration);
             }
             if finish.iter().all(Option::is_some) {
