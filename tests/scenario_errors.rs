@@ -1,1 +1,398 @@
-//! placeholder
+//! Bad scenario files: `acoustobots run` refuses them before the run with exit code 2 and a
+//! message naming the file, the line and the field and saying what was expected; the library
+//! (`Scenario::from_str`, `Twin::new`) returns the same errors typed.
+
+use sim::planner::PlanError;
+use sim::scenario::{Scenario, ScenarioError};
+use sim::twin::{Twin, TwinError};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// A valid route scenario; the cases below change one line (numbered in the comments).
+const BASE: &str = r#"name = "bad"
+seed = 1
+duration = 20.0
+[task]
+kind = "route"
+tolerance = 0.2
+[[robots]]
+id = "tb3_1"
+profile = "burger"
+start = "London"
+route = ["Liverpool", "Edinburgh"]
+"#;
+
+/// BASE with 1-based line `n` replaced by `with` (which may hold several lines).
+fn replace_line(n: usize, with: &str) -> String {
+    let mut lines: Vec<&str> = BASE.lines().collect();
+    assert!(n >= 1 && n <= lines.len());
+    lines[n - 1] = with;
+    lines.join("\n") + "\n"
+}
+
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new() -> Self {
+        static N: AtomicUsize = AtomicUsize::new(0);
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos());
+        let p = std::env::temp_dir().join(format!(
+            "acoustobots-errors-{}-{}-{nanos}",
+            std::process::id(),
+            N.fetch_add(1, Ordering::Relaxed)
+        ));
+        std::fs::create_dir_all(&p).expect("create temp dir");
+        Self(p)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// Runs `acoustobots run` on `text` written to a file; returns (file path, stderr) after
+/// checking it was refused with exit code 2, printed nothing on stdout, wrote no output folder
+/// and did not panic.
+fn refused(text: &str) -> (String, String) {
+    let dir = TempDir::new();
+    let file = dir.0.join("bad.toml");
+    std::fs::write(&file, text).unwrap();
+    refused_path(&file, &dir)
+}
+
+fn refused_path(file: &Path, dir: &TempDir) -> (String, String) {
+    let out = dir.0.join("out");
+    let o = Command::new(env!("CARGO_BIN_EXE_acoustobots"))
+        .arg("run")
+        .arg(file)
+        .arg("--out")
+        .arg(&out)
+        .arg("--quiet")
+        .output()
+        .expect("the acoustobots binary runs");
+    let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert_eq!(o.status.code(), Some(2), "stderr: {stderr}");
+    assert!(
+        o.stdout.is_empty(),
+        "stdout: {}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(stderr.starts_with("error: "), "{stderr}");
+    assert_eq!(stderr.trim_end().lines().count(), 1, "one line: {stderr}");
+    assert!(
+        !out.exists(),
+        "refused before the run, yet {} exists",
+        out.display()
+    );
+    (file.display().to_string(), stderr)
+}
+
+/// stderr says `file:line:` (as `file:line:` or `file:line:column:`), names `field` and
+/// contains each of `says`.
+fn says(stderr: &str, file: &str, line: usize, field: &str, says: &[&str]) {
+    let at = format!("{file}:{line}:");
+    assert!(stderr.contains(&at), "expected `{at}` in: {stderr}");
+    assert!(
+        stderr.contains(field),
+        "expected the field `{field}` in: {stderr}"
+    );
+    for s in says {
+        assert!(stderr.contains(s), "expected `{s}` in: {stderr}");
+    }
+}
+
+fn from_str(text: &str) -> Result<(Scenario, sim::mapper::FloorMap), ScenarioError> {
+    Scenario::from_str(text, "bad.toml", Path::new("."))
+}
+
+/// The library's error for `text` is `Invalid` at `line` for `field`.
+fn invalid_at(text: &str, line: usize, field: &str) -> String {
+    match from_str(text) {
+        Err(e @ ScenarioError::Invalid { .. }) => {
+            let ScenarioError::Invalid {
+                line: l, field: f, ..
+            } = &e
+            else {
+                unreachable!()
+            };
+            assert_eq!((*l, f.as_str()), (line, field), "{e}");
+            e.to_string()
+        }
+        Err(e) => panic!("expected an Invalid error at line {line} for {field}, got {e:?}"),
+        Ok(_) => panic!("expected an error at line {line} for {field}, got Ok"),
+    }
+}
+
+#[test]
+fn the_base_scenario_is_valid() {
+    let (sc, map) = from_str(BASE).expect("BASE resolves");
+    assert_eq!(sc.robots.len(), 1);
+    Twin::new(sc, &map).expect("BASE plans");
+}
+
+#[test]
+fn an_unknown_key_is_refused_with_its_line_and_the_keys_expected() {
+    // Line 3 is the new key.
+    let text = replace_line(2, "seed = 1\nspead = 1");
+    let (file, err) = refused(&text);
+    says(
+        &err,
+        &file,
+        3,
+        "spead",
+        &["unknown field", "expected one of", "`seed`"],
+    );
+    let e = from_str(&text).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            ScenarioError::Syntax {
+                line: 3,
+                column: 1,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+
+    // Inside a table the message says which table.
+    let text = replace_line(6, "tolerance = 0.2\nspeed = 1");
+    let (file, err) = refused(&text);
+    says(
+        &err,
+        &file,
+        7,
+        "speed",
+        &["task", "unknown field", "`tolerance`"],
+    );
+
+    // And inside [[robots]].
+    let text = replace_line(9, "profile = \"burger\"\nstart_posee = [1.0, 1.0]");
+    let (file, err) = refused(&text);
+    says(
+        &err,
+        &file,
+        10,
+        "start_posee",
+        &["unknown field", "`start_pose`"],
+    );
+}
+
+#[test]
+fn a_wrong_type_names_the_field_and_the_type_expected() {
+    let (file, err) = refused(&replace_line(2, "seed = \"x\""));
+    says(
+        &err,
+        &file,
+        2,
+        "`seed`",
+        &["invalid type", "string", "expected u64"],
+    );
+    let (file, err) = refused(&replace_line(6, "tolerance = \"wide\""));
+    says(&err, &file, 6, "task.tolerance", &["expected f64"]);
+    let (file, err) = refused(&replace_line(11, "route = \"Liverpool\""));
+    says(
+        &err,
+        &file,
+        11,
+        "route",
+        &["invalid type", "expected a sequence"],
+    );
+}
+
+#[test]
+fn an_unknown_city_is_refused_with_the_cities_known() {
+    let text = replace_line(11, "route = [\"Liverpool\", \"Atlantis\"]");
+    let (file, err) = refused(&text);
+    says(
+        &err,
+        &file,
+        11,
+        "robots[0].route",
+        &["unknown city `Atlantis`", "expected one of", "Edinburgh"],
+    );
+    invalid_at(&text, 11, "robots[0].route");
+    let text = replace_line(10, "start = \"Gotham\"");
+    let (file, err) = refused(&text);
+    says(
+        &err,
+        &file,
+        10,
+        "robots[0].start",
+        &["unknown city `Gotham`"],
+    );
+}
+
+#[test]
+fn a_start_in_the_sea_or_off_the_floor_is_refused() {
+    // (0.5, 3.5) is open sea north-west of Scotland.
+    let text = replace_line(10, "start_pose = [0.5, 3.5, 0.0]");
+    let (file, err) = refused(&text);
+    says(
+        &err,
+        &file,
+        10,
+        "robots[0].start_pose",
+        &["in the sea", "land"],
+    );
+    invalid_at(&text, 10, "robots[0].start_pose");
+    let text = replace_line(10, "start_pose = [3.5, 1.0]");
+    let (file, err) = refused(&text);
+    says(
+        &err,
+        &file,
+        10,
+        "robots[0].start_pose",
+        &["off the", "floor"],
+    );
+    let text = replace_line(10, "start = \"London\"\nstart_pose = [2.0, 0.8]");
+    let (file, err) = refused(&text);
+    says(&err, &file, 10, "robots[0].start", &["not both"]);
+}
+
+#[test]
+fn a_robot_that_cannot_fit_is_refused() {
+    // (2.1, 0.95) in East Anglia has 0.18 m to the coast: room for a Burger (0.10 m), not for a
+    // Waffle Pi (0.22 m).
+    let burger = replace_line(10, "start_pose = [2.1, 0.95, 0.0]");
+    from_str(&burger).expect("a burger fits at (2.1, 0.95)");
+    let text = burger.replace("profile = \"burger\"", "profile = \"waffle_pi\"");
+    let (file, err) = refused(&text);
+    says(
+        &err,
+        &file,
+        10,
+        "robots[0].start_pose",
+        &["waffle_pi", "does not fit", "coast"],
+    );
+    invalid_at(&text, 10, "robots[0].start_pose");
+
+    // A Waffle Pi cannot get within the 0.2 m tolerance of Liverpool at all.
+    let text = replace_line(9, "profile = \"waffle_pi\"");
+    let (file, err) = refused(&text);
+    says(
+        &err,
+        &file,
+        11,
+        "robots[0].route",
+        &["waffle_pi", "Liverpool", "tolerance"],
+    );
+}
+
+#[test]
+fn a_waffle_route_to_edinburgh_is_refused_by_the_planner_as_too_narrow() {
+    // With a tolerance wide enough for every city, the route itself is the problem: the land
+    // between England and Scotland is too narrow for a Waffle Pi plus the clearance margin.
+    let text = replace_line(6, "tolerance = 0.5")
+        .replace("profile = \"burger\"", "profile = \"waffle_pi\"")
+        .replace(
+            "route = [\"Liverpool\", \"Edinburgh\"]",
+            "route = [\"Edinburgh\"]",
+        );
+    let (sc, map) = from_str(&text).expect("parses and resolves");
+    match Twin::new(sc, &map) {
+        Err(TwinError::Plan { robot, source, .. }) => {
+            assert_eq!(robot, "tb3_1");
+            assert!(
+                matches!(&source, PlanError::TooNarrow { .. })
+                    || matches!(&source, PlanError::Leg { source, .. } if matches!(**source, PlanError::TooNarrow { .. })),
+                "{source:?}"
+            );
+        }
+        Err(e) => panic!("expected a planning error, got {e:?}"),
+        Ok(_) => panic!("a Waffle Pi route to Edinburgh was planned"),
+    }
+    let (file, err) = refused(&text);
+    assert!(err.contains(&file), "{err}");
+    for s in ["tb3_1", "cannot plan", "too narrow", "0.27 m"] {
+        assert!(err.contains(s), "expected `{s}` in: {err}");
+    }
+    // Each cause is said once, not repeated down the error chain.
+    assert_eq!(err.matches("too narrow").count(), 1, "{err}");
+}
+
+#[test]
+fn a_missing_file_is_named() {
+    let dir = TempDir::new();
+    let file = dir.0.join("no-such-scenario.toml");
+    let (name, err) = refused_path(&file, &dir);
+    assert!(err.contains(&name), "{err}");
+    assert!(err.contains("cannot read"), "{err}");
+    assert_eq!(err.matches("No such file").count(), 1, "said once: {err}");
+}
+
+#[test]
+fn duplicate_robot_ids_are_refused_at_the_second() {
+    let text = format!("{BASE}[[robots]]\nid = \"tb3_2\"\nstart = \"Leeds\"\nroute = [\"Liverpool\"]\n[[robots]]\nid = \"tb3_1\"\nstart = \"Leicester\"\nroute = [\"Liverpool\"]\n");
+    let (file, err) = refused(&text);
+    says(&err, &file, 17, "robots[2].id", &["unique", "tb3_1"]);
+    invalid_at(&text, 17, "robots[2].id");
+}
+
+#[test]
+fn non_positive_or_non_finite_durations_are_refused() {
+    for (value, shown) in [
+        ("-5.0", "-5"),
+        ("0.0", "0"),
+        ("nan", "NaN"),
+        ("inf", "inf"),
+        ("-0.0", "-0"),
+    ] {
+        let text = replace_line(3, &format!("duration = {value}"));
+        let (file, err) = refused(&text);
+        says(
+            &err,
+            &file,
+            3,
+            "duration",
+            &["expected a finite number > 0", shown],
+        );
+        invalid_at(&text, 3, "duration");
+    }
+    let text = replace_line(3, "duration = 1e9");
+    let (file, err) = refused(&text);
+    says(&err, &file, 3, "duration", &["at most"]);
+}
+
+#[test]
+fn a_toml_syntax_error_gives_line_and_column() {
+    let text = replace_line(6, "tolerance = ");
+    let (file, err) = refused(&text);
+    assert!(err.contains(&format!("{file}:6:")), "{err}");
+    let text = replace_line(8, "id = \"tb3_1");
+    let (file, err) = refused(&text);
+    assert!(err.contains(&format!("{file}:8:")), "{err}");
+}
+
+#[test]
+fn other_checked_fields_name_their_line() {
+    let cases: &[(usize, &str, usize, &str, &str)] = &[
+        (5, "kind = \"dance\"", 5, "kind", "unknown variant `dance`"),
+        (6, "tolerance = -0.1", 6, "task.tolerance", "> 0"),
+        (
+            9,
+            "profile = \"roomba\"",
+            9,
+            "robots[0].profile",
+            "unknown robot profile",
+        ),
+        (11, "route = []", 8, "robots[0].route", "needs a `route`"),
+        (
+            9,
+            "profile = \"burger\"\noverrides = { v_max = -1.0 }",
+            9,
+            "robots[0].profile",
+            "v_max",
+        ),
+    ];
+    for &(n, with, line, field, msg) in cases {
+        let (file, err) = refused(&replace_line(n, with));
+        says(&err, &file, line, field, &[msg]);
+    }
+}

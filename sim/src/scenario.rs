@@ -321,11 +321,24 @@ impl ScenarioFile {
                 .rfind('\n')
                 .map_or(at, |nl| at - nl - 1)
                 + 1;
+            // A type error's message ("invalid type: string \"x\", expected u64") does not say
+            // which field; toml keeps the key path but shows it only when it has no input text.
+            let mut bare = e.clone();
+            bare.set_input(None);
+            let keys = bare.to_string().lines().find_map(|l| {
+                l.strip_prefix("in `")
+                    .and_then(|k| k.strip_suffix('`'))
+                    .map(str::to_string)
+            });
+            let message = e.message().trim();
             ScenarioError::Syntax {
                 file: file.into(),
                 line,
                 column,
-                message: e.message().trim().to_string(),
+                message: match keys {
+                    Some(k) => format!("`{k}`: {message}"),
+                    None => message.to_string(),
+                },
             }
         })
     }
