@@ -5,6 +5,8 @@ pub mod cli;
 pub mod mapper;
 pub mod planner;
 pub mod policy_node;
+#[cfg(feature = "rerun")]
+pub mod rerun_log;
 pub mod scenario;
 pub mod telemetry_logger;
 pub mod twin;

@@ -57,6 +57,16 @@ impl Default for RunOptions {
     }
 }
 
+/// Watches a run as it goes (the Rerun logger is one): [`Twin::run_observed`] calls it with
+/// every telemetry row (each robot at each telemetry step, whether or not telemetry is kept)
+/// and with every event, in order. [`Twin::run`] has none and does none of this work.
+pub trait RunObserver {
+    /// One robot at one telemetry step.
+    fn on_telemetry(&mut self, row: &TelemetryRow);
+    /// An event, soon after it happened (at the end of its base step; notes first).
+    fn on_event(&mut self, event: &Event);
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct WaypointResult {
     pub name: String,
@@ -370,6 +380,17 @@ impl<'m> Twin<'m> {
         &self,
         seed: u64,
         opts: RunOptions,
+        progress: impl FnMut(f64, f64),
+    ) -> Result<RunOutput, TwinError> {
+        self.run_observed(seed, opts, None, progress)
+    }
+
+    /// [`Twin::run`] with an observer fed telemetry rows and events as the run goes.
+    pub fn run_observed(
+        &self,
+        seed: u64,
+        opts: RunOptions,
+        mut observer: Option<&mut dyn RunObserver>,
         mut progress: impl FnMut(f64, f64),
     ) -> Result<RunOutput, TwinError> {
         let sc = &self.scenario;
@@ -455,6 +476,8 @@ impl<'m> Twin<'m> {
         let telemetry_every = (sc.rates.base_hz / sc.rates.telemetry_hz).round().max(1.0) as u64;
         let max_steps = (sc.duration / dt).round() as u64;
         let mut policy_k: u64 = 0;
+        // Events up to here have been shown to the observer.
+        let mut observed_events = 0;
         let started = Instant::now();
         let mut step: u64 = 0;
         while step < max_steps {
@@ -530,7 +553,7 @@ impl<'m> Twin<'m> {
                         detail: "task finished, robot stopped".into(),
                     });
                 }
-                if opts.telemetry && step.is_multiple_of(telemetry_every) {
+                if (opts.telemetry || observer.is_some()) && step.is_multiple_of(telemetry_every) {
                     let base = world.base_ctrl(i);
                     let (acc, ang_acc) = base.acceleration();
                     let (wl, wr) = base.wheel_speeds();
@@ -539,7 +562,7 @@ impl<'m> Twin<'m> {
                     let odom = handle.odometry().pose;
                     let est = estimate_pose(&handle);
                     let health = handle.health();
-                    telemetry.push(TelemetryRow {
+                    let row = TelemetryRow {
                         t,
                         robot: sc.robots[i].id.clone(),
                         x: pose.x,
@@ -562,8 +585,18 @@ impl<'m> Twin<'m> {
                         waypoint: controllers[i].next_waypoint(),
                         blocked: health.blocked,
                         contacts: health.contacts,
-                    });
+                    };
+                    if let Some(o) = observer.as_deref_mut() {
+                        o.on_telemetry(&row);
+                    }
+                    if opts.telemetry {
+                        telemetry.push(row);
+                    }
                 }
+            }
+            if let Some(o) = observer.as_deref_mut() {
+                events[observed_events..].iter().for_each(|e| o.on_event(e));
+                observed_events = events.len();
             }
             if step.is_multiple_of(1000) {
                 progress(t, sc.duration);

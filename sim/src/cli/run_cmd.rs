@@ -20,7 +20,8 @@ pub struct RunArgs {
     /// Print one JSON object instead of the human summary
     #[arg(long)]
     pub json: bool,
-    /// Repeat with seeds seed, seed+1, …, seed+N−1 (in parallel) and report rates
+    /// Repeat with seeds seed, seed+1, …, seed+N−1 (in parallel) and report rates; Rerun
+    /// (--rrd, --rerun…) records the first trial only
     #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=100_000))]
     pub trials: u64,
     /// Override the scenario's seed
@@ -29,6 +30,77 @@ pub struct RunArgs {
     /// No progress bar
     #[arg(long, short)]
     pub quiet: bool,
+    /// Stream the run to a Rerun viewer already running on this machine (127.0.0.1:9876; start
+    /// one with `rerun --bind 127.0.0.1`); see --rerun-url
+    #[arg(long)]
+    pub rerun: bool,
+    /// Spawn a Rerun viewer (bound to 127.0.0.1) and stream the run to it
+    #[arg(long)]
+    pub rerun_spawn: bool,
+    /// Stream to the Rerun viewer at this gRPC URL (implies --rerun)
+    #[arg(long, value_name = "URL")]
+    pub rerun_url: Option<String>,
+    /// Save a Rerun recording (.rrd) of the run; with --trials, of the first trial only.
+    /// Open it with `rerun FILE` (pip install rerun-sdk==0.36.3)
+    #[arg(long, value_name = "FILE")]
+    pub rrd: Option<PathBuf>,
+}
+
+impl RunArgs {
+    /// Whether any Rerun output was asked for.
+    fn wants_rerun(&self) -> bool {
+        self.rerun || self.rerun_spawn || self.rerun_url.is_some() || self.rrd.is_some()
+    }
+}
+
+/// Runs one trial, logged to Rerun when asked (the recording gets the static map first).
+#[cfg(feature = "rerun")]
+fn run_one(
+    twin: &Twin,
+    map: &FloorMap,
+    args: &RunArgs,
+    seed: u64,
+    opts: RunOptions,
+    progress: impl FnMut(f64, f64),
+) -> Result<RunOutput> {
+    use crate::rerun_log::{local_url, RerunLogger, RerunObserver, RerunSinks, DEFAULT_PORT};
+    if !args.wants_rerun() {
+        return Ok(twin.run(seed, opts, progress)?);
+    }
+    let sinks = RerunSinks {
+        connect: args
+            .rerun_url
+            .clone()
+            .or_else(|| args.rerun.then(|| local_url(DEFAULT_PORT))),
+        spawn: args.rerun_spawn,
+        rrd: args.rrd.clone(),
+    };
+    let sc = twin.scenario();
+    let mut logger = RerunLogger::open(&sinks, &format!("{} (seed {seed})", sc.name))?;
+    logger.log_static_map(map, &sc.field, &sc.robots, twin.plans())?;
+    let mut obs = RerunObserver {
+        logger,
+        error: None,
+    };
+    let out = twin.run_observed(seed, opts, Some(&mut obs), progress)?;
+    obs.finish()?;
+    Ok(out)
+}
+
+#[cfg(not(feature = "rerun"))]
+fn run_one(
+    twin: &Twin,
+    _map: &FloorMap,
+    args: &RunArgs,
+    seed: u64,
+    opts: RunOptions,
+    progress: impl FnMut(f64, f64),
+) -> Result<RunOutput> {
+    anyhow::ensure!(
+        !args.wants_rerun(),
+        "this acoustobots was built without Rerun (cargo feature `rerun`): --rerun, --rerun-spawn, --rerun-url and --rrd need it"
+    );
+    Ok(twin.run(seed, opts, progress)?)
 }
 
 /// Success rate and collisions over a set of trials (the paper's Table 1 columns).
@@ -141,7 +213,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
     if args.trials == 1 {
         let steps = (sc.duration * 10.0).ceil() as u64;
         let pb = bar(steps, args.quiet || args.json, "simulating (0.1 s)");
-        let out = twin.run(seed, RunOptions { telemetry }, |t, _| {
+        let out = run_one(&twin, &map, args, seed, RunOptions { telemetry }, |t, _| {
             pb.set_position((t * 10.0) as u64)
         })?;
         pb.finish_and_clear();
@@ -162,7 +234,12 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let results: Vec<Result<RunOutput>> = (0..args.trials)
         .into_par_iter()
         .map(|k| {
-            let out = twin.run(seed + k, RunOptions { telemetry }, |_, _| {})?;
+            // Only the first trial is logged to Rerun.
+            let out = if k == 0 {
+                run_one(&twin, &map, args, seed, RunOptions { telemetry }, |_, _| {})?
+            } else {
+                twin.run(seed + k, RunOptions { telemetry }, |_, _| {})?
+            };
             if let Some(dir) = &args.out {
                 write_outputs(&dir.join(format!("seed-{}", seed + k)), &out, telemetry)?;
             }

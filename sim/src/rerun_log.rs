@@ -1,0 +1,631 @@
+//! Rerun logging: a run, live in the Rerun viewer or saved as an .rrd recording (cargo feature
+//! `rerun`, on by default). `acoustobots run FILE --rerun | --rerun-spawn | --rrd FILE`.
+//!
+//! Everything is on the `sim_time` time line (simulated seconds). The static map is logged once;
+//! per robot, poses and time series are decimated to [`RerunRates`] (30 Hz by default) and the
+//! trail to 5 Hz; the last telemetry row of each robot is always logged ([`RerunLogger::finish`]).
+//! Entity paths (`<id>` is a robot's id; floor metres, x east, y north):
+//!
+//! | path | archetype | what |
+//! |---|---|---|
+//! | `world/floor` | Transform3D (static) | flips y so that north is up in the 2-D view |
+//! | `world/floor/phi` | Image (static) | the map: sea, land coloured by the field φ, one pixel per cell |
+//! | `world/floor/coast`, `world/floor/coast_3d` | LineStrips2D / 3D (static) | coastline polygons |
+//! | `world/floor/cities` | Points2D (static) | cities, labelled, radius by population |
+//! | `world/floor/plans/<id>` | LineStrips2D (static) | the planned path |
+//! | `world/floor/robots/<id>` | Transform3D | true pose: translation (x, y, 0), rotation θ about z |
+//! | `world/floor/robots/<id>/footprint`, `…/heading`, `…/body` | LineStrips2D, Arrows2D, Cylinders3D (static, robot frame) | the body |
+//! | `world/floor/trails/<id>` | LineStrips2D | the path driven so far |
+//! | `series/speed/<id>` | Scalars [cmd, actual] | m/s |
+//! | `series/turn_rate/<id>` | Scalars [cmd, actual] | rad/s |
+//! | `series/phi/<id>` | Scalars | φ at the true pose |
+//! | `events` | TextLog | notes, contacts (WARN when counted), waypoints, done |
+//!
+//! Reserved for the coupled bead/acoustics twin, one call each (their views are in the blueprint
+//! from [`blueprint`] with `acoustics = true`):
+//! [`RerunLogger::log_bead`] → `world/floor/robots/<id>/bead` and `…/focus` (Points3D in the robot
+//! frame, z up from the floor), [`RerunLogger::log_phases`] → `boards/<id>/phases` (8×8 Image),
+//! [`RerunLogger::log_heights`] → `series/height/<id>` [cmd, actual],
+//! [`RerunLogger::log_series`] with [`TRAP_MARGIN`] or [`PRESSURE`] → `series/trap_margin/<id>`,
+//! `series/pressure/<id>`.
+
+use crate::mapper::FloorMap;
+use crate::planner::RoutePlan;
+use crate::scenario::RobotSpec;
+use crate::telemetry_logger::{Event, TelemetryRow};
+use crate::twin::RunObserver;
+use anyhow::{Context, Result};
+use rerun::blueprint::{
+    Blueprint, BlueprintActivation, ContainerLike, Horizontal, Spatial2DView, Spatial3DView, Tabs,
+    TextLogView, TimeSeriesView, Vertical,
+};
+use rerun::RecordingStream;
+use std::collections::HashMap;
+use std::path::PathBuf;
+
+/// The time line everything is logged on (simulated seconds).
+pub const TIMELINE: &str = "sim_time";
+/// The application id recordings carry.
+pub const APP_ID: &str = "acoustobots";
+/// The port a Rerun viewer listens on by default.
+pub const DEFAULT_PORT: u16 = 9876;
+/// [`RerunLogger::log_series`] names for the coupled twin.
+pub const TRAP_MARGIN: &str = "trap_margin";
+pub const PRESSURE: &str = "pressure";
+
+/// Where a recording goes: any of a running viewer, a spawned one and a file.
+#[derive(Debug, Clone, Default)]
+pub struct RerunSinks {
+    /// A viewer's gRPC URL, e.g. `rerun+http://127.0.0.1:9876/proxy`.
+    pub connect: Option<String>,
+    /// Spawn a viewer (bound to 127.0.0.1) and stream to it.
+    pub spawn: bool,
+    /// Save an .rrd recording here.
+    pub rrd: Option<PathBuf>,
+}
+
+/// The URL of a viewer on this machine.
+pub fn local_url(port: u16) -> String {
+    format!("rerun+http://127.0.0.1:{port}/proxy")
+}
+
+/// How often each kind of data is logged, per robot, in simulated time (Hz).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RerunRates {
+    pub pose_hz: f64,
+    pub series_hz: f64,
+    pub trail_hz: f64,
+}
+
+impl Default for RerunRates {
+    fn default() -> Self {
+        Self {
+            pose_hz: 30.0,
+            series_hz: 30.0,
+            trail_hz: 5.0,
+        }
+    }
+}
+
+/// The trail keeps a point once the robot has moved this far from the last one (m).
+const TRAIL_SPACING: f64 = 0.01;
+
+const PALETTE: [[u8; 3]; 6] = [
+    [255, 99, 71],
+    [30, 144, 255],
+    [255, 215, 0],
+    [186, 85, 211],
+    [60, 179, 113],
+    [255, 140, 0],
+];
+
+fn color(i: usize) -> [u8; 3] {
+    PALETTE[i % PALETTE.len()]
+}
+
+/// A viridis-like colour map on [0, 1].
+fn viridis(x: f64) -> [u8; 3] {
+    const STOPS: [[f64; 3]; 5] = [
+        [68.0, 1.0, 84.0],
+        [59.0, 82.0, 139.0],
+        [33.0, 145.0, 140.0],
+        [94.0, 201.0, 98.0],
+        [253.0, 231.0, 37.0],
+    ];
+    let x = x.clamp(0.0, 1.0) * (STOPS.len() - 1) as f64;
+    let k = (x.floor() as usize).min(STOPS.len() - 2);
+    let f = x - k as f64;
+    let c = |j: usize| (STOPS[k][j] * (1.0 - f) + STOPS[k + 1][j] * f).round() as u8;
+    [c(0), c(1), c(2)]
+}
+
+/// The default layout: the floor map (2-D, with a 3-D tab for the bead) beside time series and
+/// the event log. `acoustics` adds the coupled twin's views (heights, trap margin, pressure,
+/// board phases).
+pub fn blueprint(acoustics: bool) -> Blueprint {
+    let series = |name: &str, path: &str| -> ContainerLike {
+        TimeSeriesView::new(name)
+            .with_origin(format!("series/{path}"))
+            .with_contents(["$origin/**"])
+            .into()
+    };
+    let mut plots = vec![
+        series("speed (m/s): cmd, actual", "speed"),
+        series("turn rate (rad/s): cmd, actual", "turn_rate"),
+        series("φ at the robot", "phi"),
+    ];
+    let mut spatial: Vec<ContainerLike> = vec![
+        Spatial2DView::new("floor map")
+            .with_origin("world")
+            .with_contents(["$origin/**"])
+            .into(),
+        Spatial3DView::new("3-D")
+            .with_origin("world/floor")
+            .with_contents(["$origin/**"])
+            .into(),
+    ];
+    if acoustics {
+        plots.push(series("bead height (m): cmd, actual", "height"));
+        plots.push(series("trap margin", TRAP_MARGIN));
+        plots.push(series("pressure (Pa)", PRESSURE));
+        spatial.push(
+            Spatial2DView::new("board phases")
+                .with_origin("boards")
+                .with_contents(["$origin/**"])
+                .into(),
+        );
+    }
+    Blueprint::new(Horizontal::new([
+        Vertical::new([
+            Tabs::new(spatial).into(),
+            TextLogView::new("events")
+                .with_origin("events")
+                .with_contents(["$origin/**"])
+                .into(),
+        ])
+        .with_row_shares([3.0, 1.0])
+        .into(),
+        Vertical::new(plots).into(),
+    ]))
+    .with_auto_views(false)
+}
+
+struct Track {
+    id: String,
+    next_pose: f64,
+    next_series: f64,
+    next_trail: f64,
+    trail: Vec<[f32; 2]>,
+    /// The latest row and whether its pose was logged.
+    last: Option<(TelemetryRow, bool)>,
+}
+
+/// Logs a run to Rerun. Feed it as a [`RunObserver`] to [`crate::twin::Twin::run_observed`].
+pub struct RerunLogger {
+    rec: RecordingStream,
+    rates: RerunRates,
+    tracks: Vec<Track>,
+    index: HashMap<String, usize>,
+}
+
+impl RerunLogger {
+    /// A recording to the given sinks (at least one), with the default layout.
+    pub fn open(sinks: &RerunSinks, recording_name: &str) -> Result<Self> {
+        let rec = rerun::RecordingStreamBuilder::new(APP_ID)
+            .recording_name(recording_name)
+            .buffered()
+            .context("starting a Rerun recording")?;
+        let mut out: Vec<Box<dyn rerun::sink::LogSink>> = Vec::new();
+        if let Some(path) = &sinks.rrd {
+            if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+                std::fs::create_dir_all(dir)
+                    .with_context(|| format!("creating folder {}", dir.display()))?;
+            }
+            out.push(Box::new(rerun::sink::FileSink::new(path).with_context(
+                || format!("creating recording {}", path.display()),
+            )?));
+        }
+        if sinks.spawn {
+            let opts = rerun::SpawnOptions {
+                extra_args: vec!["--bind".into(), "127.0.0.1".into()],
+                executable_path: viewer_executable(),
+                ..Default::default()
+            };
+            let info = rerun::spawn(&opts).context("spawning a Rerun viewer")?;
+            out.push(grpc_sink(&local_url(info.port))?);
+        }
+        if let Some(url) = &sinks.connect {
+            out.push(grpc_sink(url)?);
+        }
+        anyhow::ensure!(
+            !out.is_empty(),
+            "no Rerun sink: give --rerun, --rerun-spawn or --rrd"
+        );
+        rec.set_sinks(out);
+        blueprint(false)
+            .send(&rec, BlueprintActivation::default())
+            .context("sending the Rerun blueprint")?;
+        Ok(Self::new(rec, RerunRates::default()))
+    }
+
+    /// A logger on an existing recording stream.
+    pub fn new(rec: RecordingStream, rates: RerunRates) -> Self {
+        Self {
+            rec,
+            rates,
+            tracks: Vec::new(),
+            index: HashMap::new(),
+        }
+    }
+
+    /// The recording stream, for logging anything else.
+    pub fn recording(&self) -> &RecordingStream {
+        &self.rec
+    }
+
+    fn time(&self, t: f64) {
+        self.rec.set_duration_secs(TIMELINE, t);
+    }
+
+    /// The static scene: map image with φ, coast, cities, each robot's body and planned path.
+    pub fn log_static_map(
+        &mut self,
+        map: &FloorMap,
+        field: &str,
+        robots: &[RobotSpec],
+        plans: &[Option<RoutePlan>],
+    ) -> Result<()> {
+        let rec = &self.rec;
+        let grid = &map.grid;
+        let cell = grid.cell_size() as f32;
+        // y up in the 2-D view (whose own y points down): flip the floor frame.
+        rec.log_static(
+            "world/floor",
+            &rerun::Transform3D::from_scale([1.0, -1.0, 1.0]),
+        )?;
+        rec.log_static("world/floor", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
+        let phi = map.layer(field).unwrap_or_else(|| map.population());
+        let (cols, rows) = (grid.cols(), grid.rows());
+        let mut rgb = Vec::with_capacity(cols * rows * 3);
+        // Image row v sits at y = v·cell: grid rows from the south, as the layer stores them.
+        for r in 0..rows {
+            for c in 0..cols {
+                rgb.extend(if grid.is_free((c, r)) {
+                    viridis(phi.value((c, r)))
+                } else {
+                    [18, 36, 72]
+                });
+            }
+        }
+        rec.log_static(
+            "world/floor/phi",
+            &rerun::Transform3D::from_scale([cell, cell, 1.0]),
+        )?;
+        rec.log_static(
+            "world/floor/phi",
+            &rerun::Image::from_rgb24(rgb, [cols as u32, rows as u32]).with_draw_order(-10.0),
+        )?;
+        let rings: Vec<Vec<[f32; 2]>> = map
+            .coastline
+            .iter()
+            .flat_map(|p| std::iter::once(&p.exterior).chain(&p.holes))
+            .map(|ring| ring.iter().map(|q| [q[0] as f32, q[1] as f32]).collect())
+            .collect();
+        rec.log_static(
+            "world/floor/coast",
+            &rerun::LineStrips2D::new(rings.clone())
+                .with_colors([[230, 230, 230]])
+                .with_radii([0.004]),
+        )?;
+        rec.log_static(
+            "world/floor/coast_3d",
+            &rerun::LineStrips3D::new(
+                rings
+                    .iter()
+                    .map(|r| r.iter().map(|q| [q[0], q[1], 0.0]).collect::<Vec<_>>()),
+            )
+            .with_colors([[90, 140, 220]]),
+        )?;
+        let max_pop = map.cities.iter().map(|c| c.population).max().unwrap_or(1) as f64;
+        rec.log_static(
+            "world/floor/cities",
+            &rerun::Points2D::new(
+                map.cities
+                    .iter()
+                    .map(|c| [c.pos[0] as f32, c.pos[1] as f32]),
+            )
+            .with_radii(
+                map.cities
+                    .iter()
+                    .map(|c| (0.012 + 0.03 * (c.population as f64 / max_pop).sqrt()) as f32),
+            )
+            .with_labels(map.cities.iter().map(|c| c.name.clone()))
+            .with_colors([[255, 255, 255]]),
+        )?;
+        self.tracks.clear();
+        self.index.clear();
+        for (i, r) in robots.iter().enumerate() {
+            let rad = r.profile.footprint_radius as f32;
+            let base = format!("world/floor/robots/{}", r.id);
+            let circle: Vec<[f32; 2]> = (0..=48)
+                .map(|k| {
+                    let a = k as f32 / 48.0 * std::f32::consts::TAU;
+                    [rad * a.cos(), rad * a.sin()]
+                })
+                .collect();
+            rec.log_static(
+                format!("{base}/footprint"),
+                &rerun::LineStrips2D::new([circle])
+                    .with_colors([color(i)])
+                    .with_radii([0.006])
+                    .with_labels([r.id.clone()]),
+            )?;
+            rec.log_static(
+                format!("{base}/heading"),
+                &rerun::Arrows2D::from_vectors([[1.6 * rad, 0.0]])
+                    .with_colors([color(i)])
+                    .with_radii([0.008]),
+            )?;
+            rec.log_static(
+                format!("{base}/body"),
+                &rerun::Cylinders3D::from_lengths_and_radii([0.19], [rad])
+                    .with_centers([[0.0, 0.0, 0.095]])
+                    .with_colors([color(i)]),
+            )?;
+            rec.log_static(
+                format!("{base}/heading_3d"),
+                &rerun::Arrows3D::from_vectors([[1.6 * rad, 0.0, 0.0]])
+                    .with_origins([[0.0, 0.0, 0.19]])
+                    .with_colors([color(i)]),
+            )?;
+            if let Some(Some(plan)) = plans.get(i) {
+                rec.log_static(
+                    format!("world/floor/plans/{}", r.id),
+                    &rerun::LineStrips2D::new([plan
+                        .polyline()
+                        .iter()
+                        .map(|q| [q[0] as f32, q[1] as f32])
+                        .collect::<Vec<_>>()])
+                    .with_colors([color(i).map(|c| c / 2 + 64)])
+                    .with_radii([0.005]),
+                )?;
+            }
+            for (path, names) in [
+                ("speed", ["cmd", "actual"].as_slice()),
+                ("turn_rate", &["cmd", "actual"]),
+                ("phi", &["φ"]),
+            ] {
+                rec.log_static(
+                    format!("series/{path}/{}", r.id),
+                    &rerun::SeriesLines::new()
+                        .with_names(names.iter().map(|n| format!("{} {n}", r.id)))
+                        .with_colors(
+                            [color(i), color(i).map(|c| c / 2)]
+                                .into_iter()
+                                .take(names.len()),
+                        ),
+                )?;
+            }
+            self.index.insert(r.id.clone(), i);
+            self.tracks.push(Track {
+                id: r.id.clone(),
+                next_pose: 0.0,
+                next_series: 0.0,
+                next_trail: 0.0,
+                trail: Vec::new(),
+                last: None,
+            });
+        }
+        // The robots at their start poses, before the first step.
+        for r in robots {
+            self.time(0.0);
+            self.rec.log(
+                format!("world/floor/robots/{}", r.id),
+                &pose(r.start.x, r.start.y, r.start.theta),
+            )?;
+        }
+        Ok(())
+    }
+
+    fn log_pose(&mut self, k: usize, row: &TelemetryRow) -> Result<()> {
+        let tr = &mut self.tracks[k];
+        let p = [row.x as f32, row.y as f32];
+        if tr
+            .trail
+            .last()
+            .is_none_or(|q| ((q[0] - p[0]) as f64).hypot((q[1] - p[1]) as f64) >= TRAIL_SPACING)
+        {
+            tr.trail.push(p);
+        }
+        self.rec.log(
+            format!("world/floor/robots/{}", tr.id),
+            &pose(row.x, row.y, row.theta),
+        )?;
+        Ok(())
+    }
+
+    fn log_trail(&mut self, k: usize, row: &TelemetryRow) -> Result<()> {
+        let tr = &mut self.tracks[k];
+        let p = [row.x as f32, row.y as f32];
+        if tr.trail.last() != Some(&p) {
+            tr.trail.push(p);
+        }
+        self.rec.log(
+            format!("world/floor/trails/{}", tr.id),
+            &rerun::LineStrips2D::new([tr.trail.clone()])
+                .with_colors([color(k)])
+                .with_radii([0.004]),
+        )?;
+        Ok(())
+    }
+
+    /// One robot's telemetry row, decimated to the logger's rates.
+    pub fn log_step(&mut self, row: &TelemetryRow) -> Result<()> {
+        let Some(&k) = self.index.get(&row.robot) else {
+            return Ok(());
+        };
+        self.time(row.t);
+        let eps = 1e-9;
+        let mut posed = false;
+        if row.t + eps >= self.tracks[k].next_pose {
+            self.log_pose(k, row)?;
+            self.tracks[k].next_pose += 1.0 / self.rates.pose_hz;
+            posed = true;
+        }
+        if row.t + eps >= self.tracks[k].next_trail {
+            self.log_trail(k, row)?;
+            self.tracks[k].next_trail += 1.0 / self.rates.trail_hz;
+        }
+        if row.t + eps >= self.tracks[k].next_series {
+            let id = &self.tracks[k].id;
+            self.rec.log(
+                format!("series/speed/{id}"),
+                &rerun::Scalars::new([row.cmd_v, row.v]),
+            )?;
+            self.rec.log(
+                format!("series/turn_rate/{id}"),
+                &rerun::Scalars::new([row.cmd_w, row.w]),
+            )?;
+            self.rec
+                .log(format!("series/phi/{id}"), &rerun::Scalars::single(row.phi))?;
+            self.tracks[k].next_series += 1.0 / self.rates.series_hz;
+        }
+        self.tracks[k].last = Some((row.clone(), posed));
+        Ok(())
+    }
+
+    /// An event as a text log entry at its time.
+    pub fn log_event(&mut self, e: &Event) -> Result<()> {
+        self.time(e.t);
+        let level = match e.kind.as_str() {
+            "contact" if e.detail.ends_with("(same collision)") => rerun::TextLogLevel::DEBUG,
+            "contact" => rerun::TextLogLevel::WARN,
+            _ => rerun::TextLogLevel::INFO,
+        };
+        let who = if e.robot.is_empty() {
+            String::new()
+        } else {
+            format!("{}: ", e.robot)
+        };
+        self.rec.log(
+            "events",
+            &rerun::TextLog::new(format!("{who}{}: {}", e.kind, e.detail)).with_level(level),
+        )?;
+        Ok(())
+    }
+
+    /// The bead and the acoustic focus of robot `id` at `t`, in its frame (m, z up from the floor).
+    pub fn log_bead(&mut self, t: f64, id: &str, bead: [f64; 3], focus: [f64; 3]) -> Result<()> {
+        self.time(t);
+        let f = |p: [f64; 3]| [p[0] as f32, p[1] as f32, p[2] as f32];
+        let base = format!("world/floor/robots/{id}");
+        self.rec.log(
+            format!("{base}/bead"),
+            &rerun::Points3D::new([f(bead)])
+                .with_radii([0.004])
+                .with_colors([[240, 240, 240]]),
+        )?;
+        self.rec.log(
+            format!("{base}/focus"),
+            &rerun::Points3D::new([f(focus)])
+                .with_radii([0.002])
+                .with_colors([[255, 0, 255]]),
+        )?;
+        Ok(())
+    }
+
+    /// The board's 64 phases (rad, row-major 8×8) of robot `id` as an image, 0…2π → 0…255.
+    pub fn log_phases(&mut self, t: f64, id: &str, phases: &[f64; 64]) -> Result<()> {
+        self.time(t);
+        let tau = std::f64::consts::TAU;
+        let px: Vec<u8> = phases
+            .iter()
+            .map(|p| (p.rem_euclid(tau) / tau * 255.0).round() as u8)
+            .collect();
+        self.rec.log(
+            format!("boards/{id}/phases"),
+            &rerun::Image::from_l8(px, [8, 8]),
+        )?;
+        Ok(())
+    }
+
+    /// Commanded and actual bead height of robot `id` (m).
+    pub fn log_heights(&mut self, t: f64, id: &str, commanded: f64, actual: f64) -> Result<()> {
+        self.time(t);
+        self.rec.log(
+            format!("series/height/{id}"),
+            &rerun::Scalars::new([commanded, actual]),
+        )?;
+        Ok(())
+    }
+
+    /// Any scalar series of robot `id` at `series/<name>/<id>` ([`TRAP_MARGIN`], [`PRESSURE`]).
+    pub fn log_series(&mut self, t: f64, name: &str, id: &str, value: f64) -> Result<()> {
+        self.time(t);
+        self.rec.log(
+            format!("series/{name}/{id}"),
+            &rerun::Scalars::single(value),
+        )?;
+        Ok(())
+    }
+
+    /// Logs each robot's last row if decimation skipped it, then flushes the sinks.
+    pub fn finish(mut self) -> Result<()> {
+        for k in 0..self.tracks.len() {
+            if let Some((row, posed)) = self.tracks[k].last.take() {
+                self.time(row.t);
+                if !posed {
+                    self.log_pose(k, &row)?;
+                }
+                self.log_trail(k, &row)?;
+            }
+        }
+        self.rec
+            .flush_blocking()
+            .context("flushing the Rerun recording")?;
+        Ok(())
+    }
+}
+
+fn pose(x: f64, y: f64, theta: f64) -> rerun::Transform3D {
+    rerun::Transform3D::from_translation_rotation(
+        [x as f32, y as f32, 0.0],
+        rerun::RotationAxisAngle::new([0.0, 0.0, 1.0], rerun::Angle::from_radians(theta as f32)),
+    )
+}
+
+fn grpc_sink(url: &str) -> Result<Box<dyn rerun::sink::LogSink>> {
+    let uri = url.parse().with_context(|| {
+        format!("`{url}` is not a Rerun gRPC URL (rerun+http://HOST:PORT/proxy)")
+    })?;
+    Ok(Box::new(rerun::sink::GrpcSink::new(uri)))
+}
+
+/// The viewer to spawn: `rerun` on PATH, else the repository's .venv (scripts/setup-rerun-venv.sh).
+fn viewer_executable() -> Option<String> {
+    let on_path = std::env::var_os("PATH")
+        .is_some_and(|p| std::env::split_paths(&p).any(|d| d.join("rerun").is_file()));
+    if on_path {
+        return None;
+    }
+    [
+        ".venv/bin/rerun",
+        concat!(env!("CARGO_MANIFEST_DIR"), "/../.venv/bin/rerun"),
+    ]
+    .iter()
+    .map(PathBuf::from)
+    .find(|p| p.is_file())
+    .map(|p| p.display().to_string())
+}
+
+/// Errors in logging do not stop the run: the first is kept and reported at the end.
+pub struct RerunObserver {
+    pub logger: RerunLogger,
+    pub error: Option<anyhow::Error>,
+}
+
+impl RerunObserver {
+    fn keep(&mut self, r: Result<()>) {
+        if let (Err(e), None) = (r, &self.error) {
+            self.error = Some(e);
+        }
+    }
+    /// Flushes; the first logging error, if any.
+    pub fn finish(self) -> Result<()> {
+        if let Some(e) = self.error {
+            return Err(e);
+        }
+        self.logger.finish()
+    }
+}
+
+impl RunObserver for RerunObserver {
+    fn on_telemetry(&mut self, row: &TelemetryRow) {
+        let r = self.logger.log_step(row);
+        self.keep(r);
+    }
+    fn on_event(&mut self, event: &Event) {
+        let r = self.logger.log_event(event);
+        self.keep(r);
+    }
+}

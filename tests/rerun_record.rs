@@ -1,0 +1,91 @@
+//! A Rerun recording of the README's main job, read back with the official reader of the same
+//! version (PyPI rerun-sdk 0.36.3 in the repository's .venv, installed on first use by
+//! scripts/setup-rerun-venv.sh): `rerun rrd verify`, then tests/rerun_record.py checks entity
+//! paths, the sim_time time line and values against the run's telemetry and summary.
+#![cfg(feature = "rerun")]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// The venv with the reader: set up now if missing (needs network to PyPI the first time).
+fn reader_venv() -> PathBuf {
+    let script = workspace().join("scripts/setup-rerun-venv.sh");
+    let o = Command::new("bash")
+        .arg(&script)
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run {}: {e}", script.display()));
+    assert!(
+        o.status.success(),
+        "{} failed, so the recording cannot be read back with the official reader \
+         (python3 with venv and pip, and network to PyPI, are needed once): {}",
+        script.display(),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let venv = PathBuf::from(String::from_utf8_lossy(&o.stdout).trim());
+    assert!(
+        venv.join("bin/rerun").is_file(),
+        "no rerun in {}",
+        venv.display()
+    );
+    venv
+}
+
+#[test]
+fn recording_of_the_main_job_reads_back() {
+    let venv = reader_venv();
+    let dir = std::env::temp_dir().join(format!("acoustobots-test-rerun-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let rrd = dir.join("run.rrd");
+    let out = dir.join("out");
+    let o = Command::new(env!("CARGO_BIN_EXE_acoustobots"))
+        .current_dir(workspace())
+        .args([
+            "run",
+            "scenarios/london-liverpool-edinburgh.toml",
+            "-q",
+            "--rrd",
+        ])
+        .arg(&rrd)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("the acoustobots binary runs");
+    assert!(
+        o.status.success(),
+        "run --rrd failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(rrd.is_file(), "no recording at {}", rrd.display());
+
+    let verify = Command::new(venv.join("bin/rerun"))
+        .args(["rrd", "verify"])
+        .arg(&rrd)
+        .output()
+        .expect("rerun runs");
+    assert!(
+        verify.status.success(),
+        "rerun rrd verify: {}{}",
+        String::from_utf8_lossy(&verify.stdout),
+        String::from_utf8_lossy(&verify.stderr)
+    );
+
+    let check = Command::new(venv.join("bin/python"))
+        .arg(workspace().join("tests/rerun_record.py"))
+        .arg(&rrd)
+        .arg(&out)
+        .output()
+        .expect("python runs");
+    assert!(
+        check.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&check.stdout),
+        String::from_utf8_lossy(&check.stderr)
+    );
+    println!("{}", String::from_utf8_lossy(&check.stdout));
+    let _ = std::fs::remove_dir_all(&dir);
+}
