@@ -1,43 +1,117 @@
-//! Bead steps per second with the full 64-transducer force (and the raw field evaluation).
+//! Bead steps per second with the full 64-transducer force, exact and cached (fast) paths, and
+//! the raw field evaluation. Prints steps/s and the real-time factor first (1 s of simulated
+//! time per run, bead released 0.5 mm off a 2 cm trap on an array moving at 0.1 m/s; median of
+//! 7 runs after one warm-up run, which also fills the cache), then the criterion figures.
 //!
 //!     cargo bench -p acoustics --bench bead
 use acoustics::*;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use nalgebra::Vector3;
 use std::hint::black_box;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
-fn bench(c: &mut Criterion) {
+fn motion(t: f64) -> PoseState {
+    PoseState {
+        position: Vector3::new(0.1 * t, 0.0, 0.0),
+        velocity: Vector3::new(0.1, 0.0, 0.0),
+        ..PoseState::at_rest(Vector3::zeros())
+    }
+}
+
+struct Setup {
+    board: Board,
+    model: Acoustic,
+    bead: Particle,
+    trap: Trap,
+    eq: f64,
+}
+
+fn setup() -> Setup {
     let board = Board::acoustobots_8x8();
     let model = Acoustic::default();
     let bead = Particle::eps(0.001);
     let mut tm = TrapModel::new(board.clone(), model, bead, Signature::default()).unwrap();
     let (trap, eq) = tm.plan(0.02).unwrap();
+    Setup {
+        board,
+        model,
+        bead,
+        trap,
+        eq,
+    }
+}
+
+fn make_sim(s: &Setup, cfg: BeadConfig) -> BeadSim {
+    let st = BeadSim::release_in_array(&motion, 0.0, [0.0005, 0.0, s.eq]);
+    let mut sim = BeadSim::new(&s.board, &s.model, &s.bead, &s.trap.activations, cfg, st).unwrap();
+    sim.capture_centre = [0.0, 0.0, s.eq];
+    sim
+}
+
+/// Steps/s and real-time factor for 1 s of simulated time.
+fn report(s: &Setup) {
+    println!("bead steps per second, 1 s simulated per run, median of 7 (one core):");
+    println!("| path | integrator | dt | µs/step | steps/s | real-time factor |");
+    println!("|---|---|---|---|---|---|");
+    for integ in [Integrator::VelocityVerlet, Integrator::Rk4] {
+        for (name, exact) in [("exact", true), ("fast (cached)", false)] {
+            let mut cfg = BeadConfig::for_model(&s.model);
+            cfg.integrator = integ;
+            if exact {
+                cfg = cfg.exact();
+            }
+            let mut sim = make_sim(s, cfg);
+            let mut times = Vec::new();
+            for run in 0..8 {
+                sim.reset(BeadSim::release_in_array(&motion, 0.0, [0.0005, 0.0, s.eq]));
+                let t0 = Instant::now();
+                let d = sim.run_until(1.0, &motion).unwrap();
+                let el = t0.elapsed().as_secs_f64();
+                assert!(d.is_none(), "bead dropped in the benchmark");
+                if run > 0 {
+                    times.push(el);
+                }
+            }
+            times.sort_by(|a, b| a.partial_cmp(b).unwrap());
+            let med = times[times.len() / 2];
+            let steps = (1.0 / cfg.dt).round();
+            println!(
+                "| {name} | {integ:?} | {:.1} ms | {:.3} | {:.0} | {:.0}× |",
+                cfg.dt * 1e3,
+                med / steps * 1e6,
+                steps / med,
+                1.0 / med
+            );
+        }
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    let s = setup();
+    report(&s);
     let mut g = c.benchmark_group("bead");
     g.measurement_time(Duration::from_secs(2))
         .warm_up_time(Duration::from_millis(500));
     g.throughput(Throughput::Elements(1));
     g.bench_function("field_derivs_64", |b| {
-        b.iter(|| black_box(trap.field.derivs(black_box([0.0005, 0.0, eq]))))
+        b.iter(|| black_box(s.trap.field.derivs(black_box([0.0005, 0.0, s.eq]))))
     });
-    let motion = |t: f64| PoseState {
-        position: Vector3::new(0.1 * t, 0.0, 0.0),
-        velocity: Vector3::new(0.1, 0.0, 0.0),
-        ..PoseState::at_rest(Vector3::zeros())
-    };
     for integ in [Integrator::VelocityVerlet, Integrator::Rk4] {
-        let mut cfg = BeadConfig::for_model(&model);
-        cfg.integrator = integ;
-        let st = BeadSim::release_in_array(&motion, 0.0, [0.0005, 0.0, eq]);
-        let mut sim = BeadSim::new(&board, &model, &bead, &trap.activations, cfg, st).unwrap();
-        sim.capture_centre = [0.0, 0.0, eq];
-        g.bench_function(format!("step_{integ:?}"), |b| {
-            b.iter(|| {
-                if sim.step(&motion).unwrap().is_some() {
-                    sim.reset(BeadSim::release_in_array(&motion, 0.0, [0.0005, 0.0, eq]));
-                }
-            })
-        });
+        for (name, exact) in [("exact", true), ("fast", false)] {
+            let mut cfg = BeadConfig::for_model(&s.model);
+            cfg.integrator = integ;
+            if exact {
+                cfg = cfg.exact();
+            }
+            let mut sim = make_sim(&s, cfg);
+            g.bench_function(format!("step_{name}_{integ:?}"), |b| {
+                b.iter(|| {
+                    if sim.step(&motion).unwrap().is_some() || sim.state.t > 1.0 {
+                        sim.reset(BeadSim::release_in_array(&motion, 0.0, [0.0005, 0.0, s.eq]));
+                    }
+                })
+            });
+        }
     }
     g.finish();
 }

@@ -15,6 +15,18 @@
 //!   oscillation; stable for ω·dt < 2 (trap frequencies ≲ 3 kHz at 0.1 ms; real traps ~10–200 Hz).
 //! - [`Integrator::Rk4`]: classical 4th order, four force evaluations per step.
 //!
+//! Force evaluation ([`BeadConfig::force_eval`]):
+//! - [`ForceEval::Cached`] (default): the radiation force of the board's own field comes from a
+//!   lazily filled lattice, interpolated tricubically ([`crate::force_cache`]); it is cleared
+//!   when the activations change (set_activations with equal activations changes nothing), used
+//!   only after `warmup_evals` evaluations with unchanged activations, and bypassed near the
+//!   transducers and whenever neighbours are present.
+//! - [`ForceEval::Exact`]: the analytic sum over the transducers at every evaluation.
+//!
+//! Neighbouring boards ([`BeadSim::set_neighbours`]): their transducers, already expressed in this
+//! bead's array frame, add coherently to the field (same frequency); the Gor'kov force uses the
+//! total p, ∇p and Hessian (evaluated directly while any neighbour is set).
+//!
 //! The bead is "dropped" when it touches the board (array-frame z ≤ radius) or leaves the capture
 //! region around the trap centre (defaults: λ/2 laterally and axially), with the time and cause.
 
@@ -23,7 +35,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::board::Board;
 use crate::error::{AcousticsError, Result};
-use crate::field::{Activation, ArrayField};
+use crate::field::{Activation, ArrayField, FieldDerivs};
+use crate::force_cache::{ForceCache, ForceCacheConfig, ForceCacheStats};
 use crate::gorkov::{Gorkov, Particle};
 use crate::medium::Acoustic;
 use crate::trap::G0;
@@ -105,6 +118,33 @@ impl Integrator {
     }
 }
 
+/// How the radiation force is evaluated.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", tag = "kind")]
+pub enum ForceEval {
+    /// The analytic sum over every transducer at each evaluation.
+    Exact,
+    /// The lazily filled, tricubically interpolated lattice ([`crate::force_cache`]).
+    Cached(ForceCacheConfig),
+}
+
+impl Default for ForceEval {
+    fn default() -> Self {
+        ForceEval::Cached(ForceCacheConfig::default())
+    }
+}
+
+/// A neighbouring board as seen from this bead's array: its transducers' positions and unit
+/// normals *in this bead's array frame* (the caller transforms them), optional channel gains
+/// (1 when `None`), and what each transducer emits.
+#[derive(Debug, Clone, Copy)]
+pub struct NeighbourBoard<'a> {
+    pub positions: &'a [[f64; 3]],
+    pub normals: &'a [[f64; 3]],
+    pub gains: Option<&'a [f64]>,
+    pub activations: &'a [Activation],
+}
+
 /// Bead simulation settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct BeadConfig {
@@ -118,10 +158,14 @@ pub struct BeadConfig {
     pub capture_axial: f64,
     /// Include drag.
     pub drag: bool,
+    /// Radiation-force evaluation: cached lattice (default) or exact.
+    #[serde(default)]
+    pub force_eval: ForceEval,
 }
 
 impl BeadConfig {
-    /// Defaults for a model: dt 0.1 ms, Verlet, g = 9.80665 down, capture λ/2.
+    /// Defaults for a model: dt 0.1 ms, Verlet, g = 9.80665 down, capture λ/2, cached force
+    /// (lattice λ/48).
     pub fn for_model(model: &Acoustic) -> Self {
         let l = model.wavelength();
         BeadConfig {
@@ -131,6 +175,15 @@ impl BeadConfig {
             capture_lateral: 0.5 * l,
             capture_axial: 0.5 * l,
             drag: true,
+            force_eval: ForceEval::Cached(ForceCacheConfig::for_wavelength(l)),
+        }
+    }
+
+    /// The same settings with the exact force path.
+    pub fn exact(self) -> Self {
+        BeadConfig {
+            force_eval: ForceEval::Exact,
+            ..self
         }
     }
 }
@@ -180,6 +233,14 @@ pub struct BeadSim {
     pub state: BeadState,
     acc: Option<Vector3<f64>>,
     dropped: Option<Dropped>,
+    model: Acoustic,
+    activations: Vec<Activation>,
+    cache: ForceCache,
+    /// Force evaluations since the activations last changed (saturates at the warm-up).
+    steady_evals: u32,
+    /// Neighbour fields; the first `n_neighbours` are active (storage is reused).
+    neighbours: Vec<ArrayField>,
+    n_neighbours: usize,
 }
 
 impl BeadSim {
@@ -220,14 +281,103 @@ impl BeadSim {
             state,
             acc: None,
             dropped: None,
+            model: *model,
+            activations: activations.to_vec(),
+            cache: ForceCache::new(match config.force_eval {
+                ForceEval::Cached(c) => c,
+                ForceEval::Exact => ForceCacheConfig::for_wavelength(model.wavelength()),
+            }),
+            steady_evals: 0,
+            neighbours: Vec::new(),
+            n_neighbours: 0,
         })
     }
 
-    /// New activations (e.g. from the controller). No allocation.
+    /// New activations (e.g. from the controller). No allocation. Activations equal to the
+    /// current ones change nothing (the force cache and the kept acceleration stay valid).
     pub fn set_activations(&mut self, activations: &[Activation]) -> Result<()> {
+        if activations == self.activations.as_slice() {
+            return Ok(());
+        }
         self.field.set_activations(activations)?;
+        self.activations.clear();
+        self.activations.extend_from_slice(activations);
+        self.cache.clear();
+        self.steady_evals = 0;
         self.acc = None;
         Ok(())
+    }
+
+    /// Sets the neighbouring boards whose fields this bead also feels (replacing the previous
+    /// set; `&[]` removes them). Positions and normals must be in this bead's array frame; call
+    /// it each step with the neighbours as they are at the *end* of the coming step (t + dt).
+    /// Storage is reused: no allocation once the sizes have been seen. While any neighbour is set
+    /// the force is evaluated directly (the cache of the own field is kept for later).
+    pub fn set_neighbours(&mut self, boards: &[NeighbourBoard<'_>]) -> Result<()> {
+        for (i, b) in boards.iter().enumerate() {
+            if i < self.neighbours.len() {
+                self.neighbours[i].set_sources(b.positions, b.normals, b.gains, b.activations)?;
+            } else {
+                self.neighbours.push(ArrayField::from_sources(
+                    &self.model,
+                    b.positions,
+                    b.normals,
+                    b.gains,
+                    b.activations,
+                )?);
+            }
+        }
+        self.n_neighbours = boards.len();
+        Ok(())
+    }
+
+    /// The active neighbour fields.
+    pub fn neighbours(&self) -> &[ArrayField] {
+        &self.neighbours[..self.n_neighbours]
+    }
+
+    /// Force-cache counters (interpolations, node evaluations, …).
+    pub fn cache_stats(&self) -> ForceCacheStats {
+        self.cache.stats()
+    }
+
+    /// p, ∇p and Hessian of the total field (own board + neighbours) at an array-frame point.
+    pub fn total_derivs(&self, r: [f64; 3]) -> FieldDerivs {
+        let mut d = self.field.derivs(r);
+        for n in self.neighbours() {
+            d += n.derivs(r);
+        }
+        d
+    }
+
+    /// Radiation force (array frame) at `r` as the step uses it (cache when enabled and warm).
+    pub fn radiation_force_fast(&mut self, r: [f64; 3]) -> [f64; 3] {
+        if self.n_neighbours > 0 {
+            return self.gorkov.force(&self.total_derivs(r));
+        }
+        match self.config.force_eval {
+            ForceEval::Exact => self.gorkov.force(&self.field.derivs(r)),
+            ForceEval::Cached(cfg) => {
+                if *self.cache.config() != cfg {
+                    self.cache = ForceCache::new(cfg);
+                }
+                if self.steady_evals < cfg.warmup_evals {
+                    self.steady_evals += 1;
+                    self.gorkov.force(&self.field.derivs(r))
+                } else {
+                    self.cache.force(&self.field, &self.gorkov, r)
+                }
+            }
+        }
+    }
+
+    /// World acceleration as the step uses it.
+    #[inline]
+    fn accel(&mut self, pose: &PoseState, x: Vector3<f64>, v: Vector3<f64>) -> Vector3<f64> {
+        let ra = pose.to_array(x);
+        let fa = Vector3::from(self.radiation_force_fast([ra.x, ra.y, ra.z]));
+        let fw = pose.orientation * fa;
+        self.gravity + (fw + self.drag(v)) / self.mass
     }
 
     /// Restarts from `state`: clears the drop event and the cached acceleration.
@@ -258,18 +408,28 @@ impl BeadSim {
         -self.drag_coef * (1.0 + 0.15 * re.powf(0.687)) * v
     }
 
-    /// World acceleration at (t, x, v).
+    /// World acceleration at (t, x, v), exact force (own board + neighbours).
     #[inline]
     pub fn acceleration(&self, pose: &PoseState, x: Vector3<f64>, v: Vector3<f64>) -> Vector3<f64> {
         let ra = pose.to_array(x);
-        let fa = Vector3::from(self.gorkov.force(&self.field.derivs([ra.x, ra.y, ra.z])));
+        let fa = Vector3::from(self.gorkov.force(&self.total_derivs([ra.x, ra.y, ra.z])));
         let fw = pose.orientation * fa;
         self.gravity + (fw + self.drag(v)) / self.mass
     }
 
-    /// Radiation force (array frame) at an array-frame point.
+    /// Radiation force (array frame) at an array-frame point, exact (own board + neighbours).
     pub fn radiation_force(&self, r: [f64; 3]) -> Result<[f64; 3]> {
-        self.gorkov.force_at(&self.field, r)
+        if self.n_neighbours == 0 {
+            return self.gorkov.force_at(&self.field, r);
+        }
+        let f = self.gorkov.force(&self.total_derivs(r));
+        if f.iter().all(|v| v.is_finite()) {
+            Ok(f)
+        } else {
+            Err(AcousticsError::NonFinite {
+                context: format!("radiation force at {r:?}"),
+            })
+        }
     }
 
     /// One step of `config.dt`. Returns the drop event when the bead is (or already was) lost.
@@ -287,12 +447,12 @@ impl BeadSim {
             Integrator::VelocityVerlet => {
                 let a0 = match self.acc {
                     Some(a) => a,
-                    None => self.acceleration(&motion.pose_at(t), x, v),
+                    None => self.accel(&motion.pose_at(t), x, v),
                 };
                 let vh = v + 0.5 * dt * a0;
                 let x1 = x + dt * vh;
                 let v_pred = v + dt * a0;
-                let a1 = self.acceleration(&motion.pose_at(t + dt), x1, v_pred);
+                let a1 = self.accel(&motion.pose_at(t + dt), x1, v_pred);
                 let v1 = vh + 0.5 * dt * a1;
                 self.acc = Some(a1);
                 (x1, v1)
@@ -301,13 +461,13 @@ impl BeadSim {
                 let p0 = motion.pose_at(t);
                 let ph = motion.pose_at(t + 0.5 * dt);
                 let p1 = motion.pose_at(t + dt);
-                let k1v = self.acceleration(&p0, x, v);
+                let k1v = self.accel(&p0, x, v);
                 let k1x = v;
-                let k2v = self.acceleration(&ph, x + 0.5 * dt * k1x, v + 0.5 * dt * k1v);
+                let k2v = self.accel(&ph, x + 0.5 * dt * k1x, v + 0.5 * dt * k1v);
                 let k2x = v + 0.5 * dt * k1v;
-                let k3v = self.acceleration(&ph, x + 0.5 * dt * k2x, v + 0.5 * dt * k2v);
+                let k3v = self.accel(&ph, x + 0.5 * dt * k2x, v + 0.5 * dt * k2v);
                 let k3x = v + 0.5 * dt * k2v;
-                let k4v = self.acceleration(&p1, x + dt * k3x, v + dt * k3v);
+                let k4v = self.accel(&p1, x + dt * k3x, v + dt * k3v);
                 let k4x = v + dt * k3v;
                 (
                     x + dt / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x),

@@ -6,9 +6,84 @@
 //! double precision); J2, J3 by upward recurrence for x ≥ 1 and by their power series below,
 //! where the recurrence would cancel.
 
+/// Terms of the power series kept (q < [`Q_SERIES`]).
+const N_SERIES: usize = 20;
+
+/// Below this q = x² (x < 4) the power series is used; above it, `puruspe`'s J0, J1.
+///
+/// Error bound of the series on [0, 16): the first dropped term of G is
+/// 4²⁰/(20!·21!) < 1e-19, and rounding in Horner's scheme is bounded by
+/// u·Σ|terms| ≤ 1.1e-16 · 2·I1(4)/4 ≈ 5.4e-16 absolute (I1 the modified Bessel function, the
+/// series with all signs positive); G', G'' are smaller still. |G| ≤ 1, so this is ~1e-15 of the
+/// on-axis value. `directivity_q_reference` (puruspe + power series below x = 1, the original
+/// implementation) agrees to 2e-15 over the range (test in field.rs of the tests).
+pub const Q_SERIES: f64 = 16.0;
+
+/// Coefficients c_m of G = Σ c_m wᵐ, w = −q/4: 1/(m!(m+1)!), and of G', G'' likewise.
+const fn series_coefs(n: usize, scale: f64) -> [f64; N_SERIES] {
+    // 1/(m!(m+n)!) · scale
+    let mut c = [0.0; N_SERIES];
+    let mut fact_m = 1.0;
+    let mut fact_mn = 1.0;
+    let mut i = 1;
+    while i <= n {
+        fact_mn *= i as f64;
+        i += 1;
+    }
+    let mut m = 0;
+    while m < N_SERIES {
+        c[m] = scale / (fact_m * fact_mn);
+        fact_m *= (m + 1) as f64;
+        fact_mn *= (m + 1 + n) as f64;
+        m += 1;
+    }
+    c
+}
+
+const C_G: [f64; N_SERIES] = series_coefs(1, 1.0);
+const C_G1: [f64; N_SERIES] = series_coefs(2, -0.25);
+const C_G2: [f64; N_SERIES] = series_coefs(3, 1.0 / 16.0);
+
 /// (G, dG/dq, d²G/dq²) at q = x² ≥ 0.
+///
+/// q < 16: the power series by Horner (three polynomials of degree 19, ~60 fused mult-adds, no
+/// branches or libm calls); above, `puruspe` as before.
 #[inline]
 pub fn directivity_q(q: f64) -> (f64, f64, f64) {
+    let q = q.max(0.0);
+    if q < Q_SERIES {
+        let w = -0.25 * q;
+        let (mut g, mut g1, mut g2) = (C_G[N_SERIES - 1], C_G1[N_SERIES - 1], C_G2[N_SERIES - 1]);
+        for m in (0..N_SERIES - 1).rev() {
+            g = g * w + C_G[m];
+            g1 = g1 * w + C_G1[m];
+            g2 = g2 * w + C_G2[m];
+        }
+        (g, g1, g2)
+    } else {
+        directivity_q_reference(q)
+    }
+}
+
+/// G(q) alone (see [`directivity_q`]).
+#[inline]
+pub fn directivity_g(q: f64) -> f64 {
+    let q = q.max(0.0);
+    if q < Q_SERIES {
+        let w = -0.25 * q;
+        let mut g = C_G[N_SERIES - 1];
+        for m in (0..N_SERIES - 1).rev() {
+            g = g * w + C_G[m];
+        }
+        g
+    } else {
+        directivity(q.sqrt())
+    }
+}
+
+/// The original (G, G', G'') evaluation: power series (12 terms) for q < 1, J0/J1 from `puruspe`
+/// with upward recurrence above. Kept as the reference for [`directivity_q`].
+pub fn directivity_q_reference(q: f64) -> (f64, f64, f64) {
     let q = q.max(0.0);
     if q < 1.0 {
         // Power series in w = q/4: J_n(x)/xⁿ = Σ (−w)^m / (2ⁿ m! (m+n)!).
@@ -48,5 +123,31 @@ pub fn directivity(x: f64) -> f64 {
         1.0
     } else {
         2.0 * puruspe::Jn(1, x.abs()) / x.abs()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The Horner series agrees with the puruspe-based reference over the whole series range
+    /// and just above it (G, G', G'' absolute; |G| ≤ 1, |G'| ≤ 1/8, |G''| ≤ 1/96).
+    #[test]
+    fn series_matches_reference() {
+        let mut worst = [0.0f64; 3];
+        for i in 0..=20_000 {
+            let q = 16.5 * i as f64 / 20_000.0;
+            let a = directivity_q(q);
+            let b = directivity_q_reference(q);
+            worst[0] = worst[0].max((a.0 - b.0).abs());
+            worst[1] = worst[1].max((a.1 - b.1).abs());
+            worst[2] = worst[2].max((a.2 - b.2).abs());
+            assert!((directivity_g(q) - a.0).abs() < 1e-15);
+        }
+        println!(
+            "series vs reference, worst |ΔG|, |ΔG'|, |ΔG''| = {:.2e} {:.2e} {:.2e}",
+            worst[0], worst[1], worst[2]
+        );
+        assert!(worst.iter().all(|&w| w < 1e-14), "{worst:?}");
     }
 }

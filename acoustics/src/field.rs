@@ -13,7 +13,7 @@ use nalgebra::Complex;
 use serde::{Deserialize, Serialize};
 
 use crate::board::Board;
-use crate::directivity::directivity_q;
+use crate::directivity::{directivity_g, directivity_q};
 use crate::error::{AcousticsError, Result};
 use crate::medium::Acoustic;
 
@@ -65,6 +65,27 @@ impl FieldDerivs {
     }
 }
 
+impl std::ops::AddAssign for FieldDerivs {
+    /// Coherent superposition (same frequency): p, ∇p and the Hessian add.
+    fn add_assign(&mut self, o: FieldDerivs) {
+        self.p += o.p;
+        for i in 0..3 {
+            self.grad[i] += o.grad[i];
+            for j in 0..3 {
+                self.hess[i][j] += o.hess[i][j];
+            }
+        }
+    }
+}
+
+impl std::ops::Add for FieldDerivs {
+    type Output = FieldDerivs;
+    fn add(mut self, o: FieldDerivs) -> FieldDerivs {
+        self += o;
+        self
+    }
+}
+
 /// A board with its activations, precomputed for fast evaluation (structure of arrays).
 #[derive(Debug, Clone)]
 pub struct ArrayField {
@@ -97,6 +118,102 @@ impl ArrayField {
         };
         f.set_activations(activations)?;
         Ok(f)
+    }
+
+    /// The field of a bare list of sources (e.g. a neighbouring board with its transducers
+    /// already expressed in this frame): positions (m), unit normals, optional channel gains
+    /// (1 when `None`) and activations, all of one length. Same model as [`ArrayField::new`].
+    pub fn from_sources(
+        model: &Acoustic,
+        positions: &[[f64; 3]],
+        normals: &[[f64; 3]],
+        gains: Option<&[f64]>,
+        activations: &[Activation],
+    ) -> Result<Self> {
+        model.validate()?;
+        let k = model.wavenumber();
+        let a = model.transducer.piston_radius;
+        let mut f = ArrayField {
+            k,
+            ka2: (k * a) * (k * a),
+            pos: Vec::new(),
+            normal: Vec::new(),
+            gain: Vec::new(),
+            p_ref: model.transducer.p_ref,
+            coef: Vec::new(),
+            min_d2: 1e-18,
+        };
+        f.set_sources(positions, normals, gains, activations)?;
+        Ok(f)
+    }
+
+    /// Replaces every source (positions, normals, gains, activations), reusing the storage:
+    /// no allocation once the capacity suffices. Normals are normalised here.
+    pub fn set_sources(
+        &mut self,
+        positions: &[[f64; 3]],
+        normals: &[[f64; 3]],
+        gains: Option<&[f64]>,
+        activations: &[Activation],
+    ) -> Result<()> {
+        let n = positions.len();
+        for (context, got) in [
+            ("normals vs positions", normals.len()),
+            ("activations vs positions", activations.len()),
+            ("gains vs positions", gains.map_or(n, |g| g.len())),
+        ] {
+            if got != n {
+                return Err(AcousticsError::LengthMismatch {
+                    context,
+                    expected: n,
+                    got,
+                });
+            }
+        }
+        for (i, (p, nv)) in positions.iter().zip(normals).enumerate() {
+            if !p.iter().chain(nv.iter()).all(|v| v.is_finite()) {
+                return Err(AcousticsError::NonFinite {
+                    context: format!("source {i} position/normal"),
+                });
+            }
+            let l2 = nv[0] * nv[0] + nv[1] * nv[1] + nv[2] * nv[2];
+            if l2 < 1e-24 {
+                return Err(AcousticsError::InvalidParameter {
+                    name: "source normal",
+                    value: l2.sqrt(),
+                    reason: "must be non-zero",
+                });
+            }
+        }
+        if let Some(g) = gains {
+            if let Some(&bad) = g.iter().find(|&&g| !(g.is_finite() && g >= 0.0)) {
+                return Err(AcousticsError::InvalidParameter {
+                    name: "source gain",
+                    value: bad,
+                    reason: "must be finite and ≥ 0",
+                });
+            }
+        }
+        self.pos.clear();
+        self.pos.extend_from_slice(positions);
+        self.normal.clear();
+        self.normal.extend(normals.iter().map(|nv| {
+            let l = (nv[0] * nv[0] + nv[1] * nv[1] + nv[2] * nv[2]).sqrt();
+            [nv[0] / l, nv[1] / l, nv[2] / l]
+        }));
+        self.gain.clear();
+        match gains {
+            Some(g) => self.gain.extend_from_slice(g),
+            None => self.gain.resize(n, 1.0),
+        }
+        self.coef.clear();
+        self.coef.resize(n, C64::new(0.0, 0.0));
+        self.set_activations(activations)
+    }
+
+    /// Transducer positions (this field's frame), m.
+    pub fn positions(&self) -> &[[f64; 3]] {
+        &self.pos
     }
 
     /// Replaces the activations (no allocation).
@@ -153,11 +270,7 @@ impl ArrayField {
         let d = d2.sqrt();
         let z = n[0] * rx + n[1] * ry + n[2] * rz;
         let q = self.ka2 * (1.0 - z * z / d2);
-        let g = if q < 1.0 {
-            directivity_q(q).0
-        } else {
-            crate::directivity::directivity(q.sqrt())
-        };
+        let g = directivity_g(q);
         C64::from_polar(g / d, self.k * d)
     }
 

@@ -7,6 +7,7 @@
 //! - [`gspat`]: GS-PAT and the naive focus; [`signature`]: twin, vortex, none.
 //! - [`frame`]: quantisation and the board's wire frame.
 //! - [`trap`]: the trap planner (focus for a height, what can be held).
+//! - [`force_cache`]: the lazily filled, interpolated force lattice (the bead's fast path).
 //! - [`bead`]: the bead's dynamics in the world frame, with drop detection.
 //! - [`controller`]: the acoustic controller (height command → phases).
 
@@ -16,6 +17,7 @@ pub mod controller;
 pub mod directivity;
 pub mod error;
 pub mod field;
+pub mod force_cache;
 pub mod frame;
 pub mod gorkov;
 pub mod gspat;
@@ -24,13 +26,14 @@ pub mod signature;
 pub mod trap;
 
 pub use bead::{
-    ArrayMotion, BeadConfig, BeadSim, BeadState, DropCause, Dropped, Integrator, PoseState,
-    StaticArray,
+    ArrayMotion, BeadConfig, BeadSim, BeadState, DropCause, Dropped, ForceEval, Integrator,
+    NeighbourBoard, PoseState, StaticArray,
 };
 pub use board::{Board, FrameFormat, Transducer};
 pub use controller::{AcousticController, ControllerConfig, PhaseUpdate};
 pub use error::{AcousticsError, Result};
 pub use field::{Activation, ArrayField, FieldDerivs, C64};
+pub use force_cache::{ForceCache, ForceCacheConfig, ForceCacheStats};
 pub use frame::{dequantise, quantise, wire_frame, QuantiseOptions, Quantised};
 pub use gorkov::{Gorkov, Particle};
 pub use gspat::{AmplitudeMode, GsPat, GsPatOptions};

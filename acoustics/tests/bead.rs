@@ -84,7 +84,10 @@ fn released_off_equilibrium_returns_with_the_stiffness_period() {
     }
 }
 
-/// Error against a 16× smaller step falls at the integrator's order.
+/// Error against a 16× smaller step falls at the integrator's order. On the exact (analytic,
+/// C∞) force: the cached lattice interpolant is only C0 across cells (derivative jumps
+/// O((kh)³)), which caps RK4's observed order near 2.5 at errors of ~1e-9 m; Verlet keeps 2.0
+/// either way (see fast_path.rs for the cached path's accuracy against the exact one).
 #[test]
 fn integrator_error_falls_at_its_order() {
     for integ in [Integrator::VelocityVerlet, Integrator::Rk4] {
@@ -92,6 +95,7 @@ fn integrator_error_falls_at_its_order() {
             let (mut sim, _, _) = setup(|c| {
                 c.dt = dt;
                 c.integrator = integ;
+                c.force_eval = ForceEval::Exact;
             });
             sim.state.position.x = 0.0005;
             sim.run_until(0.05, &still()).unwrap();

@@ -1,0 +1,279 @@
+//! A lazily filled lattice of the radiation force for fixed activations, interpolated
+//! tricubically: the fast path of the bead's dynamics.
+//!
+//! The force F(r) of one board with fixed activations is a smooth function of the array-frame
+//! point (it varies on the scale 1/k ≈ 1.4 mm at 40 kHz). The cache samples it, with the exact
+//! analytic evaluation ([`Gorkov::force`] of [`ArrayField::derivs`]), on the lattice h·(i, j, k)
+//! (i, j, k integers; fixed in the array frame, independent of the bead) *only where it is
+//! needed*, and interpolates inside a cell with the tensor-product cubic Lagrange polynomial on
+//! the 4×4×4 nodes around it: error O((k h)⁴) — measured (tests/fast_path.rs, 1 mm EPS,
+//! AcoustoBots 8×8, random points within ±2 mm of the equilibrium): at the default h = λ/48 ≈
+//! 0.18 mm the worst |ΔF| is 1.8e-3 of the bead's weight (1 cm trap; 9.6e-4 at 2 cm, 1.5e-4 at
+//! 4 cm); λ/32 gives 4.9e-3, λ/24 1.5e-2 (fourth order). The interpolant is
+//! continuous across cells (its derivative jumps by O((k h)³)).
+//!
+//! Cost: one interpolation is ~250 flops (≈ 0.1 µs) against ~64× that for the direct sum; a new
+//! cell costs up to 64 direct evaluations (nodes are shared between neighbouring cells, so a bead
+//! that stays in its trap fills a few hundred nodes once). Cells whose stencil comes within
+//! `min_distance` of a transducer are evaluated directly (the near field varies faster than the
+//! lattice resolves). The caller ([`crate::bead::BeadSim`]) clears the cache when the
+//! activations change.
+
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+use serde::{Deserialize, Serialize};
+
+use crate::field::ArrayField;
+use crate::gorkov::Gorkov;
+
+/// Settings of the force cache.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ForceCacheConfig {
+    /// Lattice spacing, m. Default λ/48 (0.179 mm at 40 kHz).
+    pub spacing: f64,
+    /// Cells whose 4×4×4 stencil comes closer than this to any source are evaluated directly, m.
+    pub min_distance: f64,
+    /// Force evaluations with unchanged activations before the cache is used (the cost of one
+    /// cell): while the controller is still moving the focus the direct path is cheaper.
+    pub warmup_evals: u32,
+    /// Nodes kept at most (24 B each + map overhead); the lattice is cleared when exceeded.
+    pub max_nodes: usize,
+}
+
+impl Default for ForceCacheConfig {
+    fn default() -> Self {
+        ForceCacheConfig::for_wavelength(343.0 / 40_000.0)
+    }
+}
+
+impl ForceCacheConfig {
+    /// Defaults scaled to a wavelength: spacing λ/48, `min_distance` λ/2, warm-up 64, 200 k nodes.
+    pub fn for_wavelength(lambda: f64) -> Self {
+        ForceCacheConfig {
+            spacing: lambda / 48.0,
+            min_distance: 0.5 * lambda,
+            warmup_evals: 64,
+            max_nodes: 200_000,
+        }
+    }
+}
+
+/// Counters, for benchmarks and tests.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ForceCacheStats {
+    /// Interpolated evaluations.
+    pub interpolated: u64,
+    /// Direct evaluations at lattice nodes (the filling cost).
+    pub node_evals: u64,
+    /// Cells entered (stencils gathered).
+    pub cells: u64,
+    /// Evaluations that fell back to the direct sum (near a source).
+    pub direct: u64,
+    /// Times the lattice was cleared.
+    pub clears: u64,
+}
+
+/// FxHash-style hasher for lattice keys (three i32): one multiply per word.
+#[derive(Default, Clone, Copy)]
+pub struct NodeHasher(u64);
+
+impl Hasher for NodeHasher {
+    #[inline]
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    #[inline]
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(b as u64);
+        }
+    }
+    #[inline]
+    fn write_i32(&mut self, i: i32) {
+        self.write_u64(i as u32 as u64);
+    }
+    #[inline]
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+    #[inline]
+    fn write_usize(&mut self, v: usize) {
+        self.write_u64(v as u64);
+    }
+}
+
+type NodeMap = HashMap<[i32; 3], [f64; 3], BuildHasherDefault<NodeHasher>>;
+
+#[derive(Debug, Clone)]
+struct Cell {
+    idx: [i32; 3],
+    direct: bool,
+    /// Node forces, index (a·4 + b)·4 + c for offsets (a, b, c) − 1 along x, y, z.
+    v: Box<[[f64; 3]; 64]>,
+}
+
+/// The lattice and the current cell.
+#[derive(Debug, Clone)]
+pub struct ForceCache {
+    config: ForceCacheConfig,
+    inv_h: f64,
+    nodes: NodeMap,
+    cell: Option<Cell>,
+    stats: ForceCacheStats,
+}
+
+/// Lagrange cubic weights on the nodes −1, 0, 1, 2 at f ∈ [0, 1).
+#[inline(always)]
+fn weights(f: f64) -> [f64; 4] {
+    let fm1 = f - 1.0;
+    let fm2 = f - 2.0;
+    let fp1 = f + 1.0;
+    let a = f * fm1;
+    [
+        -a * fm2 * (1.0 / 6.0),
+        fp1 * fm1 * fm2 * 0.5,
+        -fp1 * f * fm2 * 0.5,
+        fp1 * a * (1.0 / 6.0),
+    ]
+}
+
+impl ForceCache {
+    /// An empty cache.
+    pub fn new(config: ForceCacheConfig) -> Self {
+        ForceCache {
+            config,
+            inv_h: 1.0 / config.spacing,
+            nodes: NodeMap::default(),
+            cell: None,
+            stats: ForceCacheStats::default(),
+        }
+    }
+
+    /// Settings.
+    pub fn config(&self) -> &ForceCacheConfig {
+        &self.config
+    }
+
+    /// Counters since construction.
+    pub fn stats(&self) -> ForceCacheStats {
+        self.stats
+    }
+
+    /// Nodes stored.
+    pub fn len(&self) -> usize {
+        self.nodes.len()
+    }
+
+    /// True when no node is stored.
+    pub fn is_empty(&self) -> bool {
+        self.nodes.is_empty()
+    }
+
+    /// Forgets every node (keeps the memory). Call when the field changes.
+    pub fn clear(&mut self) {
+        if !self.nodes.is_empty() || self.cell.is_some() {
+            self.stats.clears += 1;
+        }
+        self.nodes.clear();
+        self.cell = None;
+    }
+
+    /// Force at the array-frame point `r` (N): interpolated, or direct near a source.
+    #[inline]
+    pub fn force(&mut self, field: &ArrayField, gorkov: &Gorkov, r: [f64; 3]) -> [f64; 3] {
+        let s = [r[0] * self.inv_h, r[1] * self.inv_h, r[2] * self.inv_h];
+        let fl = [s[0].floor(), s[1].floor(), s[2].floor()];
+        if !fl.iter().all(|v| v.abs() < 1e9) {
+            // Far outside any sensible lattice (or NaN): the direct path reports it as is.
+            self.stats.direct += 1;
+            return gorkov.force(&field.derivs(r));
+        }
+        let idx = [fl[0] as i32, fl[1] as i32, fl[2] as i32];
+        let cell = match &self.cell {
+            Some(c) if c.idx == idx => c,
+            _ => {
+                self.enter(field, gorkov, idx);
+                self.cell.as_ref().expect("cell just built")
+            }
+        };
+        if cell.direct {
+            self.stats.direct += 1;
+            return gorkov.force(&field.derivs(r));
+        }
+        self.stats.interpolated += 1;
+        let wx = weights(s[0] - fl[0]);
+        let wy = weights(s[1] - fl[1]);
+        let wz = weights(s[2] - fl[2]);
+        let v = &cell.v;
+        let mut out = [0.0; 3];
+        for (a, &wa) in wx.iter().enumerate() {
+            let mut ya = [0.0; 3];
+            for (b, &wb) in wy.iter().enumerate() {
+                let base = (a * 4 + b) * 4;
+                let mut zb = [0.0; 3];
+                for (c, &wc) in wz.iter().enumerate() {
+                    let n = &v[base + c];
+                    zb[0] += wc * n[0];
+                    zb[1] += wc * n[1];
+                    zb[2] += wc * n[2];
+                }
+                ya[0] += wb * zb[0];
+                ya[1] += wb * zb[1];
+                ya[2] += wb * zb[2];
+            }
+            out[0] += wa * ya[0];
+            out[1] += wa * ya[1];
+            out[2] += wa * ya[2];
+        }
+        out
+    }
+
+    /// Makes `idx` the current cell, computing the nodes it lacks.
+    fn enter(&mut self, field: &ArrayField, gorkov: &Gorkov, idx: [i32; 3]) {
+        self.stats.cells += 1;
+        let h = self.config.spacing;
+        let centre = [
+            (idx[0] as f64 + 0.5) * h,
+            (idx[1] as f64 + 0.5) * h,
+            (idx[2] as f64 + 0.5) * h,
+        ];
+        // The stencil spans ±2h about the centre: half-diagonal 2√3·h.
+        let reach = self.config.min_distance + 2.0 * 3f64.sqrt() * h;
+        let near = field.positions().iter().any(|p| {
+            let d2 = (centre[0] - p[0]).powi(2)
+                + (centre[1] - p[1]).powi(2)
+                + (centre[2] - p[2]).powi(2);
+            d2 < reach * reach
+        });
+        let mut v = match self.cell.take() {
+            Some(c) => c.v,
+            None => Box::new([[0.0; 3]; 64]),
+        };
+        if !near {
+            if self.nodes.len() + 64 > self.config.max_nodes {
+                self.clear();
+            }
+            for a in 0..4 {
+                for b in 0..4 {
+                    for c in 0..4 {
+                        let key = [idx[0] + a - 1, idx[1] + b - 1, idx[2] + c - 1];
+                        let stats = &mut self.stats;
+                        let f = *self.nodes.entry(key).or_insert_with(|| {
+                            stats.node_evals += 1;
+                            let r = [key[0] as f64 * h, key[1] as f64 * h, key[2] as f64 * h];
+                            gorkov.force(&field.derivs(r))
+                        });
+                        v[((a * 4 + b) * 4 + c) as usize] = f;
+                    }
+                }
+            }
+        }
+        self.cell = Some(Cell {
+            idx,
+            direct: near,
+            v,
+        });
+    }
+}

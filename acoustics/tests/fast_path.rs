@@ -1,0 +1,308 @@
+//! The fast (cached, interpolated) force path agrees with the exact one; neighbouring boards add
+//! coherently.
+use acoustics::*;
+use nalgebra::Vector3;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn trap_at(h: f64) -> (Board, Acoustic, Particle, Trap, f64) {
+    let board = Board::acoustobots_8x8();
+    let model = Acoustic::default();
+    let bead = Particle::eps(0.001);
+    let mut tm = TrapModel::new(board.clone(), model, bead, Signature::default()).unwrap();
+    let (trap, eq) = tm.plan(h).unwrap();
+    (board, model, bead, trap, eq)
+}
+
+fn weight(p: &Particle) -> f64 {
+    p.mass() * 9.80665
+}
+
+/// Worst |F_cache − F_exact| / (m g) over random points within ±`half` of the equilibrium.
+fn worst_force_error(h: f64, cfg: ForceCacheConfig, half: f64, n: usize) -> f64 {
+    let (_b, model, bead, trap, eq) = trap_at(h);
+    let g = Gorkov::new(&bead, &model).unwrap();
+    let mut cache = ForceCache::new(cfg);
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let mut worst = 0.0f64;
+    for _ in 0..n {
+        let r = [
+            rng.random_range(-half..half),
+            rng.random_range(-half..half),
+            eq + rng.random_range(-half..half),
+        ];
+        let fc = cache.force(&trap.field, &g, r);
+        let fe = g.force(&trap.field.derivs(r));
+        let e =
+            ((fc[0] - fe[0]).powi(2) + (fc[1] - fe[1]).powi(2) + (fc[2] - fe[2]).powi(2)).sqrt();
+        worst = worst.max(e);
+    }
+    worst / weight(&bead)
+}
+
+#[test]
+fn cached_force_matches_exact_within_0_3_percent_of_weight() {
+    let lambda = Acoustic::default().wavelength();
+    for div in [16.0, 24.0, 32.0, 48.0] {
+        let cfg = ForceCacheConfig {
+            spacing: lambda / div,
+            ..ForceCacheConfig::default()
+        };
+        let e = worst_force_error(0.02, cfg, 1.5e-3, 400);
+        println!("h = λ/{div}: worst |ΔF|/mg = {e:.2e} (2 cm trap, ±1.5 mm)");
+    }
+    let mut worst = 0.0f64;
+    for h in [0.01, 0.02, 0.03, 0.04] {
+        let e = worst_force_error(h, ForceCacheConfig::default(), 2e-3, 2000);
+        println!("default h = λ/48, trap {h} m, ±2 mm: worst |ΔF|/mg = {e:.2e}");
+        worst = worst.max(e);
+    }
+    assert!(worst < 3e-3, "{worst}"); // measured 1.8e-3 (1 cm trap)
+}
+
+fn sim(h: f64, cfg: BeadConfig, off: [f64; 3]) -> (BeadSim, f64) {
+    let (board, model, bead, trap, eq) = trap_at(h);
+    let st = BeadState {
+        t: 0.0,
+        position: Vector3::new(off[0], off[1], eq + off[2]),
+        velocity: Vector3::zeros(),
+    };
+    let mut s = BeadSim::new(&board, &model, &bead, &trap.activations, cfg, st).unwrap();
+    s.capture_centre = [0.0, 0.0, eq];
+    (s, eq)
+}
+
+/// Worst position difference between the fast and exact paths over 1 s.
+fn trajectory_gap(h: f64, off: [f64; 3], motion: &impl ArrayMotion, drag: bool) -> (f64, f64) {
+    let model = Acoustic::default();
+    let mut c = BeadConfig::for_model(&model);
+    c.drag = drag;
+    let (mut fast, _) = sim(h, c, off);
+    let (mut exact, _) = sim(h, c.exact(), off);
+    fast.state = BeadSim::release_in_array(motion, 0.0, fast.state.position.into());
+    exact.state = fast.state;
+    let mut gap = 0.0f64;
+    let mut amp = 0.0f64;
+    let eq = fast.capture_centre;
+    while exact.state.t < 1.0 - 1e-9 {
+        assert!(fast.step(motion).unwrap().is_none(), "fast path dropped");
+        assert!(exact.step(motion).unwrap().is_none(), "exact path dropped");
+        gap = gap.max((fast.state.position - exact.state.position).norm());
+        let ra = exact.position_in_array(motion);
+        amp = amp.max((ra - Vector3::from(eq)).norm());
+    }
+    let st = fast.cache_stats();
+    println!(
+        "trap {h} m, offset {off:?}, drag {drag}: 1 s gap {gap:.2e} m (excursion {amp:.2e} m); cache {st:?}"
+    );
+    assert!(st.interpolated > 9_000, "cache not used: {st:?}");
+    (gap, amp)
+}
+
+#[test]
+fn trajectory_over_one_second_matches_exact() {
+    let still = StaticArray(PoseState::at_rest(Vector3::zeros()));
+    let moving = |t: f64| PoseState {
+        position: Vector3::new(0.1 * t, 0.0, 0.0),
+        velocity: Vector3::new(0.1, 0.0, 0.0),
+        ..PoseState::at_rest(Vector3::zeros())
+    };
+    for (h, off, drag) in [
+        (0.02, [5e-4, 0.0, 0.0], true),
+        (0.02, [5e-4, 3e-4, 2e-4], false),
+        (0.03, [0.0, 5e-4, 2e-4], false),
+    ] {
+        let (gap, amp) = trajectory_gap(h, off, &still, drag);
+        assert!(gap < 1e-5 && gap < 0.02 * amp, "gap {gap} of {amp}");
+    }
+    let (gap, amp) = trajectory_gap(0.02, [5e-4, 0.0, 0.0], &moving, true);
+    assert!(gap < 1e-5 && gap < 0.02 * amp, "gap {gap} of {amp}");
+}
+
+#[test]
+fn equal_activations_keep_the_cache_and_new_ones_clear_it() {
+    let model = Acoustic::default();
+    let (mut s, eq) = sim(0.02, BeadConfig::for_model(&model), [3e-4, 0.0, 0.0]);
+    let still = StaticArray(PoseState::at_rest(Vector3::zeros()));
+    s.run_until(0.05, &still).unwrap();
+    let before = s.cache_stats();
+    assert!(before.interpolated > 0 && before.clears == 0);
+    // The same activations, as a fresh vector (what the controller sends when the quantised
+    // phases did not change): nothing is cleared.
+    let (_b, _m, _p, trap, _) = trap_at(0.02);
+    s.set_activations(&trap.activations.clone()).unwrap();
+    assert_eq!(s.cache_stats().clears, 0);
+    // New activations (a trap 1 mm higher): cleared, warm-up again, force = the new exact force.
+    let (_b, _m, _p, trap2, _) = trap_at(0.021);
+    s.set_activations(&trap2.activations).unwrap();
+    assert_eq!(s.cache_stats().clears, 1);
+    let g = Gorkov::new(&Particle::eps(0.001), &model).unwrap();
+    let r = [1e-4, 2e-4, eq];
+    for _ in 0..200 {
+        let f = s.radiation_force_fast(r);
+        let e = g.force(&trap2.field.derivs(r));
+        let d = ((f[0] - e[0]).powi(2) + (f[1] - e[1]).powi(2) + (f[2] - e[2]).powi(2)).sqrt();
+        assert!(d < 1e-3 * weight(&Particle::eps(0.001)), "{d}");
+    }
+}
+
+#[test]
+fn exact_switch_reproduces_the_direct_sum_bit_for_bit() {
+    let model = Acoustic::default();
+    let (mut s, eq) = sim(
+        0.02,
+        BeadConfig::for_model(&model).exact(),
+        [3e-4, 0.0, 0.0],
+    );
+    let (_b, _m, bead, trap, _) = trap_at(0.02);
+    let g = Gorkov::new(&bead, &model).unwrap();
+    for i in 0..100 {
+        let r = [1e-5 * i as f64, 0.0, eq];
+        assert_eq!(s.radiation_force_fast(r), g.force(&trap.field.derivs(r)));
+    }
+    assert_eq!(s.cache_stats(), ForceCacheStats::default());
+}
+
+/// Transducers of `board` moved by `shift` and rotated about x by `angle`.
+fn placed(board: &Board, angle: f64, shift: [f64; 3]) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
+    let (s, c) = angle.sin_cos();
+    let rot = |v: [f64; 3]| [v[0], c * v[1] - s * v[2], s * v[1] + c * v[2]];
+    board
+        .transducers
+        .iter()
+        .map(|t| {
+            let p = rot(t.position);
+            (
+                (p[0] + shift[0], p[1] + shift[1], p[2] + shift[2]),
+                rot(t.normal),
+            )
+        })
+        .map(|((x, y, z), n)| ([x, y, z], n))
+        .unzip()
+}
+
+fn union_board(own: &Board, pos: &[[f64; 3]], nor: &[[f64; 3]]) -> Board {
+    let mut b = own.clone();
+    b.name = "union".into();
+    for (p, n) in pos.iter().zip(nor) {
+        b.transducers.push(Transducer {
+            position: *p,
+            normal: *n,
+            phase_offset: 0.0,
+            amplitude_gain: 1.0,
+        });
+    }
+    b
+}
+
+#[test]
+fn neighbours_sum_coherently_like_one_array_over_the_union() {
+    let (board, model, bead, trap, eq) = trap_at(0.02);
+    let g = Gorkov::new(&bead, &model).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    // Facing board 6 cm above (rotated by π about x), and a side-by-side board 8 cm along y.
+    let cases = [
+        (std::f64::consts::PI, [0.0, 0.0, 0.06]),
+        (0.0, [0.0, 0.08, 0.0]),
+    ];
+    for (angle, shift) in cases {
+        let (pos, nor) = placed(&board, angle, shift);
+        let acts: Vec<Activation> = (0..pos.len())
+            .map(|_| Activation {
+                amplitude: rng.random_range(0.2..1.0),
+                phase: rng.random_range(0.0..std::f64::consts::TAU),
+            })
+            .collect();
+        let cfg = BeadConfig::for_model(&model);
+        let st = BeadState {
+            t: 0.0,
+            position: Vector3::new(0.0, 0.0, eq),
+            velocity: Vector3::zeros(),
+        };
+        let mut s = BeadSim::new(&board, &model, &bead, &trap.activations, cfg, st).unwrap();
+        s.set_neighbours(&[NeighbourBoard {
+            positions: &pos,
+            normals: &nor,
+            gains: None,
+            activations: &acts,
+        }])
+        .unwrap();
+        let ub = union_board(&board, &pos, &nor);
+        let all: Vec<Activation> = trap.activations.iter().chain(&acts).copied().collect();
+        let uf = ArrayField::new(&ub, &model, &all).unwrap();
+        let mut worst = 0.0f64;
+        let mut change = 0.0f64;
+        for _ in 0..50 {
+            let r = [
+                rng.random_range(-0.01..0.01),
+                rng.random_range(-0.01..0.01),
+                rng.random_range(0.01..0.04),
+            ];
+            let d1 = s.total_derivs(r);
+            let d2 = uf.derivs(r);
+            worst = worst.max((d1.p - d2.p).norm() / d2.p.norm());
+            let f1 = s.radiation_force_fast(r);
+            let f2 = g.force(&d2);
+            let f0 = g.force(&trap.field.derivs(r));
+            let n2 = (f2[0].powi(2) + f2[1].powi(2) + f2[2].powi(2)).sqrt();
+            for i in 0..3 {
+                worst = worst.max((f1[i] - f2[i]).abs() / n2);
+                change = change.max((f1[i] - f0[i]).abs() / weight(&bead));
+            }
+            for i in 0..3 {
+                worst = worst.max((d1.grad[i] - d2.grad[i]).norm() / (d2.p.norm() * 733.0));
+            }
+        }
+        println!("neighbour {angle:.2} rad {shift:?}: worst relative diff vs union {worst:.2e}; force change up to {change:.2} mg");
+        assert!(worst < 1e-12, "{worst}");
+        assert!(change > 0.1, "a near neighbour should matter: {change}");
+        // Removing the neighbours gives back the own field.
+        s.set_neighbours(&[]).unwrap();
+        assert_eq!(
+            s.total_derivs([0.0, 0.0, eq]),
+            trap.field.derivs([0.0, 0.0, eq])
+        );
+    }
+}
+
+#[test]
+fn a_far_neighbour_changes_nothing_measurable() {
+    let (board, model, bead, trap, eq) = trap_at(0.02);
+    // The same board with the same trap, 20 m away along x, facing the bead (normal −x).
+    let rot = |v: [f64; 3]| [-v[2], v[1], v[0]];
+    let pos: Vec<[f64; 3]> = board
+        .transducers
+        .iter()
+        .map(|t| {
+            let p = rot(t.position);
+            [p[0] + 20.0, p[1], p[2] + eq]
+        })
+        .collect();
+    let nor: Vec<[f64; 3]> = board.transducers.iter().map(|t| rot(t.normal)).collect();
+    let st = BeadState {
+        t: 0.0,
+        position: Vector3::new(0.0, 0.0, eq),
+        velocity: Vector3::zeros(),
+    };
+    let mut s = BeadSim::new(
+        &board,
+        &model,
+        &bead,
+        &trap.activations,
+        BeadConfig::for_model(&model),
+        st,
+    )
+    .unwrap();
+    let f0 = s.radiation_force([2e-4, 0.0, eq]).unwrap();
+    s.set_neighbours(&[NeighbourBoard {
+        positions: &pos,
+        normals: &nor,
+        gains: None,
+        activations: &trap.activations,
+    }])
+    .unwrap();
+    let f1 = s.radiation_force([2e-4, 0.0, eq]).unwrap();
+    let d = (0..3).map(|i| (f1[i] - f0[i]).abs()).fold(0.0, f64::max) / weight(&bead);
+    println!("neighbour 20 m away: force change {d:.2e} of the weight");
+    assert!(d < 1e-3, "{d}");
+}
