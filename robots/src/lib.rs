@@ -12,5 +12,5 @@ pub use base_ctrl::{AxisLimits, AxisState, BaseCtrl};
 pub use profile::{ProfileError, ProfileOverrides, RobotProfile};
 pub use sim_backend::{
     ContactEvent, ContactKind, MocapConfig, OdometryNoise, SimRobotConfig, SimWorld,
-    SimWorldConfig, WorldError,
+    SimWorldConfig, StepMotion, WorldError,
 };

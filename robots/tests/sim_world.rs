@@ -169,3 +169,45 @@ fn a_robot_stopped_at_the_coast_can_back_away_and_turn() {
     );
     assert!(!w.robot(0).health().blocked);
 }
+
+#[test]
+fn motion_is_continuous_across_steps_and_ends_at_the_world_pose() {
+    let mut w = SimWorld::new(
+        SimWorldConfig::default(),
+        &[],
+        vec![burger("a", 1.0, 1.0, 0.0)],
+        5,
+    )
+    .unwrap();
+    let mut prev: Option<StepMotion> = None;
+    for k in 0..300 {
+        let cmd = if k < 150 {
+            Twist { v: 0.22, w: 1.5 }
+        } else {
+            Twist { v: -0.1, w: -2.0 }
+        };
+        w.robot(0).send_cmd(cmd).unwrap();
+        w.step();
+        let m = *w.last_motion(0);
+        let end = m.pose_at(m.t0 + m.dt);
+        assert!(
+            end.distance_to(w.true_pose(0).xy()) < 1e-12
+                && (end.theta - w.true_pose(0).theta).abs() < 1e-12
+        );
+        if let Some(p) = prev {
+            // Pose and velocity join up at the step boundary.
+            let (a, b) = (p.pose_at(p.t0 + p.dt), m.pose_at(m.t0));
+            assert!(a.distance_to(b.xy()) < 1e-12);
+            let (va, vb) = (p.velocity_at(p.t0 + p.dt), m.velocity_at(m.t0));
+            assert!((va.v - vb.v).abs() < 1e-12 && (va.w - vb.w).abs() < 1e-12);
+            // Position is the integral of velocity: compare with fine quadrature of the mid-step pose.
+            let mid = m.pose_at(m.t0 + 0.5 * m.dt);
+            let q = m
+                .start
+                .advanced(m.velocity_at(m.t0 + 0.125 * m.dt), 0.25 * m.dt);
+            let q = q.advanced(m.velocity_at(m.t0 + 0.375 * m.dt), 0.25 * m.dt);
+            assert!(mid.distance_to(q.xy()) < 1e-7, "{mid:?} vs {q:?}");
+        }
+        prev = Some(m);
+    }
+}

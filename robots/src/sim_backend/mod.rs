@@ -92,14 +92,79 @@ pub struct ContactEvent {
     pub speed: f64,
 }
 
+/// The motion of a robot during one step: speed and turn rate change linearly from `v0` to `v1`
+/// (base_ctrl's acceleration is constant within its step), so pose and velocity are continuous
+/// across steps; heading is exact, position second-order in the step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepMotion {
+    pub t0: f64,
+    pub dt: f64,
+    pub start: Pose2,
+    pub v0: Twist,
+    pub v1: Twist,
+}
+
+impl StepMotion {
+    fn at_rest(t0: f64, dt: f64, start: Pose2) -> Self {
+        Self {
+            t0,
+            dt,
+            start,
+            v0: Twist::default(),
+            v1: Twist::default(),
+        }
+    }
+    fn fraction(&self, t: f64) -> f64 {
+        if self.dt > 0.0 {
+            ((t - self.t0) / self.dt).clamp(0.0, 1.0)
+        } else {
+            1.0
+        }
+    }
+    /// Pose at time `t` within the step (clamped to it).
+    pub fn pose_at(&self, t: f64) -> Pose2 {
+        let u = self.fraction(t);
+        // The mean twist over [t0, t] of a linearly changing twist.
+        let mean = Twist {
+            v: self.v0.v + 0.5 * u * (self.v1.v - self.v0.v),
+            w: self.v0.w + 0.5 * u * (self.v1.w - self.v0.w),
+        };
+        self.start.advanced(mean, u * self.dt)
+    }
+    /// Body velocity at time `t` within the step.
+    pub fn velocity_at(&self, t: f64) -> Twist {
+        let u = self.fraction(t);
+        Twist {
+            v: self.v0.v + u * (self.v1.v - self.v0.v),
+            w: self.v0.w + u * (self.v1.w - self.v0.w),
+        }
+    }
+    /// Body acceleration during the step (constant).
+    pub fn acceleration(&self) -> Twist {
+        if self.dt > 0.0 {
+            Twist {
+                v: (self.v1.v - self.v0.v) / self.dt,
+                w: (self.v1.w - self.v0.w) / self.dt,
+            }
+        } else {
+            Twist::default()
+        }
+    }
+    fn end(&self) -> Pose2 {
+        self.pose_at(self.t0 + self.dt)
+    }
+}
+
 struct SimRobot {
     cfg: SimRobotConfig,
     base: BaseCtrl,
     body: RigidBodyHandle,
     collider: ColliderHandle,
     pose: Pose2,
-    /// Body velocity driven during the last step (zero if the step was refused).
+    /// Body velocity at the end of the last step (zero if the step was refused).
     vel: Twist,
+    /// The last step's motion.
+    motion: StepMotion,
     blocked: bool,
     /// Speed of the refused step, if the last step was refused (m/s).
     hit_speed: f64,
@@ -218,6 +283,7 @@ impl SimWorld {
                 collider,
                 pose: s,
                 vel: Twist::default(),
+                motion: StepMotion::at_rest(0.0, cfg.dt, s),
                 blocked: false,
                 hit_speed: 0.0,
                 contacts: 0,
@@ -248,7 +314,7 @@ impl SimWorld {
         world.events.clear();
         // The first mocap sample is at t = 0.
         for r in &mut world.robots {
-            r.mocap.sample_step(0.0, 0.0, r.pose, Twist::default());
+            r.mocap.sample_step(0.0, 0.0, &r.motion);
         }
         Ok(world)
     }
@@ -278,13 +344,12 @@ impl SimWorld {
     pub fn true_pose(&self, i: usize) -> Pose2 {
         self.robots[i].pose
     }
-    /// Ground-truth pose at any time inside the current step, on the arc being driven: the
-    /// continuous pose other models (the bead) sample between steps.
-    pub fn true_pose_at(&self, i: usize, t: f64) -> Pose2 {
-        let r = &self.robots[i];
-        r.pose.advanced(r.vel, t - self.t)
+    /// The motion of robot `i` during the last step: ground-truth pose and velocity at any
+    /// time inside it, continuous across steps; what other models (the bead) sample.
+    pub fn last_motion(&self, i: usize) -> &StepMotion {
+        &self.robots[i].motion
     }
-    /// Body velocity during the last step.
+    /// Body velocity at the end of the last step.
     pub fn true_velocity(&self, i: usize) -> Twist {
         self.robots[i].vel
     }
@@ -348,8 +413,16 @@ impl SimWorld {
         let t1 = (self.steps + 1) as f64 * dt;
         let starts: Vec<Pose2> = self.robots.iter().map(|r| r.pose).collect();
         for r in &mut self.robots {
+            let v0 = r.vel;
             r.vel = r.base.update(dt);
-            let next = r.pose.advanced(r.vel, dt);
+            r.motion = StepMotion {
+                t0,
+                dt,
+                start: r.pose,
+                v0,
+                v1: r.vel,
+            };
+            let next = r.motion.end();
             if let Some(b) = self.physics.bodies.get_mut(r.body) {
                 b.set_position(rapier_pose(next), true);
             }
@@ -368,6 +441,7 @@ impl SimWorld {
             if hit.is_some() {
                 r.pose = starts[i];
                 r.vel = Twist::default();
+                r.motion = StepMotion::at_rest(t0, dt, starts[i]);
                 r.base.halt();
                 if let Some(b) = self.physics.bodies.get_mut(r.body) {
                     b.set_position(rapier_pose(starts[i]), true);
@@ -380,10 +454,14 @@ impl SimWorld {
         self.record_contacts(&events, t1);
         self.t = t1;
         self.steps += 1;
-        for (i, r) in self.robots.iter_mut().enumerate() {
-            r.odometry
-                .update(t1, r.vel, dt, r.cfg.profile.wheel_separation);
-            r.mocap.sample_step(t0, t1, starts[i], r.vel);
+        for r in self.robots.iter_mut() {
+            r.odometry.update(
+                t1,
+                r.motion.velocity_at(t0 + 0.5 * dt),
+                dt,
+                r.cfg.profile.wheel_separation,
+            );
+            r.mocap.sample_step(t0, t1, &r.motion);
         }
     }
 

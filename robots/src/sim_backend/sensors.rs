@@ -116,7 +116,7 @@ impl Mocap {
     }
 
     /// Emits every sample due in (t0, t1], sampling the true pose along the step's arc.
-    pub fn sample_step(&mut self, t0: f64, t1: f64, start: Pose2, vel: Twist) {
+    pub fn sample_step(&mut self, t0: f64, t1: f64, motion: &super::StepMotion) {
         if self.cfg.rate_hz.is_nan() || self.cfg.rate_hz <= 0.0 {
             return;
         }
@@ -130,7 +130,7 @@ impl Mocap {
             if ts <= t0 && self.next_index > 1 {
                 continue;
             }
-            let truth = start.advanced(vel, (ts - t0).max(0.0));
+            let truth = motion.pose_at(ts);
             if self.rng.random::<f64>() < self.cfg.dropout {
                 continue;
             }
