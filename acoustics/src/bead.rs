@@ -35,7 +35,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::board::Board;
 use crate::error::{AcousticsError, Result};
-use crate::field::{Activation, ArrayField, FieldDerivs};
+use crate::field::{Activation, ArrayField, FieldDerivs, C64};
 use crate::force_cache::{ForceCache, ForceCacheConfig, ForceCacheStats};
 use crate::gorkov::{Gorkov, Particle};
 use crate::medium::Acoustic;
@@ -241,6 +241,9 @@ pub struct BeadSim {
     /// Neighbour fields; the first `n_neighbours` are active (storage is reused).
     neighbours: Vec<ArrayField>,
     n_neighbours: usize,
+    /// Scratch: (transducer, Δcoefficient) of the last activation change.
+    changes: Vec<(usize, C64)>,
+    old_coef: Vec<C64>,
 }
 
 impl BeadSim {
@@ -290,20 +293,42 @@ impl BeadSim {
             steady_evals: 0,
             neighbours: Vec::new(),
             n_neighbours: 0,
+            changes: Vec::new(),
+            old_coef: Vec::new(),
         })
     }
 
-    /// New activations (e.g. from the controller). No allocation. Activations equal to the
-    /// current ones change nothing (the force cache and the kept acceleration stay valid).
+    /// New activations (e.g. from the controller). No allocation after the first call. Activations equal to the current ones change
+    /// nothing (the force cache and the kept acceleration stay valid); a change of at most
+    /// `max_incremental` transducers updates the cache's nodes in place, a larger one clears it.
     pub fn set_activations(&mut self, activations: &[Activation]) -> Result<()> {
         if activations == self.activations.as_slice() {
             return Ok(());
         }
+        self.old_coef.clear();
+        self.old_coef
+            .extend((0..self.field.len()).map(|t| self.field.coefficient(t)));
         self.field.set_activations(activations)?;
+        self.changes.clear();
+        for (t, (a, b)) in self.activations.iter().zip(activations).enumerate() {
+            if a != b {
+                self.changes
+                    .push((t, self.field.coefficient(t) - self.old_coef[t]));
+            }
+        }
         self.activations.clear();
         self.activations.extend_from_slice(activations);
-        self.cache.clear();
-        self.steady_evals = 0;
+        let incremental = match self.config.force_eval {
+            ForceEval::Cached(c) => self.changes.len() <= c.max_incremental,
+            ForceEval::Exact => false,
+        };
+        if incremental && !self.cache.is_empty() {
+            self.cache
+                .apply_change(&self.field, &self.gorkov, &self.changes);
+        } else {
+            self.cache.clear();
+            self.steady_evals = 0;
+        }
         self.acc = None;
         Ok(())
     }

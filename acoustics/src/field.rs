@@ -284,69 +284,106 @@ impl ArrayField {
         acc
     }
 
+    /// Unit-drive terms of transducer `t` at `r`: f = D(θ)·exp(ikd)/d, ∇f and the Hessian of f
+    /// (6 components in [`SYM`] order). The field is Σ_t coef_t · f_t.
+    #[inline(always)]
+    fn unit_terms(&self, t: usize, r: [f64; 3]) -> (C64, [C64; 3], [C64; 6]) {
+        let k = self.k;
+        let ka2 = self.ka2;
+        let pt = self.pos[t];
+        let n = self.normal[t];
+        let rv = [r[0] - pt[0], r[1] - pt[1], r[2] - pt[2]];
+        let d2 = (rv[0] * rv[0] + rv[1] * rv[1] + rv[2] * rv[2]).max(self.min_d2);
+        let inv_d2 = 1.0 / d2;
+        let d = d2.sqrt();
+        let inv_d = 1.0 / d;
+        let z = n[0] * rv[0] + n[1] * rv[1] + n[2] * rv[2];
+        let z2 = z * z;
+        let q = ka2 * (1.0 - z2 * inv_d2);
+        let (g, g1, g2) = directivity_q(q);
+        // u = cos²θ = z²/d²; q = ka²(1 − u)
+        let inv_d4 = inv_d2 * inv_d2;
+        let a1 = 2.0 * z * inv_d2;
+        let a2 = 2.0 * z2 * inv_d4;
+        let mut gq = [0.0; 3];
+        for i in 0..3 {
+            gq[i] = -ka2 * (a1 * n[i] - a2 * rv[i]);
+        }
+        let c_nn = 2.0 * inv_d2;
+        let c_nr = -4.0 * z * inv_d4;
+        let c_id = -2.0 * z2 * inv_d4;
+        let c_rr = 8.0 * z2 * inv_d4 * inv_d2;
+        // E = exp(ikd)/d and its radial derivatives
+        let (s, c) = (k * d).sin_cos();
+        let e = C64::new(c * inv_d, s * inv_d);
+        let w = C64::new(-inv_d, k); // ik − 1/d
+        let e1 = e * w;
+        let e2 = e * (w * w + inv_d2);
+        let rh = [rv[0] * inv_d, rv[1] * inv_d, rv[2] * inv_d];
+        let e1_over_d = e1 * inv_d;
+        // f = G E
+        let mut gf = [C64::new(0.0, 0.0); 3];
+        let mut ge = [C64::new(0.0, 0.0); 3];
+        for i in 0..3 {
+            ge[i] = e1 * rh[i];
+            gf[i] = ge[i] * g + e * (g1 * gq[i]);
+        }
+        let mut hf = [C64::new(0.0, 0.0); 6];
+        for (m, &(i, j)) in SYM.iter().enumerate() {
+            let delta = if i == j { 1.0 } else { 0.0 };
+            let rr = rh[i] * rh[j];
+            let h_e = e2 * rr + e1_over_d * (delta - rr);
+            let hu = c_nn * n[i] * n[j]
+                + c_nr * (n[i] * rv[j] + rv[i] * n[j])
+                + c_id * delta
+                + c_rr * rv[i] * rv[j];
+            let h_g = g2 * gq[i] * gq[j] - g1 * ka2 * hu;
+            let gg_i = g1 * gq[i];
+            let gg_j = g1 * gq[j];
+            hf[m] = h_e * g + e * h_g + ge[j] * gg_i + ge[i] * gg_j;
+        }
+        (e * g, gf, hf)
+    }
+
+    /// p, ∇p and the Hessian of the field of a *change* of drive: Σ Δc_t · f_t(r) over the given
+    /// (transducer, Δcoefficient) pairs, with Δc in the units of [`ArrayField::coefficient`].
+    pub fn derivs_of_change(&self, changes: &[(usize, C64)], r: [f64; 3]) -> FieldDerivs {
+        let mut p = C64::new(0.0, 0.0);
+        let mut gp = [C64::new(0.0, 0.0); 3];
+        let mut hp = [C64::new(0.0, 0.0); 6];
+        for &(t, cf) in changes {
+            let (u, gf, hf) = self.unit_terms(t, r);
+            p += cf * u;
+            for i in 0..3 {
+                gp[i] += cf * gf[i];
+            }
+            for m in 0..6 {
+                hp[m] += cf * hf[m];
+            }
+        }
+        let mut hess = [[C64::new(0.0, 0.0); 3]; 3];
+        for (m, &(i, j)) in SYM.iter().enumerate() {
+            hess[i][j] = hp[m];
+            hess[j][i] = hp[m];
+        }
+        FieldDerivs { p, grad: gp, hess }
+    }
+
+    /// Complex drive coefficient of transducer `t`: P_ref · gain · A · e^{iφ} (Pa·m).
+    pub fn coefficient(&self, t: usize) -> C64 {
+        self.coef[t]
+    }
+
     /// Pressure, gradient and Hessian at `r`, analytic. Allocation-free.
     #[inline]
     pub fn derivs(&self, r: [f64; 3]) -> FieldDerivs {
-        let k = self.k;
-        let ka2 = self.ka2;
         let mut p = C64::new(0.0, 0.0);
         let mut gp = [C64::new(0.0, 0.0); 3];
         let mut hp = [C64::new(0.0, 0.0); 6];
         for t in 0..self.pos.len() {
-            let pt = self.pos[t];
-            let n = self.normal[t];
-            let rv = [r[0] - pt[0], r[1] - pt[1], r[2] - pt[2]];
-            let d2 = (rv[0] * rv[0] + rv[1] * rv[1] + rv[2] * rv[2]).max(self.min_d2);
-            let inv_d2 = 1.0 / d2;
-            let d = d2.sqrt();
-            let inv_d = 1.0 / d;
-            let z = n[0] * rv[0] + n[1] * rv[1] + n[2] * rv[2];
-            let z2 = z * z;
-            let q = ka2 * (1.0 - z2 * inv_d2);
-            let (g, g1, g2) = directivity_q(q);
-            // u = cos²θ = z²/d²; q = ka²(1 − u)
-            let inv_d4 = inv_d2 * inv_d2;
-            let a1 = 2.0 * z * inv_d2;
-            let a2 = 2.0 * z2 * inv_d4;
-            let mut gq = [0.0; 3];
-            for i in 0..3 {
-                gq[i] = -ka2 * (a1 * n[i] - a2 * rv[i]);
-            }
-            let c_nn = 2.0 * inv_d2;
-            let c_nr = -4.0 * z * inv_d4;
-            let c_id = -2.0 * z2 * inv_d4;
-            let c_rr = 8.0 * z2 * inv_d4 * inv_d2;
-            // E = exp(ikd)/d and its radial derivatives
-            let (s, c) = (k * d).sin_cos();
-            let e = C64::new(c * inv_d, s * inv_d);
-            let w = C64::new(-inv_d, k); // ik − 1/d
-            let e1 = e * w;
-            let e2 = e * (w * w + inv_d2);
-            let rh = [rv[0] * inv_d, rv[1] * inv_d, rv[2] * inv_d];
-            let e1_over_d = e1 * inv_d;
-            // f = G E
-            let mut gf = [C64::new(0.0, 0.0); 3];
-            let mut ge = [C64::new(0.0, 0.0); 3];
-            for i in 0..3 {
-                ge[i] = e1 * rh[i];
-                gf[i] = ge[i] * g + e * (g1 * gq[i]);
-            }
-            let mut hf = [C64::new(0.0, 0.0); 6];
-            for (m, &(i, j)) in SYM.iter().enumerate() {
-                let delta = if i == j { 1.0 } else { 0.0 };
-                let rr = rh[i] * rh[j];
-                let h_e = e2 * rr + e1_over_d * (delta - rr);
-                let hu = c_nn * n[i] * n[j]
-                    + c_nr * (n[i] * rv[j] + rv[i] * n[j])
-                    + c_id * delta
-                    + c_rr * rv[i] * rv[j];
-                let h_g = g2 * gq[i] * gq[j] - g1 * ka2 * hu;
-                let gg_i = g1 * gq[i];
-                let gg_j = g1 * gq[j];
-                hf[m] = h_e * g + e * h_g + ge[j] * gg_i + ge[i] * gg_j;
-            }
+            let (u, gf, hf) = self.unit_terms(t, r);
             let cf = self.coef[t];
-            p += cf * (e * g);
+            p += cf * u;
             for i in 0..3 {
                 gp[i] += cf * gf[i];
             }

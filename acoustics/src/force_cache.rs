@@ -16,15 +16,17 @@
 //! cell costs up to 64 direct evaluations (nodes are shared between neighbouring cells, so a bead
 //! that stays in its trap fills a few hundred nodes once). Cells whose stencil comes within
 //! `min_distance` of a transducer are evaluated directly (the near field varies faster than the
-//! lattice resolves). The caller ([`crate::bead::BeadSim`]) clears the cache when the
-//! activations change.
+//! lattice resolves). When the activations change the caller ([`crate::bead::BeadSim`]) either
+//! clears the cache or — when only a few transducers changed, typically one phase level from
+//! the controller's feedback — updates the stored nodes incrementally ([`ForceCache::apply_change`]):
+//! each node keeps p, ∇p and the Hessian, and the field is linear in the drive.
 
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
 
 use serde::{Deserialize, Serialize};
 
-use crate::field::ArrayField;
+use crate::field::{ArrayField, FieldDerivs, C64};
 use crate::gorkov::Gorkov;
 
 /// Settings of the force cache.
@@ -38,8 +40,11 @@ pub struct ForceCacheConfig {
     /// Force evaluations with unchanged activations before the cache is used (the cost of one
     /// cell): while the controller is still moving the focus the direct path is cheaper.
     pub warmup_evals: u32,
-    /// Nodes kept at most (24 B each + map overhead); the lattice is cleared when exceeded.
+    /// Nodes kept at most (~230 B each); the lattice is cleared when exceeded.
     pub max_nodes: usize,
+    /// When the activations change in at most this many transducers the stored nodes are
+    /// updated incrementally (cost ∝ changed × nodes) instead of cleared.
+    pub max_incremental: usize,
 }
 
 impl Default for ForceCacheConfig {
@@ -49,13 +54,15 @@ impl Default for ForceCacheConfig {
 }
 
 impl ForceCacheConfig {
-    /// Defaults scaled to a wavelength: spacing λ/48, `min_distance` λ/2, warm-up 64, 200 k nodes.
+    /// Defaults scaled to a wavelength: spacing λ/48, `min_distance` λ/2, warm-up 64, 100 k nodes,
+    /// incremental updates for up to 8 changed transducers.
     pub fn for_wavelength(lambda: f64) -> Self {
         ForceCacheConfig {
             spacing: lambda / 48.0,
             min_distance: 0.5 * lambda,
             warmup_evals: 64,
-            max_nodes: 200_000,
+            max_incremental: 8,
+            max_nodes: 100_000,
         }
     }
 }
@@ -73,6 +80,8 @@ pub struct ForceCacheStats {
     pub direct: u64,
     /// Times the lattice was cleared.
     pub clears: u64,
+    /// Incremental updates (a few transducers changed; see [`ForceCache::apply_change`]).
+    pub incremental: u64,
 }
 
 /// FxHash-style hasher for lattice keys (three i32): one multiply per word.
@@ -104,7 +113,14 @@ impl Hasher for NodeHasher {
     }
 }
 
-type NodeMap = HashMap<[i32; 3], [f64; 3], BuildHasherDefault<NodeHasher>>;
+/// A node: the field (p, ∇p, Hessian) there, kept for incremental updates, and its force.
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    derivs: FieldDerivs,
+    force: [f64; 3],
+}
+
+type NodeMap = HashMap<[i32; 3], Node, BuildHasherDefault<NodeHasher>>;
 
 #[derive(Debug, Clone)]
 struct Cell {
@@ -178,6 +194,28 @@ impl ForceCache {
         }
         self.nodes.clear();
         self.cell = None;
+    }
+
+    /// Brings every stored node up to date after a change of drive of a few transducers:
+    /// `changes` lists (transducer, new coefficient − old coefficient) of `field` (which must
+    /// already hold the new activations). The field is linear in the drive, so each node's p, ∇p
+    /// and Hessian gain Σ Δc_t·f_t (1/64 of a full evaluation per changed transducer) and its force
+    /// is recomputed from them. Returns the node count updated.
+    pub fn apply_change(
+        &mut self,
+        field: &ArrayField,
+        gorkov: &Gorkov,
+        changes: &[(usize, C64)],
+    ) -> usize {
+        let h = self.config.spacing;
+        for (key, node) in self.nodes.iter_mut() {
+            let r = [key[0] as f64 * h, key[1] as f64 * h, key[2] as f64 * h];
+            node.derivs += field.derivs_of_change(changes, r);
+            node.force = gorkov.force(&node.derivs);
+        }
+        self.stats.incremental += 1;
+        self.cell = None;
+        self.nodes.len()
     }
 
     /// Force at the array-frame point `r` (N): interpolated, or direct near a source.
@@ -260,12 +298,16 @@ impl ForceCache {
                     for c in 0..4 {
                         let key = [idx[0] + a - 1, idx[1] + b - 1, idx[2] + c - 1];
                         let stats = &mut self.stats;
-                        let f = *self.nodes.entry(key).or_insert_with(|| {
+                        let node = self.nodes.entry(key).or_insert_with(|| {
                             stats.node_evals += 1;
                             let r = [key[0] as f64 * h, key[1] as f64 * h, key[2] as f64 * h];
-                            gorkov.force(&field.derivs(r))
+                            let derivs = field.derivs(r);
+                            Node {
+                                derivs,
+                                force: gorkov.force(&derivs),
+                            }
                         });
-                        v[((a * 4 + b) * 4 + c) as usize] = f;
+                        v[((a * 4 + b) * 4 + c) as usize] = node.force;
                     }
                 }
             }

@@ -132,6 +132,25 @@ fn equal_activations_keep_the_cache_and_new_ones_clear_it() {
     let (_b, _m, _p, trap, _) = trap_at(0.02);
     s.set_activations(&trap.activations.clone()).unwrap();
     assert_eq!(s.cache_stats().clears, 0);
+    // One transducer one phase level (2π/128) on: an incremental update, no clear; at a lattice
+    // node the force equals the new exact force to rounding.
+    let mut one = trap.activations.clone();
+    one[27].phase += std::f64::consts::TAU / 128.0;
+    s.set_activations(&one).unwrap();
+    let st = s.cache_stats();
+    assert_eq!((st.clears, st.incremental), (0, 1), "{st:?}");
+    let hh = ForceCacheConfig::default().spacing;
+    let node = [2.0 * hh, -hh, (eq / hh).round() * hh];
+    let g1 = Gorkov::new(&Particle::eps(0.001), &model).unwrap();
+    let f1 = ArrayField::new(&Board::acoustobots_8x8(), &model, &one).unwrap();
+    let want = g1.force(&f1.derivs(node));
+    let got = s.radiation_force_fast(node);
+    let err = (0..3).map(|i| (got[i] - want[i]).abs()).fold(0.0, f64::max);
+    println!(
+        "incremental node update: |ΔF| = {err:.2e} N (weight {:.2e} N)",
+        weight(&Particle::eps(0.001))
+    );
+    assert!(err < 1e-10 * weight(&Particle::eps(0.001)), "{err}");
     // New activations (a trap 1 mm higher): cleared, warm-up again, force = the new exact force.
     let (_b, _m, _p, trap2, _) = trap_at(0.021);
     s.set_activations(&trap2.activations).unwrap();
@@ -305,4 +324,66 @@ fn a_far_neighbour_changes_nothing_measurable() {
     let d = (0..3).map(|i| (f1[i] - f0[i]).abs()).fold(0.0, f64::max) / weight(&bead);
     println!("neighbour 20 m away: force change {d:.2e} of the weight");
     assert!(d < 1e-3, "{d}");
+}
+
+/// Closed loop with the controller (noisy height feedback, 1300 Hz updates, quantised phases),
+/// holding 2 cm for 2 s: how often the activations really change, how much of the time the
+/// cache serves the force, and the fast loop's final height against the exact loop's.
+#[test]
+fn closed_loop_hold_uses_the_cache_and_matches_exact() {
+    let board = Board::acoustobots_8x8();
+    let model = Acoustic::default();
+    let bead = Particle::eps(0.001);
+    let still = StaticArray(PoseState::at_rest(Vector3::zeros()));
+    let run = |cfg: BeadConfig| {
+        let mut c =
+            AcousticController::new(board.clone(), model, bead, ControllerConfig::default())
+                .unwrap();
+        c.command_height(0.02).unwrap();
+        let (_, _, _, _, eq) = trap_at(0.02);
+        // start with the focus already at the 2 cm trap
+        for i in 0..200 {
+            c.update(i as f64 * 1e-3, None).unwrap();
+        }
+        let first = c.update(1.0, None).unwrap().unwrap();
+        let st = BeadState {
+            t: 0.0,
+            position: Vector3::new(0.0, 0.0, eq),
+            velocity: Vector3::zeros(),
+        };
+        let mut sim = BeadSim::new(&board, &model, &bead, &first.activations, cfg, st).unwrap();
+        sim.capture_centre = [0.0, 0.0, eq];
+        let (mut updates, mut changed) = (0, 0);
+        let mut last = first.activations.clone();
+        let t0 = std::time::Instant::now();
+        while sim.state.t < 2.0 {
+            let h = sim.state.position.z;
+            if let Some(u) = c.update(1.0 + sim.state.t, Some(h)).unwrap() {
+                updates += 1;
+                if u.activations != last {
+                    changed += 1;
+                    last.clone_from(&u.activations);
+                }
+                sim.set_activations(&u.activations).unwrap();
+            }
+            assert!(sim.step(&still).unwrap().is_none());
+        }
+        let el = t0.elapsed().as_secs_f64();
+        (
+            sim.state.position.z,
+            updates,
+            changed,
+            sim.cache_stats(),
+            el,
+        )
+    };
+    let (hf, updates, changed, st, el_f) = run(BeadConfig::for_model(&model));
+    let (he, _, _, _, el_e) = run(BeadConfig::for_model(&model).exact());
+    println!(
+        "closed loop 2 s: {updates} updates, {changed} changed the activations; cache {st:?}; \
+         final h fast {:.4} mm exact {:.4} mm; loop wall time fast {el_f:.3} s exact {el_e:.3} s (incl. controller)",
+        hf * 1e3,
+        he * 1e3
+    );
+    assert!((hf - he).abs() < 2e-5, "{hf} vs {he}");
 }
