@@ -35,9 +35,10 @@ use crate::scenario::RobotSpec;
 use crate::telemetry_logger::{Event, TelemetryRow};
 use crate::twin::RunObserver;
 use anyhow::{Context, Result};
+use rerun::blueprint::components::{PanelState, PlayState};
 use rerun::blueprint::{
-    Blueprint, BlueprintActivation, ContainerLike, Horizontal, Spatial2DView, Spatial3DView, Tabs,
-    TextLogView, TimeSeriesView, Vertical,
+    Blueprint, BlueprintActivation, BlueprintPanel, ContainerLike, Horizontal, SelectionPanel,
+    Spatial2DView, Spatial3DView, Tabs, TextLogView, TimePanel, TimeSeriesView, Vertical,
 };
 use rerun::RecordingStream;
 use std::collections::HashMap;
@@ -119,10 +120,10 @@ fn viridis(x: f64) -> [u8; 3] {
     [c(0), c(1), c(2)]
 }
 
-/// The default layout: the floor map (2-D, with a 3-D tab for the bead) beside time series and
-/// the event log. `acoustics` adds the coupled twin's views (heights, trap margin, pressure,
-/// board phases).
-pub fn blueprint(acoustics: bool) -> Blueprint {
+/// The default layout for robots `ids`: the floor map (2-D, north up, with a 3-D tab for the
+/// bead) over the event log, beside the time series; the time panel follows the latest data.
+/// `acoustics` adds the coupled twin's views (heights, trap margin, pressure, board phases).
+pub fn blueprint(ids: &[String], acoustics: bool) -> Blueprint {
     let series = |name: &str, path: &str| -> ContainerLike {
         TimeSeriesView::new(name)
             .with_origin(format!("series/{path}"))
@@ -134,14 +135,26 @@ pub fn blueprint(acoustics: bool) -> Blueprint {
         series("turn rate (rad/s): cmd, actual", "turn_rate"),
         series("φ at the robot", "phi"),
     ];
+    // 2-D and 3-D archetypes share the robots' frames: each view takes its own kind.
+    let mut map_2d = vec![
+        "+ $origin/**".to_string(),
+        "- $origin/floor/coast_3d".into(),
+    ];
+    let mut scene_3d = vec!["+ $origin/coast_3d".to_string()];
+    for id in ids {
+        for part in ["body", "heading_3d", "bead", "focus"] {
+            map_2d.push(format!("- $origin/floor/robots/{id}/{part}"));
+            scene_3d.push(format!("+ $origin/robots/{id}/{part}"));
+        }
+    }
     let mut spatial: Vec<ContainerLike> = vec![
         Spatial2DView::new("floor map")
             .with_origin("world")
-            .with_contents(["$origin/**"])
+            .with_contents(map_2d)
             .into(),
         Spatial3DView::new("3-D")
             .with_origin("world/floor")
-            .with_contents(["$origin/**"])
+            .with_contents(scene_3d)
             .into(),
     ];
     if acoustics {
@@ -155,19 +168,29 @@ pub fn blueprint(acoustics: bool) -> Blueprint {
                 .into(),
         );
     }
-    Blueprint::new(Horizontal::new([
-        Vertical::new([
-            Tabs::new(spatial).into(),
-            TextLogView::new("events")
-                .with_origin("events")
-                .with_contents(["$origin/**"])
-                .into(),
+    Blueprint::new(
+        Horizontal::new([
+            Vertical::new([
+                Tabs::new(spatial).into(),
+                TextLogView::new("events")
+                    .with_origin("events")
+                    .with_contents(["$origin/**"])
+                    .into(),
+            ])
+            .with_row_shares([3.0, 1.0])
+            .into(),
+            Vertical::new(plots).into(),
         ])
-        .with_row_shares([3.0, 1.0])
-        .into(),
-        Vertical::new(plots).into(),
-    ]))
+        .with_column_shares([3.0, 2.0]),
+    )
     .with_auto_views(false)
+    .with_blueprint_panel(BlueprintPanel::new().with_state(PanelState::Collapsed))
+    .with_selection_panel(SelectionPanel::new().with_state(PanelState::Collapsed))
+    .with_time_panel(
+        TimePanel::new()
+            .with_timeline(TIMELINE)
+            .with_play_state(PlayState::Following),
+    )
 }
 
 struct Track {
@@ -222,9 +245,6 @@ impl RerunLogger {
             "no Rerun sink: give --rerun, --rerun-spawn or --rrd"
         );
         rec.set_sinks(out);
-        blueprint(false)
-            .send(&rec, BlueprintActivation::default())
-            .context("sending the Rerun blueprint")?;
         Ok(Self::new(rec, RerunRates::default()))
     }
 
@@ -247,7 +267,8 @@ impl RerunLogger {
         self.rec.set_duration_secs(TIMELINE, t);
     }
 
-    /// The static scene: map image with φ, coast, cities, each robot's body and planned path.
+    /// The static scene (map image with φ, coast, cities, each robot's body and planned path)
+    /// and the default layout, [`blueprint`].
     pub fn log_static_map(
         &mut self,
         map: &FloorMap,
@@ -256,6 +277,10 @@ impl RerunLogger {
         plans: &[Option<RoutePlan>],
     ) -> Result<()> {
         let rec = &self.rec;
+        let ids: Vec<String> = robots.iter().map(|r| r.id.clone()).collect();
+        blueprint(&ids, false)
+            .send(rec, BlueprintActivation::default())
+            .context("sending the Rerun blueprint")?;
         let grid = &map.grid;
         let cell = grid.cell_size() as f32;
         // y up in the 2-D view (whose own y points down): flip the floor frame.
