@@ -86,9 +86,72 @@ fn report(s: &Setup) {
     }
 }
 
+/// Closed loop holding 2 cm for 2 s (after a 2 s fill): controller at 1300 Hz with noisy height
+/// feedback, set_activations, bead step; wall time of each part per simulated second.
+fn closed_loop(s: &Setup, exact: bool) {
+    let still = StaticArray(PoseState::at_rest(Vector3::zeros()));
+    let mut c = AcousticController::new(
+        s.board.clone(),
+        s.model,
+        s.bead,
+        ControllerConfig::default(),
+    )
+    .unwrap();
+    c.command_height(0.02).unwrap();
+    for i in 0..200 {
+        c.update(i as f64 * 1e-3, None).unwrap();
+    }
+    let first = c.update(1.0, None).unwrap().unwrap();
+    let mut cfg = BeadConfig::for_model(&s.model);
+    if exact {
+        cfg = cfg.exact();
+    }
+    let st = BeadState {
+        t: 0.0,
+        position: Vector3::new(0.0, 0.0, s.eq),
+        velocity: Vector3::zeros(),
+    };
+    let mut sim = BeadSim::new(&s.board, &s.model, &s.bead, &first.activations, cfg, st).unwrap();
+    sim.capture_centre = [0.0, 0.0, s.eq];
+    let mut t = [0.0f64; 3];
+    // the first pass fills the cache; the second is timed
+    for _ in 0..2 {
+        t = [0.0; 3];
+        let t_start = sim.state.t;
+        while sim.state.t < t_start + 2.0 {
+            let h = sim.state.position.z;
+            let t0 = Instant::now();
+            let u = c.update(1.0 + sim.state.t, Some(h)).unwrap();
+            let t1 = Instant::now();
+            if let Some(u) = u {
+                sim.set_activations(&u.activations).unwrap();
+            }
+            let t2 = Instant::now();
+            assert!(sim.step(&still).unwrap().is_none());
+            let t3 = Instant::now();
+            t[0] += (t1 - t0).as_secs_f64();
+            t[1] += (t2 - t1).as_secs_f64();
+            t[2] += (t3 - t2).as_secs_f64();
+        }
+    }
+    let total: f64 = t.iter().sum();
+    println!(
+        "| closed loop, {} | controller {:.1} / set_activations {:.1} / step {:.1} ms per simulated s | {:.0}× |",
+        if exact { "exact" } else { "fast" },
+        t[0] * 500.0,
+        t[1] * 500.0,
+        t[2] * 500.0,
+        2.0 / total
+    );
+}
+
 fn bench(c: &mut Criterion) {
     let s = setup();
     report(&s);
+    println!("| closed loop (2 cm hold, controller 1300 Hz, noisy feedback) | wall time per part | real-time factor |");
+    println!("|---|---|---|");
+    closed_loop(&s, true);
+    closed_loop(&s, false);
     let mut g = c.benchmark_group("bead");
     g.measurement_time(Duration::from_secs(2))
         .warm_up_time(Duration::from_millis(500));
