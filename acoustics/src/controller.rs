@@ -86,7 +86,15 @@ pub struct AcousticController {
     next_t: f64,
     rng: ChaCha8Rng,
     noise: Normal<f64>,
+    /// The last solved focus height and what it emitted: a focus that moved less than
+    /// `FOCUS_REUSE` since is not solved again (its quantised phases would not change).
+    last: Option<(f64, Vec<Activation>, Quantised, Option<Vec<u8>>)>,
 }
+
+/// Focus moves below this (m) reuse the last solution: one phase level (2π/128) is a path
+/// difference of λ/128 ≈ 67 µm, so a 2 µm move cannot change a quantised phase by more than one
+/// level's rounding on a handful of channels.
+pub const FOCUS_REUSE: f64 = 2e-6;
 
 impl AcousticController {
     /// Builds the controller and its focus table (runs the planner; ~0.1–1 s).
@@ -137,6 +145,7 @@ impl AcousticController {
             next_t: 0.0,
             rng: ChaCha8Rng::seed_from_u64(config.seed),
             noise,
+            last: None,
         })
     }
 
@@ -174,6 +183,15 @@ impl AcousticController {
             });
         }
         self.command = h;
+        Ok(())
+    }
+
+    /// Commands `h` with the focus already where the planner puts it (no rate-limited approach):
+    /// the state of a controller that has held `h` for a while, for starting a run.
+    pub fn start_at(&mut self, h: f64) -> Result<()> {
+        self.command_height(h)?;
+        self.correction = 0.0;
+        self.focus_z = h + self.focus_offset(h);
         Ok(())
     }
 
@@ -234,13 +252,28 @@ impl AcousticController {
         self.focus_z += (target - self.focus_z).clamp(-step, step);
         let c = self.planner.board.centre();
         let focus = [c[0], c[1], self.focus_z];
-        let q_opts = QuantiseOptions::default();
-        self.planner.quantise = false;
-        let emitted_ideal = self.planner.activations(focus)?;
-        self.planner.quantise = true;
-        let quantised = quantise(&self.planner.board, &emitted_ideal, q_opts)?;
-        let activations = crate::frame::dequantise(&self.planner.board, &quantised, q_opts)?;
-        let frame = wire_frame(&self.planner.board, &quantised).ok();
+        let (activations, quantised, frame) = match &self.last {
+            Some((z, a, q, f)) if (z - self.focus_z).abs() < FOCUS_REUSE => {
+                (a.clone(), q.clone(), f.clone())
+            }
+            _ => {
+                let q_opts = QuantiseOptions::default();
+                self.planner.quantise = false;
+                let emitted_ideal = self.planner.activations(focus)?;
+                self.planner.quantise = true;
+                let quantised = quantise(&self.planner.board, &emitted_ideal, q_opts)?;
+                let activations =
+                    crate::frame::dequantise(&self.planner.board, &quantised, q_opts)?;
+                let frame = wire_frame(&self.planner.board, &quantised).ok();
+                self.last = Some((
+                    self.focus_z,
+                    activations.clone(),
+                    quantised.clone(),
+                    frame.clone(),
+                ));
+                (activations, quantised, frame)
+            }
+        };
         Ok(Some(PhaseUpdate {
             t,
             focus,

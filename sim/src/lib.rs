@@ -2,11 +2,13 @@
 //! the multi-rate loop and its nodes, telemetry and the `acoustobots` command line.
 
 pub mod cli;
+pub mod levitation;
 pub mod mapper;
 pub mod planner;
 pub mod policy_node;
 #[cfg(feature = "rerun")]
 pub mod rerun_log;
+pub mod safety_supervisor;
 pub mod scenario;
 pub mod telemetry_logger;
 pub mod twin;

@@ -61,6 +61,69 @@ pub struct ScenarioFile {
     pub world: SimWorldSection,
     #[serde(default)]
     pub outputs: Outputs,
+    #[serde(default = "default_levitation")]
+    pub levitation: Spanned<LevitationSection>,
+    #[serde(default)]
+    pub floor: crate::levitation::Floor,
+    #[serde(default)]
+    pub supervisor: crate::safety_supervisor::SupervisorConfig,
+}
+
+/// Every robot's board and bead.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LevitationSection {
+    pub enabled: bool,
+    /// A board preset ("acoustobots-8x8", "openmpd-16x16") or a board JSON file.
+    pub board: String,
+    /// A bead preset ("eps-0.5mm" … "eps-1.5mm").
+    pub bead: String,
+    pub bead_radius: Option<f64>,
+    pub bead_density: Option<f64>,
+    pub bead_sound_speed: Option<f64>,
+    /// Transducer P_ref (Pa·m at 1 m); the acoustics default when absent.
+    pub p_ref: Option<f64>,
+    /// Board surface height above the floor (m).
+    pub mount_height: f64,
+    /// Number of height levels from 1 to 10 cm.
+    pub levels: usize,
+    pub mapping: crate::levitation::HeightMapping,
+    /// Phase updates per second (capped by the board's link).
+    pub update_rate_hz: f64,
+    /// Largest focus move per phase update (m).
+    pub max_focus_step: f64,
+    /// Height-sensor noise (m, standard deviation).
+    pub height_noise: f64,
+    /// Bead integration step (s).
+    pub bead_dt: f64,
+    /// Evaluate the radiation force exactly at every step instead of the cached lattice.
+    pub exact_force: bool,
+}
+
+impl Default for LevitationSection {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            board: "acoustobots-8x8".into(),
+            bead: "eps-1mm".into(),
+            bead_radius: None,
+            bead_density: None,
+            bead_sound_speed: None,
+            p_ref: None,
+            mount_height: 0.2,
+            levels: 10,
+            mapping: crate::levitation::HeightMapping::Linear,
+            update_rate_hz: 1300.0,
+            max_focus_step: 1e-4,
+            height_noise: 2e-4,
+            bead_dt: 1e-4,
+            exact_force: false,
+        }
+    }
+}
+
+fn default_levitation() -> Spanned<LevitationSection> {
+    Spanned::new(0..0, LevitationSection::default())
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -262,6 +325,10 @@ pub struct Scenario {
     pub rates: Rates,
     pub world: SimWorldConfig,
     pub outputs: Outputs,
+    /// Every robot's board and bead (None: levitation off).
+    pub levitation: Option<crate::levitation::LevitationSpec>,
+    pub floor: crate::levitation::Floor,
+    pub supervisor: crate::safety_supervisor::SupervisorConfig,
     /// The layer φ the robots sense.
     pub field: String,
     /// Things the run should tell the user (moved cities, moved starts).
@@ -280,6 +347,8 @@ fn line_of(text: &str, at: usize) -> usize {
 struct Ctx<'a> {
     file: &'a str,
     text: &'a str,
+    /// Folder that relative paths in the scenario resolve against.
+    base: &'a Path,
 }
 
 impl Ctx<'_> {
@@ -363,7 +432,7 @@ impl Scenario {
         base: &Path,
     ) -> Result<(Scenario, FloorMap), ScenarioError> {
         let sf = ScenarioFile::parse(text, file)?;
-        let cx = Ctx { file, text };
+        let cx = Ctx { file, text, base };
         if sf.map.name.get_ref() != "uk" {
             return Err(cx.err(
                 sf.map.name.span(),
@@ -704,6 +773,9 @@ impl Scenario {
             rates,
             world,
             outputs: sf.outputs.clone(),
+            levitation: resolve_levitation(&sf.levitation, cx, cx.base)?,
+            floor: check_floor(&sf.floor, cx)?,
+            supervisor: sf.supervisor,
             field,
             notes,
         })
@@ -750,4 +822,141 @@ pub fn fit_point(grid: &OccupancyGrid, p: [f64; 2], radius: f64) -> Option<[f64;
         }
     }
     best.map(|(_, q)| q)
+}
+
+fn resolve_levitation(
+    sec: &Spanned<LevitationSection>,
+    cx: &Ctx,
+    base: &Path,
+) -> Result<Option<crate::levitation::LevitationSpec>, ScenarioError> {
+    use acoustics::bead::{BeadConfig, ForceEval};
+    use acoustics::{Acoustic, Board, ControllerConfig, Particle};
+    let l = sec.get_ref();
+    if !l.enabled {
+        return Ok(None);
+    }
+    let bad = |field: &str, msg: String| cx.err(sec.span(), format!("levitation.{field}"), msg);
+    let board = match Board::preset(&l.board) {
+        Ok(b) => b,
+        Err(_) => Board::load(&base.join(&l.board)).map_err(|e| bad("board", format!("`{}` is neither a board preset (acoustobots-8x8, openmpd-16x16) nor a readable board file: {e}", l.board)))?,
+    };
+    let mut particle = Particle::preset(&l.bead).map_err(|e| bad("bead", e.to_string()))?;
+    for (name, slot, v) in [
+        ("bead_radius", &mut particle.radius, l.bead_radius),
+        ("bead_density", &mut particle.density, l.bead_density),
+        (
+            "bead_sound_speed",
+            &mut particle.sound_speed,
+            l.bead_sound_speed,
+        ),
+    ] {
+        if let Some(v) = v {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(bad(name, format!("expected a finite number > 0, got {v}")));
+            }
+            *slot = v;
+        }
+    }
+    let mut model = Acoustic::default();
+    if let Some(p) = l.p_ref {
+        if !(p.is_finite() && p > 0.0) {
+            return Err(bad(
+                "p_ref",
+                format!("expected a finite number > 0, got {p}"),
+            ));
+        }
+        model.transducer.p_ref = p;
+    }
+    for (name, v) in [
+        ("mount_height", l.mount_height),
+        ("update_rate_hz", l.update_rate_hz),
+        ("max_focus_step", l.max_focus_step),
+        ("bead_dt", l.bead_dt),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(bad(name, format!("expected a finite number > 0, got {v}")));
+        }
+    }
+    if !(l.height_noise.is_finite() && l.height_noise >= 0.0) {
+        return Err(bad(
+            "height_noise",
+            format!("expected a finite number ≥ 0, got {}", l.height_noise),
+        ));
+    }
+    if l.bead_dt > 2e-3 {
+        return Err(bad(
+            "bead_dt",
+            format!(
+                "expected at most 2 ms (trap periods are ~10 ms), got {}",
+                l.bead_dt
+            ),
+        ));
+    }
+    if !(1..=100).contains(&l.levels) {
+        return Err(bad(
+            "levels",
+            format!("expected 1 to 100 levels, got {}", l.levels),
+        ));
+    }
+    let mut bead = BeadConfig::for_model(&model);
+    bead.dt = l.bead_dt;
+    if l.exact_force {
+        bead.force_eval = ForceEval::Exact;
+    }
+    let controller = ControllerConfig {
+        update_rate_hz: l.update_rate_hz,
+        max_focus_step: l.max_focus_step,
+        measurement_noise: l.height_noise,
+        ..ControllerConfig::default()
+    };
+    Ok(Some(crate::levitation::LevitationSpec {
+        board,
+        board_name: l.board.clone(),
+        model,
+        particle,
+        bead_name: l.bead.clone(),
+        mount_height: l.mount_height,
+        levels: l.levels,
+        mapping: l.mapping,
+        controller,
+        bead,
+    }))
+}
+
+fn check_floor(
+    f: &crate::levitation::Floor,
+    cx: &Ctx,
+) -> Result<crate::levitation::Floor, ScenarioError> {
+    for (k, b) in f.bumps.iter().enumerate() {
+        if !(b.at.iter().all(|x| x.is_finite())
+            && b.height.is_finite()
+            && b.radius.is_finite()
+            && b.radius > 0.0
+            && b.height.abs() < 0.05)
+        {
+            return Err(cx.err(
+                0..0,
+                format!("floor.bumps[{k}]"),
+                "expected finite `at`, |height| < 0.05 m and radius > 0",
+            ));
+        }
+    }
+    let v = &f.vibration;
+    if !(v.rms.is_finite()
+        && v.rms >= 0.0
+        && v.rms < 0.01
+        && v.f_lo.is_finite()
+        && v.f_hi.is_finite()
+        && v.f_lo > 0.0
+        && v.f_hi >= v.f_lo
+        && v.f_hi < 5000.0
+        && v.tones <= 1000)
+    {
+        return Err(cx.err(
+            0..0,
+            "floor.vibration",
+            "expected 0 ≤ rms < 0.01 m, 0 < f_lo ≤ f_hi < 5000 Hz, tones ≤ 1000",
+        ));
+    }
+    Ok(f.clone())
 }

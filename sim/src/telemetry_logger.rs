@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// One robot at one base_ctrl step.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct TelemetryRow {
     /// Simulated time at the end of the step (s).
     pub t: f64,
@@ -39,6 +39,21 @@ pub struct TelemetryRow {
     pub waypoint: usize,
     pub blocked: bool,
     pub contacts: u32,
+    /// Levitation columns (empty when levitation is off): bead world position (m), its height
+    /// above the board (empty once dropped), the height φ at the true pose asks for, the
+    /// controller's command, the level (1–n), the focus height, the trap margin, the peak probe
+    /// pressure (Pa) and the supervisor's flags.
+    pub bead_x: Option<f64>,
+    pub bead_y: Option<f64>,
+    pub bead_z: Option<f64>,
+    pub bead_h: Option<f64>,
+    pub target_h: Option<f64>,
+    pub cmd_h: Option<f64>,
+    pub level: Option<usize>,
+    pub focus_z: Option<f64>,
+    pub margin: Option<f64>,
+    pub pressure: Option<f64>,
+    pub flags: Option<String>,
 }
 
 /// Something that happened, for the events file and the summary.

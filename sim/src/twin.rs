@@ -2,20 +2,29 @@
 //! body world advances; the policy runs at its own rate; mocap samples at its own inside the
 //! world; the referee (not the controllers) judges waypoints from the true pose.
 
+use crate::levitation::{DropRecord, Fidelity, LevelTable, LevitationSpec, Levitator};
 use crate::mapper::{Coverage, FloorMap, OccupancyGrid};
 use crate::planner::{
     plan_coverage, plan_route_with, Budget, CoverageConfig, CoveragePlan, CoverageProblem,
     CoverageRobot, PlannerConfig, RoutePlan,
 };
 use crate::policy_node::{estimate_pose, FollowerConfig, ScriptPlayer, WaypointFollower};
+use crate::safety_supervisor::{self, Flags};
 use crate::scenario::{Scenario, TaskKind, Waypoint};
 use crate::telemetry_logger::{Event, TelemetryRow};
+use acoustics::AcousticController;
 use robots::{ContactKind, Pose2, RobotBackend, SimRobotConfig, SimWorld, Twist};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
 #[derive(Debug, thiserror::Error)]
 pub enum TwinError {
+    #[error("{file}: robot `{robot}`: levitation: {why}")]
+    Levitation {
+        file: String,
+        robot: String,
+        why: String,
+    },
     #[error("{file}: robot `{robot}`: cannot plan its route: {source}")]
     Plan {
         file: String,
@@ -94,6 +103,8 @@ pub struct RobotSummary {
     pub finish_time: Option<f64>,
     /// Cells of the grid the robot's centre passed through.
     pub cells_visited: usize,
+    /// The bead: survival, fidelity, pressure, safety (None with levitation off).
+    pub levitation: Option<LevitationSummary>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -129,10 +140,11 @@ enum Controller {
 }
 
 impl Controller {
-    fn tick(&mut self, robot: &mut dyn RobotBackend) -> Result<Twist, robots::BackendError> {
+    /// The policy's command for the robot now (sent after the safety supervisor has seen it).
+    fn decide(&mut self, robot: &dyn RobotBackend) -> Twist {
         match self {
-            Controller::Follower(f) => f.tick(robot),
-            Controller::Script(s) => s.tick(robot),
+            Controller::Follower(f) => f.command(estimate_pose(robot)),
+            Controller::Script(s) => s.command_at(robot.now()),
         }
     }
     fn done(&self, t: f64) -> bool {
@@ -224,6 +236,87 @@ pub struct Twin<'m> {
     coverage_plan: Option<CoveragePlan>,
     /// |∇φ| per cell: the coverage task's weights.
     weights: Vec<f64>,
+    levitation: Option<LevitationSetup>,
+}
+
+/// The levitation set-up shared by every run of a twin: levels and a prototype controller
+/// (building its focus table runs the trap planner, so it is done once).
+struct LevitationSetup {
+    spec: LevitationSpec,
+    table: LevelTable,
+    controller: AcousticController,
+}
+
+impl LevitationSetup {
+    fn new(scenario: &Scenario, map: &FloorMap) -> Result<Option<Self>, TwinError> {
+        let Some(spec) = scenario.levitation.clone() else {
+            return Ok(None);
+        };
+        let err = |why: String| TwinError::Levitation {
+            file: scenario.file.clone(),
+            robot: "every robot".into(),
+            why,
+        };
+        // Both run the trap planner (about a second): memoised per process on everything they
+        // depend on, so trials, sweeps and tests that share a board and bead pay once.
+        type Built = std::sync::Arc<(LevelTable, AcousticController)>;
+        static MEMO: std::sync::OnceLock<
+            std::sync::Mutex<std::collections::HashMap<String, Built>>,
+        > = std::sync::OnceLock::new();
+        let key = format!(
+            "{:?}|{:?}|{:?}|{:?}|{}|{:?}|{}",
+            spec.board,
+            spec.model,
+            spec.particle,
+            spec.controller,
+            spec.levels,
+            spec.mapping,
+            scenario.field
+        );
+        let memo = MEMO.get_or_init(Default::default);
+        let hit = memo.lock().ok().and_then(|m| m.get(&key).cloned());
+        let built = match hit {
+            Some(b) => b,
+            None => {
+                let table = LevelTable::build(&spec, map, &scenario.field).map_err(err)?;
+                let controller = AcousticController::new(
+                    spec.board.clone(),
+                    spec.model,
+                    spec.particle,
+                    spec.controller,
+                )
+                .map_err(|e| err(e.to_string()))?;
+                let b: Built = std::sync::Arc::new((table, controller));
+                if let Ok(mut m) = memo.lock() {
+                    m.insert(key, b.clone());
+                }
+                b
+            }
+        };
+        Ok(Some(Self {
+            spec,
+            table: built.0.clone(),
+            controller: built.1.clone(),
+        }))
+    }
+}
+
+/// Levitation figures of one robot's run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LevitationSummary {
+    pub board: String,
+    pub bead: String,
+    pub survived: bool,
+    pub dropped: Option<DropRecord>,
+    pub fidelity: Fidelity,
+    /// Heights (m) of the levels, and what was commanded for each.
+    pub level_heights: Vec<f64>,
+    pub level_commanded: Vec<f64>,
+    /// Peak |p| at the probe points (Pa).
+    pub peak_pressure: f64,
+    /// Smallest trap margin seen at a policy step (1 − demand/hold).
+    pub min_margin: f64,
+    pub interventions: u32,
 }
 
 /// Splits a joined polyline at the given waypoint positions, in order: the legs of a plan.
@@ -284,6 +377,7 @@ impl<'m> Twin<'m> {
             });
         }
         let routes = scenario.robots.iter().map(|r| r.route.clone()).collect();
+        let levitation = LevitationSetup::new(&scenario, map)?;
         Ok(Self {
             scenario,
             map,
@@ -291,6 +385,7 @@ impl<'m> Twin<'m> {
             routes,
             coverage_plan: None,
             weights,
+            levitation,
         })
     }
 
@@ -345,6 +440,7 @@ impl<'m> Twin<'m> {
                     .then(|| legs_at(&r.path, &wps.iter().map(|w| w.approach).collect::<Vec<_>>()))
             })
             .collect();
+        let levitation = LevitationSetup::new(&scenario, map)?;
         Ok(Self {
             scenario,
             map,
@@ -352,6 +448,7 @@ impl<'m> Twin<'m> {
             routes,
             coverage_plan: Some(plan),
             weights,
+            levitation,
         })
     }
 
@@ -472,6 +569,50 @@ impl<'m> Twin<'m> {
             per_robot_cov[i].visit(r.start.xy());
         }
 
+        let lev_setup = self.levitation.as_ref();
+        let mut levs: Vec<Option<Levitator>> = Vec::with_capacity(n);
+        for i in 0..n {
+            levs.push(match lev_setup {
+                Some(ls) => {
+                    let level = ls.table.level_of(field.at(sc.robots[i].start.xy()));
+                    Some(
+                        Levitator::new(
+                            &ls.spec,
+                            &ls.table,
+                            &ls.controller,
+                            level,
+                            world.last_motion(i),
+                            &sc.floor,
+                            seed.wrapping_add(i as u64),
+                        )
+                        .map_err(|why| TwinError::Levitation {
+                            file: file.clone(),
+                            robot: sc.robots[i].id.clone(),
+                            why,
+                        })?,
+                    )
+                }
+                None => None,
+            });
+        }
+        if let Some(ls) = lev_setup {
+            events.extend(ls.table.notes.iter().map(|m| Event {
+                t: 0.0,
+                robot: String::new(),
+                kind: "note".into(),
+                detail: m.clone(),
+            }));
+        }
+        let probes = lev_setup
+            .map(|ls| safety_supervisor::probes(&sc.supervisor, ls.spec.board.centre()))
+            .unwrap_or_default();
+        let mut flags = vec![Flags::default(); n];
+        let mut margins = vec![f64::INFINITY; n];
+        let mut min_margin = vec![f64::INFINITY; n];
+        let mut interventions = vec![0u32; n];
+        let mut peak_pressure = vec![0.0f64; n];
+        let mut pressure = vec![0.0f64; n];
+
         let dt = world.dt();
         let telemetry_every = (sc.rates.base_hz / sc.rates.telemetry_hz).round().max(1.0) as u64;
         let max_steps = (sc.duration / dt).round() as u64;
@@ -485,7 +626,43 @@ impl<'m> Twin<'m> {
             // The policy fires at k / policy_hz, on the first base step at or after that time.
             if t + 1e-9 >= policy_k as f64 / sc.rates.policy_hz {
                 for (i, c) in controllers.iter_mut().enumerate() {
-                    c.tick(&mut world.robot(i))
+                    let mut cmd = c.decide(&world.robot(i));
+                    if let (Some(ls), Some(lev)) =
+                        (lev_setup, levs[i].as_ref().filter(|l| l.dropped.is_none()))
+                    {
+                        let profile = &sc.robots[i].profile;
+                        let g = safety_supervisor::gate(
+                            &sc.supervisor,
+                            cmd,
+                            estimate_pose(&world.robot(i)),
+                            &ls.table.levels[lev.level],
+                            &sc.floor,
+                            profile.lin_acc_max,
+                            profile.footprint_radius,
+                        );
+                        let was = flags[i];
+                        if g.intervention.is_some()
+                            && (g.flags.slowed != was.slowed || g.flags.stopped != was.stopped)
+                        {
+                            interventions[i] += 1;
+                            events.push(Event {
+                                t,
+                                robot: sc.robots[i].id.clone(),
+                                kind: "safety".into(),
+                                detail: g.intervention.clone().unwrap_or_default(),
+                            });
+                        }
+                        flags[i] = Flags {
+                            pressure_limited: was.pressure_limited,
+                            ..g.flags
+                        };
+                        margins[i] = g.margin;
+                        min_margin[i] = min_margin[i].min(g.margin);
+                        cmd = g.cmd;
+                    }
+                    world
+                        .robot(i)
+                        .send_cmd(cmd)
                         .map_err(|source| TwinError::Backend {
                             file: file.clone(),
                             robot: sc.robots[i].id.clone(),
@@ -520,6 +697,47 @@ impl<'m> Twin<'m> {
             }
             for i in 0..n {
                 let pose = world.true_pose(i);
+                if let (Some(ls), Some(lev)) = (lev_setup, levs[i].as_mut()) {
+                    let was_dropped = lev.dropped.is_some();
+                    let est = estimate_pose(&world.robot(i));
+                    lev.command_level(&ls.table, ls.table.level_of(field.at(est.xy())));
+                    let target = ls.table.levels[ls.table.level_of(field.at(pose.xy()))].commanded;
+                    lev.advance(world.last_motion(i), &sc.floor, target)
+                        .map_err(|why| TwinError::Levitation {
+                            file: file.clone(),
+                            robot: sc.robots[i].id.clone(),
+                            why,
+                        })?;
+                    if let (false, Some(d)) = (was_dropped, &lev.dropped) {
+                        flags[i].dropped = true;
+                        events.push(Event {
+                            t: d.t,
+                            robot: sc.robots[i].id.clone(),
+                            kind: "drop".into(),
+                            detail: format!(
+                                "bead lost at ({:.3}, {:.3}): {:?}",
+                                d.at[0], d.at[1], d.cause
+                            ),
+                        });
+                    }
+                    // The supervisor samples the pressure probes at 10 Hz.
+                    if step.is_multiple_of(10) && lev.dropped.is_none() {
+                        pressure[i] = lev.probe_pressure(&probes);
+                        peak_pressure[i] = peak_pressure[i].max(pressure[i]);
+                        // 1 % hysteresis: amplitude quantisation keeps a scaled drive a hair off the limit.
+                        if pressure[i] > 1.01 * sc.supervisor.pressure_limit {
+                            lev.drive_scale *= sc.supervisor.pressure_limit / pressure[i];
+                            interventions[i] += 1;
+                            flags[i].pressure_limited = true;
+                            events.push(Event {
+                                t,
+                                robot: sc.robots[i].id.clone(),
+                                kind: "safety".into(),
+                                detail: format!("probe pressure {:.0} Pa above the {:.0} Pa limit: drive scaled to {:.2}", pressure[i], sc.supervisor.pressure_limit, lev.drive_scale),
+                            });
+                        }
+                    }
+                }
                 distance[i] += pose.distance_to(before[i].xy());
                 coverage.visit(pose.xy());
                 per_robot_cov[i].visit(pose.xy());
@@ -585,7 +803,27 @@ impl<'m> Twin<'m> {
                         waypoint: controllers[i].next_waypoint(),
                         blocked: health.blocked,
                         contacts: health.contacts,
+                        ..Default::default()
                     };
+                    let mut row = row;
+                    if let (Some(ls), Some(lev)) = (lev_setup, levs[i].as_ref()) {
+                        let b = lev.bead_position();
+                        row.bead_x = Some(b[0]);
+                        row.bead_y = Some(b[1]);
+                        row.bead_z = Some(b[2]);
+                        row.bead_h = lev
+                            .dropped
+                            .is_none()
+                            .then(|| lev.bead_height(world.last_motion(i), &sc.floor));
+                        row.target_h =
+                            Some(ls.table.levels[ls.table.level_of(field.at(pose.xy()))].commanded);
+                        row.cmd_h = Some(lev.controller.command());
+                        row.level = Some(lev.level + 1);
+                        row.focus_z = Some(lev.controller.focus_z());
+                        row.margin = margins[i].is_finite().then_some(margins[i]);
+                        row.pressure = Some(pressure[i]);
+                        row.flags = Some(flags[i].code());
+                    }
                     if let Some(o) = observer.as_deref_mut() {
                         o.on_telemetry(&row);
                     }
@@ -629,6 +867,20 @@ impl<'m> Twin<'m> {
                     robot_collisions: collisions[i].1,
                     finish_time: finish[i],
                     cells_visited: per_robot_cov[i].visited_count(),
+                    levitation: lev_setup.zip(levs[i].as_ref()).map(|(ls, lev)| {
+                        LevitationSummary {
+                            board: ls.spec.board_name.clone(),
+                            bead: ls.spec.bead_name.clone(),
+                            survived: lev.dropped.is_none(),
+                            dropped: lev.dropped.clone(),
+                            fidelity: lev.fidelity(),
+                            level_heights: ls.table.levels.iter().map(|l| l.height).collect(),
+                            level_commanded: ls.table.levels.iter().map(|l| l.commanded).collect(),
+                            peak_pressure: peak_pressure[i],
+                            min_margin: min_margin[i],
+                            interventions: interventions[i],
+                        }
+                    }),
                 }
             })
             .collect();
@@ -689,7 +941,12 @@ impl<'m> Twin<'m> {
             steps: step,
             robots,
             coverage: coverage_summary,
-            notes: sc.notes.clone(),
+            notes: sc
+                .notes
+                .iter()
+                .chain(lev_setup.iter().flat_map(|ls| ls.table.notes.iter()))
+                .cloned()
+                .collect(),
         };
         Ok(RunOutput {
             summary,

@@ -179,6 +179,34 @@ pub fn print_summary(s: &RunSummary) {
             "    collisions: {} ({} coast, {} robot)",
             r.collisions, r.coast_collisions, r.robot_collisions
         );
+        if let Some(l) = &r.levitation {
+            match &l.dropped {
+                None => println!("    bead ({} on {}): held the whole run", l.bead, l.board),
+                Some(d) => println!(
+                    "    bead ({} on {}): DROPPED at {:.3} s at ({:.2}, {:.2}): {:?}",
+                    l.bead, l.board, d.t, d.at[0], d.at[1], d.cause
+                ),
+            }
+            let f = &l.fidelity;
+            println!(
+                "    height fidelity: mean error {:.1} mm, max {:.1} mm, {:.0} % of the time within ±5 mm",
+                f.mean_error * 1e3,
+                f.max_error * 1e3,
+                100.0 * f.within_5mm
+            );
+            let levels: Vec<String> = f
+                .time_at_level
+                .iter()
+                .enumerate()
+                .filter(|(_, t)| **t > 0.0)
+                .map(|(k, t)| format!("L{} {:.1} s", k + 1, t))
+                .collect();
+            println!("    time at level: {}", levels.join(", "));
+            println!(
+                "    peak probe pressure {:.0} Pa, min trap margin {:.2}, safety interventions {}",
+                l.peak_pressure, l.min_margin, l.interventions
+            );
+        }
         if let Some(t) = r.finish_time {
             println!("    finished at {t:.2} s");
         }
@@ -207,6 +235,15 @@ pub fn print_summary(s: &RunSummary) {
 pub fn run(args: &RunArgs) -> Result<()> {
     let (scenario, map): (Scenario, FloorMap) = Scenario::load(&args.file)?;
     let seed = args.seed.unwrap_or(scenario.seed);
+    // Trial k runs seed + k: refuse a set of seeds that would run past u64::MAX.
+    if seed.checked_add(args.trials - 1).is_none() {
+        anyhow::bail!(
+            "{}: seeds {seed}..{seed}+{} run past {}; choose a smaller --seed or fewer --trials",
+            args.file.display(),
+            args.trials - 1,
+            u64::MAX
+        );
+    }
     let telemetry = scenario.outputs.telemetry && args.out.is_some();
     let twin = Twin::new(scenario, &map)?;
     let sc = twin.scenario();

@@ -1,0 +1,478 @@
+//! The levitation side of each robot: the mapper's φ becomes one of the discrete height levels,
+//! acoustic_controller turns the height into phases at the board's rate, and the bead is
+//! integrated in the world frame under the field of the array riding on the robot's continuous
+//! pose (plus floor bumps and vibration), so braking, turning, bumps and impacts act on it
+//! through the physics alone.
+
+use crate::mapper::FloorMap;
+use acoustics::bead::{BeadConfig, BeadSim, BeadState, DropCause, PoseState};
+use acoustics::{
+    Acoustic, AcousticController, Activation, ArrayField, Board, ControllerConfig, HeightReport,
+    Particle, TrapModel,
+};
+use nalgebra::{UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use robots::StepMotion;
+use serde::{Deserialize, Serialize};
+
+/// How φ ∈ [0, 1] picks a height level.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum HeightMapping {
+    /// Level k of n when φ ∈ [(k−1)/n, k/n).
+    #[default]
+    Linear,
+    /// Equal shares of the land cells per level (φ's quantiles over land).
+    Quantile,
+}
+
+/// A floor bump: a raised-cosine hump of `height` and radius `radius` centred at `at`; the base
+/// (and the board on it) rises as the robot's centre crosses it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Bump {
+    pub at: [f64; 2],
+    pub height: f64,
+    pub radius: f64,
+}
+
+impl Bump {
+    fn lift(&self, p: [f64; 2]) -> f64 {
+        let d = (p[0] - self.at[0]).hypot(p[1] - self.at[1]);
+        if d >= self.radius {
+            0.0
+        } else {
+            0.5 * self.height * (1.0 + (std::f64::consts::PI * d / self.radius).cos())
+        }
+    }
+    /// Peak vertical acceleration when crossing the bump's centre at speed `v`: h/2·(πv/R)².
+    pub fn peak_accel(&self, v: f64) -> f64 {
+        0.5 * self.height * (std::f64::consts::PI * v / self.radius).powi(2)
+    }
+}
+
+/// Vibration of the base: a sum of `tones` sinusoids with random phases and frequencies spread
+/// evenly over [f_lo, f_hi], scaled so the vertical displacement has RMS `rms` (m). A flat,
+/// band-limited spectrum: motor and wheel-tread harmonics of a TurtleBot3 fall in 10–100 Hz.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Vibration {
+    pub rms: f64,
+    pub f_lo: f64,
+    pub f_hi: f64,
+    pub tones: usize,
+}
+
+impl Default for Vibration {
+    fn default() -> Self {
+        Self {
+            rms: 0.0,
+            f_lo: 10.0,
+            f_hi: 100.0,
+            tones: 8,
+        }
+    }
+}
+
+/// The floor under the robots: bumps and vibration.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Floor {
+    pub bumps: Vec<Bump>,
+    pub vibration: Vibration,
+}
+
+/// Everything that decides a robot's levitation, resolved from the scenario.
+#[derive(Debug, Clone)]
+pub struct LevitationSpec {
+    pub board: Board,
+    pub board_name: String,
+    pub model: Acoustic,
+    pub particle: Particle,
+    pub bead_name: String,
+    /// Board surface height above the floor (m).
+    pub mount_height: f64,
+    pub levels: usize,
+    pub mapping: HeightMapping,
+    pub controller: ControllerConfig,
+    pub bead: BeadConfig,
+}
+
+/// One height level: what it asks for and what is commanded.
+#[derive(Debug, Clone, Serialize)]
+pub struct Level {
+    /// The level's height (m): k cm for level k of 10.
+    pub height: f64,
+    pub holdable: bool,
+    /// The height actually commanded: this one if holdable, else the nearest holdable.
+    pub commanded: f64,
+    /// The planner's report for the commanded height.
+    #[serde(skip)]
+    pub report: HeightReport,
+}
+
+/// The levels of a board and bead, with the planner's verdict on each.
+#[derive(Debug, Clone)]
+pub struct LevelTable {
+    pub levels: Vec<Level>,
+    /// φ thresholds between levels (n − 1 of them).
+    pub thresholds: Vec<f64>,
+    pub notes: Vec<String>,
+}
+
+impl LevelTable {
+    /// Heights 1..n cm from 1 to 10 cm, judged by the trap planner; `None` if nothing holds.
+    pub fn build(spec: &LevitationSpec, map: &FloorMap, field: &str) -> Result<Self, String> {
+        let mut planner = TrapModel::new(
+            spec.board.clone(),
+            spec.model,
+            spec.particle,
+            spec.controller.signature,
+        )
+        .map_err(|e| e.to_string())?;
+        let n = spec.levels.max(1);
+        let heights: Vec<f64> = (0..n)
+            .map(|k| 0.01 + 0.09 * k as f64 / (n.max(2) - 1) as f64)
+            .collect();
+        let reports: Vec<HeightReport> = heights
+            .iter()
+            .map(|&h| planner.report(h).map_err(|e| e.to_string()))
+            .collect::<Result<_, _>>()?;
+        let holdable: Vec<usize> = (0..n).filter(|&k| reports[k].holdable).collect();
+        if holdable.is_empty() {
+            return Err(format!(
+                "no height from 1 to 10 cm can be held by {} with {}",
+                spec.board_name, spec.bead_name
+            ));
+        }
+        let nearest = |k: usize| {
+            *holdable
+                .iter()
+                .min_by(|&&a, &&b| {
+                    (heights[a] - heights[k])
+                        .abs()
+                        .total_cmp(&(heights[b] - heights[k]).abs())
+                })
+                .unwrap_or(&k)
+        };
+        let levels: Vec<Level> = (0..n)
+            .map(|k| {
+                let near = nearest(k);
+                Level {
+                    height: heights[k],
+                    holdable: near == k,
+                    commanded: heights[near],
+                    report: reports[near].clone(),
+                }
+            })
+            .collect();
+        // One note per commanded substitute, naming every level it stands in for.
+        let mut notes = Vec::new();
+        for &sub in &holdable {
+            let replaced: Vec<usize> = (0..n).filter(|&k| k != sub && nearest(k) == sub).collect();
+            if let (Some(&first), Some(&last)) = (replaced.first(), replaced.last()) {
+                notes.push(format!(
+                    "levels {}–{} ({:.0}–{:.0} mm) cannot be held by {} with {} ({}); {:.0} mm is commanded instead",
+                    first + 1,
+                    last + 1,
+                    heights[first] * 1e3,
+                    heights[last] * 1e3,
+                    spec.board_name,
+                    spec.bead_name,
+                    reports[first].reason.as_deref().unwrap_or("the planner found no trap"),
+                    heights[sub] * 1e3
+                ));
+            }
+        }
+        let thresholds = match spec.mapping {
+            HeightMapping::Linear => (1..n).map(|k| k as f64 / n as f64).collect(),
+            HeightMapping::Quantile => {
+                let layer = map
+                    .layer(field)
+                    .ok_or_else(|| format!("no layer `{field}`"))?;
+                let mut land: Vec<f64> = map.grid.free_cells().map(|c| layer.value(c)).collect();
+                land.sort_by(f64::total_cmp);
+                (1..n)
+                    .map(|k| land.get(k * land.len() / n).copied().unwrap_or(1.0))
+                    .collect()
+            }
+        };
+        Ok(Self {
+            levels,
+            thresholds,
+            notes,
+        })
+    }
+
+    /// The level index for φ.
+    pub fn level_of(&self, phi: f64) -> usize {
+        self.thresholds.partition_point(|&t| t <= phi)
+    }
+}
+
+/// How a bead was lost.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DropRecord {
+    pub t: f64,
+    /// Floor position of the robot (m).
+    pub at: [f64; 2],
+    pub cause: DropCause,
+}
+
+/// Fidelity of the height display over a run.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Fidelity {
+    /// Mean and max |target − actual| (m): target is the commanded level's height from φ at the
+    /// true pose, actual the bead's height above the board.
+    pub mean_error: f64,
+    pub max_error: f64,
+    /// Share of the levitated time within ±5 mm.
+    pub within_5mm: f64,
+    /// Seconds spent at each level (by the level commanded).
+    pub time_at_level: Vec<f64>,
+}
+
+/// One robot's board, controller and bead during a run.
+pub struct Levitator {
+    pub controller: AcousticController,
+    pub bead: BeadSim,
+    board: Board,
+    model: Acoustic,
+    mount: f64,
+    vib: Vec<(f64, f64, f64)>,
+    pub level: usize,
+    pub dropped: Option<DropRecord>,
+    /// Latest emitted activations (for the supervisor and the log).
+    pub activations: Vec<Activation>,
+    /// Amplitude scale applied by the safety supervisor (1 = none).
+    pub drive_scale: f64,
+    err_sum: f64,
+    err_max: f64,
+    within: f64,
+    time: f64,
+    time_at_level: Vec<f64>,
+}
+
+/// The array's pose and rates at time t, for a step of robot motion and the floor.
+pub fn array_pose(
+    motion: &StepMotion,
+    t: f64,
+    mount: f64,
+    floor: &Floor,
+    vib: &[(f64, f64, f64)],
+) -> PoseState {
+    let p = motion.pose_at(t);
+    let v = motion.velocity_at(t);
+    let (s, c) = p.theta.sin_cos();
+    let lift = |q: [f64; 2]| floor.bumps.iter().map(|b| b.lift(q)).sum::<f64>();
+    let shake: f64 = vib.iter().map(|&(a, w, ph)| a * (w * t + ph).sin()).sum();
+    let shake_rate: f64 = vib
+        .iter()
+        .map(|&(a, w, ph)| a * w * (w * t + ph).cos())
+        .sum();
+    // Vertical rate of the bump lift along the direction of travel (central difference, 1 mm).
+    let h = 1e-3;
+    let dz_ds = (lift([p.x + h * c, p.y + h * s]) - lift([p.x - h * c, p.y - h * s])) / (2.0 * h);
+    PoseState {
+        position: Vector3::new(p.x, p.y, mount + lift(p.xy()) + shake),
+        orientation: UnitQuaternion::from_axis_angle(&Vector3::z_axis(), p.theta),
+        velocity: Vector3::new(v.v * c, v.v * s, v.v * dz_ds + shake_rate),
+        angular_velocity: Vector3::new(0.0, 0.0, v.w),
+    }
+}
+
+impl Levitator {
+    /// A board at rest at `start`, its bead released at the equilibrium of `level`.
+    pub fn new(
+        spec: &LevitationSpec,
+        table: &LevelTable,
+        controller: &AcousticController,
+        level: usize,
+        start: &StepMotion,
+        floor: &Floor,
+        seed: u64,
+    ) -> Result<Self, String> {
+        let mut controller = controller.clone();
+        let lv = &table.levels[level];
+        controller
+            .start_at(lv.commanded)
+            .map_err(|e| e.to_string())?;
+        let upd = controller
+            .update(start.t0, None)
+            .map_err(|e| e.to_string())?;
+        let activations = upd.map(|u| u.activations).unwrap_or_default();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_1e71);
+        let vb = &floor.vibration;
+        let n = vb.tones.max(1);
+        let amp = vb.rms * (2.0 / n as f64).sqrt();
+        let vib: Vec<(f64, f64, f64)> = if vb.rms > 0.0 {
+            (0..n)
+                .map(|k| {
+                    let f = vb.f_lo + (vb.f_hi - vb.f_lo) * (k as f64 + 0.5) / n as f64;
+                    (
+                        amp,
+                        std::f64::consts::TAU * f,
+                        rng.random::<f64>() * std::f64::consts::TAU,
+                    )
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let c = spec.board.centre();
+        let eq = lv.report.equilibrium_z.unwrap_or(lv.commanded);
+        let motion = |t: f64| array_pose(start, t, spec.mount_height, floor, &vib);
+        let state: BeadState = BeadSim::release_in_array(&motion, start.t0, [c[0], c[1], eq]);
+        let mut bead = BeadSim::new(
+            &spec.board,
+            &spec.model,
+            &spec.particle,
+            &activations,
+            spec.bead,
+            state,
+        )
+        .map_err(|e| e.to_string())?;
+        bead.capture_centre = [c[0], c[1], eq];
+        Ok(Self {
+            controller,
+            bead,
+            board: spec.board.clone(),
+            model: spec.model,
+            mount: spec.mount_height,
+            vib,
+            level,
+            dropped: None,
+            activations,
+            drive_scale: 1.0,
+            err_sum: 0.0,
+            err_max: 0.0,
+            within: 0.0,
+            time: 0.0,
+            time_at_level: vec![0.0; table.levels.len()],
+        })
+    }
+
+    /// The bead's height above the board (array frame z), now.
+    pub fn bead_height(&self, motion: &StepMotion, floor: &Floor) -> f64 {
+        let m = |t: f64| array_pose(motion, t, self.mount, floor, &self.vib);
+        self.bead.position_in_array(&m).z
+    }
+
+    /// World position of the bead.
+    pub fn bead_position(&self) -> [f64; 3] {
+        let p = self.bead.state.position;
+        [p.x, p.y, p.z]
+    }
+
+    /// Commands a level (the supervisor has already mapped it to a holdable height).
+    pub fn command_level(&mut self, table: &LevelTable, level: usize) {
+        if level != self.level
+            && self
+                .controller
+                .command_height(table.levels[level].commanded)
+                .is_ok()
+        {
+            self.level = level;
+        }
+    }
+
+    /// Integrates the bead over one step of robot motion, updating the phases whenever the
+    /// controller is due. `target` is the height the display should show (from φ at the true pose).
+    pub fn advance(
+        &mut self,
+        motion: &StepMotion,
+        floor: &Floor,
+        target: f64,
+    ) -> Result<(), String> {
+        if self.dropped.is_some() {
+            return Ok(());
+        }
+        let t1 = motion.t0 + motion.dt;
+        let vib = std::mem::take(&mut self.vib);
+        let mount = self.mount;
+        let m = |t: f64| array_pose(motion, t, mount, floor, &vib);
+        let dt = self.bead.config.dt;
+        let mut result = Ok(());
+        while self.bead.state.t + 0.5 * dt < t1 {
+            let t = self.bead.state.t;
+            let h = self.bead.position_in_array(&m).z;
+            match self.controller.update(t, Some(h)) {
+                Ok(Some(u)) => {
+                    // The capture region follows the moving trap, not the final equilibrium.
+                    let c = &self.controller;
+                    self.bead.capture_centre[2] = c.focus_z() - c.focus_offset(c.command());
+                    self.activations = u.activations;
+                    if self.drive_scale < 1.0 {
+                        for a in &mut self.activations {
+                            a.amplitude *= self.drive_scale;
+                        }
+                    }
+                    if let Err(e) = self.bead.set_activations(&self.activations) {
+                        result = Err(e.to_string());
+                        break;
+                    }
+                }
+                Ok(None) => {}
+                Err(e) => {
+                    result = Err(e.to_string());
+                    break;
+                }
+            }
+            match self.bead.step(&m) {
+                Ok(Some(d)) => {
+                    let p = motion.pose_at(d.t);
+                    self.dropped = Some(DropRecord {
+                        t: d.t,
+                        at: p.xy(),
+                        cause: d.cause,
+                    });
+                    break;
+                }
+                Ok(None) => {}
+                Err(e) => {
+                    result = Err(e.to_string());
+                    break;
+                }
+            }
+            let err = (target - self.bead.position_in_array(&m).z).abs();
+            self.err_sum += err * dt;
+            self.err_max = self.err_max.max(err);
+            if err <= 0.005 {
+                self.within += dt;
+            }
+            self.time += dt;
+            self.time_at_level[self.level] += dt;
+        }
+        self.vib = vib;
+        result
+    }
+
+    /// Peak |p| (Pa) over probe points given in the array frame, for the current activations.
+    pub fn probe_pressure(&self, probes: &[[f64; 3]]) -> f64 {
+        match ArrayField::new(&self.board, &self.model, &self.activations) {
+            Ok(f) => probes
+                .iter()
+                .map(|&r| f.pressure(r).norm())
+                .fold(0.0, f64::max),
+            Err(_) => f64::NAN,
+        }
+    }
+
+    pub fn fidelity(&self) -> Fidelity {
+        Fidelity {
+            mean_error: if self.time > 0.0 {
+                self.err_sum / self.time
+            } else {
+                0.0
+            },
+            max_error: self.err_max,
+            within_5mm: if self.time > 0.0 {
+                self.within / self.time
+            } else {
+                0.0
+            },
+            time_at_level: self.time_at_level.clone(),
+        }
+    }
+}
