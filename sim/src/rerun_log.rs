@@ -3,7 +3,7 @@
 //!
 //! Everything is on the `sim_time` time line (simulated seconds). The static map is logged once;
 //! per robot, poses and time series are decimated to [`RerunRates`] (30 Hz by default) and the
-//! trail to 5 Hz; the last telemetry row of each robot is always logged ([`RerunLogger::finish`]).
+//! trail to 2 Hz (a point per 2 cm); the last telemetry row of each robot is always logged ([`RerunLogger::finish`]).
 //! Entity paths (`<id>` is a robot's id; floor metres, x east, y north):
 //!
 //! | path | archetype | what |
@@ -83,13 +83,13 @@ impl Default for RerunRates {
         Self {
             pose_hz: 30.0,
             series_hz: 30.0,
-            trail_hz: 5.0,
+            trail_hz: 2.0,
         }
     }
 }
 
 /// The trail keeps a point once the robot has moved this far from the last one (m).
-const TRAIL_SPACING: f64 = 0.01;
+const TRAIL_SPACING: f64 = 0.02;
 
 const PALETTE: [[u8; 3]; 6] = [
     [255, 99, 71],
