@@ -2,6 +2,7 @@
 //! the multi-rate loop and its nodes, telemetry and the `acoustobots` command line.
 
 pub mod cli;
+pub mod figure;
 pub mod levitation;
 pub mod mapper;
 pub mod planner;
@@ -10,5 +11,6 @@ pub mod policy_node;
 pub mod rerun_log;
 pub mod safety_supervisor;
 pub mod scenario;
+pub mod stress;
 pub mod telemetry_logger;
 pub mod twin;

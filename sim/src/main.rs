@@ -37,6 +37,15 @@ acoustobots run scenarios/london-liverpool-edinburgh.toml --trials 20 --json"
     Solve(cli::acoustics_cmds::SolveArgs),
     /// Print the floor map (land, sea, cities), optionally with planned routes and driven paths
     Map(cli::map_cmd::MapArgs),
+    /// Stress sweep: a base scenario over axes of motion and levitation, cells in parallel; CSV,
+    /// survival map, worst-cell trace and the safe envelope
+    #[command(
+        long_about = "Stress sweep: a sweep file names a base scenario, the axes to sweep (scenario keys or \
+parameters of a scripted manoeuvre) and seeds; each cell is a short simulation, run in parallel. \
+Prints the worst cell and a one-line safe envelope; --out writes cells.csv, survival.png and worst.png.\n\n\
+Example:\n  acoustobots stress scenarios/stress/turn-rate-height.toml --out out/stress/turn"
+    )]
+    Stress(cli::stress_cmd::StressArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -47,6 +56,7 @@ fn main() -> std::process::ExitCode {
         Command::Trap(a) => cli::acoustics_cmds::run_trap(&a),
         Command::Solve(a) => cli::acoustics_cmds::run_solve(&a),
         Command::Map(a) => cli::map_cmd::run(&a),
+        Command::Stress(a) => cli::stress_cmd::run(&a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -3,3 +3,4 @@
 pub mod acoustics_cmds;
 pub mod map_cmd;
 pub mod run_cmd;
+pub mod stress_cmd;

@@ -130,7 +130,13 @@ fn bar(len: u64, quiet: bool, msg: &str) -> ProgressBar {
     pb
 }
 
-fn write_outputs(dir: &Path, out: &RunOutput, telemetry: bool) -> Result<()> {
+/// Writes the run's files; with `figure` (the map and φ's layer), run.png too (it needs telemetry).
+fn write_outputs(
+    dir: &Path,
+    out: &RunOutput,
+    telemetry: bool,
+    figure: Option<(&FloorMap, &str)>,
+) -> Result<()> {
     std::fs::create_dir_all(dir)
         .with_context(|| format!("creating output folder {}", dir.display()))?;
     if telemetry {
@@ -140,6 +146,10 @@ fn write_outputs(dir: &Path, out: &RunOutput, telemetry: bool) -> Result<()> {
     let json = serde_json::to_string_pretty(&out.summary)?;
     std::fs::write(dir.join("summary.json"), json + "\n")
         .with_context(|| format!("writing {}", dir.join("summary.json").display()))?;
+    if let Some((map, field)) = figure {
+        let title = format!("{} (seed {})", out.summary.scenario, out.summary.seed);
+        crate::figure::run_figure(&dir.join("run.png"), map, field, &title, &out.telemetry, &out.events)?;
+    }
     Ok(())
 }
 
@@ -255,7 +265,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
         })?;
         pb.finish_and_clear();
         if let Some(dir) = &args.out {
-            write_outputs(dir, &out, telemetry)?;
+            write_outputs(dir, &out, telemetry, telemetry.then_some((&map, sc.field.as_str())))?;
         }
         if args.json {
             println!("{}", serde_json::to_string(&out.summary)?);
@@ -278,7 +288,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
                 twin.run(seed + k, RunOptions { telemetry }, |_, _| {})?
             };
             if let Some(dir) = &args.out {
-                write_outputs(&dir.join(format!("seed-{}", seed + k)), &out, telemetry)?;
+                write_outputs(&dir.join(format!("seed-{}", seed + k)), &out, telemetry, None)?;
             }
             pb.inc(1);
             Ok(out)

@@ -1,0 +1,185 @@
+//! `acoustobots stress`: a sweep file's cells in parallel, a CSV, the survival map, the worst
+//! cell's time trace and the safe envelope.
+
+use crate::figure::{survival_map, time_trace, Trace};
+use crate::stress::{CellResult, Sweep};
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::Serialize;
+use std::path::PathBuf;
+
+#[derive(Debug, clap::Args)]
+pub struct StressArgs {
+    /// Sweep file (TOML), e.g. scenarios/stress/turn-rate-height.toml
+    pub file: PathBuf,
+    /// Write cells.csv, survival.png and worst.png here (created if missing)
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Print one JSON object instead of the human summary
+    #[arg(long)]
+    pub json: bool,
+    /// No progress bar
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+#[derive(Serialize)]
+struct CellJson<'a> {
+    cell: usize,
+    values: Vec<String>,
+    seed: u64,
+    survived: bool,
+    not_holdable: bool,
+    time_to_drop: Option<f64>,
+    drop_cause: &'a str,
+    max_dev_trap: f64,
+    max_dev_target: f64,
+}
+
+#[derive(Serialize)]
+struct StressJson<'a> {
+    sweep: &'a str,
+    axes: Vec<&'a str>,
+    cells: Vec<CellJson<'a>>,
+    survived: usize,
+    envelope: String,
+    worst: Option<usize>,
+    wall_time: f64,
+    cells_per_second: f64,
+    threads: usize,
+}
+
+pub fn run(args: &StressArgs) -> Result<()> {
+    let sweep = Sweep::load(&args.file)?;
+    let n = sweep.cells().len() as u64;
+    let pb = if args.quiet || args.json {
+        ProgressBar::hidden()
+    } else {
+        let pb = ProgressBar::new(n);
+        pb.set_style(
+            ProgressStyle::with_template("cells [{bar:30}] {pos}/{len} {elapsed_precise} eta {eta}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        pb
+    };
+    let started = std::time::Instant::now();
+    let results = sweep.run(|| pb.inc(1))?;
+    let wall = started.elapsed().as_secs_f64();
+    pb.finish_and_clear();
+    let envelope = sweep.envelope(&results);
+    let worst = sweep.worst(&results);
+    if let Some(dir) = &args.out {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("creating output folder {}", dir.display()))?;
+        sweep.write_csv(&dir.join("cells.csv"), &results)?;
+        survival_map(&dir.join("survival.png"), &sweep.survival_grid(&results))?;
+        if let Some(w) = worst {
+            write_trace(&sweep, w, &dir.join("worst.png"))?;
+        }
+    }
+    if args.json {
+        let j = StressJson {
+            sweep: &sweep.name,
+            axes: sweep.axes.iter().map(|a| a.name.as_str()).collect(),
+            cells: results
+                .iter()
+                .map(|r| CellJson {
+                    cell: r.cell.index,
+                    values: sweep
+                        .axes
+                        .iter()
+                        .zip(&r.cell.at)
+                        .map(|(a, &k)| a.label(k))
+                        .collect(),
+                    seed: r.cell.seed,
+                    survived: r.survived,
+                    not_holdable: r.not_holdable,
+                    time_to_drop: r.time_to_drop,
+                    drop_cause: &r.drop_cause,
+                    max_dev_trap: r.max_dev_trap,
+                    max_dev_target: r.max_dev_target,
+                })
+                .collect(),
+            survived: results.iter().filter(|r| r.survived).count(),
+            envelope: envelope.clone(),
+            worst: worst.map(|w| w.cell.index),
+            wall_time: wall,
+            cells_per_second: results.len() as f64 / wall.max(1e-9),
+            threads: rayon::current_num_threads(),
+        };
+        println!("{}", serde_json::to_string(&j)?);
+        return Ok(());
+    }
+    println!(
+        "{} — {} cells ({} axes × {} seeds)",
+        sweep.name,
+        results.len(),
+        sweep.axes.len(),
+        sweep.seeds.len()
+    );
+    let nh = results.iter().filter(|r| r.not_holdable).count();
+    let dropped = results
+        .iter()
+        .filter(|r| !r.survived && !r.not_holdable)
+        .count();
+    println!(
+        "  held {}, dropped {}, not holdable {}",
+        results.len() - dropped - nh,
+        dropped,
+        nh
+    );
+    if let Some(w) = worst {
+        println!(
+            "  worst cell {} ({}, seed {}): {}",
+            w.cell.index,
+            sweep.describe(&w.cell),
+            w.cell.seed,
+            describe_outcome(w)
+        );
+    }
+    println!(
+        "  {:.1} s wall, {:.2} cells/s on {} threads",
+        wall,
+        results.len() as f64 / wall.max(1e-9),
+        rayon::current_num_threads()
+    );
+    if let Some(dir) = &args.out {
+        println!("  wrote {}", dir.display());
+    }
+    println!("{envelope}");
+    Ok(())
+}
+
+fn describe_outcome(r: &CellResult) -> String {
+    match (r.survived, r.time_to_drop) {
+        (true, _) => format!(
+            "held; max deviation {:.2} mm from the trap centre, {:.2} mm from the target height",
+            r.max_dev_trap * 1e3,
+            r.max_dev_target * 1e3
+        ),
+        (false, Some(t)) if !r.not_holdable => format!("dropped at {t:.3} s: {}", r.drop_cause),
+        _ => r.drop_cause.clone(),
+    }
+}
+
+/// Reruns the worst cell with its telemetry and draws the trace.
+fn write_trace(sweep: &Sweep, w: &CellResult, path: &std::path::Path) -> Result<()> {
+    let (_, rows) = sweep.run_cell(&w.cell, true)?;
+    let trace = Trace {
+        title: format!(
+            "worst cell {}: {} (seed {}) — {}",
+            w.cell.index,
+            sweep.describe(&w.cell),
+            w.cell.seed,
+            if w.survived { "held" } else { "dropped" }
+        ),
+        rows,
+        drop: w
+            .time_to_drop
+            .filter(|_| !w.survived)
+            .map(|t| (t, w.drop_cause.clone())),
+    };
+    time_trace(path, &trace)?;
+    Ok(())
+}

@@ -1,0 +1,955 @@
+//! Stress sweeps (`acoustobots stress FILE`): a base scenario mutated along a few axes, each cell
+//! a short simulation with a seed, run in parallel; the outcome per cell (survived, time to
+//! drop, cause, deviations of the bead), a survival map, a time trace of the worst cell and a
+//! one-line safe envelope.
+//!
+//! A sweep file (TOML, unknown keys rejected; errors name file:line:field):
+//!
+//! ```toml
+//! name = "turn rate × height"
+//! base = "base.toml"            # a scenario file (relative to this file), or an inline
+//! # [scenario] table holding a whole scenario
+//! duration = 3.0                # overrides the scenario's
+//! seeds = 2                     # seeds s, s+1 (s = the scenario's seed), or a list [1, 5]
+//! [[axes]]
+//! name = "height"               # column name; a script parameter too
+//! key = "levitation.fixed_height"   # scenario TOML path set in each cell (optional)
+//! values = [0.01, 0.02]         # or range = [a, b] with steps = n
+//! unit = "m"
+//! [[axes]]
+//! name = "turn_rate"            # no key: only a parameter of the manoeuvre's script
+//! range = [0.0, 2.84]
+//! steps = 5
+//! [manoeuvre]                   # the script of one robot, with parameters by name
+//! robot = "tb3_0"               # default: the first robot
+//! script = [[0.0, "speed", 0.0], [1.0, "speed", "turn_rate"], [2.5, 0.0, 0.0]]
+//! [plot]
+//! x = "turn_rate"               # axes of the survival map (default: the first two)
+//! y = "height"
+//! ```
+//!
+//! Key paths are dotted; array elements by index (`robots.0.overrides.lin_jerk_max`) or all of
+//! them with `*` (`floor.bumps.*.height`). Script entries are numbers or `"name"`, `"-name"`,
+//! `"name*k"` of an axis. The height is pinned with the scenario's `levitation.fixed_height`
+//! (the level nearest it); a cell whose pinned level cannot be held by its board and bead (the
+//! twin then commands the nearest holdable level) is recorded as not holdable, and so is one
+//! where no level holds at all (not simulated).
+
+use crate::scenario::{Scenario, ScenarioError, ScenarioFile};
+use crate::telemetry_logger::TelemetryRow;
+use crate::twin::{RunOptions, Twin, TwinError};
+use rayon::prelude::*;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+use toml::{Spanned, Value};
+
+#[derive(Debug, thiserror::Error)]
+pub enum StressError {
+    #[error("{file}: cannot read: {source}")]
+    Io {
+        file: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{0}")]
+    Scenario(#[from] ScenarioError),
+    #[error("{file}:{line}: `{field}`: {message}")]
+    Invalid {
+        file: String,
+        line: usize,
+        field: String,
+        message: String,
+    },
+    #[error("cell {cell} ({values}): {source}")]
+    Cell {
+        cell: usize,
+        values: String,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+}
+
+/// Seeds: a count (from the scenario's seed) or a list.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub enum Seeds {
+    Count(u64),
+    List(Vec<u64>),
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AxisSection {
+    pub name: Spanned<String>,
+    #[serde(default)]
+    pub key: Option<String>,
+    #[serde(default)]
+    pub values: Option<Vec<Value>>,
+    #[serde(default)]
+    pub range: Option<[f64; 2]>,
+    #[serde(default)]
+    pub steps: Option<usize>,
+    #[serde(default)]
+    pub unit: String,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ManoeuvreSection {
+    #[serde(default)]
+    pub robot: Option<String>,
+    pub script: Spanned<Vec<Vec<Value>>>,
+}
+
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlotSection {
+    pub x: Option<String>,
+    pub y: Option<String>,
+}
+
+/// The sweep file as written.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepFile {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    #[serde(default)]
+    pub base: Option<Spanned<String>>,
+    #[serde(default)]
+    pub scenario: Option<Spanned<toml::Table>>,
+    #[serde(default)]
+    pub duration: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub seeds: Option<Spanned<Seeds>>,
+    pub axes: Spanned<Vec<AxisSection>>,
+    #[serde(default)]
+    pub manoeuvre: Option<ManoeuvreSection>,
+    #[serde(default)]
+    pub plot: PlotSection,
+}
+
+/// One axis, resolved.
+#[derive(Debug, Clone)]
+pub struct Axis {
+    pub name: String,
+    pub key: Option<String>,
+    pub values: Vec<Value>,
+    pub unit: String,
+}
+
+impl Axis {
+    /// A value as a number (strings: their index on the axis).
+    pub fn number(&self, k: usize) -> f64 {
+        value_number(&self.values[k]).unwrap_or(k as f64)
+    }
+    pub fn numeric(&self) -> bool {
+        self.values.iter().all(|v| value_number(v).is_some())
+    }
+    pub fn label(&self, k: usize) -> String {
+        value_text(&self.values[k])
+    }
+}
+
+fn value_number(v: &Value) -> Option<f64> {
+    match v {
+        Value::Float(x) => Some(*x),
+        Value::Integer(i) => Some(*i as f64),
+        _ => None,
+    }
+}
+
+fn value_text(v: &Value) -> String {
+    match v {
+        Value::String(s) => s.clone(),
+        Value::Float(x) => format!("{x}"),
+        other => other.to_string(),
+    }
+}
+
+/// A sweep ready to run.
+#[derive(Debug, Clone)]
+pub struct Sweep {
+    pub file: String,
+    pub name: String,
+    pub description: String,
+    pub base: toml::Table,
+    /// Folder relative paths of the base scenario resolve against.
+    pub base_dir: PathBuf,
+    pub axes: Vec<Axis>,
+    pub seeds: Vec<u64>,
+    pub robot: usize,
+    pub robot_id: String,
+    /// Script template of the manoeuvring robot, if any.
+    pub script: Option<Vec<Vec<Value>>>,
+    /// Indices of the survival map's axes (x, y); y is None for one axis.
+    pub plot: (usize, Option<usize>),
+}
+
+/// One cell: a value index per axis and a seed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Cell {
+    pub index: usize,
+    pub at: Vec<usize>,
+    pub seed: u64,
+}
+
+/// What one cell did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CellResult {
+    pub cell: Cell,
+    /// False when the bead dropped or the height could not be held at all.
+    pub survived: bool,
+    /// The pinned height (or its board and bead) cannot be held: the cell was not simulated.
+    pub not_holdable: bool,
+    pub time_to_drop: Option<f64>,
+    pub drop_cause: String,
+    /// Largest distance of the bead from its trap centre (m): lateral from the board's axis and
+    /// vertical from the current focus less the start's sag.
+    pub max_dev_trap: f64,
+    /// Largest |target − actual| height (m) over the run (the fidelity's max error).
+    pub max_dev_target: f64,
+    pub mean_err: f64,
+    pub min_margin: f64,
+    pub max_speed: f64,
+    pub max_acc: f64,
+    pub max_turn: f64,
+    pub collisions: u32,
+    pub interventions: u32,
+    pub sim_time: f64,
+}
+
+fn line_of(text: &str, at: usize) -> usize {
+    text[..at.min(text.len())]
+        .bytes()
+        .filter(|&b| b == b'\n')
+        .count()
+        + 1
+}
+
+/// Sets a dotted path in a TOML table (creating tables on the way; `*` runs over an array).
+pub fn set_path(table: &mut toml::Table, path: &str, v: &Value) -> Result<(), String> {
+    let parts: Vec<&str> = path.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(format!("`{path}` is not a dotted key path"));
+    }
+    fn set_in(node: &mut Value, parts: &[&str], v: &Value, path: &str) -> Result<(), String> {
+        let Some((&head, rest)) = parts.split_first() else {
+            *node = v.clone();
+            return Ok(());
+        };
+        match node {
+            Value::Table(t) => {
+                let child = t
+                    .entry(head.to_string())
+                    .or_insert_with(|| Value::Table(toml::Table::new()));
+                set_in(child, rest, v, path)
+            }
+            Value::Array(a) => {
+                if head == "*" {
+                    if a.is_empty() {
+                        return Err(format!("`{path}`: the array at `*` is empty"));
+                    }
+                    a.iter_mut().try_for_each(|e| set_in(e, rest, v, path))
+                } else {
+                    let k: usize = head
+                        .parse()
+                        .map_err(|_| format!("`{path}`: `{head}` indexes an array: use a number or *"))?;
+                    let n = a.len();
+                    let e = a
+                        .get_mut(k)
+                        .ok_or_else(|| format!("`{path}`: index {k} past the array's {n} items"))?;
+                    set_in(e, rest, v, path)
+                }
+            }
+            _ => Err(format!("`{path}`: `{head}` is inside a value, not a table")),
+        }
+    }
+    let mut root = Value::Table(std::mem::take(table));
+    let r = set_in(&mut root, &parts, v, path);
+    if let Value::Table(t) = root {
+        *table = t;
+    }
+    r
+}
+
+/// Resolves a script template entry against the cell's parameters.
+fn script_value(v: &Value, params: &[(String, f64)]) -> Result<f64, String> {
+    if let Some(x) = value_number(v) {
+        return Ok(x);
+    }
+    let Value::String(s) = v else {
+        return Err(format!("expected a number or an axis name, got {v}"));
+    };
+    let (neg, rest) = match s.strip_prefix('-') {
+        Some(r) => (true, r),
+        None => (false, s.as_str()),
+    };
+    let (name, factor) = match rest.split_once('*') {
+        Some((n, f)) => (
+            n.trim(),
+            f.trim()
+                .parse::<f64>()
+                .map_err(|_| format!("`{s}`: expected name*number"))?,
+        ),
+        None => (rest.trim(), 1.0),
+    };
+    let x = params
+        .iter()
+        .find(|(n, _)| n == name)
+        .map(|(_, x)| *x)
+        .ok_or_else(|| format!("`{name}` is not a numeric axis of this sweep"))?;
+    Ok(if neg { -x * factor } else { x * factor })
+}
+
+impl Sweep {
+    pub fn load(path: &Path) -> Result<Sweep, StressError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| StressError::Io {
+            file: file.clone(),
+            source,
+        })?;
+        Self::from_str(&text, &file, path.parent().unwrap_or(Path::new(".")))
+    }
+
+    pub fn from_str(text: &str, file: &str, dir: &Path) -> Result<Sweep, StressError> {
+        // The scenario parser's error shape (file:line:column, the key path) serves here too.
+        let sf: SweepFile = toml::from_str(text).map_err(|e| {
+            let at = e.span().map(|s| s.start).unwrap_or(0);
+            let mut bare = e.clone();
+            bare.set_input(None);
+            let keys = bare.to_string().lines().find_map(|l| {
+                l.strip_prefix("in `")
+                    .and_then(|k| k.strip_suffix('`'))
+                    .map(str::to_string)
+            });
+            ScenarioError::Syntax {
+                file: file.into(),
+                line: line_of(text, at),
+                column: text[..at.min(text.len())]
+                    .rfind('\n')
+                    .map_or(at, |nl| at - nl - 1)
+                    + 1,
+                message: match keys {
+                    Some(k) => format!("`{k}`: {}", e.message().trim()),
+                    None => e.message().trim().to_string(),
+                },
+            }
+        })?;
+        let err = |span: std::ops::Range<usize>, field: &str, message: String| {
+            StressError::Invalid {
+                file: file.into(),
+                line: line_of(text, span.start),
+                field: field.into(),
+                message,
+            }
+        };
+        let (base, base_dir) = match (&sf.base, &sf.scenario) {
+            (Some(b), None) => {
+                let p = dir.join(b.get_ref());
+                let t = std::fs::read_to_string(&p).map_err(|e| {
+                    err(b.span(), "base", format!("cannot read {}: {e}", p.display()))
+                })?;
+                // Parse it as a scenario first so its own errors name its own file and line.
+                ScenarioFile::parse(&t, &p.display().to_string())?;
+                let table: toml::Table = toml::from_str(&t)
+                    .map_err(|e| err(b.span(), "base", e.message().to_string()))?;
+                (table, p.parent().unwrap_or(Path::new(".")).to_path_buf())
+            }
+            (None, Some(s)) => (s.get_ref().clone(), dir.to_path_buf()),
+            (Some(b), Some(_)) => {
+                return Err(err(
+                    b.span(),
+                    "base",
+                    "give `base` (a scenario file) or an inline [scenario], not both".into(),
+                ))
+            }
+            (None, None) => {
+                return Err(err(
+                    0..0,
+                    "base",
+                    "expected `base = \"scenario.toml\"` or an inline [scenario] table".into(),
+                ))
+            }
+        };
+        let mut axes = Vec::new();
+        for (k, a) in sf.axes.get_ref().iter().enumerate() {
+            let field = format!("axes[{k}]");
+            let name = a.name.get_ref().clone();
+            if name.is_empty() || name.contains(['*', '-', ' ', ',']) {
+                return Err(err(
+                    a.name.span(),
+                    &format!("{field}.name"),
+                    format!("`{name}`: expected a name without spaces, commas, * or -"),
+                ));
+            }
+            if axes.iter().any(|x: &Axis| x.name == name) {
+                return Err(err(
+                    a.name.span(),
+                    &format!("{field}.name"),
+                    format!("axis `{name}` given twice"),
+                ));
+            }
+            let values = match (&a.values, a.range, a.steps) {
+                (Some(v), None, None) if !v.is_empty() => v.clone(),
+                (None, Some([lo, hi]), Some(n)) if n >= 1 && lo.is_finite() && hi.is_finite() => {
+                    (0..n)
+                        .map(|i| {
+                            Value::Float(if n == 1 {
+                                lo
+                            } else {
+                                lo + (hi - lo) * i as f64 / (n - 1) as f64
+                            })
+                        })
+                        .collect()
+                }
+                _ => {
+                    return Err(err(
+                        a.name.span(),
+                        &field,
+                        "expected a non-empty `values = [...]`, or `range = [lo, hi]` with `steps = n ≥ 1`"
+                            .into(),
+                    ))
+                }
+            };
+            if let Some(key) = &a.key {
+                let mut probe = base.clone();
+                set_path(&mut probe, key, &values[0])
+                    .map_err(|m| err(a.name.span(), &format!("{field}.key"), m))?;
+            }
+            axes.push(Axis {
+                name,
+                key: a.key.clone(),
+                values,
+                unit: a.unit.clone(),
+            });
+        }
+        if axes.is_empty() {
+            return Err(err(sf.axes.span(), "axes", "expected at least one axis".into()));
+        }
+        let scenario_seed = base
+            .get("seed")
+            .and_then(Value::as_integer)
+            .unwrap_or(1)
+            .max(0) as u64;
+        let seeds = match sf.seeds.as_ref().map(|s| s.get_ref().clone()) {
+            None => vec![scenario_seed],
+            Some(Seeds::Count(n)) if (1..=10_000).contains(&n) => {
+                (0..n).map(|k| scenario_seed.wrapping_add(k)).collect()
+            }
+            Some(Seeds::List(l)) if !l.is_empty() => l,
+            Some(_) => {
+                let s = sf.seeds.as_ref().map(|s| s.span()).unwrap_or(0..0);
+                return Err(err(
+                    s,
+                    "seeds",
+                    "expected a count from 1 to 10000 or a non-empty list".into(),
+                ));
+            }
+        };
+        let ncells = axes.iter().map(|a| a.values.len()).product::<usize>() * seeds.len();
+        if ncells > 100_000 {
+            return Err(err(
+                sf.axes.span(),
+                "axes",
+                format!("{ncells} cells: expected at most 100000"),
+            ));
+        }
+        let mut base = base;
+        if let Some(d) = &sf.duration {
+            let x = *d.get_ref();
+            if !(x.is_finite() && x > 0.0) {
+                return Err(err(d.span(), "duration", format!("expected a number > 0, got {x}")));
+            }
+            base.insert("duration".into(), Value::Float(x));
+        }
+        let ids: Vec<String> = base
+            .get("robots")
+            .and_then(Value::as_array)
+            .map(|rs| {
+                rs.iter()
+                    .map(|r| {
+                        r.get("id")
+                            .and_then(Value::as_str)
+                            .unwrap_or_default()
+                            .to_string()
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        let (robot, script) = match &sf.manoeuvre {
+            None => (0, None),
+            Some(m) => {
+                let robot = match &m.robot {
+                    None => 0,
+                    Some(id) => ids.iter().position(|x| x == id).ok_or_else(|| {
+                        err(
+                            m.script.span(),
+                            "manoeuvre.robot",
+                            format!("no robot `{id}` in the base scenario (it has {ids:?})"),
+                        )
+                    })?,
+                };
+                let params: Vec<(String, f64)> = axes
+                    .iter()
+                    .filter(|a| a.numeric())
+                    .map(|a| (a.name.clone(), a.number(0)))
+                    .collect();
+                for row in m.script.get_ref() {
+                    if row.len() != 3 {
+                        return Err(err(
+                            m.script.span(),
+                            "manoeuvre.script",
+                            "expected [t, v, ω] triples".into(),
+                        ));
+                    }
+                    for v in row {
+                        script_value(v, &params)
+                            .map_err(|e| err(m.script.span(), "manoeuvre.script", e))?;
+                    }
+                }
+                (robot, Some(m.script.get_ref().clone()))
+            }
+        };
+        let find = |n: &Option<String>, field: &str| -> Result<Option<usize>, StressError> {
+            match n {
+                None => Ok(None),
+                Some(n) => axes.iter().position(|a| &a.name == n).map(Some).ok_or_else(|| {
+                    err(0..0, field, format!("`{n}` is not an axis of this sweep"))
+                }),
+            }
+        };
+        let px = find(&sf.plot.x, "plot.x")?.unwrap_or(0);
+        let py = find(&sf.plot.y, "plot.y")?.or_else(|| (1..axes.len()).find(|&k| k != px));
+        Ok(Sweep {
+            file: file.into(),
+            name: sf.name.clone(),
+            description: sf.description.clone(),
+            base,
+            base_dir,
+            axes,
+            seeds,
+            robot,
+            robot_id: ids.get(robot).cloned().unwrap_or_default(),
+            script,
+            plot: (px, py.filter(|&y| y != px)),
+        })
+    }
+
+    /// Every cell: axes in order (the first outermost), the seeds innermost.
+    pub fn cells(&self) -> Vec<Cell> {
+        let mut cells = Vec::new();
+        let dims: Vec<usize> = self.axes.iter().map(|a| a.values.len()).collect();
+        let total: usize = dims.iter().product();
+        for flat in 0..total {
+            let mut at = vec![0; dims.len()];
+            let mut rest = flat;
+            for (k, &d) in dims.iter().enumerate().rev() {
+                at[k] = rest % d;
+                rest /= d;
+            }
+            for &seed in &self.seeds {
+                cells.push(Cell {
+                    index: cells.len(),
+                    at: at.clone(),
+                    seed,
+                });
+            }
+        }
+        cells
+    }
+
+    /// The axis values of a cell, as `name=value` joined by spaces.
+    pub fn describe(&self, cell: &Cell) -> String {
+        self.axes
+            .iter()
+            .zip(&cell.at)
+            .map(|(a, &k)| format!("{}={}", a.name, a.label(k)))
+            .collect::<Vec<_>>()
+            .join(" ")
+    }
+
+    /// The cell's scenario text (the base with the axis keys and the manoeuvre applied).
+    pub fn cell_scenario(&self, cell: &Cell) -> Result<String, String> {
+        let mut t = self.base.clone();
+        for (a, &k) in self.axes.iter().zip(&cell.at) {
+            if let Some(key) = &a.key {
+                set_path(&mut t, key, &a.values[k])?;
+            }
+        }
+        if let Some(script) = &self.script {
+            let params: Vec<(String, f64)> = self
+                .axes
+                .iter()
+                .zip(&cell.at)
+                .filter(|(a, _)| a.numeric())
+                .map(|(a, &k)| (a.name.clone(), a.number(k)))
+                .collect();
+            let mut rows: Vec<Vec<f64>> = script
+                .iter()
+                .map(|row| {
+                    row.iter()
+                        .map(|v| script_value(v, &params))
+                        .collect::<Result<Vec<_>, _>>()
+                })
+                .collect::<Result<_, _>>()?;
+            // Hold the last command to the end, so the cell runs its whole duration (a script
+            // that has ended finishes the run once the robot stops).
+            let end = t.get("duration").and_then(|d| {
+                d.as_float().or_else(|| d.as_integer().map(|i| i as f64))
+            });
+            if let (Some(end), Some(last)) = (end, rows.last().cloned()) {
+                if last[0] < end {
+                    rows.push(vec![end, last[1], last[2]]);
+                }
+            }
+            let rows: Vec<Value> = rows
+                .into_iter()
+                .map(|r| Value::Array(r.into_iter().map(Value::Float).collect()))
+                .collect();
+            set_path(
+                &mut t,
+                &format!("robots.{}.script", self.robot),
+                &Value::Array(rows),
+            )?;
+        }
+        toml::to_string(&t).map_err(|e| e.to_string())
+    }
+
+    /// Runs one cell; with `keep`, returns the judged robot's telemetry too.
+    pub fn run_cell(
+        &self,
+        cell: &Cell,
+        keep: bool,
+    ) -> Result<(CellResult, Vec<TelemetryRow>), StressError> {
+        let cell_err = |source: Box<dyn std::error::Error + Send + Sync>| StressError::Cell {
+            cell: cell.index,
+            values: self.describe(cell),
+            source,
+        };
+        let text = self
+            .cell_scenario(cell)
+            .map_err(|e| cell_err(e.into()))?;
+        let name = format!("{} (cell {})", self.file, cell.index);
+        let (scenario, map) =
+            Scenario::from_str(&text, &name, &self.base_dir).map_err(|e| cell_err(e.into()))?;
+        let mut res = CellResult {
+            cell: cell.clone(),
+            survived: false,
+            not_holdable: false,
+            time_to_drop: None,
+            drop_cause: String::new(),
+            max_dev_trap: 0.0,
+            max_dev_target: 0.0,
+            mean_err: 0.0,
+            min_margin: f64::NAN,
+            max_speed: 0.0,
+            max_acc: 0.0,
+            max_turn: 0.0,
+            collisions: 0,
+            interventions: 0,
+            sim_time: 0.0,
+        };
+        let centre = scenario
+            .levitation
+            .as_ref()
+            .map(|l| l.board.centre())
+            .unwrap_or_default();
+        // The pinned height as the cell's scenario gives it (`levitation.fixed_height`).
+        let pinned = toml::from_str::<toml::Table>(&text).ok().and_then(|t| {
+            let h = t.get("levitation")?.get("fixed_height")?;
+            h.as_float().or_else(|| h.as_integer().map(|i| i as f64))
+        });
+        let twin = match Twin::new(scenario, &map) {
+            Ok(t) => t,
+            Err(TwinError::Levitation { why, .. }) => {
+                res.not_holdable = true;
+                res.drop_cause = format!("not holdable: {why}");
+                res.time_to_drop = Some(0.0);
+                return Ok((res, Vec::new()));
+            }
+            Err(e) => return Err(cell_err(e.into())),
+        };
+        let out = twin
+            .run(cell.seed, RunOptions { telemetry: true }, |_, _| {})
+            .map_err(|e| cell_err(e.into()))?;
+        let r = &out.summary.robots[self.robot];
+        res.sim_time = out.summary.sim_time;
+        res.collisions = r.collisions;
+        let rows: Vec<TelemetryRow> = out
+            .telemetry
+            .into_iter()
+            .filter(|row| row.robot == r.id)
+            .collect();
+        let mut sag = None;
+        for row in &rows {
+            res.max_speed = res.max_speed.max(row.v.abs());
+            res.max_acc = res.max_acc.max(row.acc.abs());
+            res.max_turn = res.max_turn.max(row.w.abs());
+            if let (Some(bx), Some(by), Some(h), Some(fz)) =
+                (row.bead_x, row.bead_y, row.bead_h, row.focus_z)
+            {
+                let s = *sag.get_or_insert(fz - h);
+                let (sn, cs) = row.theta.sin_cos();
+                let cx = row.x + cs * centre[0] - sn * centre[1];
+                let cy = row.y + sn * centre[0] + cs * centre[1];
+                let d = ((bx - cx).powi(2) + (by - cy).powi(2) + (h - (fz - s)).powi(2)).sqrt();
+                res.max_dev_trap = res.max_dev_trap.max(d);
+            }
+        }
+        if let Some(l) = &r.levitation {
+            res.survived = l.survived;
+            res.time_to_drop = l.dropped.as_ref().map(|d| d.t);
+            res.drop_cause = l
+                .dropped
+                .as_ref()
+                .map(|d| format!("{:?}", d.cause))
+                .unwrap_or_default();
+            res.max_dev_target = l.fidelity.max_error;
+            res.mean_err = l.fidelity.mean_error;
+            res.min_margin = l.min_margin;
+            res.interventions = l.interventions;
+        } else {
+            res.survived = true;
+            res.drop_cause = "levitation off".into();
+        }
+        // A pinned height whose level cannot be held was run at the nearest holdable level.
+        if let (Some(h), Some(l)) = (pinned, &r.levitation) {
+            let k = (0..l.level_heights.len())
+                .min_by(|&a, &b| {
+                    (l.level_heights[a] - h)
+                        .abs()
+                        .total_cmp(&(l.level_heights[b] - h).abs())
+                })
+                .unwrap_or(0);
+            if let (Some(&lh), Some(&lc)) = (l.level_heights.get(k), l.level_commanded.get(k)) {
+                if (lh - lc).abs() > 1e-9 {
+                    res.not_holdable = true;
+                    res.survived = false;
+                    res.drop_cause = format!(
+                        "not holdable: level {} ({:.0} mm) cannot be held; the twin commanded {:.0} mm",
+                        k + 1,
+                        lh * 1e3,
+                        lc * 1e3
+                    );
+                }
+            }
+        }
+        Ok((res, if keep { rows } else { Vec::new() }))
+    }
+
+    /// Runs every cell in parallel (rayon); results in cell order whatever the thread count.
+    pub fn run(&self, on_done: impl Fn() + Sync) -> Result<Vec<CellResult>, StressError> {
+        let cells = self.cells();
+        // Build each distinct trap planner once, before the parallel part, so threads do not
+        // race to build the same one (the twin memoises them per process).
+        let mut warmed = std::collections::BTreeSet::new();
+        for c in &cells {
+            let text = self.cell_scenario(c).unwrap_or_default();
+            let lev = toml::from_str::<toml::Table>(&text)
+                .ok()
+                .and_then(|t| t.get("levitation").cloned())
+                .map(|l| l.to_string())
+                .unwrap_or_default();
+            if warmed.insert(lev) {
+                if let Ok((sc, map)) = Scenario::from_str(&text, &self.file, &self.base_dir) {
+                    let _ = Twin::new(sc, &map);
+                }
+            }
+        }
+        let mut out: Vec<CellResult> = cells
+            .par_iter()
+            .map(|c| {
+                let r = self.run_cell(c, false).map(|(r, _)| r);
+                on_done();
+                r
+            })
+            .collect::<Result<_, _>>()?;
+        out.sort_by_key(|r| r.cell.index);
+        Ok(out)
+    }
+
+    /// The worst cell: the earliest drop among simulated cells, else the largest deviation from
+    /// the target height.
+    pub fn worst<'a>(&self, results: &'a [CellResult]) -> Option<&'a CellResult> {
+        let sim: Vec<&CellResult> = results.iter().filter(|r| !r.not_holdable).collect();
+        let dropped = sim
+            .iter()
+            .filter(|r| !r.survived)
+            .min_by(|a, b| {
+                a.time_to_drop
+                    .unwrap_or(f64::INFINITY)
+                    .total_cmp(&b.time_to_drop.unwrap_or(f64::INFINITY))
+                    .then(a.cell.index.cmp(&b.cell.index))
+            })
+            .copied();
+        dropped.or_else(|| {
+            sim.iter()
+                .max_by(|a, b| {
+                    a.max_dev_target
+                        .total_cmp(&b.max_dev_target)
+                        .then(b.cell.index.cmp(&a.cell.index))
+                })
+                .copied()
+        })
+    }
+
+    /// Writes the CSV of every cell.
+    pub fn write_csv(&self, path: &Path, results: &[CellResult]) -> Result<(), csv::Error> {
+        let mut w = csv::Writer::from_path(path)?;
+        let mut header: Vec<String> = vec!["cell".into()];
+        header.extend(self.axes.iter().map(|a| a.name.clone()));
+        header.extend(
+            [
+                "seed",
+                "survived",
+                "not_holdable",
+                "time_to_drop_s",
+                "drop_cause",
+                "max_dev_trap_mm",
+                "max_dev_target_mm",
+                "mean_err_mm",
+                "min_margin",
+                "max_speed",
+                "max_acc",
+                "max_turn",
+                "collisions",
+                "interventions",
+                "sim_time_s",
+            ]
+            .map(String::from),
+        );
+        w.write_record(&header)?;
+        let num = |x: f64| {
+            if x.is_finite() {
+                format!("{x:.6}")
+            } else {
+                String::new()
+            }
+        };
+        for r in results {
+            let mut rec: Vec<String> = vec![r.cell.index.to_string()];
+            rec.extend(self.axes.iter().zip(&r.cell.at).map(|(a, &k)| a.label(k)));
+            rec.extend([
+                r.cell.seed.to_string(),
+                r.survived.to_string(),
+                r.not_holdable.to_string(),
+                r.time_to_drop.map(num).unwrap_or_default(),
+                r.drop_cause.clone(),
+                num(r.max_dev_trap * 1e3),
+                num(r.max_dev_target * 1e3),
+                num(r.mean_err * 1e3),
+                num(r.min_margin),
+                num(r.max_speed),
+                num(r.max_acc),
+                num(r.max_turn),
+                r.collisions.to_string(),
+                r.interventions.to_string(),
+                num(r.sim_time),
+            ]);
+            w.write_record(&rec)?;
+        }
+        w.flush()?;
+        Ok(())
+    }
+
+    /// Survived fraction per (x, y) value pair of the plot axes, over seeds and other axes,
+    /// with the earliest drop and whether every cell there was not holdable.
+    pub fn survival_grid(&self, results: &[CellResult]) -> crate::figure::SurvivalGrid {
+        let (px, py) = self.plot;
+        let nx = self.axes[px].values.len();
+        let ny = py.map_or(1, |y| self.axes[y].values.len());
+        let mut held = vec![0usize; nx * ny];
+        let mut count = vec![0usize; nx * ny];
+        let mut nh = vec![0usize; nx * ny];
+        let mut first = vec![f64::INFINITY; nx * ny];
+        for r in results {
+            let i = r.cell.at[px] + nx * py.map_or(0, |y| r.cell.at[y]);
+            count[i] += 1;
+            if r.survived {
+                held[i] += 1;
+            }
+            if r.not_holdable {
+                nh[i] += 1;
+            } else if let Some(t) = r.time_to_drop {
+                first[i] = first[i].min(t);
+            }
+        }
+        let label = |a: &Axis| {
+            if a.unit.is_empty() {
+                a.name.clone()
+            } else {
+                format!("{} ({})", a.name, a.unit)
+            }
+        };
+        crate::figure::SurvivalGrid {
+            title: self.name.clone(),
+            x_label: label(&self.axes[px]),
+            y_label: py.map_or(String::new(), |y| label(&self.axes[y])),
+            x_ticks: (0..nx).map(|k| self.axes[px].label(k)).collect(),
+            y_ticks: py.map_or(vec![String::new()], |y| {
+                (0..ny).map(|k| self.axes[y].label(k)).collect()
+            }),
+            cells: (0..nx * ny)
+                .map(|i| crate::figure::GridCell {
+                    survived: if count[i] > 0 {
+                        held[i] as f64 / count[i] as f64
+                    } else {
+                        f64::NAN
+                    },
+                    runs: count[i],
+                    not_holdable: count[i] > 0 && nh[i] == count[i],
+                    first_drop: first[i].is_finite().then_some(first[i]),
+                })
+                .collect(),
+        }
+    }
+
+    /// The safe envelope in one line: along the map's x axis, for each y value, the largest x
+    /// up to which every cell (all seeds, all other axes) kept its bead.
+    pub fn envelope(&self, results: &[CellResult]) -> String {
+        let g = self.survival_grid(results);
+        let (px, py) = self.plot;
+        let ax = &self.axes[px];
+        let nx = g.x_ticks.len();
+        let unit = |a: &Axis| {
+            if a.unit.is_empty() {
+                String::new()
+            } else {
+                format!(" {}", a.unit)
+            }
+        };
+        let mut parts = Vec::new();
+        for (yk, y) in g.y_ticks.iter().enumerate() {
+            let row = &g.cells[yk * nx..(yk + 1) * nx];
+            let at = match py {
+                Some(p) => format!("at {}={}{}", self.axes[p].name, y, unit(&self.axes[p])),
+                None => "".into(),
+            };
+            let text = if row.iter().all(|c| c.not_holdable) {
+                "cannot be held at all".to_string()
+            } else {
+                let safe = row.iter().take_while(|c| c.survived >= 1.0).count();
+                if safe == nx {
+                    format!("holds for every {} tried (≤ {}{})", ax.name, ax.label(nx - 1), unit(ax))
+                } else if safe == 0 {
+                    format!("drops already at {}={}{}", ax.name, ax.label(0), unit(ax))
+                } else {
+                    format!(
+                        "holds for {} ≤ {}{}, drops at {}{}",
+                        ax.name,
+                        ax.label(safe - 1),
+                        unit(ax),
+                        ax.label(safe),
+                        unit(ax)
+                    )
+                }
+            };
+            parts.push(if at.is_empty() { text } else { format!("{at}: {text}") });
+        }
+        let n = results.len();
+        let held = results.iter().filter(|r| r.survived).count();
+        format!("safe envelope ({held}/{n} cells held): {}", parts.join("; "))
+    }
+}
