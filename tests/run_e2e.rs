@@ -578,3 +578,20 @@ fn crossing_routes_scenario_runs_and_exercises_the_collision_machinery() {
         assert!(point_clearance(&map.grid, [r.x, r.y]) >= BURGER_RADIUS - 0.002);
     }
 }
+
+#[test]
+fn trial_seeds_past_u64_max_are_refused_not_a_panic() {
+    // Regression: trial k runs seed + k, which overflowed (a panic in debug builds).
+    let max = u64::MAX.to_string();
+    let o = acoustobots(
+        &["run", ROUTE, "--trials", "2", "--seed", &max, "--json"],
+        &[],
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(err.contains("--seed") && err.contains("--trials"), "{err}");
+    // The largest seed alone is fine.
+    let s = ok_json(&["run", ROUTE, "--seed", &max, "--json"], &[]);
+    assert_eq!(s["seed"].as_u64(), Some(u64::MAX));
+}

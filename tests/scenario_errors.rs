@@ -383,6 +383,15 @@ fn other_checked_fields_name_their_line() {
             "unknown robot profile",
         ),
         (11, "route = []", 8, "robots[0].route", "needs a `route`"),
+        // Regression (found by tests/scenario_fuzz.rs): a 1e308 Hz mocap was accepted and
+        // hung the run, drawing every sample inside the first base step.
+        (
+            9,
+            "profile = \"burger\"\nmocap = { rate_hz = 1e308 }",
+            8,
+            "robots[0].mocap.rate_hz",
+            "≤ 10000",
+        ),
         (
             9,
             "profile = \"burger\"\noverrides = { v_max = -1.0 }",

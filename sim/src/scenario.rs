@@ -335,6 +335,9 @@ pub struct Scenario {
     pub notes: Vec<String>,
 }
 
+/// Highest mocap rate a scenario may ask for (Hz).
+pub const MAX_MOCAP_HZ: f64 = 10_000.0;
+
 /// 1-based line of a byte offset.
 fn line_of(text: &str, at: usize) -> usize {
     text[..at.min(text.len())]
@@ -694,16 +697,23 @@ impl Scenario {
                 ("mocap.heading_std", r.mocap.heading_std),
                 ("mocap.dropout", r.mocap.dropout),
             ] {
-                if !(v.is_finite() && v >= 0.0) || (name == "mocap.dropout" && v > 1.0) {
+                // Every mocap sample is drawn inside the base step, so an absurd rate (1e308 Hz)
+                // would hang the run: cap it well above PhaseSpace's 960 Hz.
+                let max = match name {
+                    "mocap.dropout" => 1.0,
+                    "mocap.rate_hz" => MAX_MOCAP_HZ,
+                    _ => f64::INFINITY,
+                };
+                if !(v.is_finite() && v >= 0.0 && v <= max) {
                     return Err(cx.err(
                         r.id.span(),
                         f(name),
                         format!(
                             "expected a finite number ≥ 0{}, got {v}",
-                            if name == "mocap.dropout" {
-                                " and ≤ 1"
+                            if max.is_finite() {
+                                format!(" and ≤ {max}")
                             } else {
-                                ""
+                                String::new()
                             }
                         ),
                     ));
