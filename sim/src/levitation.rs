@@ -46,9 +46,39 @@ impl Bump {
             0.5 * self.height * (1.0 + (std::f64::consts::PI * d / self.radius).cos())
         }
     }
-    /// Peak vertical acceleration when crossing the bump's centre at speed `v`: h/2·(πv/R)².
+    /// Peak vertical acceleration of the base when crossing the bump's centre at speed `v`:
+    /// h/2·(πv/R)².
     pub fn peak_accel(&self, v: f64) -> f64 {
         0.5 * self.height * (std::f64::consts::PI * v / self.radius).powi(2)
+    }
+
+    /// The shock response of a trap to crossing this bump at speed `v`: the bead as a damped
+    /// oscillator (natural frequency `omega`, damping rate `gamma` = c/m) driven by the base's
+    /// vertical acceleration; returns ω²·max|x_rel|, the quasi-static acceleration that would
+    /// displace it as far. Near resonance this is many times the base's peak acceleration: a
+    /// levitated bead is lightly damped (Q ≈ 10).
+    pub fn shock_response(&self, v: f64, omega: f64, gamma: f64) -> f64 {
+        if v.abs() < 1e-9 || omega <= 0.0 {
+            return 0.0;
+        }
+        let v = v.abs();
+        let cross = 2.0 * self.radius / v;
+        // The crossing and five free periods after it, at 100 steps per period or per crossing.
+        let period = std::f64::consts::TAU / omega;
+        let dt = (period.min(cross) / 100.0).max(1e-5);
+        let k = std::f64::consts::PI * v / self.radius;
+        let (mut x, mut xd, mut peak) = (0.0f64, 0.0f64, 0.0f64);
+        let steps = ((cross + 5.0 * period) / dt).ceil() as usize;
+        let base_acc = |t: f64| if t < cross { -0.5 * self.height * k * k * (k * t - std::f64::consts::PI).cos() } else { 0.0 };
+        for i in 0..steps {
+            let t = i as f64 * dt;
+            // Semi-implicit Euler: stable and accurate enough at 100 steps per period.
+            let a = -base_acc(t) - gamma * xd - omega * omega * x;
+            xd += a * dt;
+            x += xd * dt;
+            peak = peak.max(x.abs());
+        }
+        omega * omega * peak
     }
 }
 
@@ -95,6 +125,8 @@ pub struct LevitationSpec {
     pub mount_height: f64,
     pub levels: usize,
     pub mapping: HeightMapping,
+    /// Pin every robot to the level nearest this height (m), whatever φ says.
+    pub fixed_height: Option<f64>,
     pub controller: ControllerConfig,
     pub bead: BeadConfig,
 }
@@ -110,6 +142,10 @@ pub struct Level {
     /// The planner's report for the commanded height.
     #[serde(skip)]
     pub report: HeightReport,
+    /// Axial natural frequency of the commanded trap (rad/s) and the bead's Stokes damping rate
+    /// 6πμR/m (1/s): the oscillator the supervisor uses to predict vertical disturbances.
+    pub axial_omega: f64,
+    pub damping_rate: f64,
 }
 
 /// The levels of a board and bead, with the planner's verdict on each.
@@ -118,6 +154,8 @@ pub struct LevelTable {
     pub levels: Vec<Level>,
     /// φ thresholds between levels (n − 1 of them).
     pub thresholds: Vec<f64>,
+    /// The level every φ maps to, when the scenario pins the height.
+    pub fixed: Option<usize>,
     pub notes: Vec<String>,
 }
 
@@ -146,6 +184,8 @@ impl LevelTable {
                 spec.board_name, spec.bead_name
             ));
         }
+        let p = &spec.particle;
+        let damping = 6.0 * std::f64::consts::PI * spec.model.medium.viscosity * p.radius / p.mass();
         let nearest = |k: usize| {
             *holdable
                 .iter()
@@ -159,11 +199,14 @@ impl LevelTable {
         let levels: Vec<Level> = (0..n)
             .map(|k| {
                 let near = nearest(k);
+                let f = reports[near].frequency_hz.map_or(0.0, |f| f[2]);
                 Level {
                     height: heights[k],
                     holdable: near == k,
                     commanded: heights[near],
                     report: reports[near].clone(),
+                    axial_omega: std::f64::consts::TAU * f,
+                    damping_rate: damping,
                 }
             })
             .collect();
@@ -198,16 +241,22 @@ impl LevelTable {
                     .collect()
             }
         };
+        let fixed = spec.fixed_height.map(|h| {
+            (0..n)
+                .min_by(|&a, &b| (heights[a] - h).abs().total_cmp(&(heights[b] - h).abs()))
+                .unwrap_or(0)
+        });
         Ok(Self {
             levels,
             thresholds,
             notes,
+            fixed,
         })
     }
 
     /// The level index for φ.
     pub fn level_of(&self, phi: f64) -> usize {
-        self.thresholds.partition_point(|&t| t <= phi)
+        self.fixed.unwrap_or_else(|| self.thresholds.partition_point(|&t| t <= phi))
     }
 }
 
@@ -232,6 +281,18 @@ pub struct Fidelity {
     /// Seconds spent at each level (by the level commanded).
     pub time_at_level: Vec<f64>,
 }
+
+/// Another board near a bead, in that bead's array frame.
+#[derive(Debug, Clone)]
+pub struct Neighbour {
+    pub positions: Vec<[f64; 3]>,
+    pub normals: Vec<[f64; 3]>,
+    pub activations: Vec<Activation>,
+}
+
+/// Boards whose centres are closer than this (m) add their field to each other's beads; beyond
+/// it the far field of an 8×8 board is a few Pa against kPa in the trap.
+pub const NEIGHBOUR_RANGE: f64 = 0.6;
 
 /// One robot's board, controller and bead during a run.
 pub struct Levitator {
@@ -353,6 +414,27 @@ impl Levitator {
         })
     }
 
+    /// The array's pose at `t` within the step `motion` (floor and vibration included).
+    pub fn array_pose_at(&self, motion: &StepMotion, t: f64, floor: &Floor) -> PoseState {
+        array_pose(motion, t, self.mount, floor, &self.vib)
+    }
+
+    /// This board as another robot's bead sees it: transducer positions and normals in the
+    /// other array's frame (`theirs`) when this array is at `mine`, with this board's drive.
+    pub fn as_neighbour(&self, mine: &PoseState, theirs: &PoseState) -> Neighbour {
+        let (positions, normals) = self
+            .board
+            .transducers
+            .iter()
+            .map(|tr| {
+                let p = theirs.to_array(mine.to_world(Vector3::from(tr.position)));
+                let n = theirs.orientation.inverse() * (mine.orientation * Vector3::from(tr.normal));
+                ([p.x, p.y, p.z], [n.x, n.y, n.z])
+            })
+            .unzip();
+        Neighbour { positions, normals, activations: self.activations.clone() }
+    }
+
     /// The bead's height above the board (array frame z), now.
     pub fn bead_height(&self, motion: &StepMotion, floor: &Floor) -> f64 {
         let m = |t: f64| array_pose(motion, t, self.mount, floor, &self.vib);
@@ -384,10 +466,22 @@ impl Levitator {
         motion: &StepMotion,
         floor: &Floor,
         target: f64,
+        neighbours: &[Neighbour],
     ) -> Result<(), String> {
         if self.dropped.is_some() {
             return Ok(());
         }
+        // Other boards nearby, held where they are at the end of this step (they move < 3 mm).
+        let boards: Vec<acoustics::NeighbourBoard<'_>> = neighbours
+            .iter()
+            .map(|nb| acoustics::NeighbourBoard {
+                positions: &nb.positions,
+                normals: &nb.normals,
+                gains: None,
+                activations: &nb.activations,
+            })
+            .collect();
+        self.bead.set_neighbours(&boards).map_err(|e| e.to_string())?;
         let t1 = motion.t0 + motion.dt;
         let vib = std::mem::take(&mut self.vib);
         let mount = self.mount;

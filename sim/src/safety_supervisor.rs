@@ -81,7 +81,10 @@ pub struct Demand {
     pub vertical: f64,
 }
 
-/// Demand at speed `v`, turn rate `w`, braking limit `lin_acc`, on `floor` ahead of `pose`.
+/// Demand at speed `v`, turn rate `w`, braking limit `lin_acc`, on `floor` ahead of `pose`, for
+/// a trap whose axial oscillator is `level`'s. Vertical: the shock response to each bump ahead
+/// and the response to the vibration band, both through the trap's own resonance.
+#[allow(clippy::too_many_arguments)]
 pub fn demand(
     v: f64,
     w: f64,
@@ -90,7 +93,9 @@ pub fn demand(
     floor: &Floor,
     lookahead: f64,
     footprint: f64,
+    level: &Level,
 ) -> Demand {
+    let (omega, gamma) = (level.axial_omega, level.damping_rate);
     let (s, c) = pose.theta.sin_cos();
     let vertical = floor
         .bumps
@@ -101,16 +106,33 @@ pub fn demand(
             let across = (-d[0] * s + d[1] * c).abs();
             along > -b.radius && along < lookahead + b.radius && across < b.radius + footprint
         })
-        .map(|b| b.peak_accel(v.abs()))
+        .map(|b| b.shock_response(v.abs(), omega, gamma))
         .fold(0.0, f64::max);
-    let vb = &floor.vibration;
-    // Peak vibration acceleration: ≈ 3σ of the displacement at the top of the band.
-    let vib = 3.0 * vb.rms * (std::f64::consts::TAU * vb.f_hi).powi(2);
+    let vib = vibration_response(&floor.vibration, omega, gamma);
     Demand {
         forward: lin_acc,
         sideways: (v * w).abs(),
         vertical: vertical + vib,
     }
+}
+
+/// ω²·(3σ of the bead's displacement relative to the trap) under the vibration band: each
+/// tone's base acceleration through the oscillator's transfer function, summed in power.
+fn vibration_response(vb: &crate::levitation::Vibration, omega: f64, gamma: f64) -> f64 {
+    if vb.rms <= 0.0 || omega <= 0.0 {
+        return 0.0;
+    }
+    let n = vb.tones.max(1);
+    let amp = vb.rms * (2.0 / n as f64).sqrt();
+    let power: f64 = (0..n)
+        .map(|k| {
+            let wf = std::f64::consts::TAU * (vb.f_lo + (vb.f_hi - vb.f_lo) * (k as f64 + 0.5) / n as f64);
+            let base = amp * wf * wf;
+            let x = base / ((omega * omega - wf * wf).powi(2) + (gamma * wf).powi(2)).sqrt();
+            0.5 * x * x
+        })
+        .sum();
+    3.0 * omega * omega * power.sqrt()
 }
 
 /// 1 − demand/hold for the worst axis (negative: the trap cannot hold it).
@@ -154,7 +176,7 @@ pub fn gate(
     let m_at = |v: f64| {
         margin(
             level,
-            &demand(v, cmd.w, lin_acc, pose, floor, cfg.lookahead, footprint),
+            &demand(v, cmd.w, lin_acc, pose, floor, cfg.lookahead, footprint, level),
         )
     };
     let m = m_at(cmd.v);

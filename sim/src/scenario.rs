@@ -98,6 +98,8 @@ pub struct LevitationSection {
     pub bead_dt: f64,
     /// Evaluate the radiation force exactly at every step instead of the cached lattice.
     pub exact_force: bool,
+    /// Pin the display to the level nearest this height (m), whatever φ says (tests, sweeps).
+    pub fixed_height: Option<f64>,
 }
 
 impl Default for LevitationSection {
@@ -118,6 +120,7 @@ impl Default for LevitationSection {
             height_noise: 2e-4,
             bead_dt: 1e-4,
             exact_force: false,
+            fixed_height: None,
         }
     }
 }
@@ -902,6 +905,11 @@ fn resolve_levitation(
             ),
         ));
     }
+    if let Some(h) = l.fixed_height {
+        if !(h.is_finite() && (0.005..=0.2).contains(&h)) {
+            return Err(bad("fixed_height", format!("expected a height in [0.005, 0.2] m, got {h}")));
+        }
+    }
     if !(1..=100).contains(&l.levels) {
         return Err(bad(
             "levels",
@@ -928,6 +936,7 @@ fn resolve_levitation(
         mount_height: l.mount_height,
         levels: l.levels,
         mapping: l.mapping,
+        fixed_height: l.fixed_height,
         controller,
         bead,
     }))

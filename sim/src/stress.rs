@@ -920,13 +920,9 @@ impl Sweep {
                 format!(" {}", a.unit)
             }
         };
-        let mut parts = Vec::new();
+        let mut parts: Vec<(String, String, String)> = Vec::new();
         for (yk, y) in g.y_ticks.iter().enumerate() {
             let row = &g.cells[yk * nx..(yk + 1) * nx];
-            let at = match py {
-                Some(p) => format!("at {}={}{}", self.axes[p].name, y, unit(&self.axes[p])),
-                None => "".into(),
-            };
             let text = if row.iter().all(|c| c.not_holdable) {
                 "cannot be held at all".to_string()
             } else {
@@ -946,8 +942,27 @@ impl Sweep {
                     )
                 }
             };
-            parts.push(if at.is_empty() { text } else { format!("{at}: {text}") });
+            // Consecutive rows with the same verdict are told once: "at y=a–b: …".
+            match parts.last_mut() {
+                Some((_, last, t)) if *t == text => *last = y.clone(),
+                _ => parts.push((y.clone(), y.clone(), text)),
+            }
         }
+        let parts: Vec<String> = parts
+            .into_iter()
+            .map(|(first, last, text)| match py {
+                None => text,
+                Some(p) => {
+                    let a = &self.axes[p];
+                    let span = if first == last {
+                        first
+                    } else {
+                        format!("{first}–{last}")
+                    };
+                    format!("at {}={span}{}: {text}", a.name, unit(a))
+                }
+            })
+            .collect();
         let n = results.len();
         let held = results.iter().filter(|r| r.survived).count();
         format!("safe envelope ({held}/{n} cells held): {}", parts.join("; "))

@@ -2,7 +2,7 @@
 //! body world advances; the policy runs at its own rate; mocap samples at its own inside the
 //! world; the referee (not the controllers) judges waypoints from the true pose.
 
-use crate::levitation::{DropRecord, Fidelity, LevelTable, LevitationSpec, Levitator};
+use crate::levitation::{DropRecord, Fidelity, LevelTable, LevitationSpec, Levitator, Neighbour, NEIGHBOUR_RANGE};
 use crate::mapper::{Coverage, FloorMap, OccupancyGrid};
 use crate::planner::{
     plan_coverage, plan_route_with, Budget, CoverageConfig, CoveragePlan, CoverageProblem,
@@ -264,13 +264,14 @@ impl LevitationSetup {
             std::sync::Mutex<std::collections::HashMap<String, Built>>,
         > = std::sync::OnceLock::new();
         let key = format!(
-            "{:?}|{:?}|{:?}|{:?}|{}|{:?}|{}",
+            "{:?}|{:?}|{:?}|{:?}|{}|{:?}|{:?}|{}",
             spec.board,
             spec.model,
             spec.particle,
             spec.controller,
             spec.levels,
             spec.mapping,
+            spec.fixed_height,
             scenario.field
         );
         let memo = MEMO.get_or_init(Default::default);
@@ -695,6 +696,17 @@ impl<'m> Twin<'m> {
                     ),
                 });
             }
+            // Boards that pass close add up: each bead feels the boards within range.
+            let neighbours: Vec<Vec<Neighbour>> = (0..n)
+                .map(|i| {
+                    let Some(me) = levs[i].as_ref() else { return Vec::new() };
+                    let mine = me.array_pose_at(world.last_motion(i), t, &sc.floor);
+                    (0..n)
+                        .filter(|&j| j != i && world.true_pose(j).distance_to(world.true_pose(i).xy()) < NEIGHBOUR_RANGE)
+                        .filter_map(|j| levs[j].as_ref().map(|o| o.as_neighbour(&o.array_pose_at(world.last_motion(j), t, &sc.floor), &mine)))
+                        .collect()
+                })
+                .collect();
             for i in 0..n {
                 let pose = world.true_pose(i);
                 if let (Some(ls), Some(lev)) = (lev_setup, levs[i].as_mut()) {
@@ -702,7 +714,7 @@ impl<'m> Twin<'m> {
                     let est = estimate_pose(&world.robot(i));
                     lev.command_level(&ls.table, ls.table.level_of(field.at(est.xy())));
                     let target = ls.table.levels[ls.table.level_of(field.at(pose.xy()))].commanded;
-                    lev.advance(world.last_motion(i), &sc.floor, target)
+                    lev.advance(world.last_motion(i), &sc.floor, target, &neighbours[i])
                         .map_err(|why| TwinError::Levitation {
                             file: file.clone(),
                             robot: sc.robots[i].id.clone(),

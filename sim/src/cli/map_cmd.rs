@@ -86,7 +86,11 @@ pub fn run(args: &MapArgs) -> Result<()> {
     for city in &map.cities {
         put(city.pos, city.name.chars().next().unwrap_or('?'));
     }
-    println!(
+    // Built as one text so a closed pipe (`| head`) is a clean exit, not a panic.
+    let mut out = String::new();
+    use std::fmt::Write as _;
+    let _ = writeln!(
+        out,
         "UK floor map, {} × {} cells of {} m (north up; ~ sea, . land)",
         grid.cols(),
         grid.rows(),
@@ -97,14 +101,15 @@ pub fn run(args: &MapArgs) -> Result<()> {
             .iter()
             .map(|&ch| ch.to_string().repeat(args.width.max(1)))
             .collect();
-        println!("{line}");
+        let _ = writeln!(out, "{line}");
     }
     for city in &map.cities {
         let moved = city
             .moved_from
             .map(|_| format!(" (moved {:.2} m off the sea)", city.moved_by()))
             .unwrap_or_default();
-        println!(
+        let _ = writeln!(
+            out,
             "  {} {:<20} ({:.2}, {:.2}) m{}",
             city.name.chars().next().unwrap_or('?'),
             city.name,
@@ -113,5 +118,9 @@ pub fn run(args: &MapArgs) -> Result<()> {
             moved
         );
     }
-    Ok(())
+    use std::io::Write as _;
+    match std::io::stdout().lock().write_all(out.as_bytes()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
+        _ => Ok(()),
+    }
 }
