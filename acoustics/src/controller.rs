@@ -92,9 +92,9 @@ pub struct AcousticController {
 }
 
 /// Focus moves below this (m) reuse the last solution: one phase level (2π/128) is a path
-/// difference of λ/128 ≈ 67 µm, so a 2 µm move cannot change a quantised phase by more than one
-/// level's rounding on a handful of channels.
-pub const FOCUS_REUSE: f64 = 2e-6;
+/// difference of λ/128 ≈ 67 µm, so a 20 µm move shifts no channel's phase by more than
+/// 0.3 of a level; re-solving for it would only flip the rounding of a few channels.
+pub const FOCUS_REUSE: f64 = 2e-5;
 
 impl AcousticController {
     /// Builds the controller and its focus table (runs the planner; ~0.1–1 s).
