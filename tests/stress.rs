@@ -62,7 +62,11 @@ fn run_tiny(dir: &Path, threads: &str) -> String {
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     assert!(stdout.contains("safe envelope"), "{stdout}");
     for png in ["survival.png", "worst.png"] {
         let (w, h) = decode(&out.join(png));
@@ -77,8 +81,21 @@ fn tiny_sweep_csv_pngs_and_thread_independence() {
     let one = run_tiny(&dir, "1");
     let mut rd = csv::Reader::from_reader(one.as_bytes());
     let header = rd.headers().unwrap().clone();
-    for col in ["cell", "turn_rate", "height", "seed", "survived", "time_to_drop_s", "drop_cause", "max_dev_trap_mm", "max_dev_target_mm"] {
-        assert!(header.iter().any(|h| h == col), "no column {col}: {header:?}");
+    for col in [
+        "cell",
+        "turn_rate",
+        "height",
+        "seed",
+        "survived",
+        "time_to_drop_s",
+        "drop_cause",
+        "max_dev_trap_mm",
+        "max_dev_target_mm",
+    ] {
+        assert!(
+            header.iter().any(|h| h == col),
+            "no column {col}: {header:?}"
+        );
     }
     let rows: Vec<csv::StringRecord> = rd.records().map(Result::unwrap).collect();
     assert_eq!(rows.len(), 4);
@@ -86,18 +103,36 @@ fn tiny_sweep_csv_pngs_and_thread_independence() {
     // Cells in order: the first axis outermost.
     let cells: Vec<(String, String)> = rows
         .iter()
-        .map(|r| (r[col("turn_rate")].to_string(), r[col("height")].to_string()))
+        .map(|r| {
+            (
+                r[col("turn_rate")].to_string(),
+                r[col("height")].to_string(),
+            )
+        })
         .collect();
     assert_eq!(
         cells,
-        [("0", "0.02"), ("0", "0.06"), ("2.84", "0.02"), ("2.84", "0.06")]
-            .map(|(a, b)| (a.to_string(), b.to_string()))
+        [
+            ("0", "0.02"),
+            ("0", "0.06"),
+            ("2.84", "0.02"),
+            ("2.84", "0.06")
+        ]
+        .map(|(a, b)| (a.to_string(), b.to_string()))
     );
     for r in &rows {
         let h = &r[col("height")];
         // 2 cm holds through a full-speed turn; 6 cm cannot be held by the 8×8 board at all.
-        assert_eq!(&r[col("survived")], if h == "0.02" { "true" } else { "false" }, "{r:?}");
-        assert_eq!(&r[col("not_holdable")], if h == "0.02" { "false" } else { "true" }, "{r:?}");
+        assert_eq!(
+            &r[col("survived")],
+            if h == "0.02" { "true" } else { "false" },
+            "{r:?}"
+        );
+        assert_eq!(
+            &r[col("not_holdable")],
+            if h == "0.02" { "false" } else { "true" },
+            "{r:?}"
+        );
         let dev: f64 = r[col("max_dev_trap_mm")].parse().unwrap();
         assert!(dev.is_finite() && dev < 5.0, "{r:?}");
     }
@@ -126,7 +161,10 @@ fn run_writes_a_figure_that_decodes() {
 #[test]
 fn bad_sweep_files_name_file_line_and_field() {
     let dir = tmp("bad");
-    let base = root().join("scenarios/stress/base.toml").display().to_string();
+    let base = root()
+        .join("scenarios/stress/base.toml")
+        .display()
+        .to_string();
     for (text, want) in [
         (format!("name = \"x\"\nbase = \"{base}\"\nbogus = 1\n[[axes]]\nname = \"a\"\nvalues = [1]\n"), ":3:"),
         (format!("name = \"x\"\nbase = \"{base}\"\n[[axes]]\nname = \"a\"\nkey = \"levitation.fixed_height\"\n"), "axes[0]"),

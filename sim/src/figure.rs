@@ -20,6 +20,8 @@ pub struct FigureError {
 }
 
 type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
+/// Draws a legend symbol centred at a point.
+type Symbol<'s> = &'s dyn Fn(&Area, (i32, i32)) -> Result<(), String>;
 
 fn fail(path: &Path) -> impl Fn(String) -> FigureError + '_ {
     move |why| FigureError {
@@ -40,7 +42,11 @@ fn register_font() {
 
 /// Piecewise-linear colour map over stops in [0, 1].
 fn ramp(stops: &[(f64, [u8; 3])], x: f64) -> RGBColor {
-    let x = if x.is_finite() { x.clamp(0.0, 1.0) } else { 0.0 };
+    let x = if x.is_finite() {
+        x.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     for w in stops.windows(2) {
         let ((a, ca), (b, cb)) = (w[0], w[1]);
         if x <= b {
@@ -82,7 +88,11 @@ pub fn land(x: f64) -> RGBColor {
 /// Red (0) → yellow → green (1): survived fraction.
 pub fn survival(x: f64) -> RGBColor {
     ramp(
-        &[(0.0, [215, 48, 39]), (0.5, [254, 224, 139]), (1.0, [26, 152, 80])],
+        &[
+            (0.0, [215, 48, 39]),
+            (0.5, [254, 224, 139]),
+            (1.0, [26, 152, 80]),
+        ],
         x,
     )
 }
@@ -111,15 +121,22 @@ fn colour_bar(
         .map_err(|e| e.to_string())?;
     for k in 0..h {
         let c = cmap(1.0 - k as f64 / (h - 1).max(1) as f64);
-        area.draw(&Rectangle::new([(x, y + k), (x + w, y + k + 1)], c.filled()))
-            .map_err(|e| e.to_string())?;
+        area.draw(&Rectangle::new(
+            [(x, y + k), (x + w, y + k + 1)],
+            c.filled(),
+        ))
+        .map_err(|e| e.to_string())?;
     }
     area.draw(&Rectangle::new([(x, y), (x + w, y + h)], BLACK))
         .map_err(|e| e.to_string())?;
     area.draw(&Text::new(hi.to_string(), (x + w + 6, y - 6), font(13.0)))
         .map_err(|e| e.to_string())?;
-    area.draw(&Text::new(lo.to_string(), (x + w + 6, y + h - 8), font(13.0)))
-        .map_err(|e| e.to_string())?;
+    area.draw(&Text::new(
+        lo.to_string(),
+        (x + w + 6, y + h - 8),
+        font(13.0),
+    ))
+    .map_err(|e| e.to_string())?;
     Ok(())
 }
 
@@ -290,7 +307,9 @@ pub fn time_trace(path: &Path, tr: &Trace) -> Result<(), FigureError> {
         .collect();
     let (hlo, hhi) = heights
         .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
     let (hlo, hhi) = if hlo.is_finite() {
         let pad = ((hhi - hlo) * 0.15).max(1.0);
         (hlo - pad, hhi + pad)
@@ -461,7 +480,10 @@ pub fn run_figure(
             } else {
                 SEA
             };
-            rects.push(Rectangle::new([(x0, y0), (x0 + s, y0 + s)], colour.filled()));
+            rects.push(Rectangle::new(
+                [(x0, y0), (x0 + s, y0 + s)],
+                colour.filled(),
+            ));
         }
     }
     chart.draw_series(rects).map_err(|e| f(e.to_string()))?;
@@ -470,7 +492,10 @@ pub fn run_figure(
         for ring in std::iter::once(&poly.exterior).chain(poly.holes.iter()) {
             let pts: Vec<(f64, f64)> = ring.iter().map(|p| (p[0], p[1])).collect();
             chart
-                .draw_series(std::iter::once(PathElement::new(pts, coast.stroke_width(1))))
+                .draw_series(std::iter::once(PathElement::new(
+                    pts,
+                    coast.stroke_width(1),
+                )))
                 .map_err(|e| f(e.to_string()))?;
         }
     }
@@ -480,8 +505,12 @@ pub fn run_figure(
             .draw_series(std::iter::once(Circle::new((x, y), 3, BLACK.filled())))
             .map_err(|e| f(e.to_string()))?;
         let p = chart.backend_coord(&(x, y));
-        left.draw(&Text::new(city.name.clone(), (p.0 + 5, p.1 - 14), font(12.0)))
-            .map_err(|e| f(e.to_string()))?;
+        left.draw(&Text::new(
+            city.name.clone(),
+            (p.0 + 5, p.1 - 14),
+            font(12.0),
+        ))
+        .map_err(|e| f(e.to_string()))?;
     }
     // Paths, per robot in order of first appearance, coloured by bead height.
     let mut ids: Vec<&str> = Vec::new();
@@ -575,9 +604,7 @@ pub fn run_figure(
     .map_err(&f)?;
     let y0 = 400;
     let mut y = y0;
-    let mut item = |draw: &dyn Fn(&Area, (i32, i32)) -> Result<(), String>,
-                    label: &str|
-     -> Result<(), String> {
+    let mut item = |draw: Symbol, label: &str| -> Result<(), String> {
         draw(&side, (30, y + 8))?;
         side.draw(&Text::new(label.to_string(), (55, y), font(14.0)))
             .map_err(|e| e.to_string())?;
@@ -586,8 +613,11 @@ pub fn run_figure(
     };
     item(
         &|a, p| {
-            a.draw(&Rectangle::new([(p.0 - 9, p.1 - 8), (p.0 + 9, p.1 + 8)], SEA.filled()))
-                .map_err(|e| e.to_string())
+            a.draw(&Rectangle::new(
+                [(p.0 - 9, p.1 - 8), (p.0 + 9, p.1 + 8)],
+                SEA.filled(),
+            ))
+            .map_err(|e| e.to_string())
         },
         "sea",
     )
@@ -602,8 +632,11 @@ pub fn run_figure(
     .map_err(&f)?;
     item(
         &|a, p| {
-            a.draw(&Rectangle::new([(p.0 - 6, p.1 - 6), (p.0 + 6, p.1 + 6)], BLACK.stroke_width(2)))
-                .map_err(|e| e.to_string())
+            a.draw(&Rectangle::new(
+                [(p.0 - 6, p.1 - 6), (p.0 + 6, p.1 + 6)],
+                BLACK.stroke_width(2),
+            ))
+            .map_err(|e| e.to_string())
         },
         "robot start",
     )

@@ -83,6 +83,9 @@ pub struct AxisSection {
     pub name: Spanned<String>,
     #[serde(default)]
     pub key: Option<String>,
+    /// Several keys set to the same value (e.g. a vibration band's f_lo and f_hi).
+    #[serde(default)]
+    pub keys: Vec<String>,
     #[serde(default)]
     pub values: Option<Vec<Value>>,
     #[serde(default)]
@@ -134,7 +137,8 @@ pub struct SweepFile {
 #[derive(Debug, Clone)]
 pub struct Axis {
     pub name: String,
-    pub key: Option<String>,
+    /// Scenario keys set to the value (none: a parameter of the manoeuvre only).
+    pub keys: Vec<String>,
     pub values: Vec<Value>,
     pub unit: String,
 }
@@ -253,9 +257,9 @@ pub fn set_path(table: &mut toml::Table, path: &str, v: &Value) -> Result<(), St
                     }
                     a.iter_mut().try_for_each(|e| set_in(e, rest, v, path))
                 } else {
-                    let k: usize = head
-                        .parse()
-                        .map_err(|_| format!("`{path}`: `{head}` indexes an array: use a number or *"))?;
+                    let k: usize = head.parse().map_err(|_| {
+                        format!("`{path}`: `{head}` indexes an array: use a number or *")
+                    })?;
                     let n = a.len();
                     let e = a
                         .get_mut(k)
@@ -337,19 +341,22 @@ impl Sweep {
                 },
             }
         })?;
-        let err = |span: std::ops::Range<usize>, field: &str, message: String| {
-            StressError::Invalid {
+        let err =
+            |span: std::ops::Range<usize>, field: &str, message: String| StressError::Invalid {
                 file: file.into(),
                 line: line_of(text, span.start),
                 field: field.into(),
                 message,
-            }
-        };
+            };
         let (base, base_dir) = match (&sf.base, &sf.scenario) {
             (Some(b), None) => {
                 let p = dir.join(b.get_ref());
                 let t = std::fs::read_to_string(&p).map_err(|e| {
-                    err(b.span(), "base", format!("cannot read {}: {e}", p.display()))
+                    err(
+                        b.span(),
+                        "base",
+                        format!("cannot read {}: {e}", p.display()),
+                    )
                 })?;
                 // Parse it as a scenario first so its own errors name its own file and line.
                 ScenarioFile::parse(&t, &p.display().to_string())?;
@@ -413,20 +420,25 @@ impl Sweep {
                     ))
                 }
             };
-            if let Some(key) = &a.key {
+            let keys: Vec<String> = a.key.iter().chain(&a.keys).cloned().collect();
+            for key in &keys {
                 let mut probe = base.clone();
                 set_path(&mut probe, key, &values[0])
                     .map_err(|m| err(a.name.span(), &format!("{field}.key"), m))?;
             }
             axes.push(Axis {
                 name,
-                key: a.key.clone(),
+                keys,
                 values,
                 unit: a.unit.clone(),
             });
         }
         if axes.is_empty() {
-            return Err(err(sf.axes.span(), "axes", "expected at least one axis".into()));
+            return Err(err(
+                sf.axes.span(),
+                "axes",
+                "expected at least one axis".into(),
+            ));
         }
         let scenario_seed = base
             .get("seed")
@@ -460,7 +472,11 @@ impl Sweep {
         if let Some(d) = &sf.duration {
             let x = *d.get_ref();
             if !(x.is_finite() && x > 0.0) {
-                return Err(err(d.span(), "duration", format!("expected a number > 0, got {x}")));
+                return Err(err(
+                    d.span(),
+                    "duration",
+                    format!("expected a number > 0, got {x}"),
+                ));
             }
             base.insert("duration".into(), Value::Float(x));
         }
@@ -515,9 +531,11 @@ impl Sweep {
         let find = |n: &Option<String>, field: &str| -> Result<Option<usize>, StressError> {
             match n {
                 None => Ok(None),
-                Some(n) => axes.iter().position(|a| &a.name == n).map(Some).ok_or_else(|| {
-                    err(0..0, field, format!("`{n}` is not an axis of this sweep"))
-                }),
+                Some(n) => axes
+                    .iter()
+                    .position(|a| &a.name == n)
+                    .map(Some)
+                    .ok_or_else(|| err(0..0, field, format!("`{n}` is not an axis of this sweep"))),
             }
         };
         let px = find(&sf.plot.x, "plot.x")?.unwrap_or(0);
@@ -574,7 +592,7 @@ impl Sweep {
     pub fn cell_scenario(&self, cell: &Cell) -> Result<String, String> {
         let mut t = self.base.clone();
         for (a, &k) in self.axes.iter().zip(&cell.at) {
-            if let Some(key) = &a.key {
+            for key in &a.keys {
                 set_path(&mut t, key, &a.values[k])?;
             }
         }
@@ -596,9 +614,9 @@ impl Sweep {
                 .collect::<Result<_, _>>()?;
             // Hold the last command to the end, so the cell runs its whole duration (a script
             // that has ended finishes the run once the robot stops).
-            let end = t.get("duration").and_then(|d| {
-                d.as_float().or_else(|| d.as_integer().map(|i| i as f64))
-            });
+            let end = t
+                .get("duration")
+                .and_then(|d| d.as_float().or_else(|| d.as_integer().map(|i| i as f64)));
             if let (Some(end), Some(last)) = (end, rows.last().cloned()) {
                 if last[0] < end {
                     rows.push(vec![end, last[1], last[2]]);
@@ -628,9 +646,7 @@ impl Sweep {
             values: self.describe(cell),
             source,
         };
-        let text = self
-            .cell_scenario(cell)
-            .map_err(|e| cell_err(e.into()))?;
+        let text = self.cell_scenario(cell).map_err(|e| cell_err(e.into()))?;
         let name = format!("{} (cell {})", self.file, cell.index);
         let (scenario, map) =
             Scenario::from_str(&text, &name, &self.base_dir).map_err(|e| cell_err(e.into()))?;
@@ -744,7 +760,9 @@ impl Sweep {
         let cells = self.cells();
         // Build each distinct trap planner once, before the parallel part, so threads do not
         // race to build the same one (the twin memoises them per process).
+        // Distinct ones are built in parallel with each other.
         let mut warmed = std::collections::BTreeSet::new();
+        let mut firsts = Vec::new();
         for c in &cells {
             let text = self.cell_scenario(c).unwrap_or_default();
             let lev = toml::from_str::<toml::Table>(&text)
@@ -753,11 +771,14 @@ impl Sweep {
                 .map(|l| l.to_string())
                 .unwrap_or_default();
             if warmed.insert(lev) {
-                if let Ok((sc, map)) = Scenario::from_str(&text, &self.file, &self.base_dir) {
-                    let _ = Twin::new(sc, &map);
-                }
+                firsts.push(text);
             }
         }
+        firsts.par_iter().for_each(|text| {
+            if let Ok((sc, map)) = Scenario::from_str(text, &self.file, &self.base_dir) {
+                let _ = Twin::new(sc, &map);
+            }
+        });
         let mut out: Vec<CellResult> = cells
             .par_iter()
             .map(|c| {
@@ -923,24 +944,37 @@ impl Sweep {
         let mut parts: Vec<(String, String, String)> = Vec::new();
         for (yk, y) in g.y_ticks.iter().enumerate() {
             let row = &g.cells[yk * nx..(yk + 1) * nx];
-            let text = if row.iter().all(|c| c.not_holdable) {
-                "cannot be held at all".to_string()
-            } else {
-                let safe = row.iter().take_while(|c| c.survived >= 1.0).count();
-                if safe == nx {
-                    format!("holds for every {} tried (≤ {}{})", ax.name, ax.label(nx - 1), unit(ax))
-                } else if safe == 0 {
-                    format!("drops already at {}={}{}", ax.name, ax.label(0), unit(ax))
+            let status = |c: &crate::figure::GridCell| {
+                if c.not_holdable {
+                    "not holdable"
+                } else if c.survived >= 1.0 {
+                    "holds"
                 } else {
-                    format!(
-                        "holds for {} ≤ {}{}, drops at {}{}",
-                        ax.name,
-                        ax.label(safe - 1),
-                        unit(ax),
-                        ax.label(safe),
-                        unit(ax)
-                    )
+                    "drops"
                 }
+            };
+            let text = if row.iter().all(|c| status(c) == status(&row[0])) {
+                format!("{} for every {} tried", status(&row[0]), ax.name)
+            } else {
+                // Runs of equal status along x: "holds at x=a–b, drops at c–d".
+                let mut runs: Vec<(usize, usize, &str)> = Vec::new();
+                for (k, c) in row.iter().enumerate() {
+                    match runs.last_mut() {
+                        Some((_, last, st)) if *st == status(c) => *last = k,
+                        _ => runs.push((k, k, status(c))),
+                    }
+                }
+                runs.iter()
+                    .map(|&(a0, a1, st)| {
+                        let span = if a0 == a1 {
+                            ax.label(a0)
+                        } else {
+                            format!("{}–{}", ax.label(a0), ax.label(a1))
+                        };
+                        format!("{st} at {}={span}{}", ax.name, unit(ax))
+                    })
+                    .collect::<Vec<_>>()
+                    .join(", ")
             };
             // Consecutive rows with the same verdict are told once: "at y=a–b: …".
             match parts.last_mut() {
@@ -965,6 +999,9 @@ impl Sweep {
             .collect();
         let n = results.len();
         let held = results.iter().filter(|r| r.survived).count();
-        format!("safe envelope ({held}/{n} cells held): {}", parts.join("; "))
+        format!(
+            "safe envelope ({held}/{n} cells held): {}",
+            parts.join("; ")
+        )
     }
 }

@@ -57,9 +57,11 @@ pub fn run(args: &StressArgs) -> Result<()> {
     } else {
         let pb = ProgressBar::new(n);
         pb.set_style(
-            ProgressStyle::with_template("cells [{bar:30}] {pos}/{len} {elapsed_precise} eta {eta}")
-                .unwrap_or_else(|_| ProgressStyle::default_bar())
-                .progress_chars("=> "),
+            ProgressStyle::with_template(
+                "cells [{bar:30}] {pos}/{len} {elapsed_precise} eta {eta}",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
         );
         pb
     };
