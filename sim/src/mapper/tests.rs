@@ -272,35 +272,3 @@ fn from_paths_names_missing_files() {
     .to_string();
     assert!(e.contains("far.csv:3") && e.contains("New York"), "{e}");
 }
-
-/// Writes the map as JSON for a preview image: `MAPPER_PREVIEW=out.json cargo test -p sim --lib
-/// mapper::tests::write_preview -- --ignored`.
-#[test]
-#[ignore]
-fn write_preview() {
-    let Ok(path) = std::env::var("MAPPER_PREVIEW") else {
-        return;
-    };
-    let m = uk();
-    let free: Vec<Vec<u8>> = (0..m.grid.rows())
-        .map(|r| {
-            (0..m.grid.cols())
-                .map(|c| m.grid.is_free((c, r)) as u8)
-                .collect()
-        })
-        .collect();
-    let phi: Vec<f64> = m.population().values().to_vec();
-    let cities: Vec<serde_json::Value> = m
-        .cities
-        .iter()
-        .map(|c| {
-            serde_json::json!({"name": c.name, "pos": c.pos, "moved_from": c.moved_from,
-                "population": c.population})
-        })
-        .collect();
-    let coast: Vec<&Vec<[f64; 2]>> = m.coastline.iter().map(|p| &p.exterior).collect();
-    let v = serde_json::json!({"cols": m.grid.cols(), "rows": m.grid.rows(), "cell": m.grid.cell_size(),
-        "free": free, "phi": phi, "cities": cities, "coast": coast,
-        "km_per_m": m.projection.km_per_floor_metre(), "origin": m.projection.origin});
-    std::fs::write(path, serde_json::to_string(&v).unwrap()).unwrap();
-}
