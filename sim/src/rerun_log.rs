@@ -19,16 +19,20 @@
 //! | `series/speed/<id>` | Scalars [cmd, actual] | m/s |
 //! | `series/turn_rate/<id>` | Scalars [cmd, actual] | rad/s |
 //! | `series/phi/<id>` | Scalars | φ at the true pose |
-//! | `events` | TextLog | notes, contacts (WARN when counted), waypoints, done |
+//! | `events` | TextLog | notes, contacts (WARN when counted), waypoints, done, safety (WARN), drop (ERROR) |
 //!
-//! Reserved for the coupled bead/acoustics twin, one call each (their views are in the blueprint
-//! from [`blueprint`] with `acoustics = true`):
-//! [`RerunLogger::log_bead`] → `world/floor/robots/<id>/bead` and `…/focus` (Points3D in the robot
-//! frame, z up from the floor), [`RerunLogger::log_phases`] → `boards/<id>/phases` (8×8 Image),
-//! [`RerunLogger::log_heights`] → `series/height/<id>` [cmd, actual],
-//! [`RerunLogger::log_series`] with [`TRAP_MARGIN`] or [`PRESSURE`] → `series/trap_margin/<id>`,
-//! `series/pressure/<id>`.
+//! With levitation on (the coupled twin; [`blueprint`] with `acoustics = true` adds their views):
+//!
+//! | path | archetype | what |
+//! |---|---|---|
+//! | `world/floor/robots/<id>/board` | Boxes3D (static, robot frame) | the board, its surface at the mount height |
+//! | `world/floor/robots/<id>/bead`, `…/focus` | Points3D (robot frame, z up from the floor) | the bead (world position from the telemetry row, at the pose's rate) and the focus (board centre, focus_z above the board surface) |
+//! | `world/floor/drops/<id>` | Points3D (floor frame) | where the bead was lost (bead and focus are cleared then) |
+//! | `boards/<id>/phases`, `boards/<id>/amplitude` | Image (RGB, L8) | the board's phases (cyclic hue, 0…2π) and amplitudes (0…1), one pixel per transducer (8×8), x right, +y up |
+//! | `series/height/<id>/cmd`, `…/target`, `…/actual` | Scalars | the controller's command, what φ at the true pose asks for, the bead's height above the board (m; actual ends at a drop) |
+//! | `series/trap_margin/<id>`, `series/pressure/<id>`, `series/level/<id>` | Scalars | 1 − demand/hold, peak probe pressure (Pa), level 1–n |
 
+use crate::levitation::LevitationSpec;
 use crate::mapper::FloorMap;
 use crate::planner::RoutePlan;
 use crate::scenario::RobotSpec;
@@ -53,6 +57,7 @@ pub const DEFAULT_PORT: u16 = 9876;
 /// [`RerunLogger::log_series`] names for the coupled twin.
 pub const TRAP_MARGIN: &str = "trap_margin";
 pub const PRESSURE: &str = "pressure";
+pub const LEVEL: &str = "level";
 
 /// Where a recording goes: any of a running viewer, a spawned one and a file.
 #[derive(Debug, Clone, Default)]
@@ -120,9 +125,105 @@ fn viridis(x: f64) -> [u8; 3] {
     [c(0), c(1), c(2)]
 }
 
-/// The default layout for robots `ids`: the floor map (2-D, north up, with a 3-D tab for the
-/// bead) over the event log, beside the time series; the time panel follows the latest data.
-/// `acoustics` adds the coupled twin's views (heights, trap margin, pressure, board phases).
+/// A cyclic colour map on [0, 1) (hue at full saturation): phase 0 and 2π look the same.
+fn hue(x: f64) -> [u8; 3] {
+    let h = x.rem_euclid(1.0) * 6.0;
+    let f = h - h.floor();
+    let (a, b) = ((255.0 * (1.0 - f)).round() as u8, (255.0 * f).round() as u8);
+    match h as usize {
+        0 => [255, b, 0],
+        1 => [a, 255, 0],
+        2 => [0, 255, b],
+        3 => [0, a, 255],
+        4 => [b, 0, 255],
+        _ => [255, 0, a],
+    }
+}
+
+/// The board as the logger draws it: each transducer's pixel, the centre and the mount height.
+#[derive(Debug, Clone)]
+struct BoardLayout {
+    /// Board centre in the array (robot) frame (m).
+    centre: [f64; 2],
+    /// Half extents of the transducer grid, plus half a pitch (m).
+    half: [f64; 2],
+    /// Board surface above the floor (m).
+    mount: f64,
+    width: u32,
+    height: u32,
+    /// Pixel (row-major, row 0 along the board's +y edge, x to the right) of each transducer.
+    pixel: Vec<usize>,
+}
+
+impl BoardLayout {
+    /// Transducers on a grid get their grid cell; any other layout is laid out row-major in a square.
+    fn new(board: &acoustics::Board, mount: f64) -> Self {
+        let pos: Vec<[f64; 2]> = board
+            .transducers
+            .iter()
+            .map(|t| [t.position[0], t.position[1]])
+            .collect();
+        let n = pos.len().max(1);
+        let uniq = |k: usize| {
+            let mut v: Vec<f64> = pos.iter().map(|p| p[k]).collect();
+            v.sort_by(f64::total_cmp);
+            v.dedup_by(|a, b| (*a - *b).abs() < 1e-6);
+            v
+        };
+        let (xs, ys) = (uniq(0), uniq(1));
+        let find = |v: &[f64], q: f64| v.iter().position(|a| (a - q).abs() < 1e-6).unwrap_or(0);
+        let (w, h) = (xs.len().max(1), ys.len().max(1));
+        let mut pixel: Vec<usize> = pos
+            .iter()
+            .map(|p| (h - 1 - find(&ys, p[1])) * w + find(&xs, p[0]))
+            .collect();
+        let mut seen = pixel.clone();
+        seen.sort_unstable();
+        seen.dedup();
+        let (width, height) = if seen.len() == pos.len() && w * h <= 4 * n {
+            (w, h)
+        } else {
+            let side = (n as f64).sqrt().ceil() as usize;
+            pixel = (0..pos.len()).collect();
+            (side, n.div_ceil(side))
+        };
+        let c = board.centre();
+        let ext = |v: &[f64]| {
+            let pitch = v
+                .windows(2)
+                .map(|p| p[1] - p[0])
+                .fold(f64::INFINITY, f64::min);
+            let pitch = if pitch.is_finite() { pitch } else { 0.01 };
+            (v.last().unwrap_or(&0.0) - v.first().unwrap_or(&0.0) + pitch) / 2.0
+        };
+        Self {
+            centre: [c[0], c[1]],
+            half: [ext(&xs), ext(&ys)],
+            mount,
+            width: width as u32,
+            height: height as u32,
+            pixel,
+        }
+    }
+
+    /// `n` transducers in a square, row-major (when no board was given).
+    fn square(n: usize) -> Self {
+        let side = ((n.max(1)) as f64).sqrt().ceil() as usize;
+        Self {
+            centre: [0.0; 2],
+            half: [0.04; 2],
+            mount: 0.0,
+            width: side as u32,
+            height: n.max(1).div_ceil(side) as u32,
+            pixel: (0..n).collect(),
+        }
+    }
+}
+
+/// The default layout for robots `ids`: the floor map (2-D, north up, with a 3-D tab) over the
+/// event log, beside the time series; the time panel follows the latest data. `acoustics` adds
+/// the coupled twin's views: a 3-D view riding on each robot (body, board, bead, focus), the
+/// board phases, and the bead height, trap margin, pressure and level series.
 pub fn blueprint(ids: &[String], acoustics: bool) -> Blueprint {
     let series = |name: &str, path: &str| -> ContainerLike {
         TimeSeriesView::new(name)
@@ -130,7 +231,7 @@ pub fn blueprint(ids: &[String], acoustics: bool) -> Blueprint {
             .with_contents(["$origin/**"])
             .into()
     };
-    let mut plots = vec![
+    let plots = vec![
         series("speed (m/s): cmd, actual", "speed"),
         series("turn rate (rad/s): cmd, actual", "turn_rate"),
         series("φ at the robot", "phi"),
@@ -140,14 +241,18 @@ pub fn blueprint(ids: &[String], acoustics: bool) -> Blueprint {
         "+ $origin/**".to_string(),
         "- $origin/floor/coast_3d".into(),
     ];
-    let mut scene_3d = vec!["+ $origin/coast_3d".to_string()];
+    let mut scene_3d = vec![
+        "+ $origin/coast_3d".to_string(),
+        "+ $origin/drops/**".to_string(),
+    ];
+    map_2d.push("- $origin/floor/drops/**".into());
     for id in ids {
-        for part in ["body", "heading_3d", "bead", "focus"] {
+        for part in ["body", "heading_3d", "board", "bead", "focus"] {
             map_2d.push(format!("- $origin/floor/robots/{id}/{part}"));
             scene_3d.push(format!("+ $origin/robots/{id}/{part}"));
         }
     }
-    let mut spatial: Vec<ContainerLike> = vec![
+    let spatial: Vec<ContainerLike> = vec![
         Spatial2DView::new("floor map")
             .with_origin("world")
             .with_contents(map_2d)
@@ -157,40 +262,70 @@ pub fn blueprint(ids: &[String], acoustics: bool) -> Blueprint {
             .with_contents(scene_3d)
             .into(),
     ];
-    if acoustics {
-        plots.push(series("bead height (m): cmd, actual", "height"));
-        plots.push(series("trap margin", TRAP_MARGIN));
-        plots.push(series("pressure (Pa)", PRESSURE));
-        spatial.push(
-            Spatial2DView::new("board phases")
+    let events: ContainerLike = TextLogView::new("events")
+        .with_origin("events")
+        .with_contents(["$origin/**"])
+        .into();
+    let (left, right): (ContainerLike, ContainerLike) = if acoustics {
+        // Beside the map: a 3-D view riding on each robot, the board phases under them.
+        let mut close: Vec<ContainerLike> = ids
+            .iter()
+            .map(|id| {
+                Spatial3DView::new(format!("bead on {id}"))
+                    .with_origin(format!("world/floor/robots/{id}"))
+                    .with_contents(["+ $origin/board", "+ $origin/bead", "+ $origin/focus"])
+                    .into()
+            })
+            .collect();
+        close.push(
+            Spatial2DView::new("board phases | amplitude")
                 .with_origin("boards")
                 .with_contents(["$origin/**"])
                 .into(),
         );
-    }
-    Blueprint::new(
-        Horizontal::new([
-            Vertical::new([
+        let n = close.len() as f32;
+        let mut shares = vec![2.0; close.len() - 1];
+        shares.push(n.max(2.0) - 1.0);
+        let left = Vertical::new([
+            Horizontal::new([
                 Tabs::new(spatial).into(),
-                TextLogView::new("events")
-                    .with_origin("events")
-                    .with_contents(["$origin/**"])
-                    .into(),
+                Vertical::new(close).with_row_shares(shares).into(),
             ])
-            .with_row_shares([3.0, 1.0])
+            .with_column_shares([3.0, 2.0])
             .into(),
-            Vertical::new(plots).into(),
+            events,
         ])
-        .with_column_shares([3.0, 2.0]),
-    )
-    .with_auto_views(false)
-    .with_blueprint_panel(BlueprintPanel::new().with_state(PanelState::Collapsed))
-    .with_selection_panel(SelectionPanel::new().with_state(PanelState::Collapsed))
-    .with_time_panel(
-        TimePanel::new()
-            .with_timeline(TIMELINE)
-            .with_play_state(PlayState::Following),
-    )
+        .with_row_shares([3.0, 1.0])
+        .into();
+        let motion: ContainerLike = Tabs::new(plots).into();
+        let right = Vertical::new([
+            series("bead height (m): cmd, target, actual", "height"),
+            series("trap margin (1 − demand/hold)", TRAP_MARGIN),
+            series("probe pressure (Pa)", PRESSURE),
+            series("level", LEVEL),
+            motion,
+        ])
+        .with_row_shares([2.0, 1.0, 1.0, 1.0, 1.5])
+        .into();
+        (left, right)
+    } else {
+        (
+            Vertical::new([Tabs::new(spatial).into(), events])
+                .with_row_shares([3.0, 1.0])
+                .into(),
+            Vertical::new(plots).into(),
+        )
+    };
+    Blueprint::new(Horizontal::new([left, right]).with_column_shares([3.0, 2.0]))
+        .with_auto_views(false)
+        .with_blueprint_panel(BlueprintPanel::new().with_state(PanelState::Collapsed))
+        .with_selection_panel(SelectionPanel::new().with_state(PanelState::Collapsed))
+        .with_time_panel(
+            TimePanel::new()
+                .with_state(PanelState::Collapsed)
+                .with_timeline(TIMELINE)
+                .with_play_state(PlayState::Following),
+        )
 }
 
 struct Track {
@@ -198,6 +333,9 @@ struct Track {
     next_pose: f64,
     next_series: f64,
     next_trail: f64,
+    next_phases: f64,
+    /// The bead was lost and its drop logged.
+    dropped: bool,
     trail: Vec<[f32; 2]>,
     /// The latest row and whether its pose was logged.
     last: Option<(TelemetryRow, bool)>,
@@ -209,6 +347,8 @@ pub struct RerunLogger {
     rates: RerunRates,
     tracks: Vec<Track>,
     index: HashMap<String, usize>,
+    /// Set by [`RerunLogger::log_static_map`] when levitation is on.
+    board: Option<BoardLayout>,
 }
 
 impl RerunLogger {
@@ -255,6 +395,7 @@ impl RerunLogger {
             rates,
             tracks: Vec::new(),
             index: HashMap::new(),
+            board: None,
         }
     }
 
@@ -267,18 +408,20 @@ impl RerunLogger {
         self.rec.set_duration_secs(TIMELINE, t);
     }
 
-    /// The static scene (map image with φ, coast, cities, each robot's body and planned path)
-    /// and the default layout, [`blueprint`].
+    /// The static scene (map image with φ, coast, cities, each robot's body and planned path,
+    /// and with `levitation` its board) and the default layout, [`blueprint`].
     pub fn log_static_map(
         &mut self,
         map: &FloorMap,
         field: &str,
         robots: &[RobotSpec],
         plans: &[Option<RoutePlan>],
+        levitation: Option<&LevitationSpec>,
     ) -> Result<()> {
+        self.board = levitation.map(|l| BoardLayout::new(&l.board, l.mount_height));
         let rec = &self.rec;
         let ids: Vec<String> = robots.iter().map(|r| r.id.clone()).collect();
-        blueprint(&ids, false)
+        blueprint(&ids, levitation.is_some())
             .send(rec, BlueprintActivation::default())
             .context("sending the Rerun blueprint")?;
         let grid = &map.grid;
@@ -411,12 +554,64 @@ impl RerunLogger {
                         ),
                 )?;
             }
+            if let Some(b) = &self.board {
+                rec.log_static(
+                    format!("{base}/board"),
+                    &rerun::Boxes3D::from_centers_and_half_sizes(
+                        [[
+                            b.centre[0] as f32,
+                            b.centre[1] as f32,
+                            b.mount as f32 - 0.001,
+                        ]],
+                        [[b.half[0] as f32, b.half[1] as f32, 0.001]],
+                    )
+                    .with_colors([[40, 120, 60]]),
+                )?;
+                let series_line = |path: String, name: String, c: [u8; 3]| {
+                    rec.log_static(
+                        path,
+                        &rerun::SeriesLines::new()
+                            .with_names([name])
+                            .with_colors([c]),
+                    )
+                };
+                let dim = color(i).map(|c| c / 2);
+                for (part, c) in [
+                    ("cmd", dim),
+                    ("target", [200, 200, 200]),
+                    ("actual", color(i)),
+                ] {
+                    series_line(
+                        format!("series/height/{}/{part}", r.id),
+                        format!("{} {part}", r.id),
+                        c,
+                    )?;
+                }
+                for name in [TRAP_MARGIN, PRESSURE, LEVEL] {
+                    series_line(format!("series/{name}/{}", r.id), r.id.clone(), color(i))?;
+                }
+                // Each board's two images side by side, boards one under the other.
+                rec.log_static(
+                    format!("boards/{}", r.id),
+                    &rerun::Transform3D::from_translation([
+                        0.0,
+                        (i as u32 * (b.height + 2)) as f32,
+                        0.0,
+                    ]),
+                )?;
+                rec.log_static(
+                    format!("boards/{}/amplitude", r.id),
+                    &rerun::Transform3D::from_translation([(b.width + 1) as f32, 0.0, 0.0]),
+                )?;
+            }
             self.index.insert(r.id.clone(), i);
             self.tracks.push(Track {
                 id: r.id.clone(),
                 next_pose: 0.0,
                 next_series: 0.0,
                 next_trail: 0.0,
+                next_phases: 0.0,
+                dropped: false,
                 trail: Vec::new(),
                 last: None,
             });
@@ -446,7 +641,46 @@ impl RerunLogger {
             format!("world/floor/robots/{}", tr.id),
             &pose(row.x, row.y, row.theta),
         )?;
-        Ok(())
+        self.log_bead_row(k, row)
+    }
+
+    /// The bead of a row (world position) in its robot's frame, with the focus; at a drop, the
+    /// place it was lost instead.
+    fn log_bead_row(&mut self, k: usize, row: &TelemetryRow) -> Result<()> {
+        let (Some(b), Some(bx), Some(by), Some(bz)) =
+            (&self.board, row.bead_x, row.bead_y, row.bead_z)
+        else {
+            return Ok(());
+        };
+        let id = self.tracks[k].id.clone();
+        match row.bead_h {
+            Some(h) => {
+                // The inverse of the pose logged with it: floor → robot frame (z unchanged).
+                let (s, c) = row.theta.sin_cos();
+                let (dx, dy) = (bx - row.x, by - row.y);
+                let bead = [c * dx + s * dy, -s * dx + c * dy, bz];
+                // The board surface rides bumps and vibration: it is h below the bead.
+                let focus = [b.centre[0], b.centre[1], bz - h + row.focus_z.unwrap_or(h)];
+                self.log_bead(row.t, &id, bead, focus)
+            }
+            None if !self.tracks[k].dropped => {
+                self.tracks[k].dropped = true;
+                let base = format!("world/floor/robots/{id}");
+                self.rec
+                    .log(format!("{base}/bead"), &rerun::Clear::flat())?;
+                self.rec
+                    .log(format!("{base}/focus"), &rerun::Clear::flat())?;
+                self.rec.log(
+                    format!("world/floor/drops/{id}"),
+                    &rerun::Points3D::new([[bx as f32, by as f32, bz as f32]])
+                        .with_radii([0.01])
+                        .with_colors([[255, 40, 40]])
+                        .with_labels([format!("{id}: bead lost")]),
+                )?;
+                Ok(())
+            }
+            None => Ok(()),
+        }
     }
 
     fn log_trail(&mut self, k: usize, row: &TelemetryRow) -> Result<()> {
@@ -493,6 +727,19 @@ impl RerunLogger {
             )?;
             self.rec
                 .log(format!("series/phi/{id}"), &rerun::Scalars::single(row.phi))?;
+            if let (Some(cmd), Some(target)) = (row.cmd_h, row.target_h) {
+                let id = id.clone();
+                self.log_heights(row.t, &id, cmd, target, row.bead_h)?;
+                if let Some(m) = row.margin {
+                    self.log_series(row.t, TRAP_MARGIN, &id, m)?;
+                }
+                if let Some(p) = row.pressure {
+                    self.log_series(row.t, PRESSURE, &id, p)?;
+                }
+                if let Some(l) = row.level {
+                    self.log_series(row.t, LEVEL, &id, l as f64)?;
+                }
+            }
             self.tracks[k].next_series += 1.0 / self.rates.series_hz;
         }
         self.tracks[k].last = Some((row.clone(), posed));
@@ -504,7 +751,8 @@ impl RerunLogger {
         self.time(e.t);
         let level = match e.kind.as_str() {
             "contact" if e.detail.ends_with("(same collision)") => rerun::TextLogLevel::DEBUG,
-            "contact" => rerun::TextLogLevel::WARN,
+            "contact" | "safety" => rerun::TextLogLevel::WARN,
+            "drop" => rerun::TextLogLevel::ERROR,
             _ => rerun::TextLogLevel::INFO,
         };
         let who = if e.robot.is_empty() {
@@ -539,28 +787,77 @@ impl RerunLogger {
         Ok(())
     }
 
-    /// The board's 64 phases (rad, row-major 8×8) of robot `id` as an image, 0…2π → 0…255.
-    pub fn log_phases(&mut self, t: f64, id: &str, phases: &[f64; 64]) -> Result<()> {
+    /// The board's activations of robot `id` at `t`, decimated to the series rate.
+    pub fn log_board(
+        &mut self,
+        t: f64,
+        id: &str,
+        activations: &[acoustics::Activation],
+    ) -> Result<()> {
+        let Some(&k) = self.index.get(id) else {
+            return Ok(());
+        };
+        if t + 1e-9 >= self.tracks[k].next_phases {
+            self.log_phases(t, id, activations)?;
+            self.tracks[k].next_phases += 1.0 / self.rates.series_hz;
+        }
+        Ok(())
+    }
+
+    /// The board's phases (rad; hue, 0…2π a full turn) and amplitudes (0…1 → 0…255) of robot
+    /// `id` as two images, one pixel per transducer (8×8 for an 8×8 board).
+    pub fn log_phases(
+        &mut self,
+        t: f64,
+        id: &str,
+        activations: &[acoustics::Activation],
+    ) -> Result<()> {
         self.time(t);
-        let tau = std::f64::consts::TAU;
-        let px: Vec<u8> = phases
-            .iter()
-            .map(|p| (p.rem_euclid(tau) / tau * 255.0).round() as u8)
-            .collect();
+        let fallback;
+        let layout = match &self.board {
+            Some(b) if b.pixel.len() == activations.len() => b,
+            _ => {
+                fallback = BoardLayout::square(activations.len());
+                &fallback
+            }
+        };
+        let (w, h) = (layout.width, layout.height);
+        let mut rgb = vec![0u8; (w * h * 3) as usize];
+        let mut amp = vec![0u8; (w * h) as usize];
+        for (a, &px) in activations.iter().zip(&layout.pixel) {
+            rgb[3 * px..3 * px + 3].copy_from_slice(&hue(a.phase / std::f64::consts::TAU));
+            amp[px] = (a.amplitude.clamp(0.0, 1.0) * 255.0).round() as u8;
+        }
         self.rec.log(
             format!("boards/{id}/phases"),
-            &rerun::Image::from_l8(px, [8, 8]),
+            &rerun::Image::from_rgb24(rgb, [w, h]),
+        )?;
+        self.rec.log(
+            format!("boards/{id}/amplitude"),
+            &rerun::Image::from_l8(amp, [w, h]),
         )?;
         Ok(())
     }
 
-    /// Commanded and actual bead height of robot `id` (m).
-    pub fn log_heights(&mut self, t: f64, id: &str, commanded: f64, actual: f64) -> Result<()> {
+    /// Commanded, target and actual (None once dropped) bead height of robot `id` (m).
+    pub fn log_heights(
+        &mut self,
+        t: f64,
+        id: &str,
+        commanded: f64,
+        target: f64,
+        actual: Option<f64>,
+    ) -> Result<()> {
         self.time(t);
-        self.rec.log(
-            format!("series/height/{id}"),
-            &rerun::Scalars::new([commanded, actual]),
-        )?;
+        let base = format!("series/height/{id}");
+        self.rec
+            .log(format!("{base}/cmd"), &rerun::Scalars::single(commanded))?;
+        self.rec
+            .log(format!("{base}/target"), &rerun::Scalars::single(target))?;
+        if let Some(a) = actual {
+            self.rec
+                .log(format!("{base}/actual"), &rerun::Scalars::single(a))?;
+        }
         Ok(())
     }
 
@@ -651,6 +948,10 @@ impl RunObserver for RerunObserver {
     }
     fn on_event(&mut self, event: &Event) {
         let r = self.logger.log_event(event);
+        self.keep(r);
+    }
+    fn on_phases(&mut self, t: f64, robot: &str, activations: &[acoustics::Activation]) {
+        let r = self.logger.log_board(t, robot, activations);
         self.keep(r);
     }
 }

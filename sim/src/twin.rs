@@ -74,6 +74,9 @@ pub trait RunObserver {
     fn on_telemetry(&mut self, row: &TelemetryRow);
     /// An event, soon after it happened (at the end of its base step; notes first).
     fn on_event(&mut self, event: &Event);
+    /// The board's latest activations (one per transducer, the board's order) of robot `robot`
+    /// at `t`, with levitation on: at each telemetry step, right after its row.
+    fn on_phases(&mut self, _t: f64, _robot: &str, _activations: &[acoustics::Activation]) {}
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -838,6 +841,9 @@ impl<'m> Twin<'m> {
                     }
                     if let Some(o) = observer.as_deref_mut() {
                         o.on_telemetry(&row);
+                        if let Some(lev) = levs[i].as_ref() {
+                            o.on_phases(t, &row.robot, &lev.activations);
+                        }
                     }
                     if opts.telemetry {
                         telemetry.push(row);

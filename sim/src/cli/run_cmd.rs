@@ -77,7 +77,13 @@ fn run_one(
     };
     let sc = twin.scenario();
     let mut logger = RerunLogger::open(&sinks, &format!("{} (seed {seed})", sc.name))?;
-    logger.log_static_map(map, &sc.field, &sc.robots, twin.plans())?;
+    logger.log_static_map(
+        map,
+        &sc.field,
+        &sc.robots,
+        twin.plans(),
+        sc.levitation.as_ref(),
+    )?;
     let mut obs = RerunObserver {
         logger,
         error: None,
