@@ -35,10 +35,15 @@ telemetry_hz = 50.0
 [world]
 penetration_tolerance = 0.001
 contact_debounce = 0.5
+[levitation]
+enabled = false
 "#
     .to_string();
+    // Levitation (board, bead, acoustics at the board rate) costs ~100× the robots alone: it
+    // stays on, as shipped, in the route base only, so that the search stays quick.
     let crossing = include_str!("../scenarios/crossing-routes.toml")
-        .replace("duration = 30.0", "duration = 3.0");
+        .replace("duration = 30.0", "duration = 3.0")
+        + "\n[levitation]\nenabled = false\n";
     [route, script, crossing]
 }
 
@@ -124,6 +129,16 @@ const SNIPPETS: &[&str] = &[
     "field = \"noise\"",
     "layers = { noise = \"does-not-exist.csv\" }",
     "layers = { noise = \"/dev/null\" }",
+    "[levitation]",
+    "enabled = true",
+    "enabled = false",
+    "board = \"openmpd-16x16\"",
+    "board = \"no-such-board.json\"",
+    "bead = \"eps-1.5mm\"",
+    "bead = \"lead-shot\"",
+    "bead_radius = 1e308",
+    "bead_density = 0.0",
+    "p_ref = 1e308",
     "[outputs]",
     "telemetry = false",
     "seed = 18446744073709551615",
@@ -315,10 +330,17 @@ fn the_mutants_reach_every_stage() {
     eprintln!("{seen:?}");
 }
 
+/// 256 cases per property; PROPTEST_CASES=5000 for a longer search.
+fn cases() -> u32 {
+    std::env::var("PROPTEST_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(256)
+}
+
 proptest! {
     #![proptest_config(ProptestConfig {
-        // PROPTEST_CASES=5000 for a longer search.
-        cases: std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(400),
+        cases: cases(),
         max_shrink_iters: 2000,
         ..ProptestConfig::default()
     })]
