@@ -88,8 +88,11 @@ pub struct AcousticController {
     noise: Normal<f64>,
     /// The last solved focus height and what it emitted: a focus that moved less than
     /// `FOCUS_REUSE` since is not solved again (its quantised phases would not change).
-    last: Option<(f64, Vec<Activation>, Quantised, Option<Vec<u8>>)>,
+    last: Option<Solved>,
 }
+
+/// A solved focus height and what it emits: activations, quantised bytes, wire frame.
+type Solved = (f64, Vec<Activation>, Quantised, Option<Vec<u8>>);
 
 /// Focus moves below this (m) reuse the last solution: one phase level (2π/128) is a path
 /// difference of λ/128 ≈ 67 µm, so a 20 µm move shifts no channel's phase by more than

@@ -53,16 +53,19 @@ fn max_acc_within(budget: f64, dj: f64, dt: f64) -> f64 {
     if budget <= 0.0 {
         return 0.0;
     }
-    // On a ∈ [n·dj, (n+1)·dj] the sum is dt·((n+1)·a − dj·n(n+1)/2): find the piece, invert it.
-    let mut n = 0.0_f64;
-    loop {
-        let a_top = (n + 1.0) * dj;
-        let rise_top = dt * ((n + 1.0) * a_top - dj * n * (n + 1.0) / 2.0);
-        if rise_top >= budget || n > 1e6 {
-            return (budget / dt + dj * n * (n + 1.0) / 2.0) / (n + 1.0);
-        }
-        n += 1.0;
-    }
+    // On a ∈ [n·dj, (n+1)·dj] the sum is dt·((n+1)·a − dj·n(n+1)/2), reaching dt·dj·m(m+1)/2
+    // (m = n + 1) at the top of the piece: the piece holding the budget has the smallest m with
+    // m(m+1) ≥ 2·budget/(dt·dj). Then invert the piece.
+    let b = 2.0 * budget / (dt * dj);
+    let m = ((-1.0 + (1.0 + 4.0 * b).sqrt()) / 2.0).ceil().max(1.0);
+    // Guard the rounding of the square root at piece boundaries.
+    let m = if (m - 1.0) * m >= b && m > 1.0 {
+        m - 1.0
+    } else {
+        m
+    };
+    let n = m - 1.0;
+    (budget / dt + dj * n * (n + 1.0) / 2.0) / (n + 1.0)
 }
 
 /// Quantises a command component to the firmware's 0.01 steps.
@@ -176,7 +179,7 @@ mod tests {
     #[test]
     fn max_acc_inverts_the_rise() {
         let (dj, dt) = (0.1, 0.01);
-        for &budget in &[1e-5, 1e-3, 0.05, 0.2] {
+        for &budget in &[1e-5, 1e-3, 0.05, 0.2, 0.0005, 0.0015, 0.003] {
             let a = max_acc_within(budget, dj, dt);
             let rise: f64 = (0..10_000).map(|k| (a - k as f64 * dj).max(0.0) * dt).sum();
             assert!(

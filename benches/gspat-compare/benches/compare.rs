@@ -79,34 +79,46 @@ fn bench(c: &mut Criterion) {
             let mut s = acoustics::GsPat::new(&case.board, &model).unwrap();
             let mut out = Vec::new();
             let key = id("ours", m, n);
-            g.bench_function(BenchmarkId::new(format!("ours/M{m}"), format!("N{n}")), |b| {
-                b.iter_custom(|iters| {
-                    let t0 = Instant::now();
-                    for _ in 0..iters {
-                        s.solve_into(black_box(&pts), &t, &opts, &mut out).unwrap();
-                        black_box(&out);
-                    }
-                    let d = t0.elapsed();
-                    record(&key, iters, d);
-                    d
-                })
-            });
+            g.bench_function(
+                BenchmarkId::new(format!("ours/M{m}"), format!("N{n}")),
+                |b| {
+                    b.iter_custom(|iters| {
+                        let t0 = Instant::now();
+                        for _ in 0..iters {
+                            s.solve_into(black_box(&pts), &t, &opts, &mut out).unwrap();
+                            black_box(&out);
+                        }
+                        let d = t0.elapsed();
+                        record(&key, iters, d);
+                        d
+                    })
+                },
+            );
             let foci = autd3_foci(&pts, TARGET_PA);
             let option = autd3_options();
             let mut drives = Vec::new();
             let key = id("autd3", m, n);
-            g.bench_function(BenchmarkId::new(format!("autd3/M{m}"), format!("N{n}")), |b| {
-                b.iter_custom(|iters| {
-                    let t0 = Instant::now();
-                    for _ in 0..iters {
-                        autd3_solve(&geometry, &env, black_box(foci.clone()), option, &mut drives);
-                        black_box(&drives);
-                    }
-                    let d = t0.elapsed();
-                    record(&key, iters, d);
-                    d
-                })
-            });
+            g.bench_function(
+                BenchmarkId::new(format!("autd3/M{m}"), format!("N{n}")),
+                |b| {
+                    b.iter_custom(|iters| {
+                        let t0 = Instant::now();
+                        for _ in 0..iters {
+                            autd3_solve(
+                                &geometry,
+                                &env,
+                                black_box(foci.clone()),
+                                option,
+                                &mut drives,
+                            );
+                            black_box(&drives);
+                        }
+                        let d = t0.elapsed();
+                        record(&key, iters, d);
+                        d
+                    })
+                },
+            );
         }
     }
     g.finish();
@@ -126,19 +138,23 @@ fn bench(c: &mut Criterion) {
             let probs = vec![pr; BATCH];
             let opts = our_options();
             let key = id("ours_all", m, n);
-            g.bench_function(BenchmarkId::new(format!("ours/M{m}"), format!("N{n}")), |b| {
-                b.iter_custom(|iters| {
-                    let t0 = Instant::now();
-                    for _ in 0..iters {
-                        let r = gspat::solve_batch(&case.board, &model, black_box(&probs), &opts)
-                            .unwrap();
-                        black_box(&r);
-                    }
-                    let d = t0.elapsed();
-                    record(&key, iters * BATCH as u64, d);
-                    d
-                })
-            });
+            g.bench_function(
+                BenchmarkId::new(format!("ours/M{m}"), format!("N{n}")),
+                |b| {
+                    b.iter_custom(|iters| {
+                        let t0 = Instant::now();
+                        for _ in 0..iters {
+                            let r =
+                                gspat::solve_batch(&case.board, &model, black_box(&probs), &opts)
+                                    .unwrap();
+                            black_box(&r);
+                        }
+                        let d = t0.elapsed();
+                        record(&key, iters * BATCH as u64, d);
+                        d
+                    })
+                },
+            );
         }
     }
     g.finish();
@@ -163,7 +179,13 @@ fn quality() -> HashMap<(usize, usize), [Quality; 5]> {
             let ours = ours_solve(b, &piston, &pts);
             let ours_s = ours_solve(b, &sphere, &pts);
             let mut d = Vec::new();
-            autd3_solve(&geometry, &env, autd3_foci(&pts, TARGET_PA), autd3_options(), &mut d);
+            autd3_solve(
+                &geometry,
+                &env,
+                autd3_foci(&pts, TARGET_PA),
+                autd3_options(),
+                &mut d,
+            );
             let autd = drives_to_activations(&d);
             let r = [
                 Quality::of(&ratios(b, &piston, &ours, &pts, TARGET_PA)),

@@ -19,13 +19,13 @@ use std::num::NonZeroUsize;
 
 use acoustics::{Acoustic, Activation, AmplitudeMode, ArrayField, Board, GsPat, GsPatOptions};
 use autd3_core::{
-    common::{METER, T4010A1_AMPLITUDE, mm},
+    common::{mm, METER, T4010A1_AMPLITUDE},
     environment::Environment,
     firmware::{Drive, Intensity},
     gain::{Gain, GainCalculator, GainCalculatorGenerator, TransducerMask},
     geometry::{Device, Geometry, Point3, Transducer, UnitQuaternion, Vector3},
 };
-use autd3_gain_holo::{EmissionConstraint, GSPAT, GSPATOption, Pa};
+use autd3_gain_holo::{EmissionConstraint, GSPATOption, Pa, GSPAT};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -299,9 +299,21 @@ mod tests {
                 let pts = points(&c, n, 7);
                 let g = autd3_geometry(&c.board);
                 let mut d = Vec::new();
-                autd3_solve(&g, &env, autd3_foci(&pts, TARGET_PA), autd3_options(), &mut d);
+                autd3_solve(
+                    &g,
+                    &env,
+                    autd3_foci(&pts, TARGET_PA),
+                    autd3_options(),
+                    &mut d,
+                );
                 let a = ratios(&c.board, &m, &drives_to_activations(&d), &pts, TARGET_PA);
-                let o = ratios(&c.board, &m, &ours_solve(&c.board, &m, &pts), &pts, TARGET_PA);
+                let o = ratios(
+                    &c.board,
+                    &m,
+                    &ours_solve(&c.board, &m, &pts),
+                    &pts,
+                    TARGET_PA,
+                );
                 for (x, y) in a.iter().zip(&o) {
                     assert!((x - y).abs() < 0.03, "{} N{n}: autd3 {x} ours {y}", c.label);
                 }
