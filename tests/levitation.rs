@@ -20,16 +20,26 @@ fn run(text: &str) -> RunOutput {
     let (sc, map) = Scenario::from_str(text, "test.toml", Path::new(".")).expect("scenario loads");
     let seed = sc.seed;
     let twin = Twin::new(sc, &map).expect("twin builds");
-    twin.run(seed, RunOptions { telemetry: true }, |_, _| {}).expect("run")
+    twin.run(seed, RunOptions { telemetry: true }, |_, _| {})
+        .expect("run")
 }
 
 fn lev(out: &RunOutput) -> &sim::twin::LevitationSummary {
-    out.summary.robots[0].levitation.as_ref().expect("levitation is on by default")
+    out.summary.robots[0]
+        .levitation
+        .as_ref()
+        .expect("levitation is on by default")
 }
 
 /// The planner's report for a height with the default board and bead.
 fn report(h: f64) -> acoustics::HeightReport {
-    let mut m = TrapModel::new(Board::acoustobots_8x8(), Acoustic::default(), Particle::preset("eps-1mm").unwrap(), Signature::default()).unwrap();
+    let mut m = TrapModel::new(
+        Board::acoustobots_8x8(),
+        Acoustic::default(),
+        Particle::preset("eps-1mm").unwrap(),
+        Signature::default(),
+    )
+    .unwrap();
     m.report(h).unwrap()
 }
 
@@ -45,7 +55,12 @@ fn a_robot_at_rest_keeps_its_bead_at_every_holdable_level() {
         assert!(l.survived, "{h} m: dropped: {:?}", l.dropped);
         // Over the last second the bead sits at its height (mean within 1 mm; the lightly damped
         // axial mode rings under the controller's noisy feedback, so single samples wander).
-        let last: Vec<f64> = out.telemetry.iter().filter(|r| r.t > 4.0).filter_map(|r| r.bead_h).collect();
+        let last: Vec<f64> = out
+            .telemetry
+            .iter()
+            .filter(|r| r.t > 4.0)
+            .filter_map(|r| r.bead_h)
+            .collect();
         let mean = last.iter().sum::<f64>() / last.len() as f64;
         assert!((mean - h).abs() < 1e-3, "{h} m: bead at {mean} on average");
         assert!(l.fidelity.within_5mm > 0.99, "{h} m: {:?}", l.fidelity);
@@ -59,12 +74,28 @@ fn twenty_seconds_at_rest_at_the_top_holdable_level() {
         "duration = 21.0\n[task]\nkind = \"script\"\n[[robots]]\nid = \"a\"\n{START}\nscript = [[0.0, 0.0, 0.001], [20.0, 0.0, 0.0]]\n[levitation]\nfixed_height = 0.04\n"
     )));
     let l = lev(&out);
-    assert!(out.summary.sim_time >= 20.0, "ran {} s", out.summary.sim_time);
+    assert!(
+        out.summary.sim_time >= 20.0,
+        "ran {} s",
+        out.summary.sim_time
+    );
     assert!(l.survived, "dropped: {:?}", l.dropped);
-    let hs: Vec<f64> = out.telemetry.iter().filter(|r| r.t > 5.0).filter_map(|r| r.bead_h).collect();
-    let (lo, hi) = hs.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &h| (a.min(h), b.max(h)));
+    let hs: Vec<f64> = out
+        .telemetry
+        .iter()
+        .filter(|r| r.t > 5.0)
+        .filter_map(|r| r.bead_h)
+        .collect();
+    let (lo, hi) = hs
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &h| {
+            (a.min(h), b.max(h))
+        });
     // The display promises ±5 mm; at rest it does far better, ±2.5 mm over 15 s.
-    assert!(lo > 0.04 - 2.5e-3 && hi < 0.04 + 2.5e-3, "bead height wandered over [{lo}, {hi}]");
+    assert!(
+        lo > 0.04 - 2.5e-3 && hi < 0.04 + 2.5e-3,
+        "bead height wandered over [{lo}, {hi}]"
+    );
     assert!(l.fidelity.within_5mm > 0.999, "{:?}", l.fidelity);
 }
 
@@ -73,16 +104,31 @@ fn unholdable_levels_are_never_commanded_and_the_run_says_so() {
     let out = run(&scenario(&format!(
         "duration = 2.0\n[task]\nkind = \"script\"\n[[robots]]\nid = \"a\"\n{START}\nscript = [[0.0, 0.0, 0.0]]\n[levitation]\nfixed_height = 0.08\n"
     )));
-    assert!(!report(0.08).holdable, "the planner should find 8 cm unholdable with the defaults");
+    assert!(
+        !report(0.08).holdable,
+        "the planner should find 8 cm unholdable with the defaults"
+    );
     let l = lev(&out);
     assert!(l.level_commanded[7] < 0.08 && l.level_commanded.iter().all(|&h| report(h).holdable));
-    assert!(out.telemetry.iter().all(|r| r.cmd_h.unwrap() <= 0.04 + 1e-12));
-    assert!(out.summary.notes.iter().any(|n| n.contains("cannot be held")), "{:?}", out.summary.notes);
+    assert!(out
+        .telemetry
+        .iter()
+        .all(|r| r.cmd_h.unwrap() <= 0.04 + 1e-12));
+    assert!(
+        out.summary
+            .notes
+            .iter()
+            .any(|n| n.contains("cannot be held")),
+        "{:?}",
+        out.summary.notes
+    );
 }
 
 /// Largest horizontal distance between the bead and the board centre (the trap's axis).
 fn max_lateral_offset(rows: &[TelemetryRow]) -> f64 {
-    rows.iter().filter_map(|r| Some((r.bead_x? - r.x).hypot(r.bead_y? - r.y))).fold(0.0, f64::max)
+    rows.iter()
+        .filter_map(|r| Some((r.bead_x? - r.x).hypot(r.bead_y? - r.y)))
+        .fold(0.0, f64::max)
 }
 
 #[test]
@@ -97,7 +143,10 @@ fn hard_stops_with_and_without_a_jerk_limit_are_explained_by_the_lateral_hold() 
     let unlimited = stop("lin_jerk_max = 1e9\nlin_acc_max = 25.0");
     let peak_acc = |o: &RunOutput| o.telemetry.iter().map(|r| r.acc.abs()).fold(0.0, f64::max);
     let (a_lim, a_hard) = (peak_acc(&limited), peak_acc(&unlimited));
-    assert!(a_lim <= 2.5 + 1e-9 && a_hard > 20.0, "peak decelerations {a_lim} and {a_hard}");
+    assert!(
+        a_lim <= 2.5 + 1e-9 && a_hard > 20.0,
+        "peak decelerations {a_lim} and {a_hard}"
+    );
     let rep = report(0.04);
     let hold = rep.accel_lateral.unwrap()[0];
     // Both decelerations are far below the lateral hold, so both beads survive…
@@ -107,10 +156,24 @@ fn hard_stops_with_and_without_a_jerk_limit_are_explained_by_the_lateral_hold() 
     // predicts (m·a/k quasi-static; up to twice that for a step in acceleration).
     let m = Particle::preset("eps-1mm").unwrap().mass();
     let kx = rep.stiffness.unwrap()[0];
-    let (d_lim, d_hard) = (max_lateral_offset(&limited.telemetry), max_lateral_offset(&unlimited.telemetry));
-    assert!(d_hard > d_lim, "a harder stop must displace the bead more: {d_hard} vs {d_lim}");
-    assert!(d_hard <= 2.0 * m * a_hard / kx + 5e-5, "offset {d_hard} m vs predicted ≤ {}", 2.0 * m * a_hard / kx);
-    assert!(d_hard >= 0.3 * m * a_hard / kx, "offset {d_hard} m too small for m·a/k = {}", m * a_hard / kx);
+    let (d_lim, d_hard) = (
+        max_lateral_offset(&limited.telemetry),
+        max_lateral_offset(&unlimited.telemetry),
+    );
+    assert!(
+        d_hard > d_lim,
+        "a harder stop must displace the bead more: {d_hard} vs {d_lim}"
+    );
+    assert!(
+        d_hard <= 2.0 * m * a_hard / kx + 5e-5,
+        "offset {d_hard} m vs predicted ≤ {}",
+        2.0 * m * a_hard / kx
+    );
+    assert!(
+        d_hard >= 0.3 * m * a_hard / kx,
+        "offset {d_hard} m too small for m·a/k = {}",
+        m * a_hard / kx
+    );
 }
 
 const BUMP: &str = "[floor]\nbumps = [{ at = [2.05, 0.95], height = 0.008, radius = 0.01 }]\n";
@@ -126,18 +189,36 @@ fn the_supervisors_gate_prevents_a_drop_that_happens_without_it() {
     let free = bump_run(false);
     let gated = bump_run(true);
     let l = lev(&free);
-    let d = l.dropped.as_ref().expect("an 8 mm cable cover at full speed drops a 4 cm bead");
+    let d = l
+        .dropped
+        .as_ref()
+        .expect("an 8 mm cable cover at full speed drops a 4 cm bead");
     // It fell where the bump is.
     assert!((d.at[0] - 2.05).abs() < 0.02, "dropped at {:?}", d.at);
-    assert!(l.min_margin < 0.0, "the supervisor predicted the overload: margin {}", l.min_margin);
+    assert!(
+        l.min_margin < 0.0,
+        "the supervisor predicted the overload: margin {}",
+        l.min_margin
+    );
     let g = lev(&gated);
     assert!(g.survived, "gated run dropped: {:?}", g.dropped);
     assert!(g.interventions >= 1);
     // It crossed the bump (and so slowly enough), not stopped short of it.
     let crossed = gated.telemetry.iter().any(|r| r.x > 2.06);
-    let v_at_bump = gated.telemetry.iter().filter(|r| (r.x - 2.05).abs() < 0.01).map(|r| r.v).fold(0.0, f64::max);
-    assert!(crossed && v_at_bump < 0.2, "crossed {crossed}, speed on the bump {v_at_bump}");
-    assert!(gated.events.iter().any(|e| e.kind == "safety" && e.detail.contains("slowed")));
+    let v_at_bump = gated
+        .telemetry
+        .iter()
+        .filter(|r| (r.x - 2.05).abs() < 0.01)
+        .map(|r| r.v)
+        .fold(0.0, f64::max);
+    assert!(
+        crossed && v_at_bump < 0.2,
+        "crossed {crossed}, speed on the bump {v_at_bump}"
+    );
+    assert!(gated
+        .events
+        .iter()
+        .any(|e| e.kind == "safety" && e.detail.contains("slowed")));
 }
 
 #[test]
@@ -148,8 +229,20 @@ fn same_scenario_and_seed_give_identical_telemetry_whatever_the_thread_count() {
     let (sc, map) = Scenario::from_str(&text, "t.toml", Path::new(".")).unwrap();
     let twin = Twin::new(sc, &map).unwrap();
     let trials = |threads: usize| -> Vec<Vec<TelemetryRow>> {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-        pool.install(|| (0..4u64).into_par_iter().map(|s| twin.run(s, RunOptions::default(), |_, _| {}).unwrap().telemetry).collect())
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            (0..4u64)
+                .into_par_iter()
+                .map(|s| {
+                    twin.run(s, RunOptions::default(), |_, _| {})
+                        .unwrap()
+                        .telemetry
+                })
+                .collect()
+        })
     };
     let (one, two) = (trials(1), trials(2));
     assert_eq!(one, two);
@@ -158,12 +251,45 @@ fn same_scenario_and_seed_give_identical_telemetry_whatever_the_thread_count() {
 
 #[test]
 fn no_nan_reaches_the_telemetry() {
-    let out = run(&std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/london-liverpool-edinburgh.toml")).unwrap());
+    let out = run(&std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/london-liverpool-edinburgh.toml"),
+    )
+    .unwrap());
     assert!(!out.telemetry.is_empty());
     for r in &out.telemetry {
-        let mut vals = vec![r.t, r.x, r.y, r.theta, r.cmd_v, r.cmd_w, r.v, r.w, r.acc, r.ang_acc, r.wheel_left, r.wheel_right, r.odom_x, r.odom_y, r.odom_theta, r.est_x, r.est_y, r.phi];
-        vals.extend([r.bead_x, r.bead_y, r.bead_z, r.bead_h, r.target_h, r.cmd_h, r.focus_z, r.margin, r.pressure].into_iter().flatten());
-        assert!(vals.iter().all(|v| v.is_finite()), "non-finite value at t = {}: {r:?}", r.t);
+        let mut vals = vec![
+            r.t,
+            r.x,
+            r.y,
+            r.theta,
+            r.cmd_v,
+            r.cmd_w,
+            r.v,
+            r.w,
+            r.acc,
+            r.ang_acc,
+            r.wheel_left,
+            r.wheel_right,
+            r.odom_x,
+            r.odom_y,
+            r.odom_theta,
+            r.est_x,
+            r.est_y,
+            r.phi,
+        ];
+        vals.extend(
+            [
+                r.bead_x, r.bead_y, r.bead_z, r.bead_h, r.target_h, r.cmd_h, r.focus_z, r.margin,
+                r.pressure,
+            ]
+            .into_iter()
+            .flatten(),
+        );
+        assert!(
+            vals.iter().all(|v| v.is_finite()),
+            "non-finite value at t = {}: {r:?}",
+            r.t
+        );
         assert!(r.bead_x.is_some() && r.flags.is_some());
     }
 }
@@ -176,7 +302,11 @@ fn heights_beside(gap: Option<f64>) -> Vec<f64> {
     let out = run(&scenario(&format!(
         "duration = 1.5\n[task]\nkind = \"script\"\n[[robots]]\nid = \"a\"\n{START}\nscript = [[0.0, 0.0, 0.001], [1.0, 0.0, 0.0]]\n{other}[levitation]\nfixed_height = 0.03\n"
     )));
-    out.telemetry.iter().filter(|r| r.robot == "a").filter_map(|r| r.bead_h).collect()
+    out.telemetry
+        .iter()
+        .filter(|r| r.robot == "a")
+        .filter_map(|r| r.bead_h)
+        .collect()
 }
 
 #[test]
@@ -188,7 +318,11 @@ fn a_bead_feels_the_boards_of_robots_within_range_and_only_those() {
     let far = heights_beside(Some(0.7));
     assert_eq!(alone.len(), near.len());
     assert_eq!(alone, far, "a board out of range must change nothing");
-    let diff = alone.iter().zip(&near).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    let diff = alone
+        .iter()
+        .zip(&near)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
     assert!(diff > 0.0, "a board 25 cm away must add its field");
     // …but at 25 cm its far field is small against the trap's own: sub-millimetre effect.
     assert!(diff < 1e-3, "neighbour moved the bead by {diff} m");

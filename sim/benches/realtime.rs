@@ -25,10 +25,19 @@ fn realtime(c: &mut Criterion) {
             }
             let twin = Twin::new(sc, &map).expect("shipped scenarios plan");
             let opts = RunOptions { telemetry: false };
-            let label = format!("{name} ({})", if full { "full physics" } else { "navigation only" });
+            let label = format!(
+                "{name} ({})",
+                if full {
+                    "full physics"
+                } else {
+                    "navigation only"
+                }
+            );
             // One timed run for the headline figure, then criterion's statistics.
             let t0 = Instant::now();
-            let out = twin.run(twin.scenario().seed, opts, |_, _| {}).expect("shipped scenarios run");
+            let out = twin
+                .run(twin.scenario().seed, opts, |_, _| {})
+                .expect("shipped scenarios run");
             let wall = t0.elapsed().as_secs_f64();
             println!(
                 "{label}: {:.1} s simulated in {:.4} s: real-time factor {:.0}×",
@@ -37,7 +46,10 @@ fn realtime(c: &mut Criterion) {
                 out.summary.sim_time / wall
             );
             group.bench_function(label, |b| {
-                b.iter(|| twin.run(twin.scenario().seed, opts, |_, _| {}).map(|o| o.summary.steps))
+                b.iter(|| {
+                    twin.run(twin.scenario().seed, opts, |_, _| {})
+                        .map(|o| o.summary.steps)
+                })
             });
         }
     }

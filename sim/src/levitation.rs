@@ -69,7 +69,13 @@ impl Bump {
         let k = std::f64::consts::PI * v / self.radius;
         let (mut x, mut xd, mut peak) = (0.0f64, 0.0f64, 0.0f64);
         let steps = ((cross + 5.0 * period) / dt).ceil() as usize;
-        let base_acc = |t: f64| if t < cross { -0.5 * self.height * k * k * (k * t - std::f64::consts::PI).cos() } else { 0.0 };
+        let base_acc = |t: f64| {
+            if t < cross {
+                -0.5 * self.height * k * k * (k * t - std::f64::consts::PI).cos()
+            } else {
+                0.0
+            }
+        };
         for i in 0..steps {
             let t = i as f64 * dt;
             // Semi-implicit Euler: stable and accurate enough at 100 steps per period.
@@ -185,7 +191,8 @@ impl LevelTable {
             ));
         }
         let p = &spec.particle;
-        let damping = 6.0 * std::f64::consts::PI * spec.model.medium.viscosity * p.radius / p.mass();
+        let damping =
+            6.0 * std::f64::consts::PI * spec.model.medium.viscosity * p.radius / p.mass();
         let nearest = |k: usize| {
             *holdable
                 .iter()
@@ -256,7 +263,8 @@ impl LevelTable {
 
     /// The level index for φ.
     pub fn level_of(&self, phi: f64) -> usize {
-        self.fixed.unwrap_or_else(|| self.thresholds.partition_point(|&t| t <= phi))
+        self.fixed
+            .unwrap_or_else(|| self.thresholds.partition_point(|&t| t <= phi))
     }
 }
 
@@ -428,11 +436,16 @@ impl Levitator {
             .iter()
             .map(|tr| {
                 let p = theirs.to_array(mine.to_world(Vector3::from(tr.position)));
-                let n = theirs.orientation.inverse() * (mine.orientation * Vector3::from(tr.normal));
+                let n =
+                    theirs.orientation.inverse() * (mine.orientation * Vector3::from(tr.normal));
                 ([p.x, p.y, p.z], [n.x, n.y, n.z])
             })
             .unzip();
-        Neighbour { positions, normals, activations: self.activations.clone() }
+        Neighbour {
+            positions,
+            normals,
+            activations: self.activations.clone(),
+        }
     }
 
     /// The bead's height above the board (array frame z), now.
@@ -481,7 +494,9 @@ impl Levitator {
                 activations: &nb.activations,
             })
             .collect();
-        self.bead.set_neighbours(&boards).map_err(|e| e.to_string())?;
+        self.bead
+            .set_neighbours(&boards)
+            .map_err(|e| e.to_string())?;
         let t1 = motion.t0 + motion.dt;
         let vib = std::mem::take(&mut self.vib);
         let mount = self.mount;

@@ -126,7 +126,8 @@ fn vibration_response(vb: &crate::levitation::Vibration, omega: f64, gamma: f64)
     let amp = vb.rms * (2.0 / n as f64).sqrt();
     let power: f64 = (0..n)
         .map(|k| {
-            let wf = std::f64::consts::TAU * (vb.f_lo + (vb.f_hi - vb.f_lo) * (k as f64 + 0.5) / n as f64);
+            let wf = std::f64::consts::TAU
+                * (vb.f_lo + (vb.f_hi - vb.f_lo) * (k as f64 + 0.5) / n as f64);
             let base = amp * wf * wf;
             let x = base / ((omega * omega - wf * wf).powi(2) + (gamma * wf).powi(2)).sqrt();
             0.5 * x * x
@@ -176,7 +177,16 @@ pub fn gate(
     let m_at = |v: f64| {
         margin(
             level,
-            &demand(v, cmd.w, lin_acc, pose, floor, cfg.lookahead, footprint, level),
+            &demand(
+                v,
+                cmd.w,
+                lin_acc,
+                pose,
+                floor,
+                cfg.lookahead,
+                footprint,
+                level,
+            ),
         )
     };
     let m = m_at(cmd.v);

@@ -907,7 +907,10 @@ fn resolve_levitation(
     }
     if let Some(h) = l.fixed_height {
         if !(h.is_finite() && (0.005..=0.2).contains(&h)) {
-            return Err(bad("fixed_height", format!("expected a height in [0.005, 0.2] m, got {h}")));
+            return Err(bad(
+                "fixed_height",
+                format!("expected a height in [0.005, 0.2] m, got {h}"),
+            ));
         }
     }
     if !(1..=100).contains(&l.levels) {

@@ -2,7 +2,9 @@
 //! body world advances; the policy runs at its own rate; mocap samples at its own inside the
 //! world; the referee (not the controllers) judges waypoints from the true pose.
 
-use crate::levitation::{DropRecord, Fidelity, LevelTable, LevitationSpec, Levitator, Neighbour, NEIGHBOUR_RANGE};
+use crate::levitation::{
+    DropRecord, Fidelity, LevelTable, LevitationSpec, Levitator, Neighbour, NEIGHBOUR_RANGE,
+};
 use crate::mapper::{Coverage, FloorMap, OccupancyGrid};
 use crate::planner::{
     plan_coverage, plan_route_with, Budget, CoverageConfig, CoveragePlan, CoverageProblem,
@@ -702,11 +704,24 @@ impl<'m> Twin<'m> {
             // Boards that pass close add up: each bead feels the boards within range.
             let neighbours: Vec<Vec<Neighbour>> = (0..n)
                 .map(|i| {
-                    let Some(me) = levs[i].as_ref() else { return Vec::new() };
+                    let Some(me) = levs[i].as_ref() else {
+                        return Vec::new();
+                    };
                     let mine = me.array_pose_at(world.last_motion(i), t, &sc.floor);
                     (0..n)
-                        .filter(|&j| j != i && world.true_pose(j).distance_to(world.true_pose(i).xy()) < NEIGHBOUR_RANGE)
-                        .filter_map(|j| levs[j].as_ref().map(|o| o.as_neighbour(&o.array_pose_at(world.last_motion(j), t, &sc.floor), &mine)))
+                        .filter(|&j| {
+                            j != i
+                                && world.true_pose(j).distance_to(world.true_pose(i).xy())
+                                    < NEIGHBOUR_RANGE
+                        })
+                        .filter_map(|j| {
+                            levs[j].as_ref().map(|o| {
+                                o.as_neighbour(
+                                    &o.array_pose_at(world.last_motion(j), t, &sc.floor),
+                                    &mine,
+                                )
+                            })
+                        })
                         .collect()
                 })
                 .collect();

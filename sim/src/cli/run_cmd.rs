@@ -154,7 +154,14 @@ fn write_outputs(
         .with_context(|| format!("writing {}", dir.join("summary.json").display()))?;
     if let Some((map, field)) = figure {
         let title = format!("{} (seed {})", out.summary.scenario, out.summary.seed);
-        crate::figure::run_figure(&dir.join("run.png"), map, field, &title, &out.telemetry, &out.events)?;
+        crate::figure::run_figure(
+            &dir.join("run.png"),
+            map,
+            field,
+            &title,
+            &out.telemetry,
+            &out.events,
+        )?;
     }
     Ok(())
 }
@@ -271,7 +278,12 @@ pub fn run(args: &RunArgs) -> Result<()> {
         })?;
         pb.finish_and_clear();
         if let Some(dir) = &args.out {
-            write_outputs(dir, &out, telemetry, telemetry.then_some((&map, sc.field.as_str())))?;
+            write_outputs(
+                dir,
+                &out,
+                telemetry,
+                telemetry.then_some((&map, sc.field.as_str())),
+            )?;
         }
         if args.json {
             println!("{}", serde_json::to_string(&out.summary)?);
@@ -294,7 +306,12 @@ pub fn run(args: &RunArgs) -> Result<()> {
                 twin.run(seed + k, RunOptions { telemetry }, |_, _| {})?
             };
             if let Some(dir) = &args.out {
-                write_outputs(&dir.join(format!("seed-{}", seed + k)), &out, telemetry, None)?;
+                write_outputs(
+                    &dir.join(format!("seed-{}", seed + k)),
+                    &out,
+                    telemetry,
+                    None,
+                )?;
             }
             pb.inc(1);
             Ok(out)
