@@ -63,7 +63,7 @@ fn run_one(
     opts: RunOptions,
     progress: impl FnMut(f64, f64),
 ) -> Result<RunOutput> {
-    use crate::rerun_log::{local_url, RerunLogger, RerunObserver, RerunSinks, DEFAULT_PORT};
+    use crate::rerun_log::{local_url, RerunSinks, DEFAULT_PORT};
     if !args.wants_rerun() {
         return Ok(twin.run(seed, opts, progress)?);
     }
@@ -75,8 +75,23 @@ fn run_one(
         spawn: args.rerun_spawn,
         rrd: args.rrd.clone(),
     };
+    run_recorded(twin, map, &sinks, seed, opts, progress)
+}
+
+/// Runs one trial logged to the given Rerun sinks (`run --rrd`, and `stress --rrd` for its
+/// worst cell).
+#[cfg(feature = "rerun")]
+pub fn run_recorded(
+    twin: &Twin,
+    map: &FloorMap,
+    sinks: &crate::rerun_log::RerunSinks,
+    seed: u64,
+    opts: RunOptions,
+    progress: impl FnMut(f64, f64),
+) -> Result<RunOutput> {
+    use crate::rerun_log::{RerunLogger, RerunObserver};
     let sc = twin.scenario();
-    let mut logger = RerunLogger::open(&sinks, &format!("{} (seed {seed})", sc.name))?;
+    let mut logger = RerunLogger::open(sinks, &format!("{} (seed {seed})", sc.name))?;
     logger.log_static_map(
         map,
         &sc.field,

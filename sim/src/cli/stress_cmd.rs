@@ -21,6 +21,34 @@ pub struct StressArgs {
     /// No progress bar
     #[arg(long, short)]
     pub quiet: bool,
+    /// Re-run the worst cell and save it as a Rerun recording (.rrd); open it with
+    /// `rerun FILE` (pip install rerun-sdk==0.36.3)
+    #[arg(long, value_name = "FILE")]
+    pub rrd: Option<PathBuf>,
+}
+
+/// Re-runs `cell` of `sweep` with a Rerun recording written to `rrd`.
+#[cfg(feature = "rerun")]
+fn record_cell(sweep: &Sweep, cell: &crate::stress::Cell, rrd: &std::path::Path) -> Result<()> {
+    let text = sweep.cell_scenario(cell).map_err(anyhow::Error::msg)?;
+    let name = format!("{} (cell {})", sweep.file, cell.index);
+    let (scenario, map) = crate::scenario::Scenario::from_str(&text, &name, &sweep.base_dir)?;
+    let twin = crate::twin::Twin::new(scenario, &map)?;
+    let sinks = crate::rerun_log::RerunSinks {
+        connect: None,
+        spawn: false,
+        rrd: Some(rrd.to_path_buf()),
+    };
+    let opts = crate::twin::RunOptions { telemetry: false };
+    crate::cli::run_cmd::run_recorded(&twin, &map, &sinks, cell.seed, opts, |_, _| {})?;
+    Ok(())
+}
+
+#[cfg(not(feature = "rerun"))]
+fn record_cell(_: &Sweep, _: &crate::stress::Cell, _: &std::path::Path) -> Result<()> {
+    anyhow::bail!(
+        "this acoustobots was built without Rerun (cargo feature `rerun`): --rrd needs it"
+    )
 }
 
 #[derive(Serialize)]
@@ -71,6 +99,9 @@ pub fn run(args: &StressArgs) -> Result<()> {
     pb.finish_and_clear();
     let envelope = sweep.envelope(&results);
     let worst = sweep.worst(&results);
+    if let (Some(rrd), Some(w)) = (&args.rrd, worst) {
+        record_cell(&sweep, &w.cell, rrd)?;
+    }
     if let Some(dir) = &args.out {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("creating output folder {}", dir.display()))?;
