@@ -145,9 +145,61 @@ fn closed_loop(s: &Setup, exact: bool) {
     );
 }
 
+/// Steps/s with a neighbouring board 0.25 m away along y (driving its own 2 cm trap), neighbours
+/// set every 100 steps (10 ms) as the twin does: exact total field vs the fast path.
+fn neighbour_report(s: &Setup) {
+    let pos: Vec<[f64; 3]> = s
+        .board
+        .transducers
+        .iter()
+        .map(|t| [t.position[0], t.position[1] + 0.25, t.position[2]])
+        .collect();
+    let nor: Vec<[f64; 3]> = s.board.transducers.iter().map(|t| t.normal).collect();
+    println!(
+        "| with a neighbour at 0.25 m | integrator | dt | µs/step | steps/s | real-time factor |"
+    );
+    println!("|---|---|---|---|---|---|");
+    for (name, exact) in [("exact", true), ("fast", false)] {
+        let mut cfg = BeadConfig::for_model(&s.model);
+        if exact {
+            cfg = cfg.exact();
+        }
+        let mut sim = make_sim(s, cfg);
+        let mut times = Vec::new();
+        for run in 0..8 {
+            sim.reset(BeadSim::release_in_array(&motion, 0.0, [0.0005, 0.0, s.eq]));
+            let t0 = Instant::now();
+            for _ in 0..100 {
+                sim.set_neighbours(&[NeighbourBoard {
+                    positions: &pos,
+                    normals: &nor,
+                    gains: None,
+                    activations: &s.trap.activations,
+                }])
+                .unwrap();
+                for _ in 0..100 {
+                    assert!(sim.step(&motion).unwrap().is_none(), "bead dropped");
+                }
+            }
+            if run > 0 {
+                times.push(t0.elapsed().as_secs_f64());
+            }
+        }
+        times.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        let med = times[times.len() / 2];
+        println!(
+            "| {name} | VelocityVerlet | 0.1 ms | {:.3} | {:.0} | {:.0}× |",
+            med / 1e4 * 1e6,
+            1e4 / med,
+            1.0 / med
+        );
+    }
+}
+
 fn bench(c: &mut Criterion) {
     let s = setup();
     report(&s);
+    neighbour_report(&s);
     println!("| closed loop (2 cm hold, controller 1300 Hz, noisy feedback) | wall time per part | real-time factor |");
     println!("|---|---|---|");
     closed_loop(&s, true);

@@ -35,7 +35,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::board::Board;
 use crate::error::{AcousticsError, Result};
-use crate::field::{Activation, ArrayField, FieldDerivs, C64};
+use crate::field::{Activation, ArrayField, FieldDerivs, C64, SYM3, SYM4};
 use crate::force_cache::{ForceCache, ForceCacheConfig, ForceCacheStats};
 use crate::gorkov::{Gorkov, Particle};
 use crate::medium::Acoustic;
@@ -217,6 +217,137 @@ pub struct Dropped {
     pub position_array: [f64; 3],
 }
 
+/// Local Taylor expansion of the neighbours' summed field about `centre` (array frame): exact p,
+/// ∇p and Hessian there, third derivatives by differences of exact Hessians, far-field fourth
+/// derivatives (full index tensors).
+#[derive(Debug, Clone)]
+struct NeighbourExpansion {
+    centre: [f64; 3],
+    d: FieldDerivs,
+    t3: [[[C64; 3]; 3]; 3],
+    t4: [[[[C64; 3]; 3]; 3]; 3],
+}
+
+impl NeighbourExpansion {
+    fn new(centre: [f64; 3], fields: &[ArrayField]) -> Self {
+        let z = C64::new(0.0, 0.0);
+        let mut d = FieldDerivs::default();
+        let mut s3 = [z; 10];
+        let mut s4 = [z; 15];
+        // Third derivatives: central differences of the exact Hessians (step h, error
+        // O((k h)²) ≈ 1e-5 relative); fourth: far-field approximation (its O(1/(k d)) error
+        // enters only at second order in the offset).
+        let h = 1e-5;
+        let mut hp = [[[z; 3]; 3]; 3];
+        for f in fields {
+            d += f.derivs(centre);
+            for (l, hl) in hp.iter_mut().enumerate() {
+                let mut a = centre;
+                let mut b = centre;
+                a[l] += h;
+                b[l] -= h;
+                let (da, db) = (f.derivs(a), f.derivs(b));
+                for (row, (ra, rb)) in hl.iter_mut().zip(da.hess.iter().zip(&db.hess)) {
+                    for (x, (ya, yb)) in row.iter_mut().zip(ra.iter().zip(rb)) {
+                        *x += (ya - yb) * (0.5 / h);
+                    }
+                }
+            }
+            let (_, b) = f.far_field_higher(centre);
+            for (x, y) in s4.iter_mut().zip(b) {
+                *x += y;
+            }
+        }
+        for (m, &[i, j, l]) in SYM3.iter().enumerate() {
+            // the three differences that give this component, averaged
+            s3[m] = (hp[l][i][j] + hp[j][i][l] + hp[i][j][l]) * (1.0 / 3.0);
+        }
+        let mut t3 = [[[z; 3]; 3]; 3];
+        for (m, &[i, j, l]) in SYM3.iter().enumerate() {
+            for [a, b, c] in [
+                [i, j, l],
+                [i, l, j],
+                [j, i, l],
+                [j, l, i],
+                [l, i, j],
+                [l, j, i],
+            ] {
+                t3[a][b][c] = s3[m];
+            }
+        }
+        let mut t4 = [[[[z; 3]; 3]; 3]; 3];
+        for (m, &idx) in SYM4.iter().enumerate() {
+            // every permutation of the four indices
+            for p in 0..24 {
+                let mut rest = idx.to_vec();
+                let mut q = p;
+                let mut out = [0usize; 4];
+                for (slot, n) in out.iter_mut().zip([4usize, 3, 2, 1]) {
+                    *slot = rest.remove(q % n);
+                    q /= n;
+                }
+                t4[out[0]][out[1]][out[2]][out[3]] = s4[m];
+            }
+        }
+        NeighbourExpansion { centre, d, t3, t4 }
+    }
+
+    /// The expanded field at `r` (to fourth order in p, third in ∇p, second in the Hessian).
+    #[inline]
+    fn eval(&self, r: [f64; 3]) -> FieldDerivs {
+        let dl = [
+            r[0] - self.centre[0],
+            r[1] - self.centre[1],
+            r[2] - self.centre[2],
+        ];
+        let z = C64::new(0.0, 0.0);
+        // Contractions with δ: q1 = Q·δ, q2 = Q·δδ, q3 = Q·δδδ; t1 = T·δ, t2 = T·δδ.
+        let mut q2 = [[z; 3]; 3];
+        let mut t1 = [[z; 3]; 3];
+        for i in 0..3 {
+            for j in i..3 {
+                let mut acc2 = z;
+                let mut acc1 = z;
+                for k in 0..3 {
+                    let q = &self.t4[i][j][k];
+                    let q1 = q[0] * dl[0] + q[1] * dl[1] + q[2] * dl[2];
+                    acc2 += q1 * dl[k];
+                    acc1 += self.t3[i][j][k] * dl[k];
+                }
+                q2[i][j] = acc2;
+                q2[j][i] = acc2;
+                t1[i][j] = acc1;
+                t1[j][i] = acc1;
+            }
+        }
+        let h = &self.d.hess;
+        let mut out = FieldDerivs::default();
+        let mut q3 = [z; 3];
+        let mut t2 = [z; 3];
+        let mut h1 = [z; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                q3[i] += q2[i][j] * dl[j];
+                t2[i] += t1[i][j] * dl[j];
+                h1[i] += h[i][j] * dl[j];
+                out.hess[i][j] = h[i][j] + t1[i][j] + q2[i][j] * 0.5;
+            }
+            out.grad[i] = self.d.grad[i] + h1[i] + t2[i] * 0.5 + q3[i] * (1.0 / 6.0);
+        }
+        let mut p = self.d.p;
+        for i in 0..3 {
+            p +=
+                (self.d.grad[i] + h1[i] * 0.5 + t2[i] * (1.0 / 6.0) + q3[i] * (1.0 / 24.0)) * dl[i];
+        }
+        out.p = p;
+        out
+    }
+}
+
+/// Radius, in wavelengths, of the neighbours' Taylor expansion about a bead position before it
+/// is rebuilt (fast path).
+pub const NEIGHBOUR_RECENTRE_WAVELENGTHS: f64 = 1.0 / 80.0;
+
 /// A bead in the field of one board.
 #[derive(Debug, Clone)]
 pub struct BeadSim {
@@ -241,6 +372,10 @@ pub struct BeadSim {
     /// Neighbour fields; the first `n_neighbours` are active (storage is reused).
     neighbours: Vec<ArrayField>,
     n_neighbours: usize,
+    /// The neighbours' field expanded about a recent bead position (fast path; rebuilt when the
+    /// bead moves more than `recentre` from its centre, dropped when the neighbours change).
+    expansion: Option<NeighbourExpansion>,
+    recentre: f64,
     /// Scratch: (transducer, Δcoefficient) of the last activation change.
     changes: Vec<(usize, C64)>,
     old_coef: Vec<C64>,
@@ -293,6 +428,8 @@ impl BeadSim {
             steady_evals: 0,
             neighbours: Vec::new(),
             n_neighbours: 0,
+            expansion: None,
+            recentre: NEIGHBOUR_RECENTRE_WAVELENGTHS * model.wavelength(),
             changes: Vec::new(),
             old_coef: Vec::new(),
         })
@@ -353,6 +490,7 @@ impl BeadSim {
             }
         }
         self.n_neighbours = boards.len();
+        self.expansion = None;
         Ok(())
     }
 
@@ -378,7 +516,10 @@ impl BeadSim {
     /// Radiation force (array frame) at `r` as the step uses it (cache when enabled and warm).
     pub fn radiation_force_fast(&mut self, r: [f64; 3]) -> [f64; 3] {
         if self.n_neighbours > 0 {
-            return self.gorkov.force(&self.total_derivs(r));
+            return match self.config.force_eval {
+                ForceEval::Exact => self.gorkov.force(&self.total_derivs(r)),
+                ForceEval::Cached(cfg) => self.force_with_neighbours_fast(cfg, r),
+            };
         }
         match self.config.force_eval {
             ForceEval::Exact => self.gorkov.force(&self.field.derivs(r)),
@@ -394,6 +535,41 @@ impl BeadSim {
                 }
             }
         }
+    }
+
+    /// Fast path with neighbours: the own field from the cache (interpolated p, ∇p, Hessian; exact
+    /// during the warm-up), plus the neighbours' Taylor expansion, then the Gor'kov force of the
+    /// sum.
+    fn force_with_neighbours_fast(&mut self, cfg: ForceCacheConfig, r: [f64; 3]) -> [f64; 3] {
+        if *self.cache.config() != cfg {
+            self.cache = ForceCache::new(cfg);
+        }
+        let recentre = match &self.expansion {
+            Some(e) => {
+                let c = e.centre;
+                let d2 = (r[0] - c[0]).powi(2) + (r[1] - c[1]).powi(2) + (r[2] - c[2]).powi(2);
+                d2.partial_cmp(&(self.recentre * self.recentre)) != Some(std::cmp::Ordering::Less)
+            }
+            None => true,
+        };
+        if recentre {
+            self.expansion = Some(NeighbourExpansion::new(
+                r,
+                &self.neighbours[..self.n_neighbours],
+            ));
+        }
+        let mut d = if self.steady_evals < cfg.warmup_evals {
+            self.steady_evals += 1;
+            self.field.derivs(r)
+        } else {
+            self.cache.derivs(&self.field, &self.gorkov, r)
+        };
+        d += self
+            .expansion
+            .as_ref()
+            .expect("expansion just built")
+            .eval(r);
+        self.gorkov.force(&d)
     }
 
     /// World acceleration as the step uses it.

@@ -40,6 +40,39 @@ impl Activation {
 /// Indices of the 6 independent Hessian components: xx, yy, zz, xy, xz, yz.
 pub const SYM: [(usize, usize); 6] = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)];
 
+/// Indices i ≤ j ≤ l of the 10 independent components of a symmetric third-order tensor.
+pub const SYM3: [[usize; 3]; 10] = [
+    [0, 0, 0],
+    [0, 0, 1],
+    [0, 0, 2],
+    [0, 1, 1],
+    [0, 1, 2],
+    [0, 2, 2],
+    [1, 1, 1],
+    [1, 1, 2],
+    [1, 2, 2],
+    [2, 2, 2],
+];
+
+/// Indices i ≤ j ≤ l ≤ q of the 15 independent components of a symmetric fourth-order tensor.
+pub const SYM4: [[usize; 4]; 15] = [
+    [0, 0, 0, 0],
+    [0, 0, 0, 1],
+    [0, 0, 0, 2],
+    [0, 0, 1, 1],
+    [0, 0, 1, 2],
+    [0, 0, 2, 2],
+    [0, 1, 1, 1],
+    [0, 1, 1, 2],
+    [0, 1, 2, 2],
+    [0, 2, 2, 2],
+    [1, 1, 1, 1],
+    [1, 1, 1, 2],
+    [1, 1, 2, 2],
+    [1, 2, 2, 2],
+    [2, 2, 2, 2],
+];
+
 /// Pressure, its gradient and its Hessian at one point (Pa, Pa/m, Pa/m²).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct FieldDerivs {
@@ -397,6 +430,36 @@ impl ArrayField {
             hess[j][i] = hp[m];
         }
         FieldDerivs { p, grad: gp, hess }
+    }
+
+    /// Third and fourth derivatives of the field at `r` in the far-field (plane-wave) approximation
+    /// of each transducer: ∂³f_t ≈ (ik)³ n̂n̂n̂ f_t, ∂⁴f_t ≈ k⁴ n̂n̂n̂n̂ f_t (n̂ the unit vector from the
+    /// source to `r`), summed with the drive. Components in [`SYM3`] and [`SYM4`] order. The
+    /// relative error is O(1/(k d)) plus the directivity's angular variation: meant for the
+    /// higher-order terms of a local Taylor expansion about `r` of a field from distant sources.
+    pub fn far_field_higher(&self, r: [f64; 3]) -> ([C64; 10], [C64; 15]) {
+        let k = self.k;
+        let mut t3 = [C64::new(0.0, 0.0); 10];
+        let mut t4 = [C64::new(0.0, 0.0); 15];
+        for t in 0..self.pos.len() {
+            let p = self.pos[t];
+            let rv = [r[0] - p[0], r[1] - p[1], r[2] - p[2]];
+            let d = (rv[0] * rv[0] + rv[1] * rv[1] + rv[2] * rv[2])
+                .max(self.min_d2)
+                .sqrt();
+            let nh = [rv[0] / d, rv[1] / d, rv[2] / d];
+            let c = self.coef[t] * self.propagator(t, r);
+            // (ik)³ = −i k³, (ik)⁴ = k⁴
+            let c3 = C64::new(c.im, -c.re) * (k * k * k);
+            let c4 = c * (k * k * k * k);
+            for (m, &[i, j, l]) in SYM3.iter().enumerate() {
+                t3[m] += c3 * (nh[i] * nh[j] * nh[l]);
+            }
+            for (m, &[i, j, l, q]) in SYM4.iter().enumerate() {
+                t4[m] += c4 * (nh[i] * nh[j] * nh[l] * nh[q]);
+            }
+        }
+        (t3, t4)
     }
 
     /// Checks the point is not on a transducer and finite.

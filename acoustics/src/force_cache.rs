@@ -130,6 +130,27 @@ struct Cell {
     v: Box<[[f64; 3]; 64]>,
 }
 
+/// The current cell of the field interpolation ([`ForceCache::derivs`]).
+#[derive(Debug, Clone)]
+struct DerivCell {
+    idx: [i32; 3],
+    direct: bool,
+    /// Node fields, indexed as in [`Cell`].
+    v: Box<[FieldDerivs; 64]>,
+}
+
+/// acc += w·x, component by component.
+#[inline(always)]
+fn axpy(acc: &mut FieldDerivs, w: f64, x: &FieldDerivs) {
+    acc.p += x.p * w;
+    for i in 0..3 {
+        acc.grad[i] += x.grad[i] * w;
+        for j in i..3 {
+            acc.hess[i][j] += x.hess[i][j] * w;
+        }
+    }
+}
+
 /// The lattice and the current cell.
 #[derive(Debug, Clone)]
 pub struct ForceCache {
@@ -137,6 +158,7 @@ pub struct ForceCache {
     inv_h: f64,
     nodes: NodeMap,
     cell: Option<Cell>,
+    dcell: Option<DerivCell>,
     stats: ForceCacheStats,
 }
 
@@ -163,6 +185,7 @@ impl ForceCache {
             inv_h: 1.0 / config.spacing,
             nodes: NodeMap::default(),
             cell: None,
+            dcell: None,
             stats: ForceCacheStats::default(),
         }
     }
@@ -189,11 +212,12 @@ impl ForceCache {
 
     /// Forgets every node (keeps the memory). Call when the field changes.
     pub fn clear(&mut self) {
-        if !self.nodes.is_empty() || self.cell.is_some() {
+        if !self.nodes.is_empty() || self.cell.is_some() || self.dcell.is_some() {
             self.stats.clears += 1;
         }
         self.nodes.clear();
         self.cell = None;
+        self.dcell = None;
     }
 
     /// Brings every stored node up to date after a change of drive of a few transducers:
@@ -215,6 +239,7 @@ impl ForceCache {
         }
         self.stats.incremental += 1;
         self.cell = None;
+        self.dcell = None;
         self.nodes.len()
     }
 
@@ -268,9 +293,58 @@ impl ForceCache {
         out
     }
 
-    /// Makes `idx` the current cell, computing the nodes it lacks.
-    fn enter(&mut self, field: &ArrayField, gorkov: &Gorkov, idx: [i32; 3]) {
-        self.stats.cells += 1;
+    /// The field itself (p, ∇p, Hessian) at the array-frame point `r`, interpolated
+    /// tricubically from the same lattice nodes as the force (each node keeps its field), or
+    /// direct near a source. Used when another field adds to this one before the (quadratic)
+    /// Gor'kov force is taken, e.g. a neighbouring board's.
+    #[inline]
+    pub fn derivs(&mut self, field: &ArrayField, gorkov: &Gorkov, r: [f64; 3]) -> FieldDerivs {
+        let s = [r[0] * self.inv_h, r[1] * self.inv_h, r[2] * self.inv_h];
+        let fl = [s[0].floor(), s[1].floor(), s[2].floor()];
+        if !fl.iter().all(|v| v.abs() < 1e9) {
+            self.stats.direct += 1;
+            return field.derivs(r);
+        }
+        let idx = [fl[0] as i32, fl[1] as i32, fl[2] as i32];
+        let cell = match &self.dcell {
+            Some(c) if c.idx == idx => c,
+            _ => {
+                self.enter_derivs(field, gorkov, idx);
+                self.dcell.as_ref().expect("cell just built")
+            }
+        };
+        if cell.direct {
+            self.stats.direct += 1;
+            return field.derivs(r);
+        }
+        self.stats.interpolated += 1;
+        let wx = weights(s[0] - fl[0]);
+        let wy = weights(s[1] - fl[1]);
+        let wz = weights(s[2] - fl[2]);
+        let v = &cell.v;
+        let mut out = FieldDerivs::default();
+        for (a, &wa) in wx.iter().enumerate() {
+            let mut ya = FieldDerivs::default();
+            for (b, &wb) in wy.iter().enumerate() {
+                let base = (a * 4 + b) * 4;
+                let mut zb = FieldDerivs::default();
+                for (c, &wc) in wz.iter().enumerate() {
+                    axpy(&mut zb, wc, &v[base + c]);
+                }
+                axpy(&mut ya, wb, &zb);
+            }
+            axpy(&mut out, wa, &ya);
+        }
+        for i in 0..3 {
+            for j in 0..i {
+                out.hess[i][j] = out.hess[j][i];
+            }
+        }
+        out
+    }
+
+    /// True when the 4×4×4 stencil of cell `idx` comes within `min_distance` of a source.
+    fn is_near(&self, field: &ArrayField, idx: [i32; 3]) -> bool {
         let h = self.config.spacing;
         let centre = [
             (idx[0] as f64 + 0.5) * h,
@@ -279,12 +353,58 @@ impl ForceCache {
         ];
         // The stencil spans ±2h about the centre: half-diagonal 2√3·h.
         let reach = self.config.min_distance + 2.0 * 3f64.sqrt() * h;
-        let near = field.positions().iter().any(|p| {
+        field.positions().iter().any(|p| {
             let d2 = (centre[0] - p[0]).powi(2)
                 + (centre[1] - p[1]).powi(2)
                 + (centre[2] - p[2]).powi(2);
             d2 < reach * reach
+        })
+    }
+
+    /// Makes `idx` the current cell of the field interpolation, computing the nodes it lacks.
+    fn enter_derivs(&mut self, field: &ArrayField, gorkov: &Gorkov, idx: [i32; 3]) {
+        self.stats.cells += 1;
+        let h = self.config.spacing;
+        let near = self.is_near(field, idx);
+        let mut v = match self.dcell.take() {
+            Some(c) => c.v,
+            None => Box::new([FieldDerivs::default(); 64]),
+        };
+        if !near {
+            if self.nodes.len() + 64 > self.config.max_nodes {
+                self.clear();
+            }
+            for a in 0..4 {
+                for b in 0..4 {
+                    for c in 0..4 {
+                        let key = [idx[0] + a - 1, idx[1] + b - 1, idx[2] + c - 1];
+                        let stats = &mut self.stats;
+                        let node = self.nodes.entry(key).or_insert_with(|| {
+                            stats.node_evals += 1;
+                            let r = [key[0] as f64 * h, key[1] as f64 * h, key[2] as f64 * h];
+                            let derivs = field.derivs(r);
+                            Node {
+                                derivs,
+                                force: gorkov.force(&derivs),
+                            }
+                        });
+                        v[((a * 4 + b) * 4 + c) as usize] = node.derivs;
+                    }
+                }
+            }
+        }
+        self.dcell = Some(DerivCell {
+            idx,
+            direct: near,
+            v,
         });
+    }
+
+    /// Makes `idx` the current cell, computing the nodes it lacks.
+    fn enter(&mut self, field: &ArrayField, gorkov: &Gorkov, idx: [i32; 3]) {
+        self.stats.cells += 1;
+        let h = self.config.spacing;
+        let near = self.is_near(field, idx);
         let mut v = match self.cell.take() {
             Some(c) => c.v,
             None => Box::new([[0.0; 3]; 64]),

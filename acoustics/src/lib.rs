@@ -27,7 +27,7 @@ pub mod trap;
 
 pub use bead::{
     ArrayMotion, BeadConfig, BeadSim, BeadState, DropCause, Dropped, ForceEval, Integrator,
-    NeighbourBoard, PoseState, StaticArray,
+    NeighbourBoard, PoseState, StaticArray, NEIGHBOUR_RECENTRE_WAVELENGTHS,
 };
 pub use board::{Board, FrameFormat, Transducer};
 pub use controller::{AcousticController, ControllerConfig, PhaseUpdate};

@@ -1,0 +1,178 @@
+//! The fast path with neighbouring boards (own field from the cache, neighbours' field from a
+//! local Taylor expansion) agrees with the exact total force, and a 1 s trajectory with the exact
+//! one.
+use acoustics::*;
+use nalgebra::Vector3;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn trap_at(h: f64) -> (Board, Acoustic, Particle, Trap, f64) {
+    let board = Board::acoustobots_8x8();
+    let model = Acoustic::default();
+    let bead = Particle::eps(0.001);
+    let mut tm = TrapModel::new(board.clone(), model, bead, Signature::default()).unwrap();
+    let (trap, eq) = tm.plan(h).unwrap();
+    (board, model, bead, trap, eq)
+}
+
+/// The board rotated by `angle` about x, then shifted.
+fn placed(board: &Board, angle: f64, shift: [f64; 3]) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
+    let (s, c) = angle.sin_cos();
+    let rot = |v: [f64; 3]| [v[0], c * v[1] - s * v[2], s * v[1] + c * v[2]];
+    board
+        .transducers
+        .iter()
+        .map(|t| {
+            let p = rot(t.position);
+            (
+                [p[0] + shift[0], p[1] + shift[1], p[2] + shift[2]],
+                rot(t.normal),
+            )
+        })
+        .unzip()
+}
+
+type Layout = Vec<(Vec<[f64; 3]>, Vec<[f64; 3]>, Vec<Activation>)>;
+
+/// Cases: a side-by-side neighbour 0.25 m away along y driving its own 2 cm trap; the same plus a
+/// facing board 6 cm above (random drive at half amplitude).
+fn layouts(board: &Board, trap: &Trap) -> Vec<(&'static str, Layout)> {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let (p1, n1) = placed(board, 0.0, [0.0, 0.25, 0.0]);
+    let (p2, n2) = placed(board, std::f64::consts::PI, [0.0, 0.0, 0.06]);
+    let a2: Vec<Activation> = (0..p2.len())
+        .map(|_| Activation {
+            amplitude: rng.random_range(0.2..0.5),
+            phase: rng.random_range(0.0..std::f64::consts::TAU),
+        })
+        .collect();
+    let side = (p1, n1, trap.activations.clone());
+    vec![
+        ("neighbour at 0.25 m", vec![side.clone()]),
+        (
+            "neighbour at 0.25 m + facing board at 6 cm",
+            vec![side, (p2, n2, a2)],
+        ),
+    ]
+}
+
+fn boards(l: &Layout) -> Vec<NeighbourBoard<'_>> {
+    l.iter()
+        .map(|(p, n, a)| NeighbourBoard {
+            positions: p,
+            normals: n,
+            gains: None,
+            activations: a,
+        })
+        .collect()
+}
+
+#[test]
+fn fast_neighbour_force_matches_exact_total_within_0_5_percent_of_weight() {
+    let (board, model, bead, trap, eq) = trap_at(0.02);
+    let w = bead.mass() * 9.80665;
+    let lambda = model.wavelength();
+    let radius = NEIGHBOUR_RECENTRE_WAVELENGTHS * lambda;
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    for (name, l) in layouts(&board, &trap) {
+        let st = BeadState {
+            t: 0.0,
+            position: Vector3::new(0.0, 0.0, eq),
+            velocity: Vector3::zeros(),
+        };
+        let cfg = BeadConfig::for_model(&model);
+        let mut fast = BeadSim::new(&board, &model, &bead, &trap.activations, cfg, st).unwrap();
+        let exact = {
+            let mut e =
+                BeadSim::new(&board, &model, &bead, &trap.activations, cfg.exact(), st).unwrap();
+            e.set_neighbours(&boards(&l)).unwrap();
+            e
+        };
+        let nb = boards(&l);
+        fast.set_neighbours(&nb).unwrap();
+        // past the warm-up (own field exact for the first evaluations)
+        for _ in 0..100 {
+            fast.radiation_force_fast([0.0, 0.0, eq]);
+        }
+        let (mut worst, mut change) = (0.0f64, 0.0f64);
+        for _ in 0..1500 {
+            let r = [
+                rng.random_range(-2e-3..2e-3),
+                rng.random_range(-2e-3..2e-3),
+                eq + rng.random_range(-2e-3..2e-3),
+            ];
+            // Centre the expansion just inside its radius from r: the worst case it serves.
+            let u: [f64; 3] = [
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            ];
+            let nu = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
+            let c = [0, 1, 2].map(|i| r[i] + 0.999 * radius * u[i] / nu);
+            fast.set_neighbours(&nb).unwrap();
+            fast.radiation_force_fast(c);
+            let ff = fast.radiation_force_fast(r);
+            let fe = exact.radiation_force(r).unwrap();
+            let f0 = trap.field.derivs(r);
+            let f0 = Gorkov::new(&bead, &model).unwrap().force(&f0);
+            let e = (0..3).map(|i| (ff[i] - fe[i]).powi(2)).sum::<f64>().sqrt() / w;
+            worst = worst.max(e);
+            change = change.max((0..3).map(|i| (fe[i] - f0[i]).abs()).fold(0.0, f64::max) / w);
+        }
+        println!(
+            "{name}: worst |F_fast − F_exact| / mg = {worst:.2e} over ±2 mm (expansion radius λ/{:.0}); neighbours change the force by up to {change:.3} mg",
+            1.0 / NEIGHBOUR_RECENTRE_WAVELENGTHS
+        );
+        assert!(worst < 5e-3, "{name}: {worst}");
+    }
+}
+
+#[test]
+fn fast_neighbour_trajectory_matches_exact_over_one_second() {
+    let (board, model, bead, trap, eq) = trap_at(0.02);
+    let moving = |t: f64| PoseState {
+        position: Vector3::new(0.1 * t, 0.0, 0.0),
+        velocity: Vector3::new(0.1, 0.0, 0.0),
+        ..PoseState::at_rest(Vector3::zeros())
+    };
+    for (name, l) in layouts(&board, &trap) {
+        let cfg = BeadConfig::for_model(&model);
+        let st = BeadSim::release_in_array(&moving, 0.0, [5e-4, 0.0, eq]);
+        let mut fast = BeadSim::new(&board, &model, &bead, &trap.activations, cfg, st).unwrap();
+        let mut exact =
+            BeadSim::new(&board, &model, &bead, &trap.activations, cfg.exact(), st).unwrap();
+        fast.capture_centre = [0.0, 0.0, eq];
+        exact.capture_centre = [0.0, 0.0, eq];
+        let (mut gap, mut amp) = (0.0f64, 0.0f64);
+        let mut tf = 0.0;
+        let mut te = 0.0;
+        // set_neighbours every 10 ms as the twin does (here the layout is fixed)
+        while exact.state.t < 1.0 - 1e-9 {
+            let nb = boards(&l);
+            fast.set_neighbours(&nb).unwrap();
+            exact.set_neighbours(&nb).unwrap();
+            for _ in 0..100 {
+                let a = std::time::Instant::now();
+                assert!(
+                    fast.step(&moving).unwrap().is_none(),
+                    "{name}: fast dropped"
+                );
+                let b = std::time::Instant::now();
+                assert!(
+                    exact.step(&moving).unwrap().is_none(),
+                    "{name}: exact dropped"
+                );
+                te += b.elapsed().as_secs_f64();
+                tf += (b - a).as_secs_f64();
+                gap = gap.max((fast.state.position - exact.state.position).norm());
+                let ra = exact.position_in_array(&moving);
+                amp = amp.max((ra - Vector3::new(0.0, 0.0, eq)).norm());
+            }
+        }
+        println!(
+            "{name}: 1 s gap {gap:.2e} m (excursion {amp:.2e} m); step time fast {tf:.3} s, exact {te:.3} s; cache {:?}",
+            fast.cache_stats()
+        );
+        assert!(gap < 1e-5 && gap < 0.02 * amp, "{name}: gap {gap} of {amp}");
+    }
+}
