@@ -27,6 +27,12 @@ pub enum WorldError {
     BadStep(f64),
     #[error("robot `{robot}` starts overlapping {other}")]
     StartsInContact { robot: String, other: String },
+    #[error("robot `{robot}`: {source}")]
+    Profile {
+        robot: String,
+        #[source]
+        source: crate::profile::ProfileError,
+    },
     #[error(transparent)]
     Backend(#[from] BackendError),
 }
@@ -260,12 +266,12 @@ impl SimWorld {
                     pose: s,
                 });
             }
-            rc.profile.validate().map_err(|e| {
-                WorldError::Backend(BackendError::LinkDown {
+            rc.profile
+                .validate()
+                .map_err(|source| WorldError::Profile {
                     robot: rc.id.clone(),
-                    why: e.to_string(),
-                })
-            })?;
+                    source,
+                })?;
             let body = physics
                 .bodies
                 .insert(RigidBodyBuilder::kinematic_position_based().pose(rapier_pose(s)));
