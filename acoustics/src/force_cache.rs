@@ -363,36 +363,11 @@ impl ForceCache {
 
     /// Makes `idx` the current cell of the field interpolation, computing the nodes it lacks.
     fn enter_derivs(&mut self, field: &ArrayField, gorkov: &Gorkov, idx: [i32; 3]) {
-        self.stats.cells += 1;
-        let h = self.config.spacing;
-        let near = self.is_near(field, idx);
         let mut v = match self.dcell.take() {
             Some(c) => c.v,
             None => Box::new([FieldDerivs::default(); 64]),
         };
-        if !near {
-            if self.nodes.len() + 64 > self.config.max_nodes {
-                self.clear();
-            }
-            for a in 0..4 {
-                for b in 0..4 {
-                    for c in 0..4 {
-                        let key = [idx[0] + a - 1, idx[1] + b - 1, idx[2] + c - 1];
-                        let stats = &mut self.stats;
-                        let node = self.nodes.entry(key).or_insert_with(|| {
-                            stats.node_evals += 1;
-                            let r = [key[0] as f64 * h, key[1] as f64 * h, key[2] as f64 * h];
-                            let derivs = field.derivs(r);
-                            Node {
-                                derivs,
-                                force: gorkov.force(&derivs),
-                            }
-                        });
-                        v[((a * 4 + b) * 4 + c) as usize] = node.derivs;
-                    }
-                }
-            }
-        }
+        let near = self.fill_nodes(field, gorkov, idx, |k, node| v[k] = node.derivs);
         self.dcell = Some(DerivCell {
             idx,
             direct: near,
@@ -402,40 +377,54 @@ impl ForceCache {
 
     /// Makes `idx` the current cell, computing the nodes it lacks.
     fn enter(&mut self, field: &ArrayField, gorkov: &Gorkov, idx: [i32; 3]) {
-        self.stats.cells += 1;
-        let h = self.config.spacing;
-        let near = self.is_near(field, idx);
         let mut v = match self.cell.take() {
             Some(c) => c.v,
             None => Box::new([[0.0; 3]; 64]),
         };
-        if !near {
-            if self.nodes.len() + 64 > self.config.max_nodes {
-                self.clear();
-            }
-            for a in 0..4 {
-                for b in 0..4 {
-                    for c in 0..4 {
-                        let key = [idx[0] + a - 1, idx[1] + b - 1, idx[2] + c - 1];
-                        let stats = &mut self.stats;
-                        let node = self.nodes.entry(key).or_insert_with(|| {
-                            stats.node_evals += 1;
-                            let r = [key[0] as f64 * h, key[1] as f64 * h, key[2] as f64 * h];
-                            let derivs = field.derivs(r);
-                            Node {
-                                derivs,
-                                force: gorkov.force(&derivs),
-                            }
-                        });
-                        v[((a * 4 + b) * 4 + c) as usize] = node.force;
-                    }
-                }
-            }
-        }
+        let near = self.fill_nodes(field, gorkov, idx, |k, node| v[k] = node.force);
         self.cell = Some(Cell {
             idx,
             direct: near,
             v,
         });
+    }
+
+    /// Computes the 4×4×4 nodes around cell `idx` that the lattice lacks and hands each, with its
+    /// index in the cell, to `put`. Returns true (computing nothing) when the cell is too near a
+    /// transducer for the lattice, where the caller evaluates directly.
+    fn fill_nodes(
+        &mut self,
+        field: &ArrayField,
+        gorkov: &Gorkov,
+        idx: [i32; 3],
+        mut put: impl FnMut(usize, &Node),
+    ) -> bool {
+        self.stats.cells += 1;
+        if self.is_near(field, idx) {
+            return true;
+        }
+        if self.nodes.len() + 64 > self.config.max_nodes {
+            self.clear();
+        }
+        let h = self.config.spacing;
+        for a in 0..4 {
+            for b in 0..4 {
+                for c in 0..4 {
+                    let key = [idx[0] + a - 1, idx[1] + b - 1, idx[2] + c - 1];
+                    let stats = &mut self.stats;
+                    let node = self.nodes.entry(key).or_insert_with(|| {
+                        stats.node_evals += 1;
+                        let r = [key[0] as f64 * h, key[1] as f64 * h, key[2] as f64 * h];
+                        let derivs = field.derivs(r);
+                        Node {
+                            derivs,
+                            force: gorkov.force(&derivs),
+                        }
+                    });
+                    put(((a * 4 + b) * 4 + c) as usize, node);
+                }
+            }
+        }
+        false
     }
 }
