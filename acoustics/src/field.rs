@@ -381,25 +381,7 @@ impl ArrayField {
     /// p, ∇p and the Hessian of the field of a *change* of drive: Σ Δc_t · f_t(r) over the given
     /// (transducer, Δcoefficient) pairs, with Δc in the units of [`ArrayField::coefficient`].
     pub fn derivs_of_change(&self, changes: &[(usize, C64)], r: [f64; 3]) -> FieldDerivs {
-        let mut p = C64::new(0.0, 0.0);
-        let mut gp = [C64::new(0.0, 0.0); 3];
-        let mut hp = [C64::new(0.0, 0.0); 6];
-        for &(t, cf) in changes {
-            let (u, gf, hf) = self.unit_terms(t, r);
-            p += cf * u;
-            for i in 0..3 {
-                gp[i] += cf * gf[i];
-            }
-            for m in 0..6 {
-                hp[m] += cf * hf[m];
-            }
-        }
-        let mut hess = [[C64::new(0.0, 0.0); 3]; 3];
-        for (m, &(i, j)) in SYM.iter().enumerate() {
-            hess[i][j] = hp[m];
-            hess[j][i] = hp[m];
-        }
-        FieldDerivs { p, grad: gp, hess }
+        self.sum_terms(r, changes.iter().copied())
     }
 
     /// Complex drive coefficient of transducer `t`: P_ref · gain · A · e^{iφ} (Pa·m).
@@ -410,12 +392,17 @@ impl ArrayField {
     /// Pressure, gradient and Hessian at `r`, analytic. Allocation-free.
     #[inline]
     pub fn derivs(&self, r: [f64; 3]) -> FieldDerivs {
+        self.sum_terms(r, (0..self.pos.len()).map(|t| (t, self.coef[t])))
+    }
+
+    /// Σ cf · (f_t, ∇f_t, Hf_t)(r) over (transducer, coefficient) pairs: the field of a drive.
+    #[inline]
+    fn sum_terms(&self, r: [f64; 3], terms: impl Iterator<Item = (usize, C64)>) -> FieldDerivs {
         let mut p = C64::new(0.0, 0.0);
         let mut gp = [C64::new(0.0, 0.0); 3];
         let mut hp = [C64::new(0.0, 0.0); 6];
-        for t in 0..self.pos.len() {
+        for (t, cf) in terms {
             let (u, gf, hf) = self.unit_terms(t, r);
-            let cf = self.coef[t];
             p += cf * u;
             for i in 0..3 {
                 gp[i] += cf * gf[i];

@@ -185,11 +185,10 @@ impl WaypointFollower {
         }
     }
 
-    /// One policy tick against a backend.
-    pub fn tick(&mut self, robot: &mut dyn RobotBackend) -> Result<Twist, robots::BackendError> {
-        let cmd = self.command(estimate_pose(robot));
-        robot.send_cmd(cmd)?;
-        Ok(cmd)
+    /// One policy tick against a backend: the command for what the robot reports of itself
+    /// (the caller sends it, after the safety supervisor has seen it).
+    pub fn decide(&mut self, robot: &dyn RobotBackend) -> Twist {
+        self.command(estimate_pose(robot))
     }
 }
 
@@ -216,10 +215,9 @@ impl ScriptPlayer {
             .last()
             .is_none_or(|c| t >= c[0] && c[1] == 0.0 && c[2] == 0.0)
     }
-    pub fn tick(&mut self, robot: &mut dyn RobotBackend) -> Result<Twist, robots::BackendError> {
-        let cmd = self.command_at(robot.now());
-        robot.send_cmd(cmd)?;
-        Ok(cmd)
+    /// The command for the backend's clock.
+    pub fn decide(&self, robot: &dyn RobotBackend) -> Twist {
+        self.command_at(robot.now())
     }
 }
 

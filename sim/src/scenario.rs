@@ -798,17 +798,7 @@ impl Scenario {
 /// Distance from a floor point to the nearest sea cell or floor edge (m): the room a robot
 /// body centred there has before it touches the coast colliders.
 pub fn point_clearance(grid: &OccupancyGrid, p: [f64; 2]) -> f64 {
-    let [w, h] = grid.extent();
-    let s = grid.cell_size();
-    grid.blocked_cells().fold(
-        p[0].min(w - p[0]).min(p[1]).min(h - p[1]),
-        |best, (c, r)| {
-            let (x0, y0) = (c as f64 * s, r as f64 * s);
-            let dx = (x0 - p[0]).max(0.0).max(p[0] - (x0 + s));
-            let dy = (y0 - p[1]).max(0.0).max(p[1] - (y0 + s));
-            best.min(dx.hypot(dy))
-        },
-    )
+    grid.clearance_at(p)
 }
 
 /// `p` itself if a body of `radius` fits there, else the nearest point of a 1 cm lattice around

@@ -148,8 +148,8 @@ impl Controller {
     /// The policy's command for the robot now (sent after the safety supervisor has seen it).
     fn decide(&mut self, robot: &dyn RobotBackend) -> Twist {
         match self {
-            Controller::Follower(f) => f.command(estimate_pose(robot)),
-            Controller::Script(s) => s.command_at(robot.now()),
+            Controller::Follower(f) => f.decide(robot),
+            Controller::Script(s) => s.decide(robot),
         }
     }
     fn done(&self, t: f64) -> bool {

@@ -127,24 +127,29 @@ impl OccupancyGrid {
             .filter(move |&cell| !self.is_free(cell))
     }
 
+    /// Distance from floor point `p` to the nearest blocked cell or the floor's edge (m): the
+    /// room a body centred at `p` has before it touches the coast.
+    pub fn clearance_at(&self, p: [f64; 2]) -> f64 {
+        let [w, h] = self.extent();
+        let edge = p[0].min(w - p[0]).min(p[1]).min(h - p[1]);
+        self.blocked_cells().fold(edge, |best, (bc, br)| {
+            let (x0, y0) = (bc as f64 * self.cell, br as f64 * self.cell);
+            let dx = (x0 - p[0]).max(0.0).max(p[0] - (x0 + self.cell));
+            let dy = (y0 - p[1]).max(0.0).max(p[1] - (y0 + self.cell));
+            best.min(dx.hypot(dy))
+        })
+    }
+
     fn compute_clearance(&self) -> Vec<f64> {
         // Exact point-to-box distances; the grid is small (1200 cells), so brute force is fine.
-        let blocked: Vec<Cell> = self.blocked_cells().collect();
-        let [w, h] = self.extent();
         (0..self.rows)
             .flat_map(|r| (0..self.cols).map(move |c| (c, r)))
             .map(|cell| {
-                if !self.is_free(cell) {
-                    return 0.0;
+                if self.is_free(cell) {
+                    self.clearance_at(self.cell_center(cell))
+                } else {
+                    0.0
                 }
-                let p = self.cell_center(cell);
-                let edge = p[0].min(w - p[0]).min(p[1]).min(h - p[1]);
-                blocked.iter().fold(edge, |best, &(bc, br)| {
-                    let (x0, y0) = (bc as f64 * self.cell, br as f64 * self.cell);
-                    let dx = (x0 - p[0]).max(0.0).max(p[0] - (x0 + self.cell));
-                    let dy = (y0 - p[1]).max(0.0).max(p[1] - (y0 + self.cell));
-                    best.min(dx.hypot(dy))
-                })
             })
             .collect()
     }
