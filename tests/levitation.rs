@@ -327,3 +327,74 @@ fn a_bead_feels_the_boards_of_robots_within_range_and_only_those() {
     // …but at 25 cm its far field is small against the trap's own: sub-millimetre effect.
     assert!(diff < 1e-3, "neighbour moved the bead by {diff} m");
 }
+
+fn route_with(levitation: &str) -> RunOutput {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/london-liverpool-edinburgh.toml"),
+    )
+    .unwrap();
+    run(&text.replace("[rates]", &format!("[levitation]\n{levitation}\n\n[rates]")))
+}
+
+/// The bead step chosen when the scenario gives none (0.2/ω of the stiffest trap, at most
+/// 0.25 ms, dividing the 1300 Hz update period: 0.192 ms here) against one eight times smaller,
+/// over the paper's route with every level change: the same bead to a few µm.
+#[test]
+fn the_automatic_bead_step_agrees_with_one_eight_times_smaller() {
+    let auto = route_with("");
+    let fine = route_with("bead_dt = 2.5e-5");
+    let (la, lf) = (lev(&auto), lev(&fine));
+    let period = 1.0 / 1300.0;
+    assert!((la.bead_dt - period / 4.0).abs() < 1e-12, "{}", la.bead_dt);
+    assert!((lf.bead_dt - period / 31.0).abs() < 1e-12, "{}", lf.bead_dt);
+    assert!(la.survived && lf.survived);
+    assert_eq!(auto.telemetry.len(), fine.telemetry.len());
+    let gap = auto
+        .telemetry
+        .iter()
+        .zip(&fine.telemetry)
+        .map(|(a, b)| (a.bead_h.unwrap() - b.bead_h.unwrap()).abs())
+        .fold(0.0, f64::max);
+    println!(
+        "bead height, {:.3} ms against {:.4} ms steps: largest gap {:.2} µm; mean error {:.4} vs {:.4} mm",
+        la.bead_dt * 1e3,
+        lf.bead_dt * 1e3,
+        gap * 1e6,
+        la.fidelity.mean_error * 1e3,
+        lf.fidelity.mean_error * 1e3
+    );
+    assert!(gap < 50e-6, "{gap}");
+    assert!((la.fidelity.mean_error - lf.fidelity.mean_error).abs() < 5e-6);
+    assert!((la.fidelity.within_5mm - lf.fidelity.within_5mm).abs() < 1e-3);
+}
+
+#[test]
+fn a_bead_step_too_long_for_the_stiffest_trap_is_refused() {
+    let text = scenario(&format!(
+        "duration = 1.0\n[task]\nkind = \"script\"\n[[robots]]\nid = \"a\"\n{START}\nscript = [[0.0, 0.0, 0.0]]\n[levitation]\nbead_dt = 2e-3\n"
+    ));
+    let (sc, map) = Scenario::from_str(&text, "t.toml", Path::new(".")).expect("loads");
+    let err = Twin::new(sc, &map).err().expect("refused").to_string();
+    assert!(
+        err.contains("bead_dt") && err.contains("too long for the stiffest trap"),
+        "{err}"
+    );
+}
+
+#[test]
+fn bead_steps_divide_the_update_period() {
+    use sim::levitation::aligned_step;
+    let base = acoustics::BeadConfig::for_model(&Acoustic::default());
+    let period = 1.0 / 1300.0;
+    for (dt, n) in [
+        (2.5e-4, 4.0),
+        (1e-4, 8.0),
+        (period, 1.0),
+        (period / 3.0, 3.0),
+        (1.0, 1.0),
+    ] {
+        let got = aligned_step(acoustics::BeadConfig { dt, ..base }, 1300.0).dt;
+        assert!((got - period / n).abs() < 1e-15, "{dt}: {got}");
+        assert!(got <= dt * (1.0 + 1e-9) || dt > period);
+    }
+}

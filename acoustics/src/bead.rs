@@ -17,15 +17,17 @@
 //!
 //! Force evaluation ([`BeadConfig::force_eval`]):
 //! - [`ForceEval::Cached`] (default): the radiation force of the board's own field comes from a
-//!   lazily filled lattice, interpolated tricubically ([`crate::force_cache`]); it is cleared
-//!   when the activations change (set_activations with equal activations changes nothing), used
-//!   only after `warmup_evals` evaluations with unchanged activations, and bypassed near the
-//!   transducers and whenever neighbours are present.
+//!   lazily filled lattice, interpolated tricubically ([`crate::force_cache`]); its nodes go
+//!   stale when the activations change and are recombined from their stored per-transducer terms
+//!   (set_activations with equal activations changes nothing); after a change of many
+//!   transducers it is used only once `warmup_evals` evaluations have passed without another,
+//!   and it is bypassed near the transducers.
 //! - [`ForceEval::Exact`]: the analytic sum over the transducers at every evaluation.
 //!
 //! Neighbouring boards ([`BeadSim::set_neighbours`]): their transducers, already expressed in this
 //! bead's array frame, add coherently to the field (same frequency); the Gor'kov force uses the
-//! total p, ∇p and Hessian (evaluated directly while any neighbour is set).
+//! total p, ∇p and Hessian (fast path: the own field interpolated from the cache, the
+//! neighbours' as a local Taylor expansion; see [`BeadSim::radiation_force_fast`]).
 //!
 //! The bead is "dropped" when it touches the board (array-frame z ≤ radius) or leaves the capture
 //! region around the trap centre (defaults: λ/2 laterally and axially), with the time and cause.
@@ -367,8 +369,10 @@ pub struct BeadSim {
     model: Acoustic,
     activations: Vec<Activation>,
     cache: ForceCache,
-    /// Force evaluations since the activations last changed (saturates at the warm-up).
+    /// Force evaluations since the last large change of activations (saturating), and the
+    /// number of them after which the cache is used (see [`ForceCacheConfig::warmup_evals`]).
     steady_evals: u32,
+    warmup: u32,
     /// Neighbour fields; the first `n_neighbours` are active (storage is reused).
     neighbours: Vec<ArrayField>,
     n_neighbours: usize,
@@ -376,9 +380,6 @@ pub struct BeadSim {
     /// bead moves more than `recentre` from its centre, dropped when the neighbours change).
     expansion: Option<NeighbourExpansion>,
     recentre: f64,
-    /// Scratch: (transducer, Δcoefficient) of the last activation change.
-    changes: Vec<(usize, C64)>,
-    old_coef: Vec<C64>,
 }
 
 impl BeadSim {
@@ -426,45 +427,50 @@ impl BeadSim {
                 ForceEval::Exact => ForceCacheConfig::for_wavelength(model.wavelength()),
             }),
             steady_evals: 0,
+            warmup: match config.force_eval {
+                ForceEval::Cached(c) => c.warmup_evals,
+                ForceEval::Exact => 0,
+            },
             neighbours: Vec::new(),
             n_neighbours: 0,
             expansion: None,
             recentre: NEIGHBOUR_RECENTRE_WAVELENGTHS * model.wavelength(),
-            changes: Vec::new(),
-            old_coef: Vec::new(),
         })
     }
 
-    /// New activations (e.g. from the controller). No allocation after the first call. Activations equal to the current ones change
-    /// nothing (the force cache and the kept acceleration stay valid); a change of at most
-    /// `max_incremental` transducers updates the cache's nodes in place, a larger one clears it.
+    /// New activations (e.g. from the controller). No allocation after the first call.
+    /// Activations equal to the current ones change nothing (the force cache and the kept
+    /// acceleration stay valid). Otherwise the cache's nodes go stale (they are recombined from
+    /// their stored unit terms when needed), and a change of more than `keep_warm_changes`
+    /// transducers — the focus moving — restarts the warm-up.
     pub fn set_activations(&mut self, activations: &[Activation]) -> Result<()> {
         if activations == self.activations.as_slice() {
             return Ok(());
         }
-        self.old_coef.clear();
-        self.old_coef
-            .extend((0..self.field.len()).map(|t| self.field.coefficient(t)));
         self.field.set_activations(activations)?;
-        self.changes.clear();
-        for (t, (a, b)) in self.activations.iter().zip(activations).enumerate() {
-            if a != b {
-                self.changes
-                    .push((t, self.field.coefficient(t) - self.old_coef[t]));
-            }
-        }
+        let changed = self
+            .activations
+            .iter()
+            .zip(activations)
+            .filter(|(a, b)| a != b)
+            .count();
         self.activations.clear();
         self.activations.extend_from_slice(activations);
-        let incremental = match self.config.force_eval {
-            ForceEval::Cached(c) => self.changes.len() <= c.max_incremental,
-            ForceEval::Exact => false,
-        };
-        if incremental && !self.cache.is_empty() {
-            self.cache
-                .apply_change(&self.field, &self.gorkov, &self.changes);
-        } else {
-            self.cache.clear();
-            self.steady_evals = 0;
+        self.cache.invalidate();
+        if let ForceEval::Cached(c) = self.config.force_eval {
+            if changed > c.keep_warm_changes {
+                // Rent, then buy: a new drive is evaluated directly for about what entering a
+                // cell costs, then cached. A focus move is a run of drives that each live a few
+                // steps: after a short-lived drive, stay direct a little longer than it lived.
+                let prev = self.steady_evals;
+                let cell = c.warmup_evals;
+                self.warmup = if prev < cell.saturating_mul(4) {
+                    cell.max(prev + 1)
+                } else {
+                    cell
+                };
+                self.steady_evals = 0;
+            }
         }
         self.acc = None;
         Ok(())
@@ -527,14 +533,21 @@ impl BeadSim {
                 if *self.cache.config() != cfg {
                     self.cache = ForceCache::new(cfg);
                 }
-                if self.steady_evals < cfg.warmup_evals {
-                    self.steady_evals += 1;
+                if self.warming_up() {
                     self.gorkov.force(&self.field.derivs(r))
                 } else {
                     self.cache.force(&self.field, &self.gorkov, r)
                 }
             }
         }
+    }
+
+    /// Counts a force evaluation; true while the cache should not be used yet.
+    #[inline]
+    fn warming_up(&mut self) -> bool {
+        let warm = self.steady_evals < self.warmup;
+        self.steady_evals = self.steady_evals.saturating_add(1);
+        warm
     }
 
     /// Fast path with neighbours: the own field from the cache (interpolated p, ∇p, Hessian; exact
@@ -558,8 +571,7 @@ impl BeadSim {
                 &self.neighbours[..self.n_neighbours],
             ));
         }
-        let mut d = if self.steady_evals < cfg.warmup_evals {
-            self.steady_evals += 1;
+        let mut d = if self.warming_up() {
             self.field.derivs(r)
         } else {
             self.cache.derivs(&self.field, &self.gorkov, r)

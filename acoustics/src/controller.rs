@@ -5,8 +5,20 @@
 //! - The focus for a height comes from the trap planner (physics, not a fixed offset), tabulated
 //!   at start-up every `table_step` over the planner's range and interpolated.
 //! - On a height change the focus moves in steps of at most `max_focus_step` per update.
-//! - Feedback: a measured height ĥ = h + N(0, σ²) (seeded) drives a slow integral correction of
-//!   the focus (gain `feedback_gain` 1/s, clamped to ±`max_correction`), so ĥ → h*.
+//! - Feedback: a measured height ĥ = h + N(0, σ²) (seeded), low-passed with time constant
+//!   `feedback_filter_s`, drives a slow integral correction of the focus (gain `feedback_gain`
+//!   1/s, clamped to ±`max_correction`; errors within `feedback_deadband` are not integrated),
+//!   so ĥ → h*. Why the filter and the dead band: the focus is re-solved only when it has moved
+//!   by [`FOCUS_REUSE`], and the quantised trap's equilibrium is a staircase in the focus height,
+//!   so the correction reaches the bead through a relay. Integrating the raw height, the
+//!   correction swings with the bead's lightly damped ≈ 10 Hz axial oscillation and the relay
+//!   switches in step with it: a self-sustained ring of ~1 mm at 4 cm; and between two stairs
+//!   the integrator hunts for ever, each switch a kick. Low-passed (the swing shrinks by 1/(ωτ))
+//!   and with a dead band wider than a stair, the bead held at rest stays put
+//!   (tests/controller.rs measures both designs).
+//! - Anti-windup: the correction integrates only while the focus holds still, from three filter
+//!   time constants after its last move (the bead and the filter lag a moving trap; integrating
+//!   that lag would push the focus off when the move ends).
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -33,6 +45,11 @@ pub struct ControllerConfig {
     pub measurement_noise: f64,
     /// Integral feedback gain on the focus, 1/s (0: open loop).
     pub feedback_gain: f64,
+    /// Time constant of the low-pass on the measured height before it is integrated, s
+    /// (0: none; see the module doc for why it is there).
+    pub feedback_filter_s: f64,
+    /// Height errors within this band are not integrated, m (0: none; see the module doc).
+    pub feedback_deadband: f64,
     /// Clamp of the feedback correction, m.
     pub max_correction: f64,
     /// Heights tabulated by the planner: [min, max] and step, m.
@@ -49,6 +66,8 @@ impl Default for ControllerConfig {
             max_focus_step: 1e-4,
             measurement_noise: 2e-4,
             feedback_gain: 2.0,
+            feedback_filter_s: 0.25,
+            feedback_deadband: 1e-4,
             max_correction: 3e-3,
             table_range: [0.01, 0.10],
             table_step: 0.0025,
@@ -83,6 +102,9 @@ pub struct AcousticController {
     command: f64,
     focus_z: f64,
     correction: f64,
+    /// The low-passed measured height, and the time the focus last moved.
+    filtered: Option<f64>,
+    last_move_t: f64,
     next_t: f64,
     rng: ChaCha8Rng,
     noise: Normal<f64>,
@@ -110,6 +132,18 @@ impl AcousticController {
         positive("update_rate_hz", config.update_rate_hz)?;
         positive("max_focus_step", config.max_focus_step)?;
         positive("table_step", config.table_step)?;
+        for (name, value) in [
+            ("feedback_filter_s", config.feedback_filter_s),
+            ("feedback_deadband", config.feedback_deadband),
+        ] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(AcousticsError::InvalidParameter {
+                    name,
+                    value,
+                    reason: "must be finite and ≥ 0",
+                });
+            }
+        }
         let noise = Normal::new(0.0, config.measurement_noise.max(0.0)).map_err(|_| {
             AcousticsError::InvalidParameter {
                 name: "measurement_noise",
@@ -145,6 +179,8 @@ impl AcousticController {
             rate,
             table,
             correction: 0.0,
+            filtered: None,
+            last_move_t: f64::NEG_INFINITY,
             next_t: 0.0,
             rng: ChaCha8Rng::seed_from_u64(config.seed),
             noise,
@@ -167,6 +203,33 @@ impl AcousticController {
     /// Current focus height.
     pub fn focus_z(&self) -> f64 {
         self.focus_z
+    }
+    /// Current feedback correction of the focus, m.
+    pub fn correction(&self) -> f64 {
+        self.correction
+    }
+
+    /// Restarts the measurement noise from `seed` (each robot and run its own stream).
+    pub fn reseed(&mut self, seed: u64) {
+        self.rng = ChaCha8Rng::seed_from_u64(seed);
+    }
+
+    /// The bead height whose trap has its focus at `focus_z`: the inverse of h ↦ h + offset(h)
+    /// on the planner's table (increasing in h), linear between entries and beyond the ends.
+    /// Where a bead sits in a trap whose focus is still moving between levels.
+    pub fn equilibrium_for_focus(&self, focus_z: f64) -> f64 {
+        let t = &self.table;
+        let f = |i: usize| t[i].0 + t[i].1;
+        if t.len() == 1 || focus_z <= f(0) {
+            return focus_z - t[0].1;
+        }
+        for i in 1..t.len() {
+            if focus_z <= f(i) {
+                let s = (focus_z - f(i - 1)) / (f(i) - f(i - 1));
+                return t[i - 1].0 + s * (t[i].0 - t[i - 1].0);
+            }
+        }
+        focus_z - t[t.len() - 1].1
     }
 
     /// Whether the planner found `h` holdable (within the tabulated range).
@@ -194,6 +257,8 @@ impl AcousticController {
     pub fn start_at(&mut self, h: f64) -> Result<()> {
         self.command_height(h)?;
         self.correction = 0.0;
+        self.filtered = None;
+        self.last_move_t = f64::NEG_INFINITY;
         self.focus_z = h + self.focus_offset(h);
         Ok(())
     }
@@ -244,14 +309,28 @@ impl AcousticController {
             }
             None => None,
         };
+        let tau = self.config.feedback_filter_s;
         if let Some(hm) = measured {
-            let mc = self.config.max_correction;
-            self.correction = (self.correction
-                + self.config.feedback_gain * (self.command - hm) * period)
-                .clamp(-mc, mc);
+            let a = if tau > 0.0 {
+                1.0 - (-period / tau).exp()
+            } else {
+                1.0
+            };
+            let f = self.filtered.map_or(hm, |f| f + a * (hm - f));
+            self.filtered = Some(f);
+            if t - self.last_move_t >= 3.0 * tau {
+                let e = self.command - f;
+                let e = e.signum() * (e.abs() - self.config.feedback_deadband).max(0.0);
+                let mc = self.config.max_correction;
+                self.correction =
+                    (self.correction + self.config.feedback_gain * e * period).clamp(-mc, mc);
+            }
         }
         let target = self.command + self.focus_offset(self.command) + self.correction;
         let step = self.config.max_focus_step;
+        if (target - self.focus_z).abs() > step {
+            self.last_move_t = t;
+        }
         self.focus_z += (target - self.focus_z).clamp(-step, step);
         let c = self.planner.board.centre();
         let focus = [c[0], c[1], self.focus_z];

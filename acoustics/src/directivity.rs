@@ -44,22 +44,39 @@ const C_G: [f64; N_SERIES] = series_coefs(1, 1.0);
 const C_G1: [f64; N_SERIES] = series_coefs(2, -0.25);
 const C_G2: [f64; N_SERIES] = series_coefs(3, 1.0 / 16.0);
 
+/// Σ c_m wᵐ as four interleaved Horner chains in w⁴ (c_{4i+j} in chain j), joined by w, w²
+/// and w³: a dependency chain a quarter as long as plain Horner's, which is what bounds the
+/// cost of the field's inner loop.
+#[inline(always)]
+fn series(c: &[f64; N_SERIES], w: f64, w2: f64, w4: f64) -> f64 {
+    const { assert!(N_SERIES.is_multiple_of(4)) };
+    let mut acc = [0.0; 4];
+    let mut m = N_SERIES;
+    while m >= 4 {
+        m -= 4;
+        for (j, a) in acc.iter_mut().enumerate() {
+            *a = *a * w4 + c[m + j];
+        }
+    }
+    (acc[0] + w * acc[1]) + w2 * (acc[2] + w * acc[3])
+}
+
 /// (G, dG/dq, d²G/dq²) at q = x² ≥ 0.
 ///
-/// q < 16: the power series by Horner (three polynomials of degree 19, ~60 fused mult-adds, no
-/// branches or libm calls); above, `puruspe` as before.
+/// q < 16: the power series (three polynomials of degree 19, ~130 flops, no branches or libm
+/// calls); above, `puruspe` as before.
 #[inline]
 pub fn directivity_q(q: f64) -> (f64, f64, f64) {
     let q = q.max(0.0);
     if q < Q_SERIES {
         let w = -0.25 * q;
-        let (mut g, mut g1, mut g2) = (C_G[N_SERIES - 1], C_G1[N_SERIES - 1], C_G2[N_SERIES - 1]);
-        for m in (0..N_SERIES - 1).rev() {
-            g = g * w + C_G[m];
-            g1 = g1 * w + C_G1[m];
-            g2 = g2 * w + C_G2[m];
-        }
-        (g, g1, g2)
+        let w2 = w * w;
+        let w4 = w2 * w2;
+        (
+            series(&C_G, w, w2, w4),
+            series(&C_G1, w, w2, w4),
+            series(&C_G2, w, w2, w4),
+        )
     } else {
         directivity_q_reference(q)
     }
@@ -71,11 +88,8 @@ pub fn directivity_g(q: f64) -> f64 {
     let q = q.max(0.0);
     if q < Q_SERIES {
         let w = -0.25 * q;
-        let mut g = C_G[N_SERIES - 1];
-        for m in (0..N_SERIES - 1).rev() {
-            g = g * w + C_G[m];
-        }
-        g
+        let w2 = w * w;
+        series(&C_G, w, w2, w2 * w2)
     } else {
         directivity(q.sqrt())
     }

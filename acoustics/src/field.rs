@@ -11,6 +11,7 @@
 
 use nalgebra::Complex;
 use serde::{Deserialize, Serialize};
+use wide::f64x2;
 
 use crate::board::Board;
 use crate::directivity::{directivity_g, directivity_q};
@@ -116,6 +117,35 @@ impl std::ops::Add for FieldDerivs {
     fn add(mut self, o: FieldDerivs) -> FieldDerivs {
         self += o;
         self
+    }
+}
+
+/// Complex values per transducer in [`UnitTerms`]: f, ∇f (3) and the Hessian (6, [`SYM`] order).
+pub const UNIT_TERMS: usize = 10;
+
+/// One transducer's unit-drive field at a point: f = D(θ)·exp(ikd)/d, ∇f, Hessian of f.
+pub type UnitTerms = [C64; UNIT_TERMS];
+
+/// acc += cf · u, term by term (the one accumulation every evaluation path uses, so that they
+/// agree to the bit).
+#[inline(always)]
+fn accumulate(acc: &mut [C64; UNIT_TERMS], cf: C64, u: &UnitTerms) {
+    for (a, x) in acc.iter_mut().zip(u) {
+        *a += cf * x;
+    }
+}
+
+#[inline(always)]
+fn from_terms(acc: &[C64; UNIT_TERMS]) -> FieldDerivs {
+    let mut hess = [[C64::new(0.0, 0.0); 3]; 3];
+    for (m, &(i, j)) in SYM.iter().enumerate() {
+        hess[i][j] = acc[4 + m];
+        hess[j][i] = acc[4 + m];
+    }
+    FieldDerivs {
+        p: acc[0],
+        grad: [acc[1], acc[2], acc[3]],
+        hess,
     }
 }
 
@@ -320,7 +350,7 @@ impl ArrayField {
     /// Unit-drive terms of transducer `t` at `r`: f = D(θ)·exp(ikd)/d, ∇f and the Hessian of f
     /// (6 components in [`SYM`] order). The field is Σ_t coef_t · f_t.
     #[inline(always)]
-    fn unit_terms(&self, t: usize, r: [f64; 3]) -> (C64, [C64; 3], [C64; 6]) {
+    fn unit_terms(&self, t: usize, r: [f64; 3]) -> UnitTerms {
         let k = self.k;
         let ka2 = self.ka2;
         let pt = self.pos[t];
@@ -353,35 +383,45 @@ impl ArrayField {
         let e1 = e * w;
         let e2 = e * (w * w + inv_d2);
         let rh = [rv[0] * inv_d, rv[1] * inv_d, rv[2] * inv_d];
+        // f = G·E: ∇f = G·E'·r̂ + E·∇G, and with ∇E = E'·r̂, H_E = (E'' − E'/d)·r̂r̂ᵀ + (E'/d)·I,
+        // Hf = G·H_E + E·H_G + E'·(r̂ ∇Gᵀ + ∇G r̂ᵀ): complex factors times real tensors.
+        let gg = [g1 * gq[0], g1 * gq[1], g1 * gq[2]];
         let e1_over_d = e1 * inv_d;
-        // f = G E
+        let alpha = (e2 - e1_over_d) * g;
+        let beta = e1_over_d * g;
+        let g1_ka2 = g1 * ka2;
         let mut gf = [C64::new(0.0, 0.0); 3];
-        let mut ge = [C64::new(0.0, 0.0); 3];
         for i in 0..3 {
-            ge[i] = e1 * rh[i];
-            gf[i] = ge[i] * g + e * (g1 * gq[i]);
+            gf[i] = e1 * (g * rh[i]) + e * gg[i];
         }
         let mut hf = [C64::new(0.0, 0.0); 6];
         for (m, &(i, j)) in SYM.iter().enumerate() {
-            let delta = if i == j { 1.0 } else { 0.0 };
             let rr = rh[i] * rh[j];
-            let h_e = e2 * rr + e1_over_d * (delta - rr);
-            let hu = c_nn * n[i] * n[j]
-                + c_nr * (n[i] * rv[j] + rv[i] * n[j])
-                + c_id * delta
-                + c_rr * rv[i] * rv[j];
-            let h_g = g2 * gq[i] * gq[j] - g1 * ka2 * hu;
-            let gg_i = g1 * gq[i];
-            let gg_j = g1 * gq[j];
-            hf[m] = h_e * g + e * h_g + ge[j] * gg_i + ge[i] * gg_j;
+            let mut hu =
+                c_nn * n[i] * n[j] + c_nr * (n[i] * rv[j] + rv[i] * n[j]) + c_rr * rv[i] * rv[j];
+            if i == j {
+                hu += c_id;
+            }
+            let h_g = g2 * gq[i] * gq[j] - g1_ka2 * hu;
+            let sym = rh[j] * gg[i] + rh[i] * gg[j];
+            let mut h = alpha * rr + e * h_g + e1 * sym;
+            if i == j {
+                h += beta;
+            }
+            hf[m] = h;
         }
-        (e * g, gf, hf)
-    }
-
-    /// p, ∇p and the Hessian of the field of a *change* of drive: Σ Δc_t · f_t(r) over the given
-    /// (transducer, Δcoefficient) pairs, with Δc in the units of [`ArrayField::coefficient`].
-    pub fn derivs_of_change(&self, changes: &[(usize, C64)], r: [f64; 3]) -> FieldDerivs {
-        self.sum_terms(r, changes.iter().copied())
+        [
+            e * g,
+            gf[0],
+            gf[1],
+            gf[2],
+            hf[0],
+            hf[1],
+            hf[2],
+            hf[3],
+            hf[4],
+            hf[5],
+        ]
     }
 
     /// Complex drive coefficient of transducer `t`: P_ref · gain · A · e^{iφ} (Pa·m).
@@ -398,25 +438,47 @@ impl ArrayField {
     /// Σ cf · (f_t, ∇f_t, Hf_t)(r) over (transducer, coefficient) pairs: the field of a drive.
     #[inline]
     fn sum_terms(&self, r: [f64; 3], terms: impl Iterator<Item = (usize, C64)>) -> FieldDerivs {
-        let mut p = C64::new(0.0, 0.0);
-        let mut gp = [C64::new(0.0, 0.0); 3];
-        let mut hp = [C64::new(0.0, 0.0); 6];
+        let mut acc = [C64::new(0.0, 0.0); UNIT_TERMS];
         for (t, cf) in terms {
-            let (u, gf, hf) = self.unit_terms(t, r);
-            p += cf * u;
-            for i in 0..3 {
-                gp[i] += cf * gf[i];
-            }
-            for m in 0..6 {
-                hp[m] += cf * hf[m];
+            accumulate(&mut acc, cf, &self.unit_terms(t, r));
+        }
+        from_terms(&acc)
+    }
+
+    /// Writes every transducer's unit-drive terms at `r` into `out` (transducer-major,
+    /// [`UNIT_TERMS`] each: f, ∇f, Hessian in [`SYM`] order) and returns the field of the current
+    /// drive there, bit for bit what [`ArrayField::derivs`] gives. The terms do not depend on the
+    /// drive: [`ArrayField::combine`] turns them into the field of any later drive at ~1/8 of the
+    /// cost of a direct evaluation.
+    pub fn unit_terms_into(&self, r: [f64; 3], out: &mut [UnitTerms]) -> FieldDerivs {
+        debug_assert_eq!(out.len(), self.pos.len());
+        let mut acc = [C64::new(0.0, 0.0); UNIT_TERMS];
+        for (t, slot) in out.iter_mut().enumerate() {
+            *slot = self.unit_terms(t, r);
+            accumulate(&mut acc, self.coef[t], slot);
+        }
+        from_terms(&acc)
+    }
+
+    /// The field of the current drive from unit terms stored by [`ArrayField::unit_terms_into`]
+    /// at some point (the same sums in the same order as a direct evaluation there: equal bits).
+    pub fn combine(&self, units: &[UnitTerms]) -> FieldDerivs {
+        debug_assert_eq!(units.len(), self.coef.len());
+        // (re, im) pairs in SSE2 registers: lane 0 cf.re·u.re + (−cf.im)·u.im, lane 1
+        // cf.re·u.im + cf.im·u.re — the products and sums of `accumulate`, so the same bits.
+        let mut acc = [f64x2::ZERO; UNIT_TERMS];
+        for (cf, u) in self.coef.iter().zip(units) {
+            let a = f64x2::splat(cf.re);
+            let b = f64x2::from([-cf.im, cf.im]);
+            for (s, x) in acc.iter_mut().zip(u) {
+                *s += a * f64x2::from([x.re, x.im]) + b * f64x2::from([x.im, x.re]);
             }
         }
-        let mut hess = [[C64::new(0.0, 0.0); 3]; 3];
-        for (m, &(i, j)) in SYM.iter().enumerate() {
-            hess[i][j] = hp[m];
-            hess[j][i] = hp[m];
-        }
-        FieldDerivs { p, grad: gp, hess }
+        let acc: [C64; UNIT_TERMS] = std::array::from_fn(|m| {
+            let [re, im] = acc[m].to_array();
+            C64::new(re, im)
+        });
+        from_terms(&acc)
     }
 
     /// Third and fourth derivatives of the field at `r` in the far-field (plane-wave) approximation

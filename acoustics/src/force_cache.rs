@@ -13,20 +13,25 @@
 //! continuous across cells (its derivative jumps by O((k h)³)).
 //!
 //! Cost: one interpolation is ~250 flops (≈ 0.1 µs) against ~64× that for the direct sum; a new
-//! cell costs up to 64 direct evaluations (nodes are shared between neighbouring cells, so a bead
-//! that stays in its trap fills a few hundred nodes once). Cells whose stencil comes within
+//! cell costs up to 64 node evaluations (nodes are shared between neighbouring cells, so a bead
+//! that stays in its trap fills a few hundred nodes). Cells whose stencil comes within
 //! `min_distance` of a transducer are evaluated directly (the near field varies faster than the
-//! lattice resolves). When the activations change the caller ([`crate::bead::BeadSim`]) either
-//! clears the cache or — when only a few transducers changed, typically one phase level from
-//! the controller's feedback — updates the stored nodes incrementally ([`ForceCache::apply_change`]):
-//! each node keeps p, ∇p and the Hessian, and the field is linear in the drive.
+//! lattice resolves).
+//!
+//! The drive changes often (every phase update that moves the focus), the geometry never: the
+//! field is linear in the drive, p = Σ_t c_t·f_t, and the unit-drive terms f_t (with ∇f_t and
+//! the Hessian) of each transducer at a node do not depend on it. Nodes keep them (up to
+//! `memo_bytes`), so after a new drive ([`ForceCache::invalidate`]) a node is brought up to date
+//! by recombining its stored terms with the new coefficients — the same sums in the same order
+//! as the direct evaluation, so the same bits, at a fraction of the cost (no sqrt, sin_cos or
+//! directivity) — and only when a cell that needs it is entered.
 
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
 
 use serde::{Deserialize, Serialize};
 
-use crate::field::{ArrayField, FieldDerivs, C64};
+use crate::field::{ArrayField, FieldDerivs, UnitTerms, C64, UNIT_TERMS};
 use crate::gorkov::Gorkov;
 
 /// Settings of the force cache.
@@ -37,14 +42,19 @@ pub struct ForceCacheConfig {
     pub spacing: f64,
     /// Cells whose 4×4×4 stencil comes closer than this to any source are evaluated directly, m.
     pub min_distance: f64,
-    /// Force evaluations with unchanged activations before the cache is used (the cost of one
-    /// cell): while the controller is still moving the focus the direct path is cheaper.
+    /// Force evaluations after a large change of drive before the cache is used again: about
+    /// what entering a cell costs in direct evaluations. While the controller moves the focus,
+    /// each drive lives a few steps; after a drive that lived less than four times this, the
+    /// warm-up is one more than its lifetime ([`crate::bead::BeadSim::set_activations`]).
     pub warmup_evals: u32,
-    /// Nodes kept at most (~230 B each); the lattice is cleared when exceeded.
+    /// Nodes kept at most (~250 B each); the lattice is cleared when exceeded.
     pub max_nodes: usize,
-    /// When the activations change in at most this many transducers the stored nodes are
-    /// updated incrementally (cost ∝ changed × nodes) instead of cleared.
-    pub max_incremental: usize,
+    /// Bytes of per-transducer unit terms kept (160 B per transducer and node: 10 KiB a node
+    /// for an 8×8 board); nodes beyond it are evaluated directly after each new drive.
+    pub memo_bytes: usize,
+    /// A change of drive in at most this many transducers (a feedback re-solve that flips a
+    /// few phase levels) keeps the cache in use; a larger one restarts the warm-up.
+    pub keep_warm_changes: usize,
 }
 
 impl Default for ForceCacheConfig {
@@ -54,15 +64,16 @@ impl Default for ForceCacheConfig {
 }
 
 impl ForceCacheConfig {
-    /// Defaults scaled to a wavelength: spacing λ/48, `min_distance` λ/2, warm-up 64, 100 k nodes,
-    /// incremental updates for up to 8 changed transducers.
+    /// Defaults scaled to a wavelength: spacing λ/48, `min_distance` λ/2, warm-up 6, 100 k
+    /// nodes, 32 MiB of unit terms, changes of up to 8 transducers keep the cache warm.
     pub fn for_wavelength(lambda: f64) -> Self {
         ForceCacheConfig {
             spacing: lambda / 48.0,
             min_distance: 0.5 * lambda,
-            warmup_evals: 64,
-            max_incremental: 8,
+            warmup_evals: 6,
             max_nodes: 100_000,
+            memo_bytes: 32 << 20,
+            keep_warm_changes: 8,
         }
     }
 }
@@ -72,16 +83,18 @@ impl ForceCacheConfig {
 pub struct ForceCacheStats {
     /// Interpolated evaluations.
     pub interpolated: u64,
-    /// Direct evaluations at lattice nodes (the filling cost).
+    /// Direct evaluations at lattice nodes (every transducer's terms computed).
     pub node_evals: u64,
+    /// Nodes brought up to date from their stored unit terms after a new drive.
+    pub recombined: u64,
     /// Cells entered (stencils gathered).
     pub cells: u64,
     /// Evaluations that fell back to the direct sum (near a source).
     pub direct: u64,
-    /// Times the lattice was cleared.
+    /// New drives seen ([`ForceCache::invalidate`]).
+    pub invalidations: u64,
+    /// Times the lattice was cleared (geometry change or `max_nodes` reached).
     pub clears: u64,
-    /// Incremental updates (a few transducers changed; see [`ForceCache::apply_change`]).
-    pub incremental: u64,
 }
 
 /// FxHash-style hasher for lattice keys (three i32): one multiply per word.
@@ -113,12 +126,17 @@ impl Hasher for NodeHasher {
     }
 }
 
-/// A node: the field (p, ∇p, Hessian) there, kept for incremental updates, and its force.
+/// A node: the field (p, ∇p, Hessian) there and its force, valid for drive generation `gen`,
+/// and where its unit terms are kept (`NO_MEMO`: not kept).
 #[derive(Debug, Clone, Copy)]
 struct Node {
     derivs: FieldDerivs,
     force: [f64; 3],
+    gen: u64,
+    memo: u32,
 }
+
+const NO_MEMO: u32 = u32::MAX;
 
 type NodeMap = HashMap<[i32; 3], Node, BuildHasherDefault<NodeHasher>>;
 
@@ -157,6 +175,11 @@ pub struct ForceCache {
     config: ForceCacheConfig,
     inv_h: f64,
     nodes: NodeMap,
+    /// Unit terms of memoised nodes, `n_sources` per node, in memo order.
+    units: Vec<UnitTerms>,
+    n_sources: usize,
+    /// Drive generation: nodes of another generation are stale.
+    gen: u64,
     cell: Option<Cell>,
     dcell: Option<DerivCell>,
     stats: ForceCacheStats,
@@ -184,6 +207,9 @@ impl ForceCache {
             config,
             inv_h: 1.0 / config.spacing,
             nodes: NodeMap::default(),
+            units: Vec::new(),
+            n_sources: 0,
+            gen: 0,
             cell: None,
             dcell: None,
             stats: ForceCacheStats::default(),
@@ -210,37 +236,25 @@ impl ForceCache {
         self.nodes.is_empty()
     }
 
-    /// Forgets every node (keeps the memory). Call when the field changes.
+    /// Forgets every node and its unit terms (keeps the memory). Call when the geometry changes
+    /// (another board, or transducers moved); for a new drive call [`ForceCache::invalidate`].
     pub fn clear(&mut self) {
         if !self.nodes.is_empty() || self.cell.is_some() || self.dcell.is_some() {
             self.stats.clears += 1;
         }
         self.nodes.clear();
+        self.units.clear();
         self.cell = None;
         self.dcell = None;
     }
 
-    /// Brings every stored node up to date after a change of drive of a few transducers:
-    /// `changes` lists (transducer, new coefficient − old coefficient) of `field` (which must
-    /// already hold the new activations). The field is linear in the drive, so each node's p, ∇p
-    /// and Hessian gain Σ Δc_t·f_t (1/64 of a full evaluation per changed transducer) and its force
-    /// is recomputed from them. Returns the node count updated.
-    pub fn apply_change(
-        &mut self,
-        field: &ArrayField,
-        gorkov: &Gorkov,
-        changes: &[(usize, C64)],
-    ) -> usize {
-        let h = self.config.spacing;
-        for (key, node) in self.nodes.iter_mut() {
-            let r = [key[0] as f64 * h, key[1] as f64 * h, key[2] as f64 * h];
-            node.derivs += field.derivs_of_change(changes, r);
-            node.force = gorkov.force(&node.derivs);
-        }
-        self.stats.incremental += 1;
+    /// The drive changed (same geometry): every node's field is stale and is recombined from
+    /// its unit terms when a cell needs it.
+    pub fn invalidate(&mut self) {
+        self.gen += 1;
+        self.stats.invalidations += 1;
         self.cell = None;
         self.dcell = None;
-        self.nodes.len()
     }
 
     /// Force at the array-frame point `r` (N): interpolated, or direct near a source.
@@ -403,24 +417,49 @@ impl ForceCache {
         if self.is_near(field, idx) {
             return true;
         }
-        if self.nodes.len() + 64 > self.config.max_nodes {
+        if self.nodes.len() + 64 > self.config.max_nodes || self.n_sources != field.len() {
             self.clear();
+            self.n_sources = field.len();
         }
         let h = self.config.spacing;
+        let n = self.n_sources;
+        let memo_cap = self.config.memo_bytes / std::mem::size_of::<UnitTerms>();
+        let gen = self.gen;
+        let ForceCache {
+            nodes,
+            units,
+            stats,
+            ..
+        } = self;
         for a in 0..4 {
             for b in 0..4 {
                 for c in 0..4 {
                     let key = [idx[0] + a - 1, idx[1] + b - 1, idx[2] + c - 1];
-                    let stats = &mut self.stats;
-                    let node = self.nodes.entry(key).or_insert_with(|| {
-                        stats.node_evals += 1;
-                        let r = [key[0] as f64 * h, key[1] as f64 * h, key[2] as f64 * h];
-                        let derivs = field.derivs(r);
-                        Node {
-                            derivs,
-                            force: gorkov.force(&derivs),
-                        }
+                    let node = nodes.entry(key).or_insert(Node {
+                        derivs: FieldDerivs::default(),
+                        force: [0.0; 3],
+                        gen: gen.wrapping_sub(1),
+                        memo: NO_MEMO,
                     });
+                    if node.gen != gen {
+                        let r = [key[0] as f64 * h, key[1] as f64 * h, key[2] as f64 * h];
+                        node.derivs = if node.memo != NO_MEMO {
+                            stats.recombined += 1;
+                            let m = node.memo as usize * n;
+                            field.combine(&units[m..m + n])
+                        } else if units.len() + n <= memo_cap {
+                            stats.node_evals += 1;
+                            let m = units.len();
+                            node.memo = (m / n) as u32;
+                            units.resize(m + n, [C64::new(0.0, 0.0); UNIT_TERMS]);
+                            field.unit_terms_into(r, &mut units[m..])
+                        } else {
+                            stats.node_evals += 1;
+                            field.derivs(r)
+                        };
+                        node.force = gorkov.force(&node.derivs);
+                        node.gen = gen;
+                    }
                     put(((a * 4 + b) * 4 + c) as usize, node);
                 }
             }

@@ -151,7 +151,8 @@ impl TrapModel {
             if f_prev > 0.0 && f <= 0.0 {
                 // stable crossing (net force up below, down above): bisect
                 let (mut a, mut b) = (z_prev, z);
-                for _ in 0..60 {
+                // 40 halvings of the 61 µm scan step: below f64's resolution of z
+                for _ in 0..40 {
                     let m = 0.5 * (a + b);
                     if self.net_z(&trap.field, [xy[0], xy[1], m])? > 0.0 {
                         a = m;
@@ -276,7 +277,8 @@ impl TrapModel {
                 if !(fa > 0.0 && fb < 0.0) {
                     break; // the weight can no longer be held here
                 }
-                for _ in 0..40 {
+                // 24 halvings of λ/4: 0.13 nm, far below what moves the force
+                for _ in 0..24 {
                     let mid = 0.5 * (a + b);
                     let r3 = [r[0], r[1], mid];
                     if self.net_z(&trap.field, r3)? > 0.0 {

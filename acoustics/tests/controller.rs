@@ -96,3 +96,114 @@ fn bead_follows_a_height_change_in_the_closed_loop() {
     );
     assert!((h - 0.025).abs() < 1e-3, "h = {h}"); // measured 0.44 mm: residual axial oscillation (17 Hz, lightly damped)
 }
+
+/// Peak |z − mean| of the bead's height over [t0, t1] of a closed-loop hold.
+fn ring_amplitude(trace: &[(f64, f64)], t0: f64, t1: f64) -> f64 {
+    let w: Vec<f64> = trace
+        .iter()
+        .filter(|(t, _)| (t0..t1).contains(t))
+        .map(|&(_, z)| z)
+        .collect();
+    let mean = w.iter().sum::<f64>() / w.len() as f64;
+    w.iter().map(|z| (z - mean).abs()).fold(0.0, f64::max)
+}
+
+/// A 1 mm bead held at `h` by the closed loop, released at rest at its equilibrium, its height
+/// sensor reading `bias` high, with the controller's defaults changed by `tune`: (t, height) every step for `secs`, and the number of
+/// re-solved drives.
+fn hold(
+    h: f64,
+    bias: f64,
+    tune: impl Fn(&mut ControllerConfig),
+    secs: f64,
+) -> (Vec<(f64, f64)>, usize) {
+    let board = Board::acoustobots_8x8();
+    let model = Acoustic::default();
+    let bead = Particle::eps(0.001);
+    let mut cfg = ControllerConfig::default();
+    tune(&mut cfg);
+    let mut c = AcousticController::new(board.clone(), model, bead, cfg).unwrap();
+    c.start_at(h).unwrap();
+    let first = c.update(0.0, None).unwrap().unwrap();
+    let eq = c.equilibrium_for_focus(c.focus_z());
+    let still = StaticArray(PoseState::at_rest(Vector3::zeros()));
+    let mut bc = BeadConfig::for_model(&model);
+    bc.dt = 1.0 / c.update_rate() / 4.0;
+    let st = BeadState {
+        t: 0.0,
+        position: Vector3::new(0.0, 0.0, eq),
+        velocity: Vector3::zeros(),
+    };
+    let mut sim = BeadSim::new(&board, &model, &bead, &first.activations, bc, st).unwrap();
+    sim.capture_centre = [0.0, 0.0, eq];
+    let mut trace = Vec::new();
+    let mut last = first.activations.clone();
+    let mut changes = 0;
+    while sim.state.t < secs {
+        let t = sim.state.t;
+        let measured = sim.state.position.z + bias;
+        if let Some(u) = c.update(t + 0.5 * bc.dt, Some(measured)).unwrap() {
+            if u.activations != last {
+                changes += 1;
+                last.clone_from(&u.activations);
+            }
+            sim.capture_centre[2] = c.equilibrium_for_focus(c.focus_z());
+            sim.set_activations(&u.activations).unwrap();
+        }
+        assert!(sim.step(&still).unwrap().is_none(), "dropped at {t}");
+        trace.push((sim.state.t, sim.state.position.z));
+    }
+    (trace, changes)
+}
+
+/// The focus is re-solved only once it has moved by `FOCUS_REUSE` (20 µm), and the quantised
+/// trap's equilibrium is a staircase in the focus height: the integral correction reaches the
+/// bead through a relay. Fed the raw height (no low-pass, no dead band: the first design), the
+/// correction swings with the bead's axial oscillation (±gain·A/ω), the relay switches at a
+/// fixed phase of it and kicks the lightly damped ≈ 10 Hz mode: a bead released at rest at its
+/// equilibrium rings up to the millimetre. With the defaults (low-pass τ = 0.25 s, errors
+/// within 0.1 mm not integrated) nothing drives it: it stays put, with the sensor's noise on.
+#[test]
+fn the_height_feedback_does_not_ring_the_bead_at_rest() {
+    let secs = 5.0;
+    let raw = |c: &mut ControllerConfig| {
+        c.feedback_filter_s = 0.0;
+        c.feedback_deadband = 0.0;
+    };
+    let (tr, n) = hold(0.04, 0.0, raw, secs);
+    let ring = ring_amplitude(&tr, secs - 2.0, secs);
+    println!(
+        "4 cm, raw feedback: ring {:.3} mm over the last 2 s, {n} re-solves",
+        ring * 1e3
+    );
+    assert!(ring > 0.3e-3, "the first design should ring: {ring}");
+    for h in [0.01, 0.02, 0.03, 0.04] {
+        let (tr, n) = hold(h, 0.0, |_| {}, secs);
+        let ring = ring_amplitude(&tr, secs - 2.0, secs);
+        println!(
+            "{h} m, defaults: ring {:.4} mm over the last 2 s, {n} re-solves",
+            ring * 1e3
+        );
+        assert!(ring < 0.02e-3, "{h} m: {ring}");
+    }
+}
+
+/// What the feedback is for: a sensor (or model) error. A sensor reading 1 mm high makes the
+/// loop lower the bead by 1 mm, to within the 0.1 mm dead band, in a few seconds (gain 2 /s).
+#[test]
+fn the_height_feedback_corrects_a_sensor_bias_to_within_its_dead_band() {
+    let h = 0.03;
+    let (tr, _) = hold(h, 1e-3, |_| {}, 6.0);
+    let late: Vec<f64> = tr
+        .iter()
+        .filter(|(t, _)| *t > 5.0)
+        .map(|&(_, z)| z)
+        .collect();
+    let mean = late.iter().sum::<f64>() / late.len() as f64;
+    println!(
+        "sensor +1 mm: bead at {:.3} mm after 5 s (asked {:.1})",
+        mean * 1e3,
+        h * 1e3
+    );
+    assert!((mean - (h - 1e-3)).abs() < 0.15e-3, "{mean}");
+}

@@ -120,49 +120,105 @@ fn trajectory_over_one_second_matches_exact() {
 }
 
 #[test]
-fn equal_activations_keep_the_cache_and_new_ones_clear_it() {
+fn new_activations_recombine_the_stored_nodes() {
     let model = Acoustic::default();
+    let bead = Particle::eps(0.001);
     let (mut s, eq) = sim(0.02, BeadConfig::for_model(&model), [3e-4, 0.0, 0.0]);
     let still = StaticArray(PoseState::at_rest(Vector3::zeros()));
     s.run_until(0.05, &still).unwrap();
     let before = s.cache_stats();
-    assert!(before.interpolated > 0 && before.clears == 0);
+    assert!(
+        before.interpolated > 0 && before.node_evals > 0,
+        "{before:?}"
+    );
+    assert_eq!((before.invalidations, before.recombined), (0, 0));
     // The same activations, as a fresh vector (what the controller sends when the quantised
-    // phases did not change): nothing is cleared.
+    // phases did not change): nothing goes stale.
     let (_b, _m, _p, trap, _) = trap_at(0.02);
     s.set_activations(&trap.activations.clone()).unwrap();
-    assert_eq!(s.cache_stats().clears, 0);
-    // One transducer one phase level (2π/128) on: an incremental update, no clear; at a lattice
-    // node the force equals the new exact force to rounding.
+    assert_eq!(s.cache_stats().invalidations, 0);
+    let g = Gorkov::new(&bead, &model).unwrap();
+    // One transducer one phase level (2π/128) on: the stored nodes are recombined from their
+    // unit terms (no transducer is evaluated again, no warm-up) and the force at the bead, in a
+    // cell it has been in, is the new one (the nodes' fields are, to the bit: tests/field.rs).
+    let at = s.position_in_array(&still);
+    let at = [at.x, at.y, at.z];
     let mut one = trap.activations.clone();
     one[27].phase += std::f64::consts::TAU / 128.0;
     s.set_activations(&one).unwrap();
-    let st = s.cache_stats();
-    assert_eq!((st.clears, st.incremental), (0, 1), "{st:?}");
-    let hh = ForceCacheConfig::default().spacing;
-    let node = [2.0 * hh, -hh, (eq / hh).round() * hh];
-    let g1 = Gorkov::new(&Particle::eps(0.001), &model).unwrap();
     let f1 = ArrayField::new(&Board::acoustobots_8x8(), &model, &one).unwrap();
-    let want = g1.force(&f1.derivs(node));
-    let got = s.radiation_force_fast(node);
+    let (got, want) = (s.radiation_force_fast(at), g.force(&f1.derivs(at)));
     let err = (0..3).map(|i| (got[i] - want[i]).abs()).fold(0.0, f64::max);
-    println!(
-        "incremental node update: |ΔF| = {err:.2e} N (weight {:.2e} N)",
-        weight(&Particle::eps(0.001))
+    assert!(err < 3e-3 * weight(&bead), "{got:?} vs {want:?}");
+    let st = s.cache_stats();
+    assert_eq!((st.invalidations, st.clears), (1, 0), "{st:?}");
+    assert_eq!(
+        st.node_evals, before.node_evals,
+        "no transducer evaluated again: {st:?}"
     );
-    assert!(err < 1e-10 * weight(&Particle::eps(0.001)), "{err}");
-    // New activations (a trap 1 mm higher): cleared, warm-up again, force = the new exact force.
+    assert_eq!(st.recombined, 64, "one cell's nodes: {st:?}");
+    assert_eq!(st.interpolated, before.interpolated + 1, "{st:?}");
+    // A trap 1 mm higher (every phase changes): a warm-up of direct evaluations, then the
+    // stored nodes are recombined for the new drive and the force is the new exact one.
     let (_b, _m, _p, trap2, _) = trap_at(0.021);
     s.set_activations(&trap2.activations).unwrap();
-    assert_eq!(s.cache_stats().clears, 1);
-    let g = Gorkov::new(&Particle::eps(0.001), &model).unwrap();
+    let cfg = ForceCacheConfig::default();
     let r = [1e-4, 2e-4, eq];
+    let mut worst = 0.0f64;
     for _ in 0..200 {
         let f = s.radiation_force_fast(r);
         let e = g.force(&trap2.field.derivs(r));
-        let d = ((f[0] - e[0]).powi(2) + (f[1] - e[1]).powi(2) + (f[2] - e[2]).powi(2)).sqrt();
-        assert!(d < 1e-3 * weight(&Particle::eps(0.001)), "{d}");
+        worst = worst
+            .max(((f[0] - e[0]).powi(2) + (f[1] - e[1]).powi(2) + (f[2] - e[2]).powi(2)).sqrt());
     }
+    let st2 = s.cache_stats();
+    assert!(worst < 1e-3 * weight(&bead), "{worst}");
+    assert_eq!(st2.invalidations, 2);
+    assert!(
+        st2.interpolated >= st.interpolated + 200 - cfg.warmup_evals as u64 - 1,
+        "the cache serves the new drive after the warm-up: {st2:?}"
+    );
+    assert!(st2.recombined > st.recombined, "{st2:?}");
+    // Fresh cells near the bead reuse nodes already stored: no node is evaluated twice.
+    assert!(st2.node_evals - st.node_evals < 64, "{st2:?}");
+}
+
+#[test]
+fn nodes_beyond_the_memo_budget_are_evaluated_directly_and_agree() {
+    let model = Acoustic::default();
+    let bead = Particle::eps(0.001);
+    let g = Gorkov::new(&bead, &model).unwrap();
+    let (_b, _m, _p, trap, eq) = trap_at(0.02);
+    let (_b, _m, _p, trap2, _) = trap_at(0.021);
+    let mut worst = 0.0f64;
+    for memo_bytes in [0, 64 * 64 * 160, 32 << 20] {
+        let cfg = ForceCacheConfig {
+            memo_bytes,
+            ..ForceCacheConfig::default()
+        };
+        let mut cache = ForceCache::new(cfg);
+        let mut forces = Vec::new();
+        for (k, t) in [&trap, &trap2, &trap].into_iter().enumerate() {
+            if k > 0 {
+                cache.invalidate();
+            }
+            for i in 0..50 {
+                let r = [2e-5 * i as f64, -1e-5 * i as f64, eq + 3e-5 * i as f64];
+                let f = cache.force(&t.field, &g, r);
+                let e = g.force(&t.field.derivs(r));
+                worst = worst.max((0..3).map(|a| (f[a] - e[a]).abs()).fold(0.0, f64::max));
+                forces.push(f);
+            }
+        }
+        let st = cache.stats();
+        println!("memo {memo_bytes} B: {st:?}");
+        if memo_bytes == 0 {
+            assert_eq!(st.recombined, 0, "{st:?}");
+        } else {
+            assert!(st.recombined > 0, "{st:?}");
+        }
+    }
+    assert!(worst < 3e-3 * weight(&bead), "{worst}");
 }
 
 #[test]
@@ -260,7 +316,7 @@ fn neighbours_sum_coherently_like_one_array_over_the_union() {
             let d1 = s.total_derivs(r);
             let d2 = uf.derivs(r);
             worst = worst.max((d1.p - d2.p).norm() / d2.p.norm());
-            let f1 = s.radiation_force_fast(r);
+            let f1 = s.radiation_force(r).unwrap();
             let f2 = g.force(&d2);
             let f0 = g.force(&trap.field.derivs(r));
             let n2 = (f2[0].powi(2) + f2[1].powi(2) + f2[2].powi(2)).sqrt();

@@ -311,3 +311,36 @@ mod fixtures {
         assert!(worst < 1e-9, "{worst}");
     }
 }
+
+/// The force cache keeps each transducer's unit-drive terms at a node and recombines them with
+/// a later drive: that must give the field of that drive to the bit (same sums, same order), and
+/// the stored terms must not depend on the drive they were taken with.
+#[test]
+fn stored_unit_terms_recombine_to_the_direct_field_bit_for_bit() {
+    let (mut f, pts) = random_field(11);
+    let (g, _) = random_field(12);
+    let second: Vec<Activation> = (0..64)
+        .map(|t| {
+            let c = g.coefficient(t) / Acoustic::default().transducer.p_ref;
+            Activation {
+                amplitude: c.norm(),
+                phase: c.arg(),
+            }
+        })
+        .collect();
+    for r in pts {
+        let mut units = vec![[C64::new(0.0, 0.0); 10]; f.len()];
+        let direct = f.unit_terms_into(r, &mut units);
+        assert_eq!(direct, f.derivs(r));
+        assert_eq!(f.combine(&units), direct);
+        let first = f.clone();
+        f.set_activations(&second).unwrap();
+        assert_eq!(
+            f.combine(&units),
+            f.derivs(r),
+            "after a new drive, at {r:?}"
+        );
+        assert_ne!(f.derivs(r), first.derivs(r));
+        f = first;
+    }
+}

@@ -134,7 +134,10 @@ pub struct LevitationSpec {
     /// Pin every robot to the level nearest this height (m), whatever φ says.
     pub fixed_height: Option<f64>,
     pub controller: ControllerConfig,
+    /// Bead settings; its `dt` is replaced by the step chosen for the run ([`Levitator::new`]).
     pub bead: BeadConfig,
+    /// The scenario's largest bead step (s); `None`: [`auto_bead_dt`].
+    pub bead_dt: Option<f64>,
 }
 
 /// One height level: what it asks for and what is commanded.
@@ -163,6 +166,8 @@ pub struct LevelTable {
     /// The level every φ maps to, when the scenario pins the height.
     pub fixed: Option<usize>,
     pub notes: Vec<String>,
+    /// Highest natural frequency of the holdable traps (rad/s, any axis): what bounds the step.
+    pub omega_max: f64,
 }
 
 impl LevelTable {
@@ -248,6 +253,21 @@ impl LevelTable {
                     .collect()
             }
         };
+        let (f_max, at) = holdable
+            .iter()
+            .filter_map(|&k| Some((reports[k].frequency_hz?.into_iter().fold(0.0, f64::max), k)))
+            .fold((0.0, 0), |a, b| if b.0 > a.0 { b } else { a });
+        let omega_max = std::f64::consts::TAU * f_max;
+        if let Some(dt) = spec.bead_dt.filter(|&dt| omega_max * dt > MAX_OMEGA_DT) {
+            return Err(format!(
+                "bead_dt = {dt} s is too long for the stiffest trap ({f_max:.0} Hz at {:.0} mm): \
+                 ω·dt = {:.2}, where velocity Verlet needs < 2 to be stable and ≲ 0.3 to be \
+                 accurate; use at most {:.2e} s or leave bead_dt out to have it chosen",
+                heights[at] * 1e3,
+                omega_max * dt,
+                AUTO_OMEGA_DT / omega_max
+            ));
+        }
         let fixed = spec.fixed_height.map(|h| {
             (0..n)
                 .min_by(|&a, &b| (heights[a] - h).abs().total_cmp(&(heights[b] - h).abs()))
@@ -258,6 +278,7 @@ impl LevelTable {
             thresholds,
             notes,
             fixed,
+            omega_max,
         })
     }
 
@@ -323,6 +344,43 @@ pub struct Levitator {
     time_at_level: Vec<f64>,
 }
 
+/// Largest bead step chosen automatically, s.
+pub const MAX_AUTO_BEAD_DT: f64 = 2.5e-4;
+/// ω·dt of the stiffest trap that the automatic step allows: velocity Verlet's phase error is
+/// (ω·dt)²/24 ≈ 0.2 % of a period.
+pub const AUTO_OMEGA_DT: f64 = 0.2;
+/// ω·dt above which a scenario's own `bead_dt` is refused.
+pub const MAX_OMEGA_DT: f64 = 1.0;
+/// Steps per period of the highest vibration tone that the automatic step allows.
+pub const STEPS_PER_VIBRATION_PERIOD: f64 = 20.0;
+
+/// The bead step when the scenario gives none: at most [`MAX_AUTO_BEAD_DT`], ω_max·dt ≤
+/// [`AUTO_OMEGA_DT`] for the stiffest trap (ω_max rad/s), and [`STEPS_PER_VIBRATION_PERIOD`]
+/// steps per period of the floor's highest vibration tone. (tests/levitation.rs compares a run
+/// at this step with one at an eighth of it.)
+pub fn auto_bead_dt(omega_max: f64, floor: &Floor) -> f64 {
+    let mut dt = MAX_AUTO_BEAD_DT;
+    if omega_max > 0.0 {
+        dt = dt.min(AUTO_OMEGA_DT / omega_max);
+    }
+    if floor.vibration.rms > 0.0 && floor.vibration.f_hi > 0.0 {
+        dt = dt.min(1.0 / (STEPS_PER_VIBRATION_PERIOD * floor.vibration.f_hi));
+    }
+    dt
+}
+
+/// The bead settings with the largest step ≤ `config.dt` that divides the controller's update
+/// period, so that every phase update falls on a step boundary: a drive switched in mid-step
+/// would make the integration first order in the step.
+pub fn aligned_step(config: BeadConfig, update_rate: f64) -> BeadConfig {
+    let period = 1.0 / update_rate;
+    let n = (period / config.dt * (1.0 - 1e-9)).ceil().max(1.0);
+    BeadConfig {
+        dt: period / n,
+        ..config
+    }
+}
+
 /// The array's pose and rates at time t, for a step of robot motion and the floor.
 pub fn array_pose(
     motion: &StepMotion,
@@ -363,6 +421,7 @@ impl Levitator {
         seed: u64,
     ) -> Result<Self, String> {
         let mut controller = controller.clone();
+        controller.reseed(seed ^ 0x4e01_5e5e);
         let lv = &table.levels[level];
         controller
             .start_at(lv.commanded)
@@ -398,7 +457,15 @@ impl Levitator {
             &spec.model,
             &spec.particle,
             &activations,
-            spec.bead,
+            aligned_step(
+                BeadConfig {
+                    dt: spec
+                        .bead_dt
+                        .unwrap_or_else(|| auto_bead_dt(table.omega_max, floor)),
+                    ..spec.bead
+                },
+                controller.update_rate(),
+            ),
             state,
         )
         .map_err(|e| e.to_string())?;
@@ -500,17 +567,30 @@ impl Levitator {
         let t1 = motion.t0 + motion.dt;
         let vib = std::mem::take(&mut self.vib);
         let mount = self.mount;
-        let m = |t: f64| array_pose(motion, t, mount, floor, &vib);
+        // The bead step, the drop test, the controller and the error all ask for the pose at the
+        // same instants: one evaluation each.
+        let last = std::cell::Cell::new(None::<(f64, PoseState)>);
+        let m = |t: f64| match last.get() {
+            Some((tl, p)) if tl == t => p,
+            _ => {
+                let p = array_pose(motion, t, mount, floor, &vib);
+                last.set(Some((t, p)));
+                p
+            }
+        };
         let dt = self.bead.config.dt;
         let mut result = Ok(());
         while self.bead.state.t + 0.5 * dt < t1 {
             let t = self.bead.state.t;
             let h = self.bead.position_in_array(&m).z;
-            match self.controller.update(t, Some(h)) {
+            // Steps divide the update period (`aligned_step`): an update due within half a step
+            // is applied at this step boundary, which is where it falls up to rounding.
+            match self.controller.update(t + 0.5 * dt, Some(h)) {
                 Ok(Some(u)) => {
-                    // The capture region follows the moving trap, not the final equilibrium.
+                    // The capture region follows the moving trap: the equilibrium of the focus
+                    // where it is now, not of the level it is heading for.
                     let c = &self.controller;
-                    self.bead.capture_centre[2] = c.focus_z() - c.focus_offset(c.command());
+                    self.bead.capture_centre[2] = c.equilibrium_for_focus(c.focus_z());
                     self.activations = u.activations;
                     if self.drive_scale < 1.0 {
                         for a in &mut self.activations {

@@ -94,8 +94,9 @@ pub struct LevitationSection {
     pub max_focus_step: f64,
     /// Height-sensor noise (m, standard deviation).
     pub height_noise: f64,
-    /// Bead integration step (s).
-    pub bead_dt: f64,
+    /// Largest bead integration step (s); absent: chosen from the stiffest trap and the floor's
+    /// vibration (`levitation::auto_bead_dt`).
+    pub bead_dt: Option<f64>,
     /// Evaluate the radiation force exactly at every step instead of the cached lattice.
     pub exact_force: bool,
     /// Pin the display to the level nearest this height (m), whatever φ says (tests, sweeps).
@@ -118,7 +119,7 @@ impl Default for LevitationSection {
             update_rate_hz: 1300.0,
             max_focus_step: 1e-4,
             height_noise: 2e-4,
-            bead_dt: 1e-4,
+            bead_dt: None,
             exact_force: false,
             fixed_height: None,
         }
@@ -874,7 +875,7 @@ fn resolve_levitation(
         ("mount_height", l.mount_height),
         ("update_rate_hz", l.update_rate_hz),
         ("max_focus_step", l.max_focus_step),
-        ("bead_dt", l.bead_dt),
+        ("bead_dt", l.bead_dt.unwrap_or(1e-4)),
     ] {
         if !(v.is_finite() && v > 0.0) {
             return Err(bad(name, format!("expected a finite number > 0, got {v}")));
@@ -886,13 +887,10 @@ fn resolve_levitation(
             format!("expected a finite number ≥ 0, got {}", l.height_noise),
         ));
     }
-    if l.bead_dt > 2e-3 {
+    if let Some(dt) = l.bead_dt.filter(|&dt| dt > 2e-3) {
         return Err(bad(
             "bead_dt",
-            format!(
-                "expected at most 2 ms (trap periods are ~10 ms), got {}",
-                l.bead_dt
-            ),
+            format!("expected at most 2 ms (trap periods are ~10 ms), got {dt}"),
         ));
     }
     if let Some(h) = l.fixed_height {
@@ -910,7 +908,6 @@ fn resolve_levitation(
         ));
     }
     let mut bead = BeadConfig::for_model(&model);
-    bead.dt = l.bead_dt;
     if l.exact_force {
         bead.force_eval = ForceEval::Exact;
     }
@@ -932,6 +929,7 @@ fn resolve_levitation(
         fixed_height: l.fixed_height,
         controller,
         bead,
+        bead_dt: l.bead_dt,
     }))
 }
 

@@ -210,7 +210,7 @@ pub struct CellResult {
     pub time_to_drop: Option<f64>,
     pub drop_cause: String,
     /// Largest distance of the bead from its trap centre (m): lateral from the board's axis and
-    /// vertical from the current focus less the start's sag.
+    /// vertical from the equilibrium of the current focus (telemetry `trap_h`).
     pub max_dev_trap: f64,
     /// Largest |target − actual| height (m) over the run (the fidelity's max error).
     pub max_dev_target: f64,
@@ -698,19 +698,17 @@ impl Sweep {
             .into_iter()
             .filter(|row| row.robot == r.id)
             .collect();
-        let mut sag = None;
         for row in &rows {
             res.max_speed = res.max_speed.max(row.v.abs());
             res.max_acc = res.max_acc.max(row.acc.abs());
             res.max_turn = res.max_turn.max(row.w.abs());
-            if let (Some(bx), Some(by), Some(h), Some(fz)) =
-                (row.bead_x, row.bead_y, row.bead_h, row.focus_z)
+            if let (Some(bx), Some(by), Some(h), Some(th)) =
+                (row.bead_x, row.bead_y, row.bead_h, row.trap_h)
             {
-                let s = *sag.get_or_insert(fz - h);
                 let (sn, cs) = row.theta.sin_cos();
                 let cx = row.x + cs * centre[0] - sn * centre[1];
                 let cy = row.y + sn * centre[0] + cs * centre[1];
-                let d = ((bx - cx).powi(2) + (by - cy).powi(2) + (h - (fz - s)).powi(2)).sqrt();
+                let d = ((bx - cx).powi(2) + (by - cy).powi(2) + (h - th).powi(2)).sqrt();
                 res.max_dev_trap = res.max_dev_trap.max(d);
             }
         }

@@ -41,8 +41,9 @@ pub struct TelemetryRow {
     pub contacts: u32,
     /// Levitation columns (empty when levitation is off): bead world position (m), its height
     /// above the board (empty once dropped), the height φ at the true pose asks for, the
-    /// controller's command, the level (1–n), the focus height, the trap margin, the peak probe
-    /// pressure (Pa) and the supervisor's flags.
+    /// controller's command, the level (1–n), the focus height, the trap's equilibrium height
+    /// for that focus (where the bead should sit, also while the focus moves), the trap margin,
+    /// the peak probe pressure (Pa) and the supervisor's flags.
     pub bead_x: Option<f64>,
     pub bead_y: Option<f64>,
     pub bead_z: Option<f64>,
@@ -51,6 +52,7 @@ pub struct TelemetryRow {
     pub cmd_h: Option<f64>,
     pub level: Option<usize>,
     pub focus_z: Option<f64>,
+    pub trap_h: Option<f64>,
     pub margin: Option<f64>,
     pub pressure: Option<f64>,
     pub flags: Option<String>,

@@ -323,6 +323,8 @@ pub struct LevitationSummary {
     /// Smallest trap margin seen at a policy step (1 − demand/hold).
     pub min_margin: f64,
     pub interventions: u32,
+    /// The bead's integration step (s), as chosen for the run.
+    pub bead_dt: f64,
 }
 
 /// Splits a joined polyline at the given waypoint positions, in order: the legs of a plan.
@@ -850,6 +852,10 @@ impl<'m> Twin<'m> {
                         row.cmd_h = Some(lev.controller.command());
                         row.level = Some(lev.level + 1);
                         row.focus_z = Some(lev.controller.focus_z());
+                        row.trap_h = Some(
+                            lev.controller
+                                .equilibrium_for_focus(lev.controller.focus_z()),
+                        );
                         row.margin = margins[i].is_finite().then_some(margins[i]);
                         row.pressure = Some(pressure[i]);
                         row.flags = Some(flags[i].code());
@@ -912,6 +918,7 @@ impl<'m> Twin<'m> {
                             peak_pressure: peak_pressure[i],
                             min_margin: min_margin[i],
                             interventions: interventions[i],
+                            bead_dt: lev.bead.config.dt,
                         }
                     }),
                 }

@@ -219,10 +219,21 @@ pub fn print_summary(s: &RunSummary) {
         );
         if let Some(l) = &r.levitation {
             match &l.dropped {
-                None => println!("    bead ({} on {}): held the whole run", l.bead, l.board),
+                None => println!(
+                    "    bead ({} on {}, step {:.3} ms): held the whole run",
+                    l.bead,
+                    l.board,
+                    l.bead_dt * 1e3
+                ),
                 Some(d) => println!(
-                    "    bead ({} on {}): DROPPED at {:.3} s at ({:.2}, {:.2}): {:?}",
-                    l.bead, l.board, d.t, d.at[0], d.at[1], d.cause
+                    "    bead ({} on {}, step {:.3} ms): DROPPED at {:.3} s at ({:.2}, {:.2}): {:?}",
+                    l.bead,
+                    l.board,
+                    l.bead_dt * 1e3,
+                    d.t,
+                    d.at[0],
+                    d.at[1],
+                    d.cause
                 ),
             }
             let f = &l.fidelity;
