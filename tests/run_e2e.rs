@@ -546,17 +546,18 @@ fn trials_are_reproducible_and_independent_of_the_thread_count() {
 // The two-robot scenario of scenarios/.
 
 #[test]
-fn crossing_routes_scenario_runs_and_exercises_the_collision_machinery() {
+fn crossing_routes_scenario_gives_way_and_no_body_enters_another() {
     let run = run_file(&workspace().join("scenarios/crossing-routes.toml"), &[]);
     let robots = run.summary["robots"].as_array().unwrap();
     assert_eq!(robots.len(), 2);
-    // The scenario's comment documents what the baseline does (they meet and stay stuck, one
-    // robot collision each). Not pinned here, so a policy that avoids the other robot passes;
-    // what must hold is that both sides count the same contacts, each counted one has its
-    // event, and neither body enters the other or the sea.
+    // The follower gives way at the crossing (tb3_1 has the right of way), so both reach their
+    // cities without touching (the scenario's comment); and whatever a policy does, both sides
+    // count the same contacts, each counted one has its event, and neither body enters the
+    // other or the sea.
+    assert_eq!(run.summary["success"], true, "{}", run.summary);
     let c1 = run.robot("tb3_1")["robot_collisions"].as_u64().unwrap();
     let c2 = run.robot("tb3_2")["robot_collisions"].as_u64().unwrap();
-    assert_eq!(c1, c2);
+    assert_eq!((c1, c2), (0, 0));
     for id in ["tb3_1", "tb3_2"] {
         assert_eq!(run.robot(id)["coast_collisions"], 0);
         let counted = run

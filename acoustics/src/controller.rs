@@ -23,6 +23,7 @@
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::board::Board;
@@ -155,16 +156,18 @@ impl AcousticController {
             Some(cap) => config.update_rate_hz.min(cap),
             None => config.update_rate_hz,
         };
-        let mut planner = TrapModel::new(board, model, particle, config.signature)?;
+        let planner = TrapModel::new(board, model, particle, config.signature)?;
         let [lo, hi] = config.table_range;
-        let mut table = Vec::new();
         let n = ((hi - lo) / config.table_step).round().max(0.0) as usize;
-        for i in 0..=n {
-            let h = lo + i as f64 * config.table_step;
-            if let Ok((trap, _eq)) = planner.plan(h) {
-                table.push((h, trap.focus[2] - h));
-            }
-        }
+        // Heights are planned independently: in parallel, collected in order.
+        let table: Vec<(f64, f64)> = (0..=n)
+            .into_par_iter()
+            .filter_map(|i| {
+                let h = lo + i as f64 * config.table_step;
+                let (trap, _eq) = planner.clone().plan(h).ok()?;
+                Some((h, trap.focus[2] - h))
+            })
+            .collect();
         if table.is_empty() {
             return Err(AcousticsError::NoSolution(
                 "no height in the table range can be held".into(),

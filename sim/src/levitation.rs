@@ -13,6 +13,7 @@ use acoustics::{
 use nalgebra::{UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use robots::StepMotion;
 use serde::{Deserialize, Serialize};
 
@@ -173,7 +174,7 @@ pub struct LevelTable {
 impl LevelTable {
     /// Heights 1..n cm from 1 to 10 cm, judged by the trap planner; `None` if nothing holds.
     pub fn build(spec: &LevitationSpec, map: &FloorMap, field: &str) -> Result<Self, String> {
-        let mut planner = TrapModel::new(
+        let planner = TrapModel::new(
             spec.board.clone(),
             spec.model,
             spec.particle,
@@ -184,9 +185,10 @@ impl LevelTable {
         let heights: Vec<f64> = (0..n)
             .map(|k| 0.01 + 0.09 * k as f64 / (n.max(2) - 1) as f64)
             .collect();
+        // Heights are judged independently: in parallel, collected in order.
         let reports: Vec<HeightReport> = heights
-            .iter()
-            .map(|&h| planner.report(h).map_err(|e| e.to_string()))
+            .par_iter()
+            .map(|&h| planner.clone().report(h).map_err(|e| e.to_string()))
             .collect::<Result<_, _>>()?;
         let holdable: Vec<usize> = (0..n).filter(|&k| reports[k].holdable).collect();
         if holdable.is_empty() {

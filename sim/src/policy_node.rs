@@ -192,6 +192,24 @@ impl WaypointFollower {
     }
 }
 
+/// Right of way among robots following paths: robots listed earlier in the scenario have it.
+/// A robot waits (zero twist) while a robot with the right of way is within `reach` of it
+/// (centre to centre, m) and ahead of it (within ±90° of its heading), so two paths that cross
+/// are passed one robot at a time. `with_right_of_way`: those robots' poses as the tracker
+/// reports them. Head-on on one corridor it cannot help (the robot with the right of way still
+/// meets the one waiting): that needs a policy that plans around robots.
+pub fn give_way(cmd: Twist, me: Pose2, with_right_of_way: &[Pose2], reach: f64) -> Twist {
+    let blocked = with_right_of_way.iter().any(|o| {
+        let (dx, dy) = (o.x - me.x, o.y - me.y);
+        dx.hypot(dy) < reach && dx * me.theta.cos() + dy * me.theta.sin() > 1e-9
+    });
+    if blocked {
+        Twist::default()
+    } else {
+        cmd
+    }
+}
+
 /// Plays timed [t, v, ω] commands: each holds from its time until the next one's.
 #[derive(Debug, Clone)]
 pub struct ScriptPlayer {
@@ -224,6 +242,26 @@ impl ScriptPlayer {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_robot_gives_way_only_to_one_ahead_and_within_reach() {
+        let go = Twist { v: 0.2, w: 0.1 };
+        let me = Pose2::new(1.0, 1.0, std::f64::consts::FRAC_PI_2); // facing +y
+        let wait = |o: Pose2| give_way(go, me, &[o], 0.5);
+        assert_eq!(
+            wait(Pose2::new(1.2, 1.3, 0.0)),
+            Twist::default(),
+            "ahead, 0.36 m"
+        );
+        assert_eq!(wait(Pose2::new(1.0, 0.7, 0.0)), go, "behind");
+        assert_eq!(wait(Pose2::new(1.0, 1.6, 0.0)), go, "ahead but 0.6 m away");
+        assert_eq!(wait(Pose2::new(1.45, 1.0, 0.0)), go, "abeam is not ahead");
+        assert_eq!(
+            give_way(go, me, &[], 0.5),
+            go,
+            "nobody has the right of way"
+        );
+    }
 
     #[test]
     fn follower_heads_for_the_path_and_turns_in_place_when_facing_away() {

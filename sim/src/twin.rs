@@ -10,7 +10,7 @@ use crate::planner::{
     plan_coverage, plan_route_with, Budget, CoverageConfig, CoveragePlan, CoverageProblem,
     CoverageRobot, PlannerConfig, RoutePlan,
 };
-use crate::policy_node::{estimate_pose, FollowerConfig, ScriptPlayer, WaypointFollower};
+use crate::policy_node::{estimate_pose, give_way, FollowerConfig, ScriptPlayer, WaypointFollower};
 use crate::safety_supervisor::{self, Flags};
 use crate::scenario::{Scenario, TaskKind, Waypoint};
 use crate::telemetry_logger::{Event, TelemetryRow};
@@ -138,6 +138,11 @@ pub struct RunOutput {
     pub coverage: Coverage,
     pub plans: Vec<Option<RoutePlan>>,
 }
+
+/// A robot following a path waits while one with the right of way, still under way, is ahead of
+/// it and closer than both bodies plus this (m): room to brake and for the other to pass
+/// ([`give_way`]). A robot that has finished its task is parked, not yielded to.
+pub const GIVE_WAY_GAP: f64 = 0.3;
 
 enum Controller {
     Follower(WaypointFollower),
@@ -541,6 +546,11 @@ impl<'m> Twin<'m> {
             .layer(&sc.field)
             .unwrap_or_else(|| self.map.population());
         let n = sc.robots.len();
+        let max_radius = sc
+            .robots
+            .iter()
+            .map(|r| r.profile.footprint_radius)
+            .fold(0.0, f64::max);
         let mut covered = vec![false; self.map.grid.cols() * self.map.grid.rows()];
         let mut referee: Vec<Vec<WaypointResult>> = self
             .routes
@@ -633,8 +643,16 @@ impl<'m> Twin<'m> {
             let t = world.time();
             // The policy fires at k / policy_hz, on the first base step at or after that time.
             if t + 1e-9 >= policy_k as f64 / sc.rates.policy_hz {
+                // Robots still under way, as the tracker sees them (right of way in order).
+                let moving: Vec<Option<Pose2>> = (0..n)
+                    .map(|i| (!controllers[i].done(t)).then(|| estimate_pose(&world.robot(i))))
+                    .collect();
                 for (i, c) in controllers.iter_mut().enumerate() {
                     let mut cmd = c.decide(&world.robot(i));
+                    if let (Controller::Follower(_), Some(me)) = (&*c, moving[i]) {
+                        let ahead: Vec<Pose2> = moving[..i].iter().flatten().copied().collect();
+                        cmd = give_way(cmd, me, &ahead, 2.0 * max_radius + GIVE_WAY_GAP);
+                    }
                     if let (Some(ls), Some(lev)) =
                         (lev_setup, levs[i].as_ref().filter(|l| l.dropped.is_none()))
                     {
