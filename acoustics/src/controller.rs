@@ -17,8 +17,9 @@
 //!   and with a dead band wider than a stair, the bead held at rest stays put
 //!   (tests/controller.rs measures both designs).
 //! - Anti-windup: the correction integrates only while the focus holds still, from three filter
-//!   time constants after its last move (the bead and the filter lag a moving trap; integrating
-//!   that lag would push the focus off when the move ends).
+//!   time constants after its last move and after the first measurement (the bead and the
+//!   filter lag a moving trap, and the filter starts from one noisy reading; integrating either
+//!   would push the focus off).
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -100,6 +101,9 @@ pub struct AcousticController {
     rate: f64,
     /// (height, focus − height) for heights that can be held.
     table: Vec<(f64, f64)>,
+    /// (focus, equilibrium of the quantised trap there) for the same heights: the board emits
+    /// quantised phases, whose equilibrium sits a few tens of µm off the planned height.
+    equilibria: Vec<(f64, f64)>,
     command: f64,
     focus_z: f64,
     correction: f64,
@@ -160,14 +164,16 @@ impl AcousticController {
         let [lo, hi] = config.table_range;
         let n = ((hi - lo) / config.table_step).round().max(0.0) as usize;
         // Heights are planned independently: in parallel, collected in order.
-        let table: Vec<(f64, f64)> = (0..=n)
+        let planned: Vec<(f64, f64, f64)> = (0..=n)
             .into_par_iter()
             .filter_map(|i| {
                 let h = lo + i as f64 * config.table_step;
-                let (trap, _eq) = planner.clone().plan(h).ok()?;
-                Some((h, trap.focus[2] - h))
+                let (trap, eq) = planner.clone().plan(h).ok()?;
+                Some((h, trap.focus[2], eq))
             })
             .collect();
+        let table: Vec<(f64, f64)> = planned.iter().map(|&(h, f, _)| (h, f - h)).collect();
+        let equilibria: Vec<(f64, f64)> = planned.iter().map(|&(_, f, eq)| (f, eq)).collect();
         if table.is_empty() {
             return Err(AcousticsError::NoSolution(
                 "no height in the table range can be held".into(),
@@ -181,6 +187,7 @@ impl AcousticController {
             config,
             rate,
             table,
+            equilibria,
             correction: 0.0,
             filtered: None,
             last_move_t: f64::NEG_INFINITY,
@@ -217,22 +224,24 @@ impl AcousticController {
         self.rng = ChaCha8Rng::seed_from_u64(seed);
     }
 
-    /// The bead height whose trap has its focus at `focus_z`: the inverse of h ↦ h + offset(h)
-    /// on the planner's table (increasing in h), linear between entries and beyond the ends.
-    /// Where a bead sits in a trap whose focus is still moving between levels.
+    /// Where the bead sits in the trap the board emits with its focus at `focus_z`: the
+    /// quantised trap's equilibrium, interpolated over the planner's table (increasing in the
+    /// focus), linear between entries and beyond the ends. Where a bead should be while the
+    /// focus moves between levels, too. Assumes full drive (a drive scaled down by the safety
+    /// supervisor's pressure cap holds the bead a little lower).
     pub fn equilibrium_for_focus(&self, focus_z: f64) -> f64 {
-        let t = &self.table;
-        let f = |i: usize| t[i].0 + t[i].1;
-        if t.len() == 1 || focus_z <= f(0) {
-            return focus_z - t[0].1;
+        let t = &self.equilibria;
+        let last = t.len() - 1;
+        if last == 0 || focus_z <= t[0].0 {
+            return t[0].1 + (focus_z - t[0].0);
         }
-        for i in 1..t.len() {
-            if focus_z <= f(i) {
-                let s = (focus_z - f(i - 1)) / (f(i) - f(i - 1));
-                return t[i - 1].0 + s * (t[i].0 - t[i - 1].0);
+        for i in 1..=last {
+            if focus_z <= t[i].0 {
+                let s = (focus_z - t[i - 1].0) / (t[i].0 - t[i - 1].0);
+                return t[i - 1].1 + s * (t[i].1 - t[i - 1].1);
             }
         }
-        focus_z - t[t.len() - 1].1
+        t[last].1 + (focus_z - t[last].0)
     }
 
     /// Whether the planner found `h` holdable (within the tabulated range).
@@ -319,7 +328,14 @@ impl AcousticController {
             } else {
                 1.0
             };
-            let f = self.filtered.map_or(hm, |f| f + a * (hm - f));
+            let f = match self.filtered {
+                Some(f) => f + a * (hm - f),
+                None => {
+                    // The filter starts from one noisy reading: let it settle before integrating.
+                    self.last_move_t = t;
+                    hm
+                }
+            };
             self.filtered = Some(f);
             if t - self.last_move_t >= 3.0 * tau {
                 let e = self.command - f;

@@ -332,7 +332,7 @@ pub struct Levitator {
     board: Board,
     model: Acoustic,
     mount: f64,
-    vib: Vec<(f64, f64, f64)>,
+    vib: Shake,
     pub level: usize,
     pub dropped: Option<DropRecord>,
     /// Latest emitted activations (for the supervisor and the log).
@@ -383,23 +383,55 @@ pub fn aligned_step(config: BeadConfig, update_rate: f64) -> BeadConfig {
     }
 }
 
+/// Seconds over which the base's vibration fades in (raised cosine) from the bead's release.
+pub const VIBRATION_RAMP_S: f64 = 0.5;
+
+/// The base's vertical vibration: tones (amplitude m, ω rad/s, phase rad), faded in over
+/// [`VIBRATION_RAMP_S`] from `start`. Without the fade the bead, released at rest in its trap,
+/// would start with the board's vibration velocity (0.9 m/s for 1 mm RMS at 100 Hz): a kick
+/// that no steadily vibrating base gives.
+#[derive(Debug, Clone, Default)]
+pub struct Shake {
+    pub tones: Vec<(f64, f64, f64)>,
+    pub start: f64,
+}
+
+impl Shake {
+    /// Vertical displacement (m) and rate (m/s) at `t`.
+    pub fn at(&self, t: f64) -> (f64, f64) {
+        if self.tones.is_empty() {
+            return (0.0, 0.0);
+        }
+        let u = ((t - self.start) / VIBRATION_RAMP_S).clamp(0.0, 1.0);
+        let env = 0.5 * (1.0 - (std::f64::consts::PI * u).cos());
+        let env_rate = if u < 1.0 {
+            0.5 * std::f64::consts::PI / VIBRATION_RAMP_S * (std::f64::consts::PI * u).sin()
+        } else {
+            0.0
+        };
+        let (mut z, mut zr) = (0.0, 0.0);
+        for &(a, w, ph) in &self.tones {
+            let (sn, cs) = (w * t + ph).sin_cos();
+            z += a * sn;
+            zr += a * w * cs;
+        }
+        (env * z, env * zr + env_rate * z)
+    }
+}
+
 /// The array's pose and rates at time t, for a step of robot motion and the floor.
 pub fn array_pose(
     motion: &StepMotion,
     t: f64,
     mount: f64,
     floor: &Floor,
-    vib: &[(f64, f64, f64)],
+    vib: &Shake,
 ) -> PoseState {
     let p = motion.pose_at(t);
     let v = motion.velocity_at(t);
     let (s, c) = p.theta.sin_cos();
     let lift = |q: [f64; 2]| floor.bumps.iter().map(|b| b.lift(q)).sum::<f64>();
-    let shake: f64 = vib.iter().map(|&(a, w, ph)| a * (w * t + ph).sin()).sum();
-    let shake_rate: f64 = vib
-        .iter()
-        .map(|&(a, w, ph)| a * w * (w * t + ph).cos())
-        .sum();
+    let (shake, shake_rate) = vib.at(t);
     // Vertical rate of the bump lift along the direction of travel (central difference, 1 mm).
     let h = 1e-3;
     let dz_ds = (lift([p.x + h * c, p.y + h * s]) - lift([p.x - h * c, p.y - h * s])) / (2.0 * h);
@@ -436,7 +468,7 @@ impl Levitator {
         let vb = &floor.vibration;
         let n = vb.tones.max(1);
         let amp = vb.rms * (2.0 / n as f64).sqrt();
-        let vib: Vec<(f64, f64, f64)> = if vb.rms > 0.0 {
+        let tones: Vec<(f64, f64, f64)> = if vb.rms > 0.0 {
             (0..n)
                 .map(|k| {
                     let f = vb.f_lo + (vb.f_hi - vb.f_lo) * (k as f64 + 0.5) / n as f64;
@@ -449,6 +481,10 @@ impl Levitator {
                 .collect()
         } else {
             Vec::new()
+        };
+        let vib = Shake {
+            tones,
+            start: start.t0,
         };
         let c = spec.board.centre();
         let eq = lv.report.equilibrium_z.unwrap_or(lv.commanded);
