@@ -211,6 +211,14 @@ fn bench(c: &mut Criterion) {
     g.bench_function("field_derivs_64", |b| {
         b.iter(|| black_box(s.trap.field.derivs(black_box([0.0005, 0.0, s.eq]))))
     });
+    // What the force cache pays per node after a new drive: the stored unit terms recombined.
+    let mut units = vec![[C64::new(0.0, 0.0); 10]; s.trap.field.len()];
+    s.trap
+        .field
+        .unit_terms_into([0.0005, 0.0, s.eq], &mut units);
+    g.bench_function("field_combine_64", |b| {
+        b.iter(|| black_box(s.trap.field.combine(black_box(&units))))
+    });
     for integ in [Integrator::VelocityVerlet, Integrator::Rk4] {
         for (name, exact) in [("exact", true), ("fast", false)] {
             let mut cfg = BeadConfig::for_model(&s.model);

@@ -126,8 +126,8 @@ pub const UNIT_TERMS: usize = 10;
 /// One transducer's unit-drive field at a point: f = D(θ)·exp(ikd)/d, ∇f, Hessian of f.
 pub type UnitTerms = [C64; UNIT_TERMS];
 
-/// acc += cf · u, term by term (the one accumulation every evaluation path uses, so that they
-/// agree to the bit).
+/// acc += cf · u, term by term: the accumulation of the direct paths ([`ArrayField::combine`]
+/// does the same products and sums two lanes at a time), so that all agree to the bit.
 #[inline(always)]
 fn accumulate(acc: &mut [C64; UNIT_TERMS], cf: C64, u: &UnitTerms) {
     for (a, x) in acc.iter_mut().zip(u) {
@@ -448,8 +448,8 @@ impl ArrayField {
     /// Writes every transducer's unit-drive terms at `r` into `out` (transducer-major,
     /// [`UNIT_TERMS`] each: f, ∇f, Hessian in [`SYM`] order) and returns the field of the current
     /// drive there, bit for bit what [`ArrayField::derivs`] gives. The terms do not depend on the
-    /// drive: [`ArrayField::combine`] turns them into the field of any later drive at ~1/8 of the
-    /// cost of a direct evaluation.
+    /// drive: [`ArrayField::combine`] turns them into the field of any later drive for ~1/15 of
+    /// the cost of a direct evaluation (benches/bead.rs).
     pub fn unit_terms_into(&self, r: [f64; 3], out: &mut [UnitTerms]) -> FieldDerivs {
         debug_assert_eq!(out.len(), self.pos.len());
         let mut acc = [C64::new(0.0, 0.0); UNIT_TERMS];

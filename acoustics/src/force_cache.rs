@@ -23,8 +23,9 @@
 //! the Hessian) of each transducer at a node do not depend on it. Nodes keep them (up to
 //! `memo_bytes`), so after a new drive ([`ForceCache::invalidate`]) a node is brought up to date
 //! by recombining its stored terms with the new coefficients — the same sums in the same order
-//! as the direct evaluation, so the same bits, at a fraction of the cost (no sqrt, sin_cos or
-//! directivity) — and only when a cell that needs it is entered.
+//! as the direct evaluation, so the same bits, for ~1/15 of the cost (no sqrt, sin_cos or
+//! directivity; `cargo bench -p acoustics --bench bead`: field_combine_64 0.33 µs against
+//! field_derivs_64 5.2 µs) — and only when a cell that needs it is entered.
 
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
