@@ -300,7 +300,7 @@ fn heights_beside(gap: Option<f64>) -> Vec<f64> {
         format!("[[robots]]\nid = \"b\"\nstart_pose = [1.75, {}, 0.0]\nscript = [[0.0, 0.0, 0.001], [1.0, 0.0, 0.0]]\n", 0.95 + g)
     });
     let out = run(&scenario(&format!(
-        "duration = 1.5\n[task]\nkind = \"script\"\n[[robots]]\nid = \"a\"\n{START}\nscript = [[0.0, 0.0, 0.001], [1.0, 0.0, 0.0]]\n{other}[levitation]\nfixed_height = 0.03\n"
+        "duration = 1.5\n[task]\nkind = \"script\"\n[[robots]]\nid = \"a\"\n{START}\nscript = [[0.0, 0.0, 0.001], [1.0, 0.0, 0.0]]\n{other}[levitation]\nfixed_height = 0.03\nneighbour_range = 0.3\n"
     )));
     out.telemetry
         .iter()
@@ -311,11 +311,12 @@ fn heights_beside(gap: Option<f64>) -> Vec<f64> {
 
 #[test]
 fn a_bead_feels_the_boards_of_robots_within_range_and_only_those() {
+    // With `neighbour_range = 0.3`: boards add in full within 0.3 m, fade out by 0.45 m.
     let alone = heights_beside(None);
     // 0.25 m apart (bodies 5 cm apart): b's board adds to a's field.
     let near = heights_beside(Some(0.25));
-    // 0.7 m apart: beyond NEIGHBOUR_RANGE (0.6 m), a's bead is exactly as if alone.
-    let far = heights_beside(Some(0.7));
+    // 0.5 m apart: beyond 1.5 × the range, a's bead is exactly as if alone.
+    let far = heights_beside(Some(0.5));
     assert_eq!(alone.len(), near.len());
     assert_eq!(alone, far, "a board out of range must change nothing");
     let diff = alone

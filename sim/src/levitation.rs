@@ -134,6 +134,8 @@ pub struct LevitationSpec {
     pub mapping: HeightMapping,
     /// Pin every robot to the level nearest this height (m), whatever φ says.
     pub fixed_height: Option<f64>,
+    /// Boards within this (m) add their fields in full ([`neighbour_weight`]).
+    pub neighbour_range: f64,
     pub controller: ControllerConfig,
     /// Bead settings; its `dt` is replaced by the step chosen for the run ([`Levitator::new`]).
     pub bead: BeadConfig,
@@ -316,14 +318,29 @@ pub struct Fidelity {
 /// Another board near a bead, in that bead's array frame.
 #[derive(Debug, Clone)]
 pub struct Neighbour {
+    /// Transducer positions at the start and at the end of the step (the bead's array frame
+    /// then), and normals at the end.
+    pub positions_start: Vec<[f64; 3]>,
     pub positions: Vec<[f64; 3]>,
     pub normals: Vec<[f64; 3]>,
+    /// Its drive, amplitudes scaled by [`neighbour_weight`].
     pub activations: Vec<Activation>,
 }
 
-/// Boards whose centres are closer than this (m) add their field to each other's beads; beyond
-/// it the far field of an 8×8 board is a few Pa against kPa in the trap.
-pub const NEIGHBOUR_RANGE: f64 = 0.6;
+/// How much of another board's field a bead feels, by centre distance `d`: all of it within
+/// `range`, none beyond 1.5·`range`, a raised cosine between. The far field of an 8×8 board
+/// falls only as 1/d (sideways, along its twin-trap axis: 51 Pa at 0.22 m, 12 at 0.6, 5.6 at
+/// 1 m, against kPa in the trap), and a field switched on at once kicks a 4 cm bead by up to a
+/// millimetre; faded in over 0.5·range it does not.
+pub fn neighbour_weight(d: f64, range: f64) -> f64 {
+    let u = ((d - range) / (0.5 * range)).clamp(0.0, 1.0);
+    0.5 * (1.0 + (std::f64::consts::PI * u).cos())
+}
+
+/// Seconds between refreshes of the neighbours' positions within a step (linear between the
+/// step's ends): a board passing at 0.22 m/s turns its field's phase at the bead by k·v·Δt,
+/// 0.3 rad in 2 ms, where holding it for the whole 10 ms step would jump 1.6 rad at a time.
+pub const NEIGHBOUR_REFRESH_S: f64 = 2e-3;
 
 /// One robot's board, controller and bead during a run.
 pub struct Levitator {
@@ -396,19 +413,26 @@ pub struct Shake {
     pub start: f64,
 }
 
+/// The fade-in of disturbances from a bead's release `since` seconds ago: a raised cosine over
+/// [`VIBRATION_RAMP_S`], and its rate (1/s). The beads start at rest in their own traps; a
+/// vibration or a neighbour's field present in full from the first step would kick them.
+pub fn fade_in(since: f64) -> (f64, f64) {
+    let u = (since / VIBRATION_RAMP_S).clamp(0.0, 1.0);
+    let rate = if u < 1.0 {
+        0.5 * std::f64::consts::PI / VIBRATION_RAMP_S * (std::f64::consts::PI * u).sin()
+    } else {
+        0.0
+    };
+    (0.5 * (1.0 - (std::f64::consts::PI * u).cos()), rate)
+}
+
 impl Shake {
     /// Vertical displacement (m) and rate (m/s) at `t`.
     pub fn at(&self, t: f64) -> (f64, f64) {
         if self.tones.is_empty() {
             return (0.0, 0.0);
         }
-        let u = ((t - self.start) / VIBRATION_RAMP_S).clamp(0.0, 1.0);
-        let env = 0.5 * (1.0 - (std::f64::consts::PI * u).cos());
-        let env_rate = if u < 1.0 {
-            0.5 * std::f64::consts::PI / VIBRATION_RAMP_S * (std::f64::consts::PI * u).sin()
-        } else {
-            0.0
-        };
+        let (env, env_rate) = fade_in(t - self.start);
         let (mut z, mut zr) = (0.0, 0.0);
         for &(a, w, ph) in &self.tones {
             let (sn, cs) = (w * t + ph).sin_cos();
@@ -532,24 +556,45 @@ impl Levitator {
         array_pose(motion, t, self.mount, floor, &self.vib)
     }
 
-    /// This board as another robot's bead sees it: transducer positions and normals in the
-    /// other array's frame (`theirs`) when this array is at `mine`, with this board's drive.
-    pub fn as_neighbour(&self, mine: &PoseState, theirs: &PoseState) -> Neighbour {
-        let (positions, normals) = self
-            .board
-            .transducers
-            .iter()
-            .map(|tr| {
-                let p = theirs.to_array(mine.to_world(Vector3::from(tr.position)));
-                let n =
-                    theirs.orientation.inverse() * (mine.orientation * Vector3::from(tr.normal));
-                ([p.x, p.y, p.z], [n.x, n.y, n.z])
-            })
-            .unzip();
+    /// This board as another robot's bead sees it over a step: transducer positions in the
+    /// other array's frame at the step's start (`mine0`, `theirs0`) and end (`mine1`,
+    /// `theirs1`), normals at the end, and this board's drive scaled by `weight`.
+    pub fn as_neighbour(
+        &self,
+        (mine0, theirs0): (&PoseState, &PoseState),
+        (mine1, theirs1): (&PoseState, &PoseState),
+        weight: f64,
+    ) -> Neighbour {
+        let seen = |mine: &PoseState, theirs: &PoseState, r: [f64; 3]| {
+            let p = theirs.to_array(mine.to_world(Vector3::from(r)));
+            [p.x, p.y, p.z]
+        };
+        let tr = &self.board.transducers;
         Neighbour {
-            positions,
-            normals,
-            activations: self.activations.clone(),
+            positions_start: tr
+                .iter()
+                .map(|t| seen(mine0, theirs0, t.position))
+                .collect(),
+            positions: tr
+                .iter()
+                .map(|t| seen(mine1, theirs1, t.position))
+                .collect(),
+            normals: tr
+                .iter()
+                .map(|t| {
+                    let n = theirs1.orientation.inverse()
+                        * (mine1.orientation * Vector3::from(t.normal));
+                    [n.x, n.y, n.z]
+                })
+                .collect(),
+            activations: self
+                .activations
+                .iter()
+                .map(|a| Activation {
+                    amplitude: a.amplitude * weight,
+                    phase: a.phase,
+                })
+                .collect(),
         }
     }
 
@@ -589,19 +634,13 @@ impl Levitator {
         if self.dropped.is_some() {
             return Ok(());
         }
-        // Other boards nearby, held where they are at the end of this step (they move < 3 mm).
-        let boards: Vec<acoustics::NeighbourBoard<'_>> = neighbours
-            .iter()
-            .map(|nb| acoustics::NeighbourBoard {
-                positions: &nb.positions,
-                normals: &nb.normals,
-                gains: None,
-                activations: &nb.activations,
-            })
-            .collect();
-        self.bead
-            .set_neighbours(&boards)
-            .map_err(|e| e.to_string())?;
+        // Other boards nearby, moved linearly across the step every NEIGHBOUR_REFRESH_S.
+        let mut moved: Vec<Vec<[f64; 3]>> =
+            neighbours.iter().map(|nb| nb.positions.clone()).collect();
+        let mut next_refresh = f64::NEG_INFINITY;
+        if neighbours.is_empty() && !self.bead.neighbours().is_empty() {
+            self.bead.set_neighbours(&[]).map_err(|e| e.to_string())?;
+        }
         let t1 = motion.t0 + motion.dt;
         let vib = std::mem::take(&mut self.vib);
         let mount = self.mount;
@@ -620,6 +659,31 @@ impl Levitator {
         let mut result = Ok(());
         while self.bead.state.t + 0.5 * dt < t1 {
             let t = self.bead.state.t;
+            if !neighbours.is_empty() && t + 0.5 * dt >= next_refresh {
+                // Where the boards are at the end of the coming stretch (the bead's step asks
+                // for the neighbours as they are at its end).
+                let u = ((t + NEIGHBOUR_REFRESH_S - motion.t0) / motion.dt).clamp(0.0, 1.0);
+                for (nb, out) in neighbours.iter().zip(&mut moved) {
+                    for ((o, a), b) in out.iter_mut().zip(&nb.positions_start).zip(&nb.positions) {
+                        *o = std::array::from_fn(|k| a[k] + u * (b[k] - a[k]));
+                    }
+                }
+                let boards: Vec<acoustics::NeighbourBoard<'_>> = neighbours
+                    .iter()
+                    .zip(&moved)
+                    .map(|(nb, pos)| acoustics::NeighbourBoard {
+                        positions: pos,
+                        normals: &nb.normals,
+                        gains: None,
+                        activations: &nb.activations,
+                    })
+                    .collect();
+                if let Err(e) = self.bead.set_neighbours(&boards) {
+                    result = Err(e.to_string());
+                    break;
+                }
+                next_refresh = t + NEIGHBOUR_REFRESH_S;
+            }
             let h = self.bead.position_in_array(&m).z;
             // Steps divide the update period (`aligned_step`): an update due within half a step
             // is applied at this step boundary, which is where it falls up to rounding.

@@ -83,6 +83,8 @@ pub struct LevitationSection {
     pub bead_sound_speed: Option<f64>,
     /// Transducer P_ref (Pa·m at 1 m); the acoustics default when absent.
     pub p_ref: Option<f64>,
+    /// Phase levels per period of the board's quantiser; the board's own (128) when absent.
+    pub phase_levels: Option<u32>,
     /// Board surface height above the floor (m).
     pub mount_height: f64,
     /// Number of height levels from 1 to 10 cm.
@@ -101,6 +103,9 @@ pub struct LevitationSection {
     pub exact_force: bool,
     /// Pin the display to the level nearest this height (m), whatever φ says (tests, sweeps).
     pub fixed_height: Option<f64>,
+    /// Boards closer than this (m, centre to centre) add their fields to each other's beads in
+    /// full, faded out to 1.5× it (`levitation::neighbour_weight`).
+    pub neighbour_range: f64,
 }
 
 impl Default for LevitationSection {
@@ -113,6 +118,7 @@ impl Default for LevitationSection {
             bead_density: None,
             bead_sound_speed: None,
             p_ref: None,
+            phase_levels: None,
             mount_height: 0.2,
             levels: 10,
             mapping: crate::levitation::HeightMapping::Linear,
@@ -122,6 +128,7 @@ impl Default for LevitationSection {
             bead_dt: None,
             exact_force: false,
             fixed_height: None,
+            neighbour_range: 1.0,
         }
     }
 }
@@ -840,10 +847,22 @@ fn resolve_levitation(
         return Ok(None);
     }
     let bad = |field: &str, msg: String| cx.err(sec.span(), format!("levitation.{field}"), msg);
-    let board = match Board::preset(&l.board) {
+    let mut board = match Board::preset(&l.board) {
         Ok(b) => b,
         Err(_) => Board::load(&base.join(&l.board)).map_err(|e| bad("board", format!("`{}` is neither a board preset (acoustobots-8x8, openmpd-16x16) nor a readable board file: {e}", l.board)))?,
     };
+    if let Some(n) = l.phase_levels {
+        if !(2..=256).contains(&n) {
+            return Err(bad(
+                "phase_levels",
+                format!("expected 2 to 256 levels (one byte per transducer), got {n}"),
+            ));
+        }
+        board.phase_levels = n;
+        board
+            .validate()
+            .map_err(|e| bad("phase_levels", format!("{n} levels: {e}")))?;
+    }
     let mut particle = Particle::preset(&l.bead).map_err(|e| bad("bead", e.to_string()))?;
     for (name, slot, v) in [
         ("bead_radius", &mut particle.radius, l.bead_radius),
@@ -876,6 +895,7 @@ fn resolve_levitation(
         ("update_rate_hz", l.update_rate_hz),
         ("max_focus_step", l.max_focus_step),
         ("bead_dt", l.bead_dt.unwrap_or(1e-4)),
+        ("neighbour_range", l.neighbour_range),
     ] {
         if !(v.is_finite() && v > 0.0) {
             return Err(bad(name, format!("expected a finite number > 0, got {v}")));
@@ -927,6 +947,7 @@ fn resolve_levitation(
         levels: l.levels,
         mapping: l.mapping,
         fixed_height: l.fixed_height,
+        neighbour_range: l.neighbour_range,
         controller,
         bead,
         bead_dt: l.bead_dt,

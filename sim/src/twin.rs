@@ -3,7 +3,8 @@
 //! world; the referee (not the controllers) judges waypoints from the true pose.
 
 use crate::levitation::{
-    DropRecord, Fidelity, LevelTable, LevitationSpec, Levitator, Neighbour, NEIGHBOUR_RANGE,
+    fade_in, neighbour_weight, DropRecord, Fidelity, LevelTable, LevitationSpec, Levitator,
+    Neighbour,
 };
 use crate::mapper::{Coverage, FloorMap, OccupancyGrid};
 use crate::planner::{
@@ -323,8 +324,11 @@ pub struct LevitationSummary {
     /// Heights (m) of the levels, and what was commanded for each.
     pub level_heights: Vec<f64>,
     pub level_commanded: Vec<f64>,
-    /// Peak |p| at the probe points (Pa).
+    /// Peak |p| at the probe points (Pa), as sampled at 10 Hz: a drive above the limit is
+    /// scaled at the sample that finds it, so the peak can exceed the limit for up to 0.1 s.
     pub peak_pressure: f64,
+    /// The supervisor's limit on it (Pa).
+    pub pressure_limit: f64,
     /// Smallest trap margin seen at a policy step (1 − demand/hold).
     pub min_margin: f64,
     pub interventions: u32,
@@ -721,26 +725,27 @@ impl<'m> Twin<'m> {
                     ),
                 });
             }
-            // Boards that pass close add up: each bead feels the boards within range.
+            // Boards that pass close add up: each bead feels the boards within range, as they
+            // move across the step.
+            let range = lev_setup.map_or(0.0, |ls| ls.spec.neighbour_range);
+            let t0 = t - dt;
             let neighbours: Vec<Vec<Neighbour>> = (0..n)
                 .map(|i| {
                     let Some(me) = levs[i].as_ref() else {
                         return Vec::new();
                     };
-                    let mine = me.array_pose_at(world.last_motion(i), t, &sc.floor);
+                    let at = |l: &Levitator, j: usize, when: f64| {
+                        l.array_pose_at(world.last_motion(j), when, &sc.floor)
+                    };
+                    let (mine0, mine1) = (at(me, i, t0), at(me, i, t));
                     (0..n)
-                        .filter(|&j| {
-                            j != i
-                                && world.true_pose(j).distance_to(world.true_pose(i).xy())
-                                    < NEIGHBOUR_RANGE
-                        })
+                        .filter(|&j| j != i)
                         .filter_map(|j| {
-                            levs[j].as_ref().map(|o| {
-                                o.as_neighbour(
-                                    &o.array_pose_at(world.last_motion(j), t, &sc.floor),
-                                    &mine,
-                                )
-                            })
+                            let d = world.true_pose(j).distance_to(world.true_pose(i).xy());
+                            let w = neighbour_weight(d, range) * fade_in(t).0;
+                            let o = levs[j].as_ref().filter(|_| w > 0.0)?;
+                            let (theirs0, theirs1) = (at(o, j, t0), at(o, j, t));
+                            Some(o.as_neighbour((&theirs0, &mine0), (&theirs1, &mine1), w))
                         })
                         .collect()
                 })
@@ -934,6 +939,7 @@ impl<'m> Twin<'m> {
                             level_heights: ls.table.levels.iter().map(|l| l.height).collect(),
                             level_commanded: ls.table.levels.iter().map(|l| l.commanded).collect(),
                             peak_pressure: peak_pressure[i],
+                            pressure_limit: sc.supervisor.pressure_limit,
                             min_margin: min_margin[i],
                             interventions: interventions[i],
                             bead_dt: lev.bead.config.dt,
