@@ -405,3 +405,20 @@ fn other_checked_fields_name_their_line() {
         says(&err, &file, line, field, &[msg]);
     }
 }
+
+/// The `[levitation]` keys added with the coupled twin's later work name their field.
+#[test]
+fn bad_levitation_keys_name_their_field() {
+    let cases: &[(&str, &str, &str)] = &[
+        ("phase_levels = 1", "levitation.phase_levels", "2 to 256"),
+        // The AcoustoBots frame flags bit 7 of its first byte: 200 levels do not fit.
+        ("phase_levels = 200", "levitation.phase_levels", "≤ 128"),
+        ("neighbour_range = 0.0", "levitation.neighbour_range", "> 0"),
+        ("bead_dt = 0.01", "levitation.bead_dt", "at most 2 ms"),
+    ];
+    for &(with, field, msg) in cases {
+        let text = format!("{BASE}[levitation]\n{with}\n");
+        let e = invalid_at(&text, 12, field);
+        assert!(e.contains(msg), "{with}: {e}");
+    }
+}
