@@ -174,6 +174,13 @@ fn hard_stops_with_and_without_a_jerk_limit_are_explained_by_the_lateral_hold() 
         "offset {d_hard} m too small for m·a/k = {}",
         m * a_hard / kx
     );
+    // The summary's offset from the trap is taken at every bead step: at least what the 100 Hz
+    // telemetry saw, and within the same bound (plus the bead's 0.1 mm height dead band).
+    let at_steps = lev(&unlimited).max_trap_offset;
+    assert!(
+        at_steps >= d_hard - 1e-9 && at_steps <= 2.0 * m * a_hard / kx + 1.5e-4,
+        "per-step offset {at_steps} m against sampled {d_hard} m"
+    );
 }
 
 const BUMP: &str = "[floor]\nbumps = [{ at = [2.05, 0.95], height = 0.008, radius = 0.01 }]\n";

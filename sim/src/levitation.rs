@@ -358,6 +358,8 @@ pub struct Levitator {
     pub drive_scale: f64,
     err_sum: f64,
     err_max: f64,
+    /// Largest distance of the bead from its trap's equilibrium (m), at every step.
+    pub max_trap_offset: f64,
     within: f64,
     time: f64,
     time_at_level: Vec<f64>,
@@ -545,6 +547,7 @@ impl Levitator {
             drive_scale: 1.0,
             err_sum: 0.0,
             err_max: 0.0,
+            max_trap_offset: 0.0,
             within: 0.0,
             time: 0.0,
             time_at_level: vec![0.0; table.levels.len()],
@@ -726,7 +729,12 @@ impl Levitator {
                     break;
                 }
             }
-            let err = (target - self.bead.position_in_array(&m).z).abs();
+            let ra = self.bead.position_in_array(&m);
+            let c = self.bead.capture_centre;
+            let offset =
+                ((ra.x - c[0]).powi(2) + (ra.y - c[1]).powi(2) + (ra.z - c[2]).powi(2)).sqrt();
+            self.max_trap_offset = self.max_trap_offset.max(offset);
+            let err = (target - ra.z).abs();
             self.err_sum += err * dt;
             self.err_max = self.err_max.max(err);
             if err <= 0.005 {

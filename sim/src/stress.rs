@@ -210,7 +210,7 @@ pub struct CellResult {
     pub time_to_drop: Option<f64>,
     pub drop_cause: String,
     /// Largest distance of the bead from its trap centre (m): lateral from the board's axis and
-    /// vertical from the equilibrium of the current focus (telemetry `trap_h`).
+    /// vertical from the equilibrium of the current focus, at every bead step.
     pub max_dev_trap: f64,
     /// Largest |target − actual| height (m) over the run (the fidelity's max error).
     pub max_dev_target: f64,
@@ -667,11 +667,6 @@ impl Sweep {
             interventions: 0,
             sim_time: 0.0,
         };
-        let centre = scenario
-            .levitation
-            .as_ref()
-            .map(|l| l.board.centre())
-            .unwrap_or_default();
         // The pinned height as the cell's scenario gives it (`levitation.fixed_height`).
         let pinned = toml::from_str::<toml::Table>(&text).ok().and_then(|t| {
             let h = t.get("levitation")?.get("fixed_height")?;
@@ -702,15 +697,6 @@ impl Sweep {
             res.max_speed = res.max_speed.max(row.v.abs());
             res.max_acc = res.max_acc.max(row.acc.abs());
             res.max_turn = res.max_turn.max(row.w.abs());
-            if let (Some(bx), Some(by), Some(h), Some(th)) =
-                (row.bead_x, row.bead_y, row.bead_h, row.trap_h)
-            {
-                let (sn, cs) = row.theta.sin_cos();
-                let cx = row.x + cs * centre[0] - sn * centre[1];
-                let cy = row.y + sn * centre[0] + cs * centre[1];
-                let d = ((bx - cx).powi(2) + (by - cy).powi(2) + (h - th).powi(2)).sqrt();
-                res.max_dev_trap = res.max_dev_trap.max(d);
-            }
         }
         if let Some(l) = &r.levitation {
             res.survived = l.survived;
@@ -720,6 +706,7 @@ impl Sweep {
                 .as_ref()
                 .map(|d| format!("{:?}", d.cause))
                 .unwrap_or_default();
+            res.max_dev_trap = l.max_trap_offset;
             res.max_dev_target = l.fidelity.max_error;
             res.mean_err = l.fidelity.mean_error;
             res.min_margin = l.min_margin;

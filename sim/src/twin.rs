@@ -334,6 +334,9 @@ pub struct LevitationSummary {
     pub interventions: u32,
     /// The bead's integration step (s), as chosen for the run.
     pub bead_dt: f64,
+    /// Largest distance of the bead from its trap's equilibrium (the board's axis laterally,
+    /// the current focus's equilibrium vertically), m, at every bead step while it was held.
+    pub max_trap_offset: f64,
 }
 
 /// Splits a joined polyline at the given waypoint positions, in order: the legs of a plan.
@@ -943,6 +946,7 @@ impl<'m> Twin<'m> {
                             min_margin: min_margin[i],
                             interventions: interventions[i],
                             bead_dt: lev.bead.config.dt,
+                            max_trap_offset: lev.max_trap_offset,
                         }
                     }),
                 }
