@@ -101,21 +101,32 @@ pub struct AcousticController {
     rate: f64,
     /// (height, focus − height) for heights that can be held.
     table: Vec<(f64, f64)>,
-    /// (focus, equilibrium of the quantised trap there) for the same heights: the board emits
-    /// quantised phases, whose equilibrium sits a few tens of µm off the planned height.
-    equilibria: Vec<(f64, f64)>,
+    /// (focus, focus − equilibrium of the quantised trap there) for the same heights: the board
+    /// emits quantised phases, whose equilibrium sits a few tens of µm off the planned height.
+    sag: Vec<(f64, f64)>,
     command: f64,
     focus_z: f64,
     correction: f64,
-    /// The low-passed measured height, and the time the focus last moved.
+    /// The low-passed measured height, and the time integration is held off from: the focus's
+    /// last move, or the filter's first reading.
     filtered: Option<f64>,
-    last_move_t: f64,
+    hold_off_from: f64,
     next_t: f64,
     rng: ChaCha8Rng,
     noise: Normal<f64>,
     /// The last solved focus height and what it emitted: a focus that moved less than
     /// `FOCUS_REUSE` since is not solved again (its quantised phases would not change).
     last: Option<Solved>,
+}
+
+/// y at `x` on a table of (x, y) increasing in x: linear between entries, the end values beyond.
+fn interpolate(t: &[(f64, f64)], x: f64) -> f64 {
+    let i = t.partition_point(|&(xi, _)| xi < x);
+    match (i.checked_sub(1).map(|k| t[k]), t.get(i)) {
+        (Some((x0, y0)), Some(&(x1, y1))) => y0 + (x - x0) / (x1 - x0) * (y1 - y0),
+        (Some((_, y)), None) | (None, Some(&(_, y))) => y,
+        (None, None) => 0.0,
+    }
 }
 
 /// A solved focus height and what it emits: activations, quantised bytes, wire frame.
@@ -173,7 +184,7 @@ impl AcousticController {
             })
             .collect();
         let table: Vec<(f64, f64)> = planned.iter().map(|&(h, f, _)| (h, f - h)).collect();
-        let equilibria: Vec<(f64, f64)> = planned.iter().map(|&(_, f, eq)| (f, eq)).collect();
+        let sag: Vec<(f64, f64)> = planned.iter().map(|&(_, f, eq)| (f, f - eq)).collect();
         if table.is_empty() {
             return Err(AcousticsError::NoSolution(
                 "no height in the table range can be held".into(),
@@ -187,10 +198,10 @@ impl AcousticController {
             config,
             rate,
             table,
-            equilibria,
+            sag,
             correction: 0.0,
             filtered: None,
-            last_move_t: f64::NEG_INFINITY,
+            hold_off_from: f64::NEG_INFINITY,
             next_t: 0.0,
             rng: ChaCha8Rng::seed_from_u64(config.seed),
             noise,
@@ -225,23 +236,12 @@ impl AcousticController {
     }
 
     /// Where the bead sits in the trap the board emits with its focus at `focus_z`: the
-    /// quantised trap's equilibrium, interpolated over the planner's table (increasing in the
-    /// focus), linear between entries and beyond the ends. Where a bead should be while the
-    /// focus moves between levels, too. Assumes full drive (a drive scaled down by the safety
-    /// supervisor's pressure cap holds the bead a little lower).
+    /// quantised trap's equilibrium, from the planner's table (focus less the sag, interpolated;
+    /// the end sags beyond it). Where a bead should be while the focus moves between levels,
+    /// too. Assumes full drive (a drive scaled down by the safety supervisor's pressure cap holds
+    /// the bead a little lower).
     pub fn equilibrium_for_focus(&self, focus_z: f64) -> f64 {
-        let t = &self.equilibria;
-        let last = t.len() - 1;
-        if last == 0 || focus_z <= t[0].0 {
-            return t[0].1 + (focus_z - t[0].0);
-        }
-        for i in 1..=last {
-            if focus_z <= t[i].0 {
-                let s = (focus_z - t[i - 1].0) / (t[i].0 - t[i - 1].0);
-                return t[i - 1].1 + s * (t[i].1 - t[i - 1].1);
-            }
-        }
-        t[last].1 + (focus_z - t[last].0)
+        focus_z - interpolate(&self.sag, focus_z)
     }
 
     /// Whether the planner found `h` holdable (within the tabulated range).
@@ -270,24 +270,14 @@ impl AcousticController {
         self.command_height(h)?;
         self.correction = 0.0;
         self.filtered = None;
-        self.last_move_t = f64::NEG_INFINITY;
+        self.hold_off_from = f64::NEG_INFINITY;
         self.focus_z = h + self.focus_offset(h);
         Ok(())
     }
 
     /// Focus offset (focus − bead) interpolated from the table.
     pub fn focus_offset(&self, h: f64) -> f64 {
-        let t = &self.table;
-        if h <= t[0].0 {
-            return t[0].1;
-        }
-        for w in t.windows(2) {
-            if h <= w[1].0 {
-                let s = (h - w[0].0) / (w[1].0 - w[0].0);
-                return w[0].1 + s * (w[1].1 - w[0].1);
-            }
-        }
-        t[t.len() - 1].1
+        interpolate(&self.table, h)
     }
 
     /// A noisy measurement of a true height.
@@ -332,12 +322,12 @@ impl AcousticController {
                 Some(f) => f + a * (hm - f),
                 None => {
                     // The filter starts from one noisy reading: let it settle before integrating.
-                    self.last_move_t = t;
+                    self.hold_off_from = t;
                     hm
                 }
             };
             self.filtered = Some(f);
-            if t - self.last_move_t >= 3.0 * tau {
+            if t - self.hold_off_from >= 3.0 * tau {
                 let e = self.command - f;
                 let e = e.signum() * (e.abs() - self.config.feedback_deadband).max(0.0);
                 let mc = self.config.max_correction;
@@ -348,7 +338,7 @@ impl AcousticController {
         let target = self.command + self.focus_offset(self.command) + self.correction;
         let step = self.config.max_focus_step;
         if (target - self.focus_z).abs() > step {
-            self.last_move_t = t;
+            self.hold_off_from = t;
         }
         self.focus_z += (target - self.focus_z).clamp(-step, step);
         let c = self.planner.board.centre();

@@ -109,12 +109,15 @@ fn ring_amplitude(trace: &[(f64, f64)], t0: f64, t1: f64) -> f64 {
 }
 
 /// A 1 mm bead held at `h` by the closed loop, released at rest at its equilibrium, its height
-/// sensor reading `bias` high, with the controller's defaults changed by `tune`: (t, height) every step for `secs`, and the number of
-/// re-solved drives.
+/// sensor reading `bias` high, with the controller's defaults changed by `tune`, integrated at
+/// `steps` bead steps per phase update, the command moved to `then.1` at `then.0`: (t, height)
+/// every step for `secs`, and the number of re-solved drives.
 fn hold(
     h: f64,
     bias: f64,
     tune: impl Fn(&mut ControllerConfig),
+    steps: usize,
+    then: Option<(f64, f64)>,
     secs: f64,
 ) -> (Vec<(f64, f64)>, usize) {
     let board = Board::acoustobots_8x8();
@@ -128,7 +131,7 @@ fn hold(
     let eq = c.equilibrium_for_focus(c.focus_z());
     let still = StaticArray(PoseState::at_rest(Vector3::zeros()));
     let mut bc = BeadConfig::for_model(&model);
-    bc.dt = 1.0 / c.update_rate() / 4.0;
+    bc.dt = 1.0 / c.update_rate() / steps as f64;
     let st = BeadState {
         t: 0.0,
         position: Vector3::new(0.0, 0.0, eq),
@@ -139,8 +142,12 @@ fn hold(
     let mut trace = Vec::new();
     let mut last = first.activations.clone();
     let mut changes = 0;
-    while sim.state.t < secs {
+    while sim.state.t + 0.5 * bc.dt < secs {
         let t = sim.state.t;
+        if let Some((at, h1)) = then.filter(|&(at, _)| (t - at).abs() < 0.5 * bc.dt) {
+            let _ = at;
+            c.command_height(h1).unwrap();
+        }
         let measured = sim.state.position.z + bias;
         if let Some(u) = c.update(t + 0.5 * bc.dt, Some(measured)).unwrap() {
             if u.activations != last {
@@ -170,7 +177,7 @@ fn the_height_feedback_does_not_ring_the_bead_at_rest() {
         c.feedback_filter_s = 0.0;
         c.feedback_deadband = 0.0;
     };
-    let (tr, n) = hold(0.04, 0.0, raw, secs);
+    let (tr, n) = hold(0.04, 0.0, raw, 4, None, secs);
     let ring = ring_amplitude(&tr, secs - 2.0, secs);
     println!(
         "4 cm, raw feedback: ring {:.3} mm over the last 2 s, {n} re-solves",
@@ -178,7 +185,7 @@ fn the_height_feedback_does_not_ring_the_bead_at_rest() {
     );
     assert!(ring > 0.3e-3, "the first design should ring: {ring}");
     for h in [0.01, 0.02, 0.03, 0.04] {
-        let (tr, n) = hold(h, 0.0, |_| {}, secs);
+        let (tr, n) = hold(h, 0.0, |_| {}, 4, None, secs);
         let ring = ring_amplitude(&tr, secs - 2.0, secs);
         println!(
             "{h} m, defaults: ring {:.4} mm over the last 2 s, {n} re-solves",
@@ -193,7 +200,7 @@ fn the_height_feedback_does_not_ring_the_bead_at_rest() {
 #[test]
 fn the_height_feedback_corrects_a_sensor_bias_to_within_its_dead_band() {
     let h = 0.03;
-    let (tr, _) = hold(h, 1e-3, |_| {}, 6.0);
+    let (tr, _) = hold(h, 1e-3, |_| {}, 4, None, 6.0);
     let late: Vec<f64> = tr
         .iter()
         .filter(|(t, _)| *t > 5.0)
@@ -206,4 +213,43 @@ fn the_height_feedback_corrects_a_sensor_bias_to_within_its_dead_band() {
         h * 1e3
     );
     assert!((mean - (h - 1e-3)).abs() < 0.15e-3, "{mean}");
+}
+
+/// With the bead's steps dividing the update period (every drive switch on a step boundary),
+/// the bead under the controller's quantised drives — a 1 cm → 2 cm move, the focus stepping
+/// 0.1 mm per update — converges at velocity Verlet's second order: against 64 steps per
+/// update, halving the step quarters the largest height difference at the update instants.
+#[test]
+fn the_bead_under_phase_updates_converges_at_second_order_in_its_step() {
+    // Open loop: the drives then depend on time alone, not on thresholds the bead crosses.
+    let open = |c: &mut ControllerConfig| c.feedback_gain = 0.0;
+    let at_updates = |steps: usize| -> Vec<f64> {
+        let (tr, _) = hold(0.01, 0.0, open, steps, Some((0.5, 0.02)), 2.0);
+        tr.iter()
+            .skip(steps - 1)
+            .step_by(steps)
+            .map(|&(_, z)| z)
+            .collect()
+    };
+    let reference = at_updates(64);
+    let gap = |steps: usize| {
+        at_updates(steps)
+            .iter()
+            .zip(&reference)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max)
+    };
+    let (g4, g8, g16) = (gap(4), gap(8), gap(16));
+    println!(
+        "largest height gap to 64 steps/update: {:.3} / {:.3} / {:.4} µm at 4 / 8 / 16 (ratios {:.2}, {:.2})",
+        g4 * 1e6,
+        g8 * 1e6,
+        g16 * 1e6,
+        g4 / g8,
+        g8 / g16
+    );
+    assert!(g4 < 2e-6, "{g4}");
+    for r in [g4 / g8, g8 / g16] {
+        assert!((3.0..5.5).contains(&r), "ratio {r}: not second order");
+    }
 }

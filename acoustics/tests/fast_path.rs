@@ -1,22 +1,12 @@
 //! The fast (cached, interpolated) force path agrees with the exact one; neighbouring boards add
 //! coherently.
+mod common;
+
 use acoustics::*;
+use common::{placed, trap_at, weight};
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-
-fn trap_at(h: f64) -> (Board, Acoustic, Particle, Trap, f64) {
-    let board = Board::acoustobots_8x8();
-    let model = Acoustic::default();
-    let bead = Particle::eps(0.001);
-    let mut tm = TrapModel::new(board.clone(), model, bead, Signature::default()).unwrap();
-    let (trap, eq) = tm.plan(h).unwrap();
-    (board, model, bead, trap, eq)
-}
-
-fn weight(p: &Particle) -> f64 {
-    p.mass() * 9.80665
-}
 
 /// Worst |F_cache − F_exact| / (m g) over random points within ±`half` of the equilibrium.
 fn worst_force_error(h: f64, cfg: ForceCacheConfig, half: f64, n: usize) -> f64 {
@@ -236,24 +226,6 @@ fn exact_switch_reproduces_the_direct_sum_bit_for_bit() {
         assert_eq!(s.radiation_force_fast(r), g.force(&trap.field.derivs(r)));
     }
     assert_eq!(s.cache_stats(), ForceCacheStats::default());
-}
-
-/// Transducers of `board` moved by `shift` and rotated about x by `angle`.
-fn placed(board: &Board, angle: f64, shift: [f64; 3]) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
-    let (s, c) = angle.sin_cos();
-    let rot = |v: [f64; 3]| [v[0], c * v[1] - s * v[2], s * v[1] + c * v[2]];
-    board
-        .transducers
-        .iter()
-        .map(|t| {
-            let p = rot(t.position);
-            (
-                (p[0] + shift[0], p[1] + shift[1], p[2] + shift[2]),
-                rot(t.normal),
-            )
-        })
-        .map(|((x, y, z), n)| ([x, y, z], n))
-        .unzip()
 }
 
 fn union_board(own: &Board, pos: &[[f64; 3]], nor: &[[f64; 3]]) -> Board {

@@ -1,36 +1,13 @@
 //! The fast path with neighbouring boards (own field from the cache, neighbours' field from a
 //! local Taylor expansion) agrees with the exact total force, and a 1 s trajectory with the exact
 //! one.
+mod common;
+
 use acoustics::*;
+use common::{placed, trap_at, weight};
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-
-fn trap_at(h: f64) -> (Board, Acoustic, Particle, Trap, f64) {
-    let board = Board::acoustobots_8x8();
-    let model = Acoustic::default();
-    let bead = Particle::eps(0.001);
-    let mut tm = TrapModel::new(board.clone(), model, bead, Signature::default()).unwrap();
-    let (trap, eq) = tm.plan(h).unwrap();
-    (board, model, bead, trap, eq)
-}
-
-/// The board rotated by `angle` about x, then shifted.
-fn placed(board: &Board, angle: f64, shift: [f64; 3]) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
-    let (s, c) = angle.sin_cos();
-    let rot = |v: [f64; 3]| [v[0], c * v[1] - s * v[2], s * v[1] + c * v[2]];
-    board
-        .transducers
-        .iter()
-        .map(|t| {
-            let p = rot(t.position);
-            (
-                [p[0] + shift[0], p[1] + shift[1], p[2] + shift[2]],
-                rot(t.normal),
-            )
-        })
-        .unzip()
-}
 
 type Layout = Vec<(Vec<[f64; 3]>, Vec<[f64; 3]>, Vec<Activation>)>;
 
@@ -70,7 +47,7 @@ fn boards(l: &Layout) -> Vec<NeighbourBoard<'_>> {
 #[test]
 fn fast_neighbour_force_matches_exact_total_within_0_5_percent_of_weight() {
     let (board, model, bead, trap, eq) = trap_at(0.02);
-    let w = bead.mass() * 9.80665;
+    let w = weight(&bead);
     let lambda = model.wavelength();
     let radius = NEIGHBOUR_RECENTRE_WAVELENGTHS * lambda;
     let mut rng = ChaCha8Rng::seed_from_u64(5);

@@ -350,7 +350,7 @@ pub struct Scenario {
 pub const MAX_MOCAP_HZ: f64 = 10_000.0;
 
 /// 1-based line of a byte offset.
-fn line_of(text: &str, at: usize) -> usize {
+pub(crate) fn line_of(text: &str, at: usize) -> usize {
     text[..at.min(text.len())]
         .bytes()
         .filter(|&b| b == b'\n')
@@ -397,33 +397,35 @@ impl Ctx<'_> {
 impl ScenarioFile {
     /// Parses scenario text; `file` names it in errors.
     pub fn parse(text: &str, file: &str) -> Result<Self, ScenarioError> {
-        toml::from_str(text).map_err(|e| {
-            let at = e.span().map(|s| s.start).unwrap_or(0);
-            let line = line_of(text, at);
-            let column = text[..at.min(text.len())]
-                .rfind('\n')
-                .map_or(at, |nl| at - nl - 1)
-                + 1;
-            // A type error's message ("invalid type: string \"x\", expected u64") does not say
-            // which field; toml keeps the key path but shows it only when it has no input text.
-            let mut bare = e.clone();
-            bare.set_input(None);
-            let keys = bare.to_string().lines().find_map(|l| {
-                l.strip_prefix("in `")
-                    .and_then(|k| k.strip_suffix('`'))
-                    .map(str::to_string)
-            });
-            let message = e.message().trim();
-            ScenarioError::Syntax {
-                file: file.into(),
-                line,
-                column,
-                message: match keys {
-                    Some(k) => format!("`{k}`: {message}"),
-                    None => message.to_string(),
-                },
-            }
-        })
+        toml::from_str(text).map_err(|e| syntax_error(&e, text, file))
+    }
+}
+
+/// A TOML parse error of `text` as `file:line:column`, with the key path when toml knows it.
+pub(crate) fn syntax_error(e: &toml::de::Error, text: &str, file: &str) -> ScenarioError {
+    let at = e.span().map(|s| s.start).unwrap_or(0);
+    let column = text[..at.min(text.len())]
+        .rfind('\n')
+        .map_or(at, |nl| at - nl - 1)
+        + 1;
+    // A type error's message ("invalid type: string \"x\", expected u64") does not say which
+    // field; toml keeps the key path but shows it only when it has no input text.
+    let mut bare = e.clone();
+    bare.set_input(None);
+    let keys = bare.to_string().lines().find_map(|l| {
+        l.strip_prefix("in `")
+            .and_then(|k| k.strip_suffix('`'))
+            .map(str::to_string)
+    });
+    let message = e.message().trim();
+    ScenarioError::Syntax {
+        file: file.into(),
+        line: line_of(text, at),
+        column,
+        message: match keys {
+            Some(k) => format!("`{k}`: {message}"),
+            None => message.to_string(),
+        },
     }
 }
 
@@ -894,9 +896,11 @@ fn resolve_levitation(
         ("mount_height", l.mount_height),
         ("update_rate_hz", l.update_rate_hz),
         ("max_focus_step", l.max_focus_step),
-        ("bead_dt", l.bead_dt.unwrap_or(1e-4)),
         ("neighbour_range", l.neighbour_range),
-    ] {
+    ]
+    .into_iter()
+    .chain(l.bead_dt.map(|dt| ("bead_dt", dt)))
+    {
         if !(v.is_finite() && v > 0.0) {
             return Err(bad(name, format!("expected a finite number > 0, got {v}")));
         }

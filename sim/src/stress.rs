@@ -35,7 +35,7 @@
 //! twin then commands the nearest holdable level) is recorded as not holdable, and so is one
 //! where no level holds at all (not simulated).
 
-use crate::scenario::{Scenario, ScenarioError, ScenarioFile};
+use crate::scenario::{line_of, syntax_error, Scenario, ScenarioError, ScenarioFile};
 use crate::telemetry_logger::TelemetryRow;
 use crate::twin::{RunOptions, Twin, TwinError};
 use rayon::prelude::*;
@@ -224,14 +224,6 @@ pub struct CellResult {
     pub sim_time: f64,
 }
 
-fn line_of(text: &str, at: usize) -> usize {
-    text[..at.min(text.len())]
-        .bytes()
-        .filter(|&b| b == b'\n')
-        .count()
-        + 1
-}
-
 /// Sets a dotted path in a TOML table (creating tables on the way; `*` runs over an array).
 pub fn set_path(table: &mut toml::Table, path: &str, v: &Value) -> Result<(), String> {
     let parts: Vec<&str> = path.split('.').collect();
@@ -319,28 +311,7 @@ impl Sweep {
 
     pub fn from_str(text: &str, file: &str, dir: &Path) -> Result<Sweep, StressError> {
         // The scenario parser's error shape (file:line:column, the key path) serves here too.
-        let sf: SweepFile = toml::from_str(text).map_err(|e| {
-            let at = e.span().map(|s| s.start).unwrap_or(0);
-            let mut bare = e.clone();
-            bare.set_input(None);
-            let keys = bare.to_string().lines().find_map(|l| {
-                l.strip_prefix("in `")
-                    .and_then(|k| k.strip_suffix('`'))
-                    .map(str::to_string)
-            });
-            ScenarioError::Syntax {
-                file: file.into(),
-                line: line_of(text, at),
-                column: text[..at.min(text.len())]
-                    .rfind('\n')
-                    .map_or(at, |nl| at - nl - 1)
-                    + 1,
-                message: match keys {
-                    Some(k) => format!("`{k}`: {}", e.message().trim()),
-                    None => e.message().trim().to_string(),
-                },
-            }
-        })?;
+        let sf: SweepFile = toml::from_str(text).map_err(|e| syntax_error(&e, text, file))?;
         let err =
             |span: std::ops::Range<usize>, field: &str, message: String| StressError::Invalid {
                 file: file.into(),
