@@ -6,6 +6,7 @@ use acoustics::{Acoustic, Board, Particle, Signature, TrapModel};
 use rayon::prelude::*;
 use sim::scenario::Scenario;
 use sim::telemetry_logger::TelemetryRow;
+use sim::events::{EventKind, Safety};
 use sim::twin::{RunOptions, RunOutput, Twin};
 use std::path::Path;
 
@@ -225,7 +226,12 @@ fn the_supervisors_gate_prevents_a_drop_that_happens_without_it() {
     assert!(gated
         .events
         .iter()
-        .any(|e| e.kind == "safety" && e.detail.contains("slowed")));
+        .any(|e| matches!(
+            e.kind,
+            EventKind::Safety {
+                action: Safety::Slowed { .. }
+            }
+        )));
 }
 
 #[test]

@@ -4,7 +4,7 @@
 
 use serde_json::Value;
 use sim::scenario::{point_clearance, Scenario};
-use sim::telemetry_logger::{read_csv, Event, TelemetryRow};
+use sim::telemetry_logger::{read_csv, EventRecord as Event, TelemetryRow};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::atomic::{AtomicUsize, Ordering};

@@ -97,6 +97,7 @@ fn closed_loop(s: &Setup, exact: bool) {
         ControllerConfig::default(),
     )
     .unwrap();
+    let mut sensor = acoustics::HeightSensor::new(2e-4, 1).unwrap();
     c.command_height(0.02).unwrap();
     for i in 0..200 {
         c.update(i as f64 * 1e-3, None).unwrap();
@@ -121,7 +122,7 @@ fn closed_loop(s: &Setup, exact: bool) {
         while sim.state.t < t_start + 2.0 {
             let h = sim.state.position.z;
             let t0 = Instant::now();
-            let u = c.update(1.0 + sim.state.t, Some(h)).unwrap();
+            let u = c.update_sensed(1.0 + sim.state.t, h, &mut sensor).unwrap();
             let t1 = Instant::now();
             if let Some(u) = u {
                 sim.set_activations(&u.activations).unwrap();

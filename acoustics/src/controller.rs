@@ -5,7 +5,7 @@
 //! - The focus for a height comes from the trap planner (physics, not a fixed offset), tabulated
 //!   at start-up every `table_step` over the planner's range and interpolated.
 //! - On a height change the focus moves in steps of at most `max_focus_step` per update.
-//! - Feedback: a measured height ĥ = h + N(0, σ²) (seeded), low-passed with time constant
+//! - Feedback: a measured height ĥ (a simulated board: h + N(0, σ²) from [`HeightSensor`]), low-passed with time constant
 //!   `feedback_filter_s`, drives a slow integral correction of the focus (gain `feedback_gain`
 //!   1/s, clamped to ±`max_correction`; errors within `feedback_deadband` are not integrated),
 //!   so ĥ → h*. Why the filter and the dead band: the focus is re-solved only when it has moved
@@ -21,9 +21,6 @@
 //!   filter lag a moving trap, and the filter starts from one noisy reading; integrating either
 //!   would push the focus off).
 
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Normal};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -33,6 +30,7 @@ use crate::field::Activation;
 use crate::frame::{quantise, wire_frame, QuantiseOptions, Quantised};
 use crate::gorkov::Particle;
 use crate::medium::Acoustic;
+use crate::sensor::HeightSensor;
 use crate::signature::Signature;
 use crate::trap::TrapModel;
 
@@ -43,8 +41,6 @@ pub struct ControllerConfig {
     pub update_rate_hz: f64,
     /// Largest focus move per update, m.
     pub max_focus_step: f64,
-    /// Standard deviation of the height measurement, m.
-    pub measurement_noise: f64,
     /// Integral feedback gain on the focus, 1/s (0: open loop).
     pub feedback_gain: f64,
     /// Time constant of the low-pass on the measured height before it is integrated, s
@@ -58,7 +54,6 @@ pub struct ControllerConfig {
     pub table_range: [f64; 2],
     pub table_step: f64,
     pub signature: Signature,
-    pub seed: u64,
 }
 
 impl Default for ControllerConfig {
@@ -66,7 +61,6 @@ impl Default for ControllerConfig {
         ControllerConfig {
             update_rate_hz: 1300.0,
             max_focus_step: 1e-4,
-            measurement_noise: 2e-4,
             feedback_gain: 2.0,
             feedback_filter_s: 0.25,
             feedback_deadband: 1e-4,
@@ -74,7 +68,6 @@ impl Default for ControllerConfig {
             table_range: [0.01, 0.10],
             table_step: 0.0025,
             signature: Signature::default(),
-            seed: 1,
         }
     }
 }
@@ -112,8 +105,6 @@ pub struct AcousticController {
     filtered: Option<f64>,
     hold_off_from: f64,
     next_t: f64,
-    rng: ChaCha8Rng,
-    noise: Normal<f64>,
     /// The last solved focus height and what it emitted: a focus that moved less than
     /// `FOCUS_REUSE` since is not solved again (its quantised phases would not change).
     last: Option<Solved>,
@@ -160,13 +151,6 @@ impl AcousticController {
                 });
             }
         }
-        let noise = Normal::new(0.0, config.measurement_noise.max(0.0)).map_err(|_| {
-            AcousticsError::InvalidParameter {
-                name: "measurement_noise",
-                value: config.measurement_noise,
-                reason: "must be finite and ≥ 0",
-            }
-        })?;
         let rate = match board.max_update_rate_hz {
             Some(cap) => config.update_rate_hz.min(cap),
             None => config.update_rate_hz,
@@ -203,8 +187,6 @@ impl AcousticController {
             filtered: None,
             hold_off_from: f64::NEG_INFINITY,
             next_t: 0.0,
-            rng: ChaCha8Rng::seed_from_u64(config.seed),
-            noise,
             last: None,
         })
     }
@@ -228,11 +210,6 @@ impl AcousticController {
     /// Current feedback correction of the focus, m.
     pub fn correction(&self) -> f64 {
         self.correction
-    }
-
-    /// Restarts the measurement noise from `seed` (each robot and run its own stream).
-    pub fn reseed(&mut self, seed: u64) {
-        self.rng = ChaCha8Rng::seed_from_u64(seed);
     }
 
     /// Where the bead sits in the trap the board emits with its focus at `focus_z`: the
@@ -280,20 +257,47 @@ impl AcousticController {
         interpolate(&self.table, h)
     }
 
-    /// A noisy measurement of a true height.
-    pub fn measure(&mut self, true_height: f64) -> f64 {
-        true_height + self.noise.sample(&mut self.rng)
+    /// When the next phase update is due (s).
+    pub fn next_update(&self) -> f64 {
+        self.next_t
+    }
+
+    /// The trap planner, with the board and medium it plans for.
+    pub fn planner(&self) -> &TrapModel {
+        &self.planner
+    }
+
+    /// Whether a phase update is due at `t` (a height reading is taken only then).
+    pub fn is_due(&self, t: f64) -> bool {
+        t + 1e-12 >= self.next_t
+    }
+
+    /// [`AcousticController::update`] fed by `sensor` reading the bead's true height `h`: the
+    /// reading is taken only when an update is due (a simulated board; a real one reads its own
+    /// sensor, if it has one).
+    pub fn update_sensed(
+        &mut self,
+        t: f64,
+        h: f64,
+        sensor: &mut HeightSensor,
+    ) -> Result<Option<PhaseUpdate>> {
+        let reading = if self.is_due(t) {
+            Some(sensor.measure(h)?)
+        } else {
+            None
+        };
+        self.update(t, reading)
     }
 
     /// Called at any rate; returns a phase update when one is due at time `t`.
-    /// `true_height` (array-frame bead z), when given, is measured with noise and used for feedback.
-    pub fn update(&mut self, t: f64, true_height: Option<f64>) -> Result<Option<PhaseUpdate>> {
+    /// `measured` (array-frame bead height from a sensor), when given, drives the feedback.
+    pub fn update(&mut self, t: f64, measured: Option<f64>) -> Result<Option<PhaseUpdate>> {
         if !t.is_finite() {
             return Err(AcousticsError::NonFinite {
                 context: "controller time".into(),
             });
         }
-        if t + 1e-12 < self.next_t {
+        if !self.is_due(t) {
             return Ok(None);
         }
         let period = 1.0 / self.rate;
@@ -302,15 +306,11 @@ impl AcousticController {
         } else {
             t + period
         };
-        let measured = match true_height {
-            Some(h) if h.is_finite() => Some(self.measure(h)),
-            Some(_) => {
-                return Err(AcousticsError::NonFinite {
-                    context: "true height given to the controller".into(),
-                })
-            }
-            None => None,
-        };
+        if measured.is_some_and(|h| !h.is_finite()) {
+            return Err(AcousticsError::NonFinite {
+                context: "measured height given to the controller".into(),
+            });
+        }
         let tau = self.config.feedback_filter_s;
         if let Some(hm) = measured {
             let a = if tau > 0.0 {

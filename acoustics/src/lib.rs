@@ -21,7 +21,9 @@ pub mod force_cache;
 pub mod frame;
 pub mod gorkov;
 pub mod gspat;
+pub mod link;
 pub mod medium;
+pub mod sensor;
 pub mod signature;
 pub mod trap;
 
@@ -37,6 +39,8 @@ pub use force_cache::{ForceCache, ForceCacheConfig, ForceCacheStats};
 pub use frame::{dequantise, quantise, wire_frame, QuantiseOptions, Quantised};
 pub use gorkov::{Gorkov, Particle};
 pub use gspat::{AmplitudeMode, GsPat, GsPatOptions};
+pub use link::{BoardLink, LinkError, NullLink, RecordingLink};
 pub use medium::{Acoustic, Medium, TransducerModel};
+pub use sensor::HeightSensor;
 pub use signature::Signature;
 pub use trap::{HeightReport, Trap, TrapModel};

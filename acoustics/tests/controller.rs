@@ -3,6 +3,9 @@
 use acoustics::*;
 use nalgebra::Vector3;
 
+/// The simulated height sensor's σ (m): the scenario default.
+const SENSOR_NOISE: f64 = 2e-4;
+
 fn controller(cfg: ControllerConfig) -> AcousticController {
     AcousticController::new(
         Board::acoustobots_8x8(),
@@ -49,6 +52,7 @@ fn bead_follows_a_height_change_in_the_closed_loop() {
     let model = Acoustic::default();
     let bead = Particle::eps(0.001);
     let mut c = controller(ControllerConfig::default());
+    let mut sensor = HeightSensor::new(SENSOR_NOISE, 1).unwrap();
     c.command_height(0.015).unwrap();
     let first = c.update(0.0, None).unwrap().unwrap();
     let still = StaticArray(PoseState::at_rest(Vector3::zeros()));
@@ -78,7 +82,7 @@ fn bead_follows_a_height_change_in_the_closed_loop() {
             switched = true;
         }
         let h = sim.state.position.z;
-        if let Some(u) = c.update(t, Some(h)).unwrap() {
+        if let Some(u) = c.update_sensed(t, h, &mut sensor).unwrap() {
             sim.set_activations(&u.activations).unwrap();
             // follow the trap with the capture region
             sim.capture_centre = [0.0, 0.0, u.focus[2] - c.focus_offset(c.command())];
@@ -126,6 +130,7 @@ fn hold(
     let mut cfg = ControllerConfig::default();
     tune(&mut cfg);
     let mut c = AcousticController::new(board.clone(), model, bead, cfg).unwrap();
+    let mut sensor = HeightSensor::new(SENSOR_NOISE, 1).unwrap();
     c.start_at(h).unwrap();
     let first = c.update(0.0, None).unwrap().unwrap();
     let eq = c.equilibrium_for_focus(c.focus_z());
@@ -149,7 +154,7 @@ fn hold(
             c.command_height(h1).unwrap();
         }
         let measured = sim.state.position.z + bias;
-        if let Some(u) = c.update(t + 0.5 * bc.dt, Some(measured)).unwrap() {
+        if let Some(u) = c.update_sensed(t + 0.5 * bc.dt, measured, &mut sensor).unwrap() {
             if u.activations != last {
                 changes += 1;
                 last.clone_from(&u.activations);

@@ -367,6 +367,7 @@ fn closed_loop_hold_uses_the_cache_and_matches_exact() {
         let mut c =
             AcousticController::new(board.clone(), model, bead, ControllerConfig::default())
                 .unwrap();
+        let mut sensor = acoustics::HeightSensor::new(2e-4, 1).unwrap();
         c.command_height(0.02).unwrap();
         let (_, _, _, _, eq) = trap_at(0.02);
         // start with the focus already at the 2 cm trap
@@ -386,7 +387,7 @@ fn closed_loop_hold_uses_the_cache_and_matches_exact() {
         let t0 = std::time::Instant::now();
         while sim.state.t < 2.0 {
             let h = sim.state.position.z;
-            if let Some(u) = c.update(1.0 + sim.state.t, Some(h)).unwrap() {
+            if let Some(u) = c.update_sensed(1.0 + sim.state.t, h, &mut sensor).unwrap() {
                 updates += 1;
                 if u.activations != last {
                     changed += 1;

@@ -4,7 +4,8 @@
 //! system.
 
 use crate::mapper::FloorMap;
-use crate::telemetry_logger::{Event, TelemetryRow};
+use crate::events::{Event, EventKind};
+use crate::telemetry_logger::TelemetryRow;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::{FontStyle, RGBColor};
@@ -565,16 +566,16 @@ pub fn run_figure(
             continue;
         };
         let p = chart.backend_coord(&(x, y));
-        match e.kind.as_str() {
-            "drop" => {
+        match e.kind {
+            EventKind::Drop { .. } => {
                 left.draw(&Cross::new(p, 9, red.stroke_width(4)))
                     .map_err(|e| f(e.to_string()))?;
             }
-            "contact" => {
+            EventKind::Contact { .. } => {
                 left.draw(&TriangleMarker::new(p, 8, magenta.filled()))
                     .map_err(|e| f(e.to_string()))?;
             }
-            "safety" => {
+            EventKind::Safety { .. } => {
                 left.draw(&Circle::new(p, 7, orange.stroke_width(3)))
                     .map_err(|e| f(e.to_string()))?;
             }
@@ -687,7 +688,7 @@ pub fn run_figure(
         "safety intervention",
     )
     .map_err(&f)?;
-    let counts = |k: &str| events.iter().filter(|e| e.kind == k).count();
+    let counts = |k: &str| events.iter().filter(|e| e.kind.name() == k).count();
     side.draw(&Text::new(
         format!(
             "{} drops, {} contacts, {} interventions",

@@ -1,16 +1,16 @@
-//! The AcoustoBots digital twin: the world (map, field φ, coverage Ψ), scenarios, planning,
-//! the multi-rate loop and its nodes, telemetry and the `acoustobots` command line.
+//! The application: the `acoustobots` command line, stress sweeps, figures and Rerun logging,
+//! over the crates that hold the rest (each re-exported here under its old module name):
+//! `world` (mapper, planner), `scenario`, `runtime` (the one loop and what it runs with).
 
 pub mod cli;
 pub mod figure;
-pub mod levitation;
-pub mod mapper;
-pub mod planner;
-pub mod policy_node;
 #[cfg(feature = "rerun")]
 pub mod rerun_log;
-pub mod safety_supervisor;
-pub mod scenario;
 pub mod stress;
-pub mod telemetry_logger;
-pub mod twin;
+
+pub use ::scenario;
+pub use runtime::{
+    board, events, levitation, policy_node, referee, run_loop, safety_supervisor, sim_board,
+    telemetry_logger, twin,
+};
+pub use world::{mapper, planner};

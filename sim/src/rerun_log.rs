@@ -36,7 +36,8 @@ use crate::levitation::LevitationSpec;
 use crate::mapper::FloorMap;
 use crate::planner::RoutePlan;
 use crate::scenario::RobotSpec;
-use crate::telemetry_logger::{Event, TelemetryRow};
+use crate::events::{Event, EventKind};
+use crate::telemetry_logger::TelemetryRow;
 use crate::twin::RunObserver;
 use anyhow::{Context, Result};
 use rerun::blueprint::components::{PanelState, PlayState};
@@ -749,10 +750,10 @@ impl RerunLogger {
     /// An event as a text log entry at its time.
     pub fn log_event(&mut self, e: &Event) -> Result<()> {
         self.time(e.t);
-        let level = match e.kind.as_str() {
-            "contact" if e.detail.ends_with("(same collision)") => rerun::TextLogLevel::DEBUG,
-            "contact" | "safety" => rerun::TextLogLevel::WARN,
-            "drop" => rerun::TextLogLevel::ERROR,
+        let level = match e.kind {
+            EventKind::Contact { counted: false, .. } => rerun::TextLogLevel::DEBUG,
+            EventKind::Contact { .. } | EventKind::Safety { .. } => rerun::TextLogLevel::WARN,
+            EventKind::Drop { .. } | EventKind::LinkDown { .. } => rerun::TextLogLevel::ERROR,
             _ => rerun::TextLogLevel::INFO,
         };
         let who = if e.robot.is_empty() {
@@ -762,7 +763,7 @@ impl RerunLogger {
         };
         self.rec.log(
             "events",
-            &rerun::TextLog::new(format!("{who}{}: {}", e.kind, e.detail)).with_level(level),
+            &rerun::TextLog::new(format!("{who}{}: {}", e.kind.name(), e.kind)).with_level(level),
         )?;
         Ok(())
     }

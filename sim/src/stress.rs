@@ -688,13 +688,8 @@ impl Sweep {
         }
         // A pinned height whose level cannot be held was run at the nearest holdable level.
         if let (Some(h), Some(l)) = (pinned, &r.levitation) {
-            let k = (0..l.level_heights.len())
-                .min_by(|&a, &b| {
-                    (l.level_heights[a] - h)
-                        .abs()
-                        .total_cmp(&(l.level_heights[b] - h).abs())
-                })
-                .unwrap_or(0);
+            let heights = &l.level_heights;
+            let k = crate::levitation::nearest_of(0..heights.len(), heights, h).unwrap_or(0);
             if let (Some(&lh), Some(&lc)) = (l.level_heights.get(k), l.level_commanded.get(k)) {
                 if (lh - lc).abs() > 1e-9 {
                     res.not_holdable = true;

@@ -370,6 +370,17 @@ impl SimWorld {
         std::mem::take(&mut self.events)
     }
 
+    /// What robot `i` reports of itself: the latest tracker pose, its odometry and health.
+    pub fn sensed(&self, i: usize) -> (Option<PoseSample>, Odometry, Health) {
+        let r = &self.robots[i];
+        let health = Health {
+            blocked: r.blocked,
+            pose_age: r.mocap.latest.map_or(f64::INFINITY, |s| self.t - s.t),
+            contacts: r.contacts,
+        };
+        (r.mocap.latest, r.odometry.odom, health)
+    }
+
     /// A handle through which a controller drives robot `i` (the [`RobotBackend`] trait).
     pub fn robot(&mut self, i: usize) -> SimRobotHandle<'_> {
         SimRobotHandle {
@@ -541,17 +552,12 @@ impl RobotBackend for SimRobotHandle<'_> {
         Ok(())
     }
     fn tracked_pose(&self) -> Option<PoseSample> {
-        self.world.robots[self.index].mocap.latest
+        self.world.sensed(self.index).0
     }
     fn odometry(&self) -> Odometry {
-        self.world.robots[self.index].odometry.odom
+        self.world.sensed(self.index).1
     }
     fn health(&self) -> Health {
-        let r = &self.world.robots[self.index];
-        Health {
-            blocked: r.blocked,
-            pose_age: r.mocap.latest.map_or(f64::INFINITY, |s| self.world.t - s.t),
-            contacts: r.contacts,
-        }
+        self.world.sensed(self.index).2
     }
 }

@@ -2,7 +2,7 @@
 
 use crate::mapper::FloorMap;
 use crate::scenario::Scenario;
-use crate::telemetry_logger::write_csv;
+use crate::telemetry_logger::{event_records, write_csv};
 use crate::twin::{RunOptions, RunOutput, RunSummary, Twin};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -162,7 +162,7 @@ fn write_outputs(
         .with_context(|| format!("creating output folder {}", dir.display()))?;
     if telemetry {
         write_csv(&dir.join("telemetry.csv"), &out.telemetry)?;
-        write_csv(&dir.join("events.csv"), &out.events)?;
+        write_csv(&dir.join("events.csv"), &event_records(&out.events))?;
     }
     let json = serde_json::to_string_pretty(&out.summary)?;
     std::fs::write(dir.join("summary.json"), json + "\n")

@@ -1,20 +1,32 @@
-//! policy_node: the decision makers, written against [`RobotBackend`] only so the same code
-//! drives a simulated or a real robot. For now: a waypoint follower along a planned polyline
-//! (the baseline policy) and a script player (timed commands, for tests and manoeuvres).
+//! policy_node: the decision makers behind the [`Policy`] trait. A policy sees its robot's
+//! [`RobotView`] and a read-only [`TeamView`], nothing simulation-only, so the same code drives
+//! a simulated or a real robot. For now: a waypoint follower along a planned polyline (the
+//! baseline policy), a script player (timed commands, for tests and manoeuvres), and give-way
+//! as a wrapper around any policy.
 
 use robots::backend::wrap_angle;
-use robots::{Pose2, RobotBackend, Twist};
+use robots::{Pose2, RobotView, Twist};
 
-/// Tracker poses older than this (s), or with confidence at or below `MIN_COND`, are not used;
-/// the controller falls back to wheel odometry.
-pub const MAX_POSE_AGE: f64 = 0.05;
-pub const MIN_COND: f64 = 0.8;
+pub use robots::fleet::{estimate_pose, MAX_POSE_AGE, MIN_COND};
 
-/// The controller's pose estimate: the tracker's when fresh and confident, else odometry.
-pub fn estimate_pose(robot: &dyn RobotBackend) -> Pose2 {
-    match robot.tracked_pose() {
-        Some(s) if robot.now() - s.t <= MAX_POSE_AGE && s.cond > MIN_COND => s.pose,
-        _ => robot.odometry().pose,
+/// The team as a policy sees it, read-only: every robot's view, in scenario order, and whether
+/// each is still under way (its policy not done).
+#[derive(Debug, Clone, Copy)]
+pub struct TeamView<'a> {
+    pub robots: &'a [RobotView],
+    pub under_way: &'a [bool],
+}
+
+/// A decision maker for one robot. It sees its own robot's view and the team's; the loop
+/// sends its command after the safety supervisor has seen it.
+pub trait Policy {
+    /// The command for now.
+    fn decide(&mut self, me: &RobotView, team: &TeamView<'_>) -> Twist;
+    /// Whether the task is over at `t` (the robot may still be stopping).
+    fn done(&self, t: f64) -> bool;
+    /// Index of the next waypoint, for policies that follow waypoints (telemetry).
+    fn next_waypoint(&self) -> usize {
+        0
     }
 }
 
@@ -91,10 +103,10 @@ impl WaypointFollower {
     }
 
     /// Index of the next waypoint to reach (== count when done).
-    pub fn next_waypoint(&self) -> usize {
+    pub fn next_index(&self) -> usize {
         self.next
     }
-    pub fn done(&self) -> bool {
+    pub fn is_done(&self) -> bool {
         self.next >= self.waypoint_s.len()
     }
     pub fn path(&self) -> &[[f64; 2]] {
@@ -150,14 +162,14 @@ impl WaypointFollower {
 
     /// The command for estimated pose `pose`.
     pub fn command(&mut self, pose: Pose2) -> Twist {
-        if self.done() || self.path.is_empty() {
+        if self.is_done() || self.path.is_empty() {
             return Twist::default();
         }
         let wp = self.point_at(self.waypoint_s[self.next]);
         if pose.distance_to(wp) <= self.tolerances.get(self.next).copied().unwrap_or(0.0) {
             self.s = self.s.max(self.waypoint_s[self.next]);
             self.next += 1;
-            if self.done() {
+            if self.is_done() {
                 return Twist::default();
             }
         }
@@ -184,11 +196,17 @@ impl WaypointFollower {
             w,
         }
     }
+}
 
-    /// One policy tick against a backend: the command for what the robot reports of itself
-    /// (the caller sends it, after the safety supervisor has seen it).
-    pub fn decide(&mut self, robot: &dyn RobotBackend) -> Twist {
-        self.command(estimate_pose(robot))
+impl Policy for WaypointFollower {
+    fn decide(&mut self, me: &RobotView, _team: &TeamView<'_>) -> Twist {
+        self.command(me.estimate)
+    }
+    fn done(&self, _t: f64) -> bool {
+        self.is_done()
+    }
+    fn next_waypoint(&self) -> usize {
+        self.next_index()
     }
 }
 
@@ -228,14 +246,47 @@ impl ScriptPlayer {
         })
     }
     /// The script is over once its last command (held forever) has started and is a stop.
-    pub fn done(&self, t: f64) -> bool {
+    pub fn is_done(&self, t: f64) -> bool {
         self.script
             .last()
             .is_none_or(|c| t >= c[0] && c[1] == 0.0 && c[2] == 0.0)
     }
-    /// The command for the backend's clock.
-    pub fn decide(&self, robot: &dyn RobotBackend) -> Twist {
-        self.command_at(robot.now())
+}
+
+impl Policy for ScriptPlayer {
+    fn decide(&mut self, me: &RobotView, _team: &TeamView<'_>) -> Twist {
+        self.command_at(me.t)
+    }
+    fn done(&self, t: f64) -> bool {
+        self.is_done(t)
+    }
+}
+
+/// Give-way around any policy: while robot `index` is under way, it waits (zero twist) for a
+/// robot listed before it that is under way too, ahead and within `reach` ([`give_way`]).
+pub struct GiveWay<P> {
+    pub inner: P,
+    pub index: usize,
+    pub reach: f64,
+}
+
+impl<P: Policy> Policy for GiveWay<P> {
+    fn decide(&mut self, me: &RobotView, team: &TeamView<'_>) -> Twist {
+        let cmd = self.inner.decide(me, team);
+        if !team.under_way.get(self.index).copied().unwrap_or(false) {
+            return cmd;
+        }
+        let ahead: Vec<Pose2> = (0..self.index.min(team.robots.len()))
+            .filter(|&j| team.under_way[j])
+            .map(|j| team.robots[j].estimate)
+            .collect();
+        give_way(cmd, me.estimate, &ahead, self.reach)
+    }
+    fn done(&self, t: f64) -> bool {
+        self.inner.done(t)
+    }
+    fn next_waypoint(&self) -> usize {
+        self.inner.next_waypoint()
     }
 }
 
@@ -277,7 +328,7 @@ mod tests {
         assert!(c.w < 0.0, "{c:?}");
         let c = f.command(Pose2::new(0.95, 0.0, 0.0));
         assert_eq!(c, Twist::default());
-        assert!(f.done());
+        assert!(f.is_done());
     }
 
     #[test]
@@ -285,6 +336,6 @@ mod tests {
         let p = ScriptPlayer::new(vec![[0.0, 0.1, 0.0], [2.0, 0.0, 1.0], [3.0, 0.0, 0.0]]);
         assert_eq!(p.command_at(1.99), Twist { v: 0.1, w: 0.0 });
         assert_eq!(p.command_at(2.0), Twist { v: 0.0, w: 1.0 });
-        assert!(!p.done(2.5) && p.done(3.0));
+        assert!(!p.is_done(2.5) && p.is_done(3.0));
     }
 }

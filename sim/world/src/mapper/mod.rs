@@ -34,9 +34,9 @@ pub use grid::{Cell, OccupancyGrid};
 pub use projection::{great_circle_m, Projection, EARTH_RADIUS_M};
 
 /// The UK outline committed under assets/ (Natural Earth 50m, see assets/README.md).
-pub const UK_GEOJSON: &str = include_str!("../../../assets/uk.geojson");
+pub const UK_GEOJSON: &str = include_str!("../../../../assets/uk.geojson");
 /// The UK city table committed under assets/.
-pub const UK_CITIES_CSV: &str = include_str!("../../../assets/cities.csv");
+pub const UK_CITIES_CSV: &str = include_str!("../../../../assets/cities.csv");
 /// The name of the population layer in [`FloorMap::layers`].
 pub const POPULATION_LAYER: &str = "population";
 

@@ -2,6 +2,7 @@
 //! The columns are documented in the README ("Telemetry"); `TelemetryRow`'s field order is
 //! the column order.
 
+use crate::events::Event;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -58,14 +59,30 @@ pub struct TelemetryRow {
     pub flags: Option<String>,
 }
 
-/// Something that happened, for the events file and the summary.
+/// An event as events.csv writes it: the kind's name and a sentence.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Event {
+pub struct EventRecord {
     pub t: f64,
     pub robot: String,
-    /// contact, waypoint, done, note.
+    /// note, contact, waypoint, done, drop, safety, link_down, divergence.
     pub kind: String,
     pub detail: String,
+}
+
+impl From<&Event> for EventRecord {
+    fn from(e: &Event) -> Self {
+        Self {
+            t: e.t,
+            robot: e.robot.clone(),
+            kind: e.kind.name().to_string(),
+            detail: e.kind.to_string(),
+        }
+    }
+}
+
+/// The events as events.csv rows.
+pub fn event_records(events: &[Event]) -> Vec<EventRecord> {
+    events.iter().map(EventRecord::from).collect()
 }
 
 #[derive(Debug, thiserror::Error)]

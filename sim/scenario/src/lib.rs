@@ -3,7 +3,11 @@
 //! scenario against the map (cities exist, starts are on land and the robot fits, routes can be
 //! planned) so a scenario that cannot run is refused before the run.
 
-use crate::mapper::{FloorMap, OccupancyGrid};
+pub mod floor;
+pub mod levitation;
+pub mod supervisor;
+
+use world::mapper::{FloorMap, OccupancyGrid};
 use robots::{MocapConfig, OdometryNoise, Pose2, ProfileOverrides, RobotProfile, SimWorldConfig};
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -37,9 +41,13 @@ pub enum ScenarioError {
     Map {
         file: String,
         #[source]
-        source: crate::mapper::MapError,
+        source: world::mapper::MapError,
     },
 }
+
+/// The follower passes an approach point at least this close (m); a city counts as reached
+/// within `tolerance`, so approach points are fitted within `tolerance` less this.
+pub const FOLLOWER_MIN_TOLERANCE: f64 = 0.02;
 
 /// The scenario file as written.
 #[derive(Debug, Clone, Deserialize)]
@@ -64,9 +72,9 @@ pub struct ScenarioFile {
     #[serde(default = "default_levitation")]
     pub levitation: Spanned<LevitationSection>,
     #[serde(default)]
-    pub floor: crate::levitation::Floor,
+    pub floor: crate::floor::Floor,
     #[serde(default)]
-    pub supervisor: crate::safety_supervisor::SupervisorConfig,
+    pub supervisor: crate::supervisor::SupervisorConfig,
 }
 
 /// Every robot's board and bead.
@@ -171,7 +179,7 @@ fn default_map() -> Spanned<String> {
     Spanned::new(0..0, "uk".into())
 }
 fn default_field() -> Spanned<String> {
-    Spanned::new(0..0, crate::mapper::POPULATION_LAYER.into())
+    Spanned::new(0..0, world::mapper::POPULATION_LAYER.into())
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
@@ -338,8 +346,8 @@ pub struct Scenario {
     pub outputs: Outputs,
     /// Every robot's board and bead (None: levitation off).
     pub levitation: Option<crate::levitation::LevitationSpec>,
-    pub floor: crate::levitation::Floor,
-    pub supervisor: crate::safety_supervisor::SupervisorConfig,
+    pub floor: crate::floor::Floor,
+    pub supervisor: crate::supervisor::SupervisorConfig,
     /// The layer φ the robots sense.
     pub field: String,
     /// Things the run should tell the user (moved cities, moved starts).
@@ -350,7 +358,7 @@ pub struct Scenario {
 pub const MAX_MOCAP_HZ: f64 = 10_000.0;
 
 /// 1-based line of a byte offset.
-pub(crate) fn line_of(text: &str, at: usize) -> usize {
+pub fn line_of(text: &str, at: usize) -> usize {
     text[..at.min(text.len())]
         .bytes()
         .filter(|&b| b == b'\n')
@@ -402,7 +410,7 @@ impl ScenarioFile {
 }
 
 /// A TOML parse error of `text` as `file:line:column`, with the key path when toml knows it.
-pub(crate) fn syntax_error(e: &toml::de::Error, text: &str, file: &str) -> ScenarioError {
+pub fn syntax_error(e: &toml::de::Error, text: &str, file: &str) -> ScenarioError {
     let at = e.span().map(|s| s.start).unwrap_or(0);
     let column = text[..at.min(text.len())]
         .rfind('\n')
@@ -665,8 +673,7 @@ impl Scenario {
             let mut route = Vec::new();
             for w in &r.route {
                 let (name, pos) = city(w, &f("route"))?;
-                let approach = fit_point(&map.grid, pos, profile.footprint_radius + margin)
-                    .filter(|a| (a[0] - pos[0]).hypot(a[1] - pos[1]) <= tolerance - crate::twin::FOLLOWER_MIN_TOLERANCE)
+                let approach = approach_point(&map.grid, pos, profile.footprint_radius + margin, tolerance)
                     .ok_or_else(|| cx.err(w.span(), f("route"), format!(
                         "a {} (radius {} m, plus the {margin} m clearance margin) cannot get within the task tolerance of {tolerance} m of {name}: the coast is too close; raise task.tolerance or lower task.clearance_margin",
                         profile.name, profile.footprint_radius)))?;
@@ -751,8 +758,7 @@ impl Scenario {
         let mut targets = Vec::new();
         for t in &sf.task.targets {
             let (name, pos) = city(t, "task.targets")?;
-            let approach = fit_point(&map.grid, pos, widest)
-                .filter(|a| (a[0] - pos[0]).hypot(a[1] - pos[1]) <= tolerance - crate::twin::FOLLOWER_MIN_TOLERANCE)
+            let approach = approach_point(&map.grid, pos, widest, tolerance)
                 .ok_or_else(|| cx.err(t.span(), "task.targets", format!("no robot body of radius {widest:.2} m (with the clearance margin) fits within the task tolerance of {tolerance} m of {name}")))?;
             targets.push(Waypoint {
                 name,
@@ -835,6 +841,13 @@ pub fn fit_point(grid: &OccupancyGrid, p: [f64; 2], radius: f64) -> Option<[f64;
         }
     }
     best.map(|(_, q)| q)
+}
+
+/// Where a body of `radius` drives to reach `pos`: the nearest point where it fits
+/// ([`fit_point`]), if that is close enough for the follower to bring `pos` within `tolerance`.
+fn approach_point(grid: &OccupancyGrid, pos: [f64; 2], radius: f64, tolerance: f64) -> Option<[f64; 2]> {
+    fit_point(grid, pos, radius)
+        .filter(|a| (a[0] - pos[0]).hypot(a[1] - pos[1]) <= tolerance - FOLLOWER_MIN_TOLERANCE)
 }
 
 fn resolve_levitation(
@@ -938,7 +951,6 @@ fn resolve_levitation(
     let controller = ControllerConfig {
         update_rate_hz: l.update_rate_hz,
         max_focus_step: l.max_focus_step,
-        measurement_noise: l.height_noise,
         ..ControllerConfig::default()
     };
     Ok(Some(crate::levitation::LevitationSpec {
@@ -953,15 +965,16 @@ fn resolve_levitation(
         fixed_height: l.fixed_height,
         neighbour_range: l.neighbour_range,
         controller,
+        height_noise: l.height_noise,
         bead,
         bead_dt: l.bead_dt,
     }))
 }
 
 fn check_floor(
-    f: &crate::levitation::Floor,
+    f: &crate::floor::Floor,
     cx: &Ctx,
-) -> Result<crate::levitation::Floor, ScenarioError> {
+) -> Result<crate::floor::Floor, ScenarioError> {
     for (k, b) in f.bumps.iter().enumerate() {
         if !(b.at.iter().all(|x| x.is_finite())
             && b.height.is_finite()

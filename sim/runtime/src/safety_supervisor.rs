@@ -4,41 +4,16 @@
 //! trap planner predicts for the current level against the accelerations the robot is about to
 //! demand (its braking limit, the centripetal v·ω, floor bumps ahead at the current speed) —
 //! slowing the robot, or stopping it, before the bead would fall. Every intervention is an event.
+//! [`Supervisor`] holds one robot's safety state: both checks live there, and nowhere else.
 
-use crate::levitation::{Floor, Level};
+use crate::board::BoardNode;
+use crate::events::Safety;
+use crate::levitation::Level;
+use scenario::floor::{Floor, Vibration};
 use robots::{Pose2, Twist};
 use serde::{Deserialize, Serialize};
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SupervisorConfig {
-    /// Gate the robot's speed on the trap margin (false: only watch and report).
-    pub gate: bool,
-    /// Smallest margin (1 − demand/hold) allowed before the gate slows the robot.
-    pub min_margin: f64,
-    /// How far ahead (m) to look for bumps on the robot's heading.
-    pub lookahead: f64,
-    /// Peak |p| allowed at the probe points (Pa). Default 503 Pa peak = 356 Pa rms = 145 dB re
-    /// 20 µPa: the ACGIH ceiling for airborne ultrasound (25–100 kHz) without coupling to the
-    /// body; their 115 dB ceiling applies where skin could touch a coupling medium.
-    pub pressure_limit: f64,
-    /// Probe ring: height above the board and radius (m).
-    pub probe_height: f64,
-    pub probe_radius: f64,
-}
-
-impl Default for SupervisorConfig {
-    fn default() -> Self {
-        Self {
-            gate: true,
-            min_margin: 0.3,
-            lookahead: 0.3,
-            pressure_limit: 503.0,
-            probe_height: 0.15,
-            probe_radius: 0.05,
-        }
-    }
-}
+pub use scenario::supervisor::SupervisorConfig;
 
 /// Health flags, published every step.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -118,16 +93,13 @@ pub fn demand(
 
 /// ω²·(3σ of the bead's displacement relative to the trap) under the vibration band: each
 /// tone's base acceleration through the oscillator's transfer function, summed in power.
-fn vibration_response(vb: &crate::levitation::Vibration, omega: f64, gamma: f64) -> f64 {
+fn vibration_response(vb: &Vibration, omega: f64, gamma: f64) -> f64 {
     if vb.rms <= 0.0 || omega <= 0.0 {
         return 0.0;
     }
-    let n = vb.tones.max(1);
-    let amp = vb.rms * (2.0 / n as f64).sqrt();
-    let power: f64 = (0..n)
-        .map(|k| {
-            let wf = std::f64::consts::TAU
-                * (vb.f_lo + (vb.f_hi - vb.f_lo) * (k as f64 + 0.5) / n as f64);
+    let power: f64 = vb
+        .components()
+        .map(|(amp, wf)| {
             let base = amp * wf * wf;
             let x = base / ((omega * omega - wf * wf).powi(2) + (gamma * wf).powi(2)).sqrt();
             0.5 * x * x
@@ -159,8 +131,8 @@ pub struct Gated {
     pub cmd: Twist,
     pub margin: f64,
     pub flags: Flags,
-    /// Set when the command was changed: a sentence for the event log.
-    pub intervention: Option<String>,
+    /// Set when the command was changed.
+    pub intervention: Option<Safety>,
 }
 
 /// Checks a command against the trap margin and, if gating, lowers its speed until the margin
@@ -208,10 +180,10 @@ pub fn gate(
             cmd: Twist::default(),
             margin: m,
             flags,
-            intervention: Some(format!(
-                "stopped: trap margin {m:.2} below {:.2} even at rest",
-                cfg.min_margin
-            )),
+            intervention: Some(Safety::Stopped {
+                margin: m,
+                min: cfg.min_margin,
+            }),
         };
     }
     let (mut lo, mut hi) = (0.0, cmd.v.abs());
@@ -229,10 +201,12 @@ pub fn gate(
         cmd: Twist { v, w: cmd.w },
         margin: m_at(v),
         flags,
-        intervention: Some(format!(
-            "slowed from {:.3} to {:.3} m/s: trap margin {m:.2} below {:.2}",
-            cmd.v, v, cfg.min_margin
-        )),
+        intervention: Some(Safety::Slowed {
+            from: cmd.v,
+            to: v,
+            margin: m,
+            min: cfg.min_margin,
+        }),
     }
 }
 
@@ -248,4 +222,95 @@ pub fn probes(cfg: &SupervisorConfig, c: [f64; 3]) -> Vec<[f64; 3]> {
             ]
         })
         .collect()
+}
+
+/// The supervisor's pressure probes are read every this many base steps (10 Hz at 100 Hz).
+pub const PRESSURE_CHECK_EVERY: u64 = 10;
+
+/// One robot's safety state over a run: the speed gate and the pressure cap, with what they saw.
+#[derive(Debug, Clone)]
+pub struct Supervisor {
+    pub cfg: SupervisorConfig,
+    probes: Vec<[f64; 3]>,
+    pub flags: Flags,
+    /// Trap margin at the last policy step (infinite before the first).
+    pub margin: f64,
+    pub min_margin: f64,
+    pub interventions: u32,
+    /// Probe pressure at the last check, and its peak (Pa).
+    pub pressure: f64,
+    pub peak_pressure: f64,
+}
+
+/// What the gate needs of the robot and its display.
+#[derive(Debug, Clone, Copy)]
+pub struct GateInput<'a> {
+    pub pose: Pose2,
+    pub level: &'a Level,
+    pub floor: &'a Floor,
+    pub lin_acc: f64,
+    pub footprint: f64,
+}
+
+impl Supervisor {
+    /// A supervisor for a board centred at `centre` (array frame).
+    pub fn new(cfg: SupervisorConfig, centre: [f64; 3]) -> Self {
+        Self {
+            cfg,
+            probes: probes(&cfg, centre),
+            flags: Flags::default(),
+            margin: f64::INFINITY,
+            min_margin: f64::INFINITY,
+            interventions: 0,
+            pressure: 0.0,
+            peak_pressure: 0.0,
+        }
+    }
+
+    /// Gates a policy's command on the trap margin. An intervention is returned (and counted)
+    /// when the gate starts, or changes between, slowing and stopping.
+    pub fn gate_command(&mut self, cmd: Twist, g: &GateInput<'_>) -> (Twist, Option<Safety>) {
+        let out = gate(
+            &self.cfg,
+            cmd,
+            g.pose,
+            g.level,
+            g.floor,
+            g.lin_acc,
+            g.footprint,
+        );
+        let was = self.flags;
+        let changed = out.flags.slowed != was.slowed || out.flags.stopped != was.stopped;
+        let event = out.intervention.filter(|_| changed);
+        if event.is_some() {
+            self.interventions += 1;
+        }
+        self.flags = Flags {
+            pressure_limited: was.pressure_limited,
+            ..out.flags
+        };
+        self.margin = out.margin;
+        self.min_margin = self.min_margin.min(out.margin);
+        (out.cmd, event)
+    }
+
+    /// Reads the probes for the board's current drive and, above the limit, scales the drive
+    /// down to it (with 1 % hysteresis: amplitude quantisation keeps a scaled drive a hair off
+    /// the limit).
+    pub fn cap_pressure(&mut self, node: &mut BoardNode) -> Option<Safety> {
+        self.pressure = node.probe_pressure(&self.probes);
+        self.peak_pressure = self.peak_pressure.max(self.pressure);
+        let limit = self.cfg.pressure_limit;
+        if self.pressure <= 1.01 * limit {
+            return None;
+        }
+        node.drive_scale *= limit / self.pressure;
+        self.interventions += 1;
+        self.flags.pressure_limited = true;
+        Some(Safety::PressureCapped {
+            pressure: self.pressure,
+            limit,
+            scale: node.drive_scale,
+        })
+    }
 }

@@ -1,0 +1,218 @@
+//! The board on each robot behind one trait: take a display level, advance with the run, report
+//! its state. Every board runs the same [`BoardNode`] — the acoustic controller, the safety
+//! supervisor's drive scale and a [`BoardLink`] that carries its frames. The simulated board
+//! ([`crate::sim_board::SimBoard`]) adds the bead, its height sensor and the floor under it; a
+//! real board ([`LinkedBoard`]) is the node alone, its frames going out over the link.
+
+use crate::levitation::{DropRecord, Fidelity, Neighbour};
+use acoustics::bead::PoseState;
+use acoustics::{AcousticController, Activation, ArrayField, BoardLink, PhaseUpdate};
+use robots::StepMotion;
+
+/// One base step as a board sees it.
+#[derive(Debug, Clone, Copy)]
+pub struct BoardStep<'a> {
+    pub t0: f64,
+    pub t1: f64,
+    /// The robot's true motion over the step, where the fleet has ground truth (a simulated
+    /// bead rides on it; a real board needs none).
+    pub motion: Option<&'a StepMotion>,
+    /// The height the display should show, from φ at the true pose (for fidelity), if known.
+    pub target: Option<f64>,
+    /// Other boards near this one, in its array frame (simulated interference).
+    pub neighbours: &'a [Neighbour],
+}
+
+/// A board's state for the telemetry and the supervisor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoardState {
+    /// Display level (index) and the height commanded for it (m).
+    pub level: usize,
+    pub command: f64,
+    pub focus_z: f64,
+    /// Equilibrium of the trap the board emits at its focus (where the bead should sit).
+    pub trap_h: f64,
+    /// The bead's world position and height above the board, where it is simulated; the
+    /// height is None once dropped.
+    pub bead: Option<[f64; 3]>,
+    pub bead_height: Option<f64>,
+    pub dropped: bool,
+}
+
+/// What a board says of its run, for the summary.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoardReport {
+    pub dropped: Option<DropRecord>,
+    pub fidelity: Fidelity,
+    pub bead_dt: f64,
+    pub max_trap_offset: f64,
+}
+
+/// Everything the run loop may do to one robot's board.
+pub trait Board {
+    /// Commands display level `level`, whose height is `height` (m, already holdable).
+    fn command_level(&mut self, level: usize, height: f64);
+    /// Advances over one base step; returns the bead's drop when it happened in this step.
+    fn advance(&mut self, step: &BoardStep<'_>) -> Result<Option<DropRecord>, String>;
+    fn state(&self) -> BoardState;
+    /// Whether the bead is known to be lost (cheap; a real board without a sensor never knows).
+    fn dropped(&self) -> bool;
+    fn report(&self) -> BoardReport;
+    fn node(&self) -> &BoardNode;
+    fn node_mut(&mut self) -> &mut BoardNode;
+    /// The array's pose at `t` within `motion` (mount, floor and vibration included).
+    fn array_pose(&self, motion: &StepMotion, t: f64) -> PoseState;
+}
+
+/// The part of every board that is the same in simulation and reality: the acoustic
+/// controller, the drive scale set by the pressure cap, and the link its frames go out on.
+pub struct BoardNode {
+    pub controller: AcousticController,
+    pub link: Box<dyn BoardLink>,
+    pub level: usize,
+    /// Latest emitted activations (drive scale applied).
+    pub activations: Vec<Activation>,
+    /// Amplitude scale applied by the safety supervisor (1 = none).
+    pub drive_scale: f64,
+    /// Frames sent, and the first link error (the run reports it).
+    pub frames_sent: u64,
+    pub link_error: Option<String>,
+}
+
+impl BoardNode {
+    pub fn new(controller: AcousticController, link: Box<dyn BoardLink>, level: usize) -> Self {
+        Self {
+            controller,
+            link,
+            level,
+            activations: Vec::new(),
+            drive_scale: 1.0,
+            frames_sent: 0,
+            link_error: None,
+        }
+    }
+
+    /// Commands a level; a height the controller cannot hold keeps the old level.
+    pub fn command_level(&mut self, level: usize, height: f64) {
+        if level != self.level && self.controller.command_height(height).is_ok() {
+            self.level = level;
+        }
+    }
+
+    /// Takes a phase update: scales it by the drive scale and sends its frame.
+    pub fn apply(&mut self, u: PhaseUpdate) {
+        self.activations = u.activations;
+        if self.drive_scale < 1.0 {
+            for a in &mut self.activations {
+                a.amplitude *= self.drive_scale;
+            }
+        }
+        if let Some(frame) = &u.frame {
+            match self.link.send(u.t, frame) {
+                Ok(()) => self.frames_sent += 1,
+                Err(e) => {
+                    self.link_error.get_or_insert(e.to_string());
+                }
+            }
+        }
+    }
+
+    /// Peak |p| (Pa) at probe points in the array frame, for the current activations.
+    pub fn probe_pressure(&self, probes: &[[f64; 3]]) -> f64 {
+        let planner = self.controller.planner();
+        match ArrayField::new(&planner.board, &planner.model, &self.activations) {
+            Ok(f) => probes
+                .iter()
+                .map(|&r| f.pressure(r).norm())
+                .fold(0.0, f64::max),
+            Err(_) => f64::NAN,
+        }
+    }
+
+    pub fn state(&self) -> (usize, f64, f64, f64) {
+        let c = &self.controller;
+        (
+            self.level,
+            c.command(),
+            c.focus_z(),
+            c.equilibrium_for_focus(c.focus_z()),
+        )
+    }
+}
+
+/// A board without a simulated bead: the node, its frames going out over the link at the
+/// controller's rate. A real board, or a recording one in tests.
+pub struct LinkedBoard {
+    pub node: BoardNode,
+    mount: f64,
+}
+
+impl LinkedBoard {
+    /// Starts the controller holding `height` (level `level`), `mount` m above the floor.
+    pub fn new(
+        controller: AcousticController,
+        link: Box<dyn BoardLink>,
+        level: usize,
+        height: f64,
+        mount: f64,
+    ) -> Result<Self, String> {
+        let mut node = BoardNode::new(controller, link, level);
+        node.controller
+            .start_at(height)
+            .map_err(|e| e.to_string())?;
+        Ok(Self { node, mount })
+    }
+}
+
+impl Board for LinkedBoard {
+    fn command_level(&mut self, level: usize, height: f64) {
+        self.node.command_level(level, height);
+    }
+    fn advance(&mut self, step: &BoardStep<'_>) -> Result<Option<DropRecord>, String> {
+        // One update per period of the controller's rate, on its own grid.
+        loop {
+            let t = self.node.controller.next_update().max(step.t0);
+            if t >= step.t1 - 1e-12 {
+                return Ok(None);
+            }
+            match self.node.controller.update(t, None) {
+                Ok(Some(u)) => self.node.apply(u),
+                Ok(None) => return Ok(None),
+                Err(e) => return Err(e.to_string()),
+            }
+        }
+    }
+    fn state(&self) -> BoardState {
+        let (level, command, focus_z, trap_h) = self.node.state();
+        BoardState {
+            level,
+            command,
+            focus_z,
+            trap_h,
+            bead: None,
+            bead_height: None,
+            dropped: false,
+        }
+    }
+    fn dropped(&self) -> bool {
+        false
+    }
+    fn report(&self) -> BoardReport {
+        BoardReport {
+            dropped: None,
+            fidelity: Fidelity::default(),
+            bead_dt: 0.0,
+            max_trap_offset: 0.0,
+        }
+    }
+    fn node(&self) -> &BoardNode {
+        &self.node
+    }
+    fn node_mut(&mut self) -> &mut BoardNode {
+        &mut self.node
+    }
+    fn array_pose(&self, motion: &StepMotion, t: f64) -> PoseState {
+        let none = crate::levitation::Shake::default();
+        crate::levitation::array_pose(motion, t, self.mount, &Default::default(), &none)
+    }
+}

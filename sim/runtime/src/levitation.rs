@@ -1,0 +1,361 @@
+//! The levitation side of each robot: the mapper's φ becomes one of the discrete height levels,
+//! acoustic_controller turns the height into phases at the board's rate, and the bead is
+//! integrated in the world frame under the field of the array riding on the robot's continuous
+//! pose (plus floor bumps and vibration), so braking, turning, bumps and impacts act on it
+//! through the physics alone.
+
+use acoustics::bead::{BeadConfig, DropCause, PoseState};
+use acoustics::{Activation, Board, HeightReport, TrapModel};
+use nalgebra::{UnitQuaternion, Vector3};
+use rayon::prelude::*;
+use robots::StepMotion;
+use serde::{Deserialize, Serialize};
+use world::mapper::FloorMap;
+
+pub use scenario::floor::{Bump, Floor, Vibration};
+pub use scenario::levitation::{HeightMapping, LevitationSpec};
+
+/// One height level: what it asks for and what is commanded.
+#[derive(Debug, Clone, Serialize)]
+pub struct Level {
+    /// The level's height (m): k cm for level k of 10.
+    pub height: f64,
+    pub holdable: bool,
+    /// The height actually commanded: this one if holdable, else the nearest holdable.
+    pub commanded: f64,
+    /// The planner's report for the commanded height.
+    #[serde(skip)]
+    pub report: HeightReport,
+    /// Axial natural frequency of the commanded trap (rad/s) and the bead's Stokes damping rate
+    /// 6πμR/m (1/s): the oscillator the supervisor uses to predict vertical disturbances.
+    pub axial_omega: f64,
+    pub damping_rate: f64,
+}
+
+/// The levels of a board and bead, with the planner's verdict on each.
+#[derive(Debug, Clone)]
+pub struct LevelTable {
+    pub levels: Vec<Level>,
+    /// φ thresholds between levels (n − 1 of them).
+    pub thresholds: Vec<f64>,
+    /// The level every φ maps to, when the scenario pins the height.
+    pub fixed: Option<usize>,
+    pub notes: Vec<String>,
+    /// Highest natural frequency of the holdable traps (rad/s, any axis): what bounds the step.
+    pub omega_max: f64,
+}
+
+impl LevelTable {
+    /// Heights 1..n cm from 1 to 10 cm, judged by the trap planner; `None` if nothing holds.
+    pub fn build(spec: &LevitationSpec, map: &FloorMap, field: &str) -> Result<Self, String> {
+        let planner = TrapModel::new(
+            spec.board.clone(),
+            spec.model,
+            spec.particle,
+            spec.controller.signature,
+        )
+        .map_err(|e| e.to_string())?;
+        let n = spec.levels.max(1);
+        let heights: Vec<f64> = (0..n)
+            .map(|k| 0.01 + 0.09 * k as f64 / (n.max(2) - 1) as f64)
+            .collect();
+        // Heights are judged independently: in parallel, collected in order.
+        let reports: Vec<HeightReport> = heights
+            .par_iter()
+            .map(|&h| planner.clone().report(h).map_err(|e| e.to_string()))
+            .collect::<Result<_, _>>()?;
+        let holdable: Vec<usize> = (0..n).filter(|&k| reports[k].holdable).collect();
+        if holdable.is_empty() {
+            return Err(format!(
+                "no height from 1 to 10 cm can be held by {} with {}",
+                spec.board_name, spec.bead_name
+            ));
+        }
+        let p = &spec.particle;
+        let damping =
+            6.0 * std::f64::consts::PI * spec.model.medium.viscosity * p.radius / p.mass();
+        let nearest = |k: usize| nearest_of(holdable.iter().copied(), &heights, heights[k]).unwrap_or(k);
+        let levels: Vec<Level> = (0..n)
+            .map(|k| {
+                let near = nearest(k);
+                let f = reports[near].frequency_hz.map_or(0.0, |f| f[2]);
+                Level {
+                    height: heights[k],
+                    holdable: near == k,
+                    commanded: heights[near],
+                    report: reports[near].clone(),
+                    axial_omega: std::f64::consts::TAU * f,
+                    damping_rate: damping,
+                }
+            })
+            .collect();
+        // One note per commanded substitute, naming every level it stands in for.
+        let mut notes = Vec::new();
+        for &sub in &holdable {
+            let replaced: Vec<usize> = (0..n).filter(|&k| k != sub && nearest(k) == sub).collect();
+            if let (Some(&first), Some(&last)) = (replaced.first(), replaced.last()) {
+                notes.push(format!(
+                    "levels {}–{} ({:.0}–{:.0} mm) cannot be held by {} with {} ({}); {:.0} mm is commanded instead",
+                    first + 1,
+                    last + 1,
+                    heights[first] * 1e3,
+                    heights[last] * 1e3,
+                    spec.board_name,
+                    spec.bead_name,
+                    reports[first].reason.as_deref().unwrap_or("the planner found no trap"),
+                    heights[sub] * 1e3
+                ));
+            }
+        }
+        let thresholds = match spec.mapping {
+            HeightMapping::Linear => (1..n).map(|k| k as f64 / n as f64).collect(),
+            HeightMapping::Quantile => {
+                let layer = map
+                    .layer(field)
+                    .ok_or_else(|| format!("no layer `{field}`"))?;
+                let mut land: Vec<f64> = map.grid.free_cells().map(|c| layer.value(c)).collect();
+                land.sort_by(f64::total_cmp);
+                (1..n)
+                    .map(|k| land.get(k * land.len() / n).copied().unwrap_or(1.0))
+                    .collect()
+            }
+        };
+        let (f_max, at) = holdable
+            .iter()
+            .filter_map(|&k| Some((reports[k].frequency_hz?.into_iter().fold(0.0, f64::max), k)))
+            .fold((0.0, 0), |a, b| if b.0 > a.0 { b } else { a });
+        let omega_max = std::f64::consts::TAU * f_max;
+        if let Some(dt) = spec.bead_dt.filter(|&dt| omega_max * dt > MAX_OMEGA_DT) {
+            return Err(format!(
+                "bead_dt = {dt} s is too long for the stiffest trap ({f_max:.0} Hz at {:.0} mm): \
+                 ω·dt = {:.2}, where velocity Verlet needs < 2 to be stable and ≲ 0.3 to be \
+                 accurate; use at most {:.2e} s or leave bead_dt out to have it chosen",
+                heights[at] * 1e3,
+                omega_max * dt,
+                AUTO_OMEGA_DT / omega_max
+            ));
+        }
+        let fixed = spec
+            .fixed_height
+            .map(|h| nearest_of(0..n, &heights, h).unwrap_or(0));
+        Ok(Self {
+            levels,
+            thresholds,
+            notes,
+            fixed,
+            omega_max,
+        })
+    }
+
+    /// The level index for φ.
+    pub fn level_of(&self, phi: f64) -> usize {
+        self.fixed
+            .unwrap_or_else(|| self.thresholds.partition_point(|&t| t <= phi))
+    }
+}
+
+/// The index among `candidates` whose height is nearest `h` (the first of equals).
+pub fn nearest_of(
+    candidates: impl Iterator<Item = usize>,
+    heights: &[f64],
+    h: f64,
+) -> Option<usize> {
+    candidates.min_by(|&a, &b| (heights[a] - h).abs().total_cmp(&(heights[b] - h).abs()))
+}
+
+/// How a bead was lost.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DropRecord {
+    pub t: f64,
+    /// Floor position of the robot (m).
+    pub at: [f64; 2],
+    pub cause: DropCause,
+}
+
+/// Fidelity of the height display over a run.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Fidelity {
+    /// Mean and max |target − actual| (m): target is the commanded level's height from φ at the
+    /// true pose, actual the bead's height above the board.
+    pub mean_error: f64,
+    pub max_error: f64,
+    /// Share of the levitated time within ±5 mm.
+    pub within_5mm: f64,
+    /// Seconds spent at each level (by the level commanded).
+    pub time_at_level: Vec<f64>,
+}
+
+/// Another board near a bead, in that bead's array frame.
+#[derive(Debug, Clone)]
+pub struct Neighbour {
+    /// Transducer positions at the start and at the end of the step (the bead's array frame
+    /// then), and normals at the end.
+    pub positions_start: Vec<[f64; 3]>,
+    pub positions: Vec<[f64; 3]>,
+    pub normals: Vec<[f64; 3]>,
+    /// Its drive, amplitudes scaled by [`neighbour_weight`].
+    pub activations: Vec<Activation>,
+}
+
+/// How much of another board's field a bead feels, by centre distance `d`: all of it within
+/// `range`, none beyond 1.5·`range`, a raised cosine between. The far field of an 8×8 board
+/// falls only as 1/d (sideways, along its twin-trap axis: 51 Pa at 0.22 m, 12 at 0.6, 5.6 at
+/// 1 m, against kPa in the trap), and a field switched on at once kicks a 4 cm bead by up to a
+/// millimetre; faded in over 0.5·range it does not.
+pub fn neighbour_weight(d: f64, range: f64) -> f64 {
+    let u = ((d - range) / (0.5 * range)).clamp(0.0, 1.0);
+    0.5 * (1.0 + (std::f64::consts::PI * u).cos())
+}
+
+/// Board `board` emitting `activations`, as another robot's bead sees it over a step:
+/// transducer positions in the bead's array frame at the step's start (`mine0`, `theirs0`: the
+/// bead's array and this board's, then) and end (`mine1`, `theirs1`), normals at the end, and
+/// the drive scaled by `weight`.
+pub fn neighbour_of(
+    board: &Board,
+    activations: &[Activation],
+    (mine0, theirs0): (&PoseState, &PoseState),
+    (mine1, theirs1): (&PoseState, &PoseState),
+    weight: f64,
+) -> Neighbour {
+    let seen = |mine: &PoseState, theirs: &PoseState, r: [f64; 3]| {
+        let p = theirs.to_array(mine.to_world(Vector3::from(r)));
+        [p.x, p.y, p.z]
+    };
+    let tr = &board.transducers;
+    Neighbour {
+        positions_start: tr
+            .iter()
+            .map(|t| seen(mine0, theirs0, t.position))
+            .collect(),
+        positions: tr
+            .iter()
+            .map(|t| seen(mine1, theirs1, t.position))
+            .collect(),
+        normals: tr
+            .iter()
+            .map(|t| {
+                let n =
+                    theirs1.orientation.inverse() * (mine1.orientation * Vector3::from(t.normal));
+                [n.x, n.y, n.z]
+            })
+            .collect(),
+        activations: activations
+            .iter()
+            .map(|a| Activation {
+                amplitude: a.amplitude * weight,
+                phase: a.phase,
+            })
+            .collect(),
+    }
+}
+
+/// Seconds between refreshes of the neighbours' positions within a step (linear between the
+/// step's ends): a board passing at 0.22 m/s turns its field's phase at the bead by k·v·Δt,
+/// 0.3 rad in 2 ms, where holding it for the whole 10 ms step would jump 1.6 rad at a time.
+pub const NEIGHBOUR_REFRESH_S: f64 = 2e-3;
+
+/// Largest bead step chosen automatically, s.
+pub const MAX_AUTO_BEAD_DT: f64 = 2.5e-4;
+/// ω·dt of the stiffest trap that the automatic step allows: velocity Verlet's phase error is
+/// (ω·dt)²/24 ≈ 0.2 % of a period.
+pub const AUTO_OMEGA_DT: f64 = 0.2;
+/// ω·dt above which a scenario's own `bead_dt` is refused.
+pub const MAX_OMEGA_DT: f64 = 1.0;
+/// Steps per period of the highest vibration tone that the automatic step allows.
+pub const STEPS_PER_VIBRATION_PERIOD: f64 = 20.0;
+
+/// The bead step when the scenario gives none: at most [`MAX_AUTO_BEAD_DT`], ω_max·dt ≤
+/// [`AUTO_OMEGA_DT`] for the stiffest trap (ω_max rad/s), and [`STEPS_PER_VIBRATION_PERIOD`]
+/// steps per period of the floor's highest vibration tone. (tests/levitation.rs compares a run
+/// at this step with one at an eighth of it.)
+pub fn auto_bead_dt(omega_max: f64, floor: &Floor) -> f64 {
+    let mut dt = MAX_AUTO_BEAD_DT;
+    if omega_max > 0.0 {
+        dt = dt.min(AUTO_OMEGA_DT / omega_max);
+    }
+    if floor.vibration.rms > 0.0 && floor.vibration.f_hi > 0.0 {
+        dt = dt.min(1.0 / (STEPS_PER_VIBRATION_PERIOD * floor.vibration.f_hi));
+    }
+    dt
+}
+
+/// The bead settings with the largest step ≤ `config.dt` that divides the controller's update
+/// period, so that every phase update falls on a step boundary: a drive switched in mid-step
+/// would make the integration first order in the step.
+pub fn aligned_step(config: BeadConfig, update_rate: f64) -> BeadConfig {
+    let period = 1.0 / update_rate;
+    let n = (period / config.dt * (1.0 - 1e-9)).ceil().max(1.0);
+    BeadConfig {
+        dt: period / n,
+        ..config
+    }
+}
+
+/// Seconds over which the base's vibration fades in (raised cosine) from the bead's release.
+pub const VIBRATION_RAMP_S: f64 = 0.5;
+
+/// The base's vertical vibration: tones (amplitude m, ω rad/s, phase rad), faded in over
+/// [`VIBRATION_RAMP_S`] from `start`. Without the fade the bead, released at rest in its trap,
+/// would start with the board's vibration velocity (0.9 m/s for 1 mm RMS at 100 Hz): a kick
+/// that no steadily vibrating base gives.
+#[derive(Debug, Clone, Default)]
+pub struct Shake {
+    pub tones: Vec<(f64, f64, f64)>,
+    pub start: f64,
+}
+
+/// The fade-in of disturbances from a bead's release `since` seconds ago: a raised cosine over
+/// [`VIBRATION_RAMP_S`], and its rate (1/s). The beads start at rest in their own traps; a
+/// vibration or a neighbour's field present in full from the first step would kick them.
+pub fn fade_in(since: f64) -> (f64, f64) {
+    let u = (since / VIBRATION_RAMP_S).clamp(0.0, 1.0);
+    let rate = if u < 1.0 {
+        0.5 * std::f64::consts::PI / VIBRATION_RAMP_S * (std::f64::consts::PI * u).sin()
+    } else {
+        0.0
+    };
+    (0.5 * (1.0 - (std::f64::consts::PI * u).cos()), rate)
+}
+
+impl Shake {
+    /// Vertical displacement (m) and rate (m/s) at `t`.
+    pub fn at(&self, t: f64) -> (f64, f64) {
+        if self.tones.is_empty() {
+            return (0.0, 0.0);
+        }
+        let (env, env_rate) = fade_in(t - self.start);
+        let (mut z, mut zr) = (0.0, 0.0);
+        for &(a, w, ph) in &self.tones {
+            let (sn, cs) = (w * t + ph).sin_cos();
+            z += a * sn;
+            zr += a * w * cs;
+        }
+        (env * z, env * zr + env_rate * z)
+    }
+}
+
+/// The array's pose and rates at time t, for a step of robot motion and the floor.
+pub fn array_pose(
+    motion: &StepMotion,
+    t: f64,
+    mount: f64,
+    floor: &Floor,
+    vib: &Shake,
+) -> PoseState {
+    let p = motion.pose_at(t);
+    let v = motion.velocity_at(t);
+    let (s, c) = p.theta.sin_cos();
+    let lift = |q: [f64; 2]| floor.bumps.iter().map(|b| b.lift(q)).sum::<f64>();
+    let (shake, shake_rate) = vib.at(t);
+    // Vertical rate of the bump lift along the direction of travel (central difference, 1 mm).
+    let h = 1e-3;
+    let dz_ds = (lift([p.x + h * c, p.y + h * s]) - lift([p.x - h * c, p.y - h * s])) / (2.0 * h);
+    PoseState {
+        position: Vector3::new(p.x, p.y, mount + lift(p.xy()) + shake),
+        orientation: UnitQuaternion::from_axis_angle(&Vector3::z_axis(), p.theta),
+        velocity: Vector3::new(v.v * c, v.v * s, v.v * dz_ds + shake_rate),
+        angular_velocity: Vector3::new(0.0, 0.0, v.w),
+    }
+}
+

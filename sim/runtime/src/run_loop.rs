@@ -1,0 +1,475 @@
+//! The run loop, written once for every fleet, board and policy: at each base step, in order,
+//! the named stages
+//!
+//!   policies → supervisor → fleet advance → contacts → boards → referee → telemetry
+//!
+//! on the fleet's clock. Policies fire at `policy_hz` on the first base step at or after each
+//! tick; the supervisor gates what they decide before it is sent; the fleet advances one base
+//! step and says what happened; each board takes its level from φ at its robot's estimate and
+//! advances; the referee judges from the ground truth where the fleet has one (the robot's
+//! estimate where it does not); telemetry rows go to the observer and, if kept, to the output.
+//! Nothing here needs a simulator: ground truth, where present, only sharpens the referee and
+//! lets simulated boards feel each other.
+
+use crate::board::{Board, BoardStep};
+use crate::events::{Event, EventKind};
+use crate::levitation::{fade_in, neighbour_of, neighbour_weight, LevelTable, Neighbour};
+use crate::policy_node::{Policy, TeamView};
+use crate::referee::{mark_covered, Judged, RobotRecord};
+use crate::safety_supervisor::{GateInput, PRESSURE_CHECK_EVERY};
+use crate::telemetry_logger::TelemetryRow;
+use robots::{BackendError, Fleet, FleetEvent, Pose2, RobotView, Truth};
+use scenario::{Scenario, TaskKind};
+use world::mapper::{Coverage, FieldLayer, FloorMap};
+
+/// Watches a run as it goes (the Rerun logger is one): the loop calls it with every telemetry
+/// row (each robot at each telemetry step, whether or not telemetry is kept) and with every
+/// event, in order.
+pub trait RunObserver {
+    /// One robot at one telemetry step.
+    fn on_telemetry(&mut self, row: &TelemetryRow);
+    /// An event, soon after it happened (at the end of its base step; notes first).
+    fn on_event(&mut self, event: &Event);
+    /// The board's latest activations (one per transducer, the board's order) of robot `robot`
+    /// at `t`, with levitation on: at each telemetry step, right after its row.
+    fn on_phases(&mut self, _t: f64, _robot: &str, _activations: &[acoustics::Activation]) {}
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum LoopError {
+    #[error("robot `{robot}`: board: {why}")]
+    Board { robot: String, why: String },
+    #[error("robot `{robot}`: {source}")]
+    Fleet {
+        robot: String,
+        #[source]
+        source: BackendError,
+    },
+}
+
+/// What the loop is told of the run: the scenario (rates, task, supervisor, floor), the map
+/// and φ, each robot's waypoints, and the display levels where the robots carry boards.
+pub struct RunSpec<'a> {
+    pub scenario: &'a Scenario,
+    pub map: &'a FloorMap,
+    pub field: &'a FieldLayer,
+    pub routes: &'a [Vec<scenario::Waypoint>],
+    pub display: Option<&'a LevelTable>,
+    /// Boards within this (m) feel each other's fields in full ([`neighbour_weight`]).
+    pub neighbour_range: f64,
+    /// Keep the telemetry rows in the output.
+    pub keep_telemetry: bool,
+}
+
+/// The parts that differ between simulation and reality.
+pub struct Team<'a> {
+    pub fleet: &'a mut dyn Fleet,
+    /// One board per robot (None: the robot carries none).
+    pub boards: Vec<Option<&'a mut dyn Board>>,
+    pub policies: Vec<Box<dyn Policy + 'a>>,
+}
+
+/// What a run leaves: the records, the rows and events, the team's coverage.
+pub struct LoopOutput {
+    pub records: Vec<RobotRecord>,
+    pub telemetry: Vec<TelemetryRow>,
+    pub events: Vec<Event>,
+    /// Ψ: visits per cell, all robots together.
+    pub coverage: Coverage,
+    /// Coverage task: cells within the sensing radius of a driven path.
+    pub covered: Vec<bool>,
+    pub steps: u64,
+    pub sim_time: f64,
+}
+
+/// The loop's state over one run.
+struct Run<'s, 't, 'o> {
+    spec: &'s RunSpec<'s>,
+    team: &'s mut Team<'t>,
+    observer: Option<&'o mut dyn RunObserver>,
+    out: LoopOutput,
+    /// Events up to here have been shown to the observer.
+    observed: usize,
+    step: u64,
+}
+
+/// Runs `team` for the scenario's duration, or until every robot is done.
+pub fn run_loop(
+    spec: &RunSpec<'_>,
+    team: &mut Team<'_>,
+    observer: Option<&mut dyn RunObserver>,
+    mut progress: impl FnMut(f64, f64),
+) -> Result<LoopOutput, LoopError> {
+    let mut run = Run::new(spec, team, observer);
+    let sc = spec.scenario;
+    let dt = run.team.fleet.step_period();
+    let telemetry_every = (sc.rates.base_hz / sc.rates.telemetry_hz).round().max(1.0) as u64;
+    let max_steps = (sc.duration / dt).round() as u64;
+    let mut policy_k: u64 = 0;
+    while run.step < max_steps {
+        let t = run.team.fleet.now();
+        // The policy fires at k / policy_hz, on the first base step at or after that time.
+        if t + 1e-9 >= policy_k as f64 / sc.rates.policy_hz {
+            run.policies(t)?;
+            policy_k += 1;
+        }
+        let before: Vec<Pose2> = (0..run.len()).map(|i| run.judged(i).pose).collect();
+        let happened = run
+            .team
+            .fleet
+            .advance_to((run.step + 1) as f64 * dt)
+            .map_err(|source| LoopError::Fleet {
+                robot: String::new(),
+                source,
+            })?;
+        run.step += 1;
+        let t = run.team.fleet.now();
+        run.contacts(happened);
+        let views: Vec<RobotView> = (0..run.len()).map(|i| run.team.fleet.view(i)).collect();
+        let truths: Vec<Option<Truth>> = (0..run.len()).map(|i| run.team.fleet.truth(i)).collect();
+        run.boards(t, dt, &views, &truths)?;
+        run.referee(t, &before);
+        if run.step.is_multiple_of(telemetry_every) {
+            run.telemetry(t, &views, &truths);
+        }
+        run.show_events();
+        if run.step.is_multiple_of(1000) {
+            progress(t, sc.duration);
+        }
+        if run.out.records.iter().all(|r| r.finish.is_some()) {
+            break;
+        }
+    }
+    progress(run.team.fleet.now(), sc.duration);
+    run.out.steps = run.step;
+    run.out.sim_time = run.team.fleet.now();
+    Ok(run.out)
+}
+
+impl<'s, 't, 'o> Run<'s, 't, 'o> {
+    fn new(
+        spec: &'s RunSpec<'s>,
+        team: &'s mut Team<'t>,
+        observer: Option<&'o mut dyn RunObserver>,
+    ) -> Self {
+        let sc = spec.scenario;
+        let mut coverage = spec.map.coverage();
+        let records = (0..team.fleet.len())
+            .map(|i| {
+                let mut r = RobotRecord::new(team.fleet.id(i), &spec.routes[i], spec.map.coverage());
+                let start = sc.robots[i].start.xy();
+                coverage.visit(start);
+                r.visits.visit(start);
+                let centre = team.boards[i].as_ref().map(|b| b.node().controller.planner().board.centre());
+                r.safety = centre.map(|c| crate::safety_supervisor::Supervisor::new(sc.supervisor, c));
+                r
+            })
+            .collect();
+        let mut events: Vec<Event> = sc.notes.iter().map(|m| Event::note(m)).collect();
+        if let Some(table) = spec.display {
+            events.extend(table.notes.iter().map(|m| Event::note(m)));
+        }
+        let grid = &spec.map.grid;
+        Self {
+            spec,
+            team,
+            observer,
+            out: LoopOutput {
+                records,
+                telemetry: Vec::new(),
+                events,
+                coverage,
+                covered: vec![false; grid.cols() * grid.rows()],
+                steps: 0,
+                sim_time: 0.0,
+            },
+            observed: 0,
+            step: 0,
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.out.records.len()
+    }
+
+    /// Where the referee puts robot `i`: the truth where there is one, else its estimate.
+    fn judged(&self, i: usize) -> Judged {
+        match self.team.fleet.truth(i) {
+            Some(t) => Judged {
+                pose: t.pose,
+                velocity: t.velocity,
+            },
+            None => {
+                let v = self.team.fleet.view(i);
+                Judged {
+                    pose: v.estimate,
+                    velocity: v.odometry.twist,
+                }
+            }
+        }
+    }
+
+    /// Policies and supervisor: every robot decides from its view and the team's; a robot with
+    /// a board has its command gated on the trap margin before it is sent.
+    fn policies(&mut self, t: f64) -> Result<(), LoopError> {
+        let n = self.len();
+        let views: Vec<RobotView> = (0..n).map(|i| self.team.fleet.view(i)).collect();
+        let under_way: Vec<bool> = self.team.policies.iter().map(|p| !p.done(t)).collect();
+        let team = TeamView {
+            robots: &views,
+            under_way: &under_way,
+        };
+        for (i, view) in views.iter().enumerate() {
+            let mut cmd = self.team.policies[i].decide(view, &team);
+            if let Some((gated, event)) = self.supervise(i, cmd, view.estimate) {
+                cmd = gated;
+                if let Some(action) = event {
+                    let kind = EventKind::Safety { action };
+                    self.out.events.push(Event::new(t, &self.out.records[i].id, kind));
+                }
+            }
+            self.team
+                .fleet
+                .send(i, cmd)
+                .map_err(|source| LoopError::Fleet {
+                    robot: self.out.records[i].id.clone(),
+                    source,
+                })?;
+        }
+        Ok(())
+    }
+
+    /// The supervisor's gate for robot `i`, while its board holds a bead.
+    fn supervise(
+        &mut self,
+        i: usize,
+        cmd: robots::Twist,
+        pose: Pose2,
+    ) -> Option<(robots::Twist, Option<crate::events::Safety>)> {
+        let table = self.spec.display?;
+        let board = self.team.boards[i].as_ref().filter(|b| !b.dropped())?;
+        let profile = &self.spec.scenario.robots[i].profile;
+        let input = GateInput {
+            pose,
+            level: &table.levels[board.node().level],
+            floor: &self.spec.scenario.floor,
+            lin_acc: profile.lin_acc_max,
+            footprint: profile.footprint_radius,
+        };
+        let safety = self.out.records[i].safety.as_mut()?;
+        Some(safety.gate_command(cmd, &input))
+    }
+
+    /// Contacts the fleet reported: counted by the referee, logged as events.
+    fn contacts(&mut self, happened: Vec<FleetEvent>) {
+        for e in happened {
+            match e {
+                FleetEvent::Contact(c) => {
+                    let i = (0..self.len())
+                        .find(|&i| self.out.records[i].id == c.robot)
+                        .unwrap_or(0);
+                    self.out.records[i].count_contact(&c.other, c.counted);
+                    let kind = EventKind::Contact {
+                        other: c.other,
+                        speed: c.speed,
+                        counted: c.counted,
+                    };
+                    self.out.events.push(Event::new(c.t, &c.robot, kind));
+                }
+                FleetEvent::LinkDown { robot, why } => {
+                    let t = self.team.fleet.now();
+                    self.out
+                        .events
+                        .push(Event::new(t, &robot, EventKind::LinkDown { why }));
+                }
+            }
+        }
+    }
+
+    /// What each board's bead feels of the other boards over the step (simulated fields only:
+    /// it needs both robots' true motion).
+    fn neighbours(&self, t: f64, dt: f64, truths: &[Option<Truth>]) -> Vec<Vec<Neighbour>> {
+        let boards = &self.team.boards;
+        let range = self.spec.neighbour_range;
+        let t0 = t - dt;
+        (0..boards.len())
+            .map(|i| {
+                let (Some(me), Some(my)) = (boards[i].as_deref(), truths[i].as_ref()) else {
+                    return Vec::new();
+                };
+                let (mine0, mine1) = (me.array_pose(&my.motion, t0), me.array_pose(&my.motion, t));
+                (0..boards.len())
+                    .filter(|&j| j != i)
+                    .filter_map(|j| {
+                        let their = truths[j].as_ref()?;
+                        let w = neighbour_weight(their.pose.distance_to(my.pose.xy()), range)
+                            * fade_in(t).0;
+                        let o = boards[j].as_deref().filter(|_| w > 0.0)?;
+                        let theirs0 = o.array_pose(&their.motion, t0);
+                        let theirs1 = o.array_pose(&their.motion, t);
+                        let geometry = &o.node().controller.planner().board;
+                        let act = &o.node().activations;
+                        Some(neighbour_of(geometry, act, (&theirs0, &mine0), (&theirs1, &mine1), w))
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// Boards: each takes its level from φ at its robot's estimate and advances over the step;
+    /// a drop is an event; the supervisor caps the probe pressure every
+    /// [`PRESSURE_CHECK_EVERY`] steps.
+    fn boards(
+        &mut self,
+        t: f64,
+        dt: f64,
+        views: &[RobotView],
+        truths: &[Option<Truth>],
+    ) -> Result<(), LoopError> {
+        let Some(table) = self.spec.display else {
+            return Ok(());
+        };
+        let neighbours = self.neighbours(t, dt, truths);
+        let field = self.spec.field;
+        for i in 0..self.len() {
+            let Some(board) = self.team.boards[i].as_deref_mut() else {
+                continue;
+            };
+            let level = table.level_of(field.at(views[i].estimate.xy()));
+            board.command_level(level, table.levels[level].commanded);
+            let target = truths[i]
+                .as_ref()
+                .map(|tr| table.levels[table.level_of(field.at(tr.pose.xy()))].commanded);
+            let step = BoardStep {
+                t0: t - dt,
+                t1: t,
+                motion: truths[i].as_ref().map(|tr| &tr.motion),
+                target,
+                neighbours: &neighbours[i],
+            };
+            let record = &mut self.out.records[i];
+            let dropped = board.advance(&step).map_err(|why| LoopError::Board {
+                robot: record.id.clone(),
+                why,
+            })?;
+            if let Some(d) = dropped {
+                if let Some(s) = record.safety.as_mut() {
+                    s.flags.dropped = true;
+                }
+                let t_drop = d.t;
+                let kind = EventKind::Drop { record: d };
+                self.out.events.push(Event::new(t_drop, &record.id, kind));
+            }
+            if self.step.is_multiple_of(PRESSURE_CHECK_EVERY) && !board.dropped() {
+                let capped = record
+                    .safety
+                    .as_mut()
+                    .and_then(|s| s.cap_pressure(board.node_mut()));
+                if let Some(action) = capped {
+                    let kind = EventKind::Safety { action };
+                    self.out.events.push(Event::new(t, &record.id, kind));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Referee: judges each robot's step (waypoints, done, distance, coverage).
+    fn referee(&mut self, t: f64, before: &[Pose2]) {
+        let sc = self.spec.scenario;
+        for i in 0..self.len() {
+            let now = self.judged(i);
+            let done = self.team.policies[i].done(t);
+            self.out.coverage.visit(now.pose.xy());
+            if sc.task == TaskKind::Coverage {
+                let grid = &self.spec.map.grid;
+                mark_covered(grid, now.pose.xy(), sc.sensing_radius, &mut self.out.covered);
+            }
+            let events = self.out.records[i].judge(t, before[i], now, done, sc.tolerance);
+            self.out.events.extend(events);
+        }
+    }
+
+    /// Telemetry: one row per robot, to the observer and (if kept) the output.
+    fn telemetry(&mut self, t: f64, views: &[RobotView], truths: &[Option<Truth>]) {
+        if !self.spec.keep_telemetry && self.observer.is_none() {
+            return;
+        }
+        for i in 0..self.len() {
+            let row = self.row(i, t, &views[i], truths[i].as_ref());
+            if let Some(o) = self.observer.as_deref_mut() {
+                o.on_telemetry(&row);
+                if let Some(b) = self.team.boards[i].as_deref() {
+                    o.on_phases(t, &row.robot, &b.node().activations);
+                }
+            }
+            if self.spec.keep_telemetry {
+                self.out.telemetry.push(row);
+            }
+        }
+    }
+
+    fn row(&self, i: usize, t: f64, view: &RobotView, truth: Option<&Truth>) -> TelemetryRow {
+        let (pose, vel) = match truth {
+            Some(tr) => (tr.pose, tr.velocity),
+            None => (view.estimate, view.odometry.twist),
+        };
+        let d = &view.drive;
+        let mut row = TelemetryRow {
+            t,
+            robot: self.out.records[i].id.clone(),
+            x: pose.x,
+            y: pose.y,
+            theta: pose.theta,
+            cmd_v: d.command.v,
+            cmd_w: d.command.w,
+            v: vel.v,
+            w: vel.w,
+            acc: d.acceleration.0,
+            ang_acc: d.acceleration.1,
+            wheel_left: d.wheels.0,
+            wheel_right: d.wheels.1,
+            odom_x: view.odometry.pose.x,
+            odom_y: view.odometry.pose.y,
+            odom_theta: view.odometry.pose.theta,
+            est_x: view.estimate.x,
+            est_y: view.estimate.y,
+            phi: self.spec.field.at(pose.xy()),
+            waypoint: self.team.policies[i].next_waypoint(),
+            blocked: view.health.blocked,
+            contacts: view.health.contacts,
+            ..Default::default()
+        };
+        self.levitation_columns(i, pose, &mut row);
+        row
+    }
+
+    fn levitation_columns(&self, i: usize, pose: Pose2, row: &mut TelemetryRow) {
+        let (Some(table), Some(board)) = (self.spec.display, self.team.boards[i].as_deref()) else {
+            return;
+        };
+        let s = board.state();
+        let safety = self.out.records[i].safety.as_ref();
+        row.bead_x = s.bead.map(|b| b[0]);
+        row.bead_y = s.bead.map(|b| b[1]);
+        row.bead_z = s.bead.map(|b| b[2]);
+        row.bead_h = s.bead_height;
+        row.target_h = Some(table.levels[table.level_of(self.spec.field.at(pose.xy()))].commanded);
+        row.cmd_h = Some(s.command);
+        row.level = Some(s.level + 1);
+        row.focus_z = Some(s.focus_z);
+        row.trap_h = Some(s.trap_h);
+        row.margin = safety.and_then(|s| s.margin.is_finite().then_some(s.margin));
+        row.pressure = safety.map(|s| s.pressure);
+        row.flags = safety.map(|s| s.flags.code());
+    }
+
+    fn show_events(&mut self) {
+        if let Some(o) = self.observer.as_deref_mut() {
+            self.out.events[self.observed..]
+                .iter()
+                .for_each(|e| o.on_event(e));
+        }
+        self.observed = self.out.events.len();
+    }
+}

@@ -1,0 +1,322 @@
+//! The simulated board: the same [`BoardNode`] as a real board, plus the bead integrated in the
+//! world frame under the field of the array riding on the robot's continuous true pose (floor
+//! bumps and vibration included), and the height sensor that feeds the controller. Braking,
+//! turning, bumps and impacts act on the bead through the physics alone.
+
+use crate::board::{Board, BoardNode, BoardReport, BoardState, BoardStep};
+use crate::levitation::{
+    aligned_step, array_pose, auto_bead_dt, DropRecord, Fidelity, Floor, LevelTable,
+    LevitationSpec, Neighbour, Shake, NEIGHBOUR_REFRESH_S,
+};
+use acoustics::bead::{ArrayMotion, BeadConfig, BeadSim, BeadState, PoseState};
+use acoustics::{AcousticController, BoardLink, HeightSensor};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use robots::StepMotion;
+
+/// Running sums of the display's fidelity, over every bead step while the bead is held.
+#[derive(Debug, Clone, Default)]
+struct FidelitySums {
+    err_sum: f64,
+    err_max: f64,
+    within: f64,
+    time: f64,
+    time_at_level: Vec<f64>,
+    /// Largest distance of the bead from its trap's equilibrium (m).
+    max_trap_offset: f64,
+}
+
+/// One robot's simulated board and bead.
+pub struct SimBoard {
+    pub node: BoardNode,
+    pub bead: BeadSim,
+    sensor: HeightSensor,
+    floor: Floor,
+    mount: f64,
+    vib: Shake,
+    /// The robot's motion over the last step (where the bead is now).
+    motion: StepMotion,
+    dropped: Option<DropRecord>,
+    sums: FidelitySums,
+}
+
+/// The base's vibration tones for one board: the floor's band with random phases.
+fn shake_for(floor: &Floor, start: f64, seed: u64) -> Shake {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_1e71);
+    let vb = &floor.vibration;
+    let tones = if vb.rms > 0.0 {
+        vb.components()
+            .map(|(a, w)| (a, w, rng.random::<f64>() * std::f64::consts::TAU))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    Shake { tones, start }
+}
+
+impl SimBoard {
+    /// A board at rest at `start`, its bead released at the equilibrium of `level`; frames go
+    /// out on `link`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        spec: &LevitationSpec,
+        table: &LevelTable,
+        controller: &AcousticController,
+        level: usize,
+        start: &StepMotion,
+        floor: &Floor,
+        seed: u64,
+        link: Box<dyn BoardLink>,
+    ) -> Result<Self, String> {
+        let sensor =
+            HeightSensor::new(spec.height_noise, seed ^ 0x4e01_5e5e).map_err(|e| e.to_string())?;
+        let mut node = BoardNode::new(controller.clone(), link, level);
+        let lv = &table.levels[level];
+        node.controller
+            .start_at(lv.commanded)
+            .map_err(|e| e.to_string())?;
+        if let Some(u) = node
+            .controller
+            .update(start.t0, None)
+            .map_err(|e| e.to_string())?
+        {
+            node.apply(u);
+        }
+        let vib = shake_for(floor, start.t0, seed);
+        let c = spec.board.centre();
+        let eq = lv.report.equilibrium_z.unwrap_or(lv.commanded);
+        let motion = |t: f64| array_pose(start, t, spec.mount_height, floor, &vib);
+        let state: BeadState = BeadSim::release_in_array(&motion, start.t0, [c[0], c[1], eq]);
+        let dt = spec
+            .bead_dt
+            .unwrap_or_else(|| auto_bead_dt(table.omega_max, floor));
+        let config = aligned_step(BeadConfig { dt, ..spec.bead }, node.controller.update_rate());
+        let mut bead = BeadSim::new(
+            &spec.board,
+            &spec.model,
+            &spec.particle,
+            &node.activations,
+            config,
+            state,
+        )
+        .map_err(|e| e.to_string())?;
+        bead.capture_centre = [c[0], c[1], eq];
+        Ok(Self {
+            node,
+            bead,
+            sensor,
+            floor: floor.clone(),
+            mount: spec.mount_height,
+            vib,
+            motion: *start,
+            dropped: None,
+            sums: FidelitySums {
+                time_at_level: vec![0.0; table.levels.len()],
+                ..Default::default()
+            },
+        })
+    }
+
+    /// Moves the neighbouring boards to where they are at the end of the coming stretch of
+    /// [`NEIGHBOUR_REFRESH_S`] (linear across the step; the bead's step asks for them there).
+    fn refresh_neighbours(
+        &mut self,
+        t: f64,
+        motion: &StepMotion,
+        neighbours: &[Neighbour],
+        moved: &mut [Vec<[f64; 3]>],
+    ) -> Result<(), String> {
+        let u = ((t + NEIGHBOUR_REFRESH_S - motion.t0) / motion.dt).clamp(0.0, 1.0);
+        for (nb, out) in neighbours.iter().zip(moved.iter_mut()) {
+            for ((o, a), b) in out.iter_mut().zip(&nb.positions_start).zip(&nb.positions) {
+                *o = std::array::from_fn(|k| a[k] + u * (b[k] - a[k]));
+            }
+        }
+        let boards: Vec<acoustics::NeighbourBoard<'_>> = neighbours
+            .iter()
+            .zip(moved.iter())
+            .map(|(nb, pos)| acoustics::NeighbourBoard {
+                positions: pos,
+                normals: &nb.normals,
+                gains: None,
+                activations: &nb.activations,
+            })
+            .collect();
+        self.bead.set_neighbours(&boards).map_err(|e| e.to_string())
+    }
+
+    /// One bead step from `t`: the controller (fed by the sensor) when due, then the bead.
+    /// Returns the drop, if the bead was lost in it.
+    fn bead_step(
+        &mut self,
+        t: f64,
+        motion: &StepMotion,
+        m: &impl ArrayMotion,
+    ) -> Result<Option<DropRecord>, String> {
+        let dt = self.bead.config.dt;
+        let h = self.bead.position_in_array(m).z;
+        // Steps divide the update period (`aligned_step`): an update due within half a step
+        // is applied at this step boundary, which is where it falls up to rounding.
+        let update = self
+            .node
+            .controller
+            .update_sensed(t + 0.5 * dt, h, &mut self.sensor)
+            .map_err(|e| e.to_string())?;
+        if let Some(u) = update {
+            // The capture region follows the moving trap: the equilibrium of the focus where it
+            // is now, not of the level it is heading for.
+            let c = &self.node.controller;
+            self.bead.capture_centre[2] = c.equilibrium_for_focus(c.focus_z());
+            self.node.apply(u);
+            self.bead
+                .set_activations(&self.node.activations)
+                .map_err(|e| e.to_string())?;
+        }
+        let dropped = self.bead.step(m).map_err(|e| e.to_string())?;
+        Ok(dropped.map(|d| DropRecord {
+            t: d.t,
+            at: motion.pose_at(d.t).xy(),
+            cause: d.cause,
+        }))
+    }
+
+    /// Adds one held bead step of `dt` to the fidelity sums, against `target`.
+    fn record(&mut self, m: &impl ArrayMotion, target: f64, dt: f64) {
+        let ra = self.bead.position_in_array(m);
+        let c = self.bead.capture_centre;
+        let offset =
+            ((ra.x - c[0]).powi(2) + (ra.y - c[1]).powi(2) + (ra.z - c[2]).powi(2)).sqrt();
+        let s = &mut self.sums;
+        s.max_trap_offset = s.max_trap_offset.max(offset);
+        let err = (target - ra.z).abs();
+        s.err_sum += err * dt;
+        s.err_max = s.err_max.max(err);
+        if err <= 0.005 {
+            s.within += dt;
+        }
+        s.time += dt;
+        s.time_at_level[self.node.level] += dt;
+    }
+
+    /// Integrates the bead over the step, the neighbours moved every [`NEIGHBOUR_REFRESH_S`].
+    fn integrate(
+        &mut self,
+        motion: &StepMotion,
+        target: f64,
+        neighbours: &[Neighbour],
+    ) -> Result<(), String> {
+        let mut moved: Vec<Vec<[f64; 3]>> =
+            neighbours.iter().map(|nb| nb.positions.clone()).collect();
+        let mut next_refresh = f64::NEG_INFINITY;
+        if neighbours.is_empty() && !self.bead.neighbours().is_empty() {
+            self.bead.set_neighbours(&[]).map_err(|e| e.to_string())?;
+        }
+        let t1 = motion.t0 + motion.dt;
+        let mount = self.mount;
+        let (floor, vib) = (std::mem::take(&mut self.floor), std::mem::take(&mut self.vib));
+        // The bead step, the drop test, the controller and the error all ask for the pose at the
+        // same instants: one evaluation each.
+        let last = std::cell::Cell::new(None::<(f64, PoseState)>);
+        let m = |t: f64| match last.get() {
+            Some((tl, p)) if tl == t => p,
+            _ => {
+                let p = array_pose(motion, t, mount, &floor, &vib);
+                last.set(Some((t, p)));
+                p
+            }
+        };
+        let dt = self.bead.config.dt;
+        let mut result = Ok(());
+        while self.bead.state.t + 0.5 * dt < t1 {
+            let t = self.bead.state.t;
+            if !neighbours.is_empty() && t + 0.5 * dt >= next_refresh {
+                if let Err(e) = self.refresh_neighbours(t, motion, neighbours, &mut moved) {
+                    result = Err(e);
+                    break;
+                }
+                next_refresh = t + NEIGHBOUR_REFRESH_S;
+            }
+            match self.bead_step(t, motion, &m) {
+                Ok(None) => self.record(&m, target, dt),
+                Ok(Some(d)) => {
+                    self.dropped = Some(d);
+                    break;
+                }
+                Err(e) => {
+                    result = Err(e);
+                    break;
+                }
+            }
+        }
+        (self.floor, self.vib) = (floor, vib);
+        result
+    }
+}
+
+impl Board for SimBoard {
+    fn command_level(&mut self, level: usize, height: f64) {
+        self.node.command_level(level, height);
+    }
+
+    fn advance(&mut self, step: &BoardStep<'_>) -> Result<Option<DropRecord>, String> {
+        let motion = step
+            .motion
+            .ok_or("a simulated board rides on the robot's true motion, and the fleet has none")?;
+        self.motion = *motion;
+        if self.dropped.is_some() {
+            return Ok(None);
+        }
+        let target = step.target.unwrap_or(f64::NAN);
+        self.integrate(motion, target, step.neighbours)?;
+        Ok(self.dropped.clone())
+    }
+
+    fn state(&self) -> BoardState {
+        let (level, command, focus_z, trap_h) = self.node.state();
+        let p = self.bead.state.position;
+        let m = |t: f64| self.array_pose(&self.motion, t);
+        BoardState {
+            level,
+            command,
+            focus_z,
+            trap_h,
+            bead: Some([p.x, p.y, p.z]),
+            bead_height: self
+                .dropped
+                .is_none()
+                .then(|| self.bead.position_in_array(&m).z),
+            dropped: self.dropped.is_some(),
+        }
+    }
+
+    fn dropped(&self) -> bool {
+        self.dropped.is_some()
+    }
+
+    fn report(&self) -> BoardReport {
+        let s = &self.sums;
+        let share = |x: f64| if s.time > 0.0 { x / s.time } else { 0.0 };
+        BoardReport {
+            dropped: self.dropped.clone(),
+            fidelity: Fidelity {
+                mean_error: share(s.err_sum),
+                max_error: s.err_max,
+                within_5mm: share(s.within),
+                time_at_level: s.time_at_level.clone(),
+            },
+            bead_dt: self.bead.config.dt,
+            max_trap_offset: s.max_trap_offset,
+        }
+    }
+
+    fn node(&self) -> &BoardNode {
+        &self.node
+    }
+    fn node_mut(&mut self) -> &mut BoardNode {
+        &mut self.node
+    }
+
+    fn array_pose(&self, motion: &StepMotion, t: f64) -> PoseState {
+        array_pose(motion, t, self.mount, &self.floor, &self.vib)
+    }
+}

@@ -1,0 +1,727 @@
+//! The twin: a scenario on its map, planned, then run on the simulated fleet and boards through
+//! the one loop ([`crate::run_loop`]); the summary of what the referee saw.
+
+use crate::board::{Board, BoardReport};
+use crate::levitation::{DropRecord, Fidelity, LevelTable, LevitationSpec};
+use crate::policy_node::{FollowerConfig, GiveWay, Policy, ScriptPlayer, WaypointFollower};
+use crate::referee::RobotRecord;
+use crate::run_loop::{run_loop, LoopError, LoopOutput, RunSpec, Team};
+use crate::sim_board::SimBoard;
+use crate::telemetry_logger::TelemetryRow;
+use acoustics::{AcousticController, NullLink};
+use robots::{SimRobotConfig, SimWorld};
+use scenario::{Scenario, TaskKind, Waypoint, FOLLOWER_MIN_TOLERANCE};
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+use world::mapper::{Coverage, FieldLayer, FloorMap, OccupancyGrid};
+use world::planner::{
+    plan_coverage, plan_route_with, Budget, CoverageConfig, CoveragePlan, CoverageProblem,
+    CoverageRobot, PlannerConfig, RoutePlan,
+};
+
+pub use crate::events::Event;
+pub use crate::referee::WaypointResult;
+pub use crate::run_loop::RunObserver;
+
+#[derive(Debug, thiserror::Error)]
+pub enum TwinError {
+    #[error("{file}: robot `{robot}`: levitation: {why}")]
+    Levitation {
+        file: String,
+        robot: String,
+        why: String,
+    },
+    #[error("{file}: robot `{robot}`: cannot plan its route: {source}")]
+    Plan {
+        file: String,
+        robot: String,
+        #[source]
+        source: world::planner::PlanError,
+    },
+    #[error("{file}: {source}")]
+    World {
+        file: String,
+        #[source]
+        source: robots::WorldError,
+    },
+    #[error("{file}: robot `{robot}`: {source}")]
+    Backend {
+        file: String,
+        robot: String,
+        #[source]
+        source: robots::BackendError,
+    },
+}
+
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
+/// What to keep while running.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunOptions {
+    pub telemetry: bool,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        Self { telemetry: true }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RobotSummary {
+    pub id: String,
+    pub profile: String,
+    pub start: [f64; 2],
+    pub waypoints: Vec<WaypointResult>,
+    pub success: bool,
+    /// Length of the planned route (m), if the task plans one.
+    pub planned_length: Option<f64>,
+    /// Distance actually driven (m, true path).
+    pub distance: f64,
+    /// Collisions counted (contact starts, debounced) with the coast and with robots.
+    pub collisions: u32,
+    pub coast_collisions: u32,
+    pub robot_collisions: u32,
+    /// When the robot finished its task (s).
+    pub finish_time: Option<f64>,
+    /// Cells of the grid the robot's centre passed through.
+    pub cells_visited: usize,
+    /// The bead: survival, fidelity, pressure, safety (None with levitation off).
+    pub levitation: Option<LevitationSummary>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunSummary {
+    pub scenario: String,
+    pub file: String,
+    pub seed: u64,
+    pub task: TaskKind,
+    pub success: bool,
+    pub sim_time: f64,
+    pub wall_time: f64,
+    /// Simulated seconds per wall second.
+    pub real_time_factor: f64,
+    pub steps: u64,
+    pub robots: Vec<RobotSummary>,
+    /// The coverage task's figures (coverage task only).
+    pub coverage: Option<CoverageSummary>,
+    pub notes: Vec<String>,
+}
+
+pub struct RunOutput {
+    pub summary: RunSummary,
+    pub telemetry: Vec<TelemetryRow>,
+    pub events: Vec<Event>,
+    /// Ψ: visits per cell, all robots together.
+    pub coverage: Coverage,
+    pub plans: Vec<Option<RoutePlan>>,
+}
+
+/// A robot following a path waits while one with the right of way, still under way, is ahead of
+/// it and closer than both bodies plus this (m): room to brake and for the other to pass
+/// ([`crate::policy_node::give_way`]). A robot that has finished its task is parked, not yielded to.
+pub const GIVE_WAY_GAP: f64 = 0.3;
+
+/// Boxes (centre, half extents) covering the sea cells, merged along rows, plus walls just
+/// outside the floor: the coast colliders of the rigid-body world.
+pub fn coast_boxes(grid: &OccupancyGrid) -> Vec<([f64; 2], [f64; 2])> {
+    let s = grid.cell_size();
+    let mut out = Vec::new();
+    for r in 0..grid.rows() {
+        let mut c = 0;
+        while c < grid.cols() {
+            if grid.is_free((c, r)) {
+                c += 1;
+                continue;
+            }
+            let c0 = c;
+            while c < grid.cols() && !grid.is_free((c, r)) {
+                c += 1;
+            }
+            let half = [(c - c0) as f64 * s / 2.0, s / 2.0];
+            out.push(([c0 as f64 * s + half[0], (r as f64 + 0.5) * s], half));
+        }
+    }
+    let [w, h] = grid.extent();
+    let t = 0.5;
+    out.push(([w / 2.0, -t], [w / 2.0 + t, t]));
+    out.push(([w / 2.0, h + t], [w / 2.0 + t, t]));
+    out.push(([-t, h / 2.0], [t, h / 2.0 + t]));
+    out.push(([w + t, h / 2.0], [t, h / 2.0 + t]));
+    out
+}
+
+/// The coverage task's outcome: the plan's figures and what the robots really drove.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CoverageSummary {
+    pub targets: Vec<String>,
+    pub reached: Vec<String>,
+    /// Informative coverage the plan promised: Σ |∇φ| over covered land cells.
+    pub planned_coverage: f64,
+    /// The same measure over the paths actually driven.
+    pub driven_coverage: f64,
+    /// Upper bound: what any reachable path could cover (planner's definition).
+    pub achievable: f64,
+    pub driven_fraction: f64,
+    pub budget: f64,
+    pub planned_length: f64,
+    pub budget_used: f64,
+    /// All targets reached, within budget, without collisions.
+    pub success: bool,
+}
+
+/// A scenario ready to run: its world, plans and controllers. Build with [`Twin::new`].
+pub struct Twin<'m> {
+    scenario: Scenario,
+    map: &'m FloorMap,
+    plans: Vec<Option<RoutePlan>>,
+    /// Each robot's waypoints in order (its route, or its share of the coverage targets).
+    routes: Vec<Vec<Waypoint>>,
+    coverage_plan: Option<CoveragePlan>,
+    /// |∇φ| per cell: the coverage task's weights.
+    weights: Vec<f64>,
+    levitation: Option<LevitationSetup>,
+}
+
+/// The levitation set-up shared by every run of a twin: levels and a prototype controller
+/// (building its focus table runs the trap planner, so it is done once).
+struct LevitationSetup {
+    spec: LevitationSpec,
+    table: LevelTable,
+    controller: AcousticController,
+}
+
+impl LevitationSetup {
+    fn new(scenario: &Scenario, map: &FloorMap) -> Result<Option<Self>, TwinError> {
+        let Some(spec) = scenario.levitation.clone() else {
+            return Ok(None);
+        };
+        let err = |why: String| TwinError::Levitation {
+            file: scenario.file.clone(),
+            robot: "every robot".into(),
+            why,
+        };
+        // Both run the trap planner (about a second): memoised per process on everything they
+        // depend on, so trials, sweeps and tests that share a board and bead pay once.
+        type Built = std::sync::Arc<(LevelTable, AcousticController)>;
+        static MEMO: std::sync::OnceLock<
+            std::sync::Mutex<std::collections::HashMap<String, Built>>,
+        > = std::sync::OnceLock::new();
+        let key = format!(
+            "{:?}|{:?}|{:?}|{:?}|{}|{:?}|{:?}|{}",
+            spec.board,
+            spec.model,
+            spec.particle,
+            spec.controller,
+            spec.levels,
+            spec.mapping,
+            spec.fixed_height,
+            scenario.field
+        );
+        let memo = MEMO.get_or_init(Default::default);
+        let hit = memo.lock().ok().and_then(|m| m.get(&key).cloned());
+        let built = match hit {
+            Some(b) => b,
+            None => {
+                let table = LevelTable::build(&spec, map, &scenario.field).map_err(err)?;
+                let controller = AcousticController::new(
+                    spec.board.clone(),
+                    spec.model,
+                    spec.particle,
+                    spec.controller,
+                )
+                .map_err(|e| err(e.to_string()))?;
+                let b: Built = std::sync::Arc::new((table, controller));
+                if let Ok(mut m) = memo.lock() {
+                    m.insert(key, b.clone());
+                }
+                b
+            }
+        };
+        Ok(Some(Self {
+            spec,
+            table: built.0.clone(),
+            controller: built.1.clone(),
+        }))
+    }
+}
+
+/// Levitation figures of one robot's run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LevitationSummary {
+    pub board: String,
+    pub bead: String,
+    pub survived: bool,
+    pub dropped: Option<DropRecord>,
+    pub fidelity: Fidelity,
+    /// Heights (m) of the levels, and what was commanded for each.
+    pub level_heights: Vec<f64>,
+    pub level_commanded: Vec<f64>,
+    /// Peak |p| at the probe points (Pa), as sampled at 10 Hz: a drive above the limit is
+    /// scaled at the sample that finds it, so the peak can exceed the limit for up to 0.1 s.
+    pub peak_pressure: f64,
+    /// The supervisor's limit on it (Pa).
+    pub pressure_limit: f64,
+    /// Smallest trap margin seen at a policy step (1 − demand/hold).
+    pub min_margin: f64,
+    pub interventions: u32,
+    /// The bead's integration step (s), as chosen for the run.
+    pub bead_dt: f64,
+    /// Largest distance of the bead from its trap's equilibrium (the board's axis laterally,
+    /// the current focus's equilibrium vertically), m, at every bead step while it was held.
+    pub max_trap_offset: f64,
+}
+
+/// Splits a joined polyline at the given waypoint positions, in order: the legs of a plan.
+fn legs_at(path: &[[f64; 2]], points: &[[f64; 2]]) -> RoutePlan {
+    let mut legs = Vec::new();
+    let mut from = 0;
+    for p in points {
+        let to = (from..path.len())
+            .find(|&j| dist(path[j], *p) < 1e-9 && j > from)
+            .unwrap_or(path.len() - 1);
+        let pts = path[from..=to].to_vec();
+        let length = world::planner::path_length(&pts);
+        legs.push(world::planner::RouteLeg {
+            from: path[from],
+            to: path[to],
+            cells: Vec::new(),
+            points: pts,
+            length,
+        });
+        from = to;
+    }
+    let length = legs.iter().map(|l| l.length).sum();
+    RoutePlan { legs, length }
+}
+
+impl<'m> Twin<'m> {
+    /// Plans every robot's task; a task that cannot be planned is refused here, before the run.
+    pub fn new(scenario: Scenario, map: &'m FloorMap) -> Result<Self, TwinError> {
+        let field = map
+            .layer(&scenario.field)
+            .unwrap_or_else(|| map.population());
+        let weights = field.gradient_magnitudes().values().to_vec();
+        if scenario.task == TaskKind::Coverage {
+            return Self::new_coverage(scenario, map, weights);
+        }
+        let mut plans = Vec::new();
+        for r in &scenario.robots {
+            plans.push(match scenario.task {
+                TaskKind::Route => {
+                    // Waypoints are approach points where the body fits, so no leg needs the
+                    // planner's coastal relaxation.
+                    let wps: Vec<[f64; 2]> = r.route.iter().map(|w| w.approach).collect();
+                    let cfg = PlannerConfig {
+                        relax_radius: Some(0.0),
+                        ..PlannerConfig::new(r.profile.footprint_radius + scenario.clearance_margin)
+                    };
+                    Some(
+                        plan_route_with(&map.grid, &cfg, r.start.xy(), &wps).map_err(|source| {
+                            TwinError::Plan {
+                                file: scenario.file.clone(),
+                                robot: r.id.clone(),
+                                source,
+                            }
+                        })?,
+                    )
+                }
+                TaskKind::Script | TaskKind::Coverage => None,
+            });
+        }
+        let routes = scenario.robots.iter().map(|r| r.route.clone()).collect();
+        let levitation = LevitationSetup::new(&scenario, map)?;
+        Ok(Self {
+            scenario,
+            map,
+            plans,
+            routes,
+            coverage_plan: None,
+            weights,
+            levitation,
+        })
+    }
+
+    fn new_coverage(
+        scenario: Scenario,
+        map: &'m FloorMap,
+        weights: Vec<f64>,
+    ) -> Result<Self, TwinError> {
+        let robots: Vec<CoverageRobot> = scenario
+            .robots
+            .iter()
+            .map(|r| CoverageRobot {
+                start: r.start.xy(),
+                footprint_radius: r.profile.footprint_radius + scenario.clearance_margin,
+            })
+            .collect();
+        let targets: Vec<[f64; 2]> = scenario.targets.iter().map(|t| t.approach).collect();
+        let budget = scenario.budget.unwrap_or(f64::INFINITY);
+        let problem = CoverageProblem {
+            grid: &map.grid,
+            robots: &robots,
+            targets: &targets,
+            weights: &weights,
+            budget: Budget::total(budget),
+        };
+        let cfg = CoverageConfig {
+            sensing_radius: scenario.sensing_radius,
+            relax_radius: Some(0.0),
+            ..CoverageConfig::default()
+        };
+        let plan = plan_coverage(&problem, &cfg).map_err(|source| TwinError::Plan {
+            file: scenario.file.clone(),
+            robot: "team".into(),
+            source,
+        })?;
+        let routes: Vec<Vec<Waypoint>> = plan
+            .robots
+            .iter()
+            .map(|r| {
+                r.targets
+                    .iter()
+                    .map(|&k| scenario.targets[k].clone())
+                    .collect()
+            })
+            .collect();
+        let plans = plan
+            .robots
+            .iter()
+            .zip(&routes)
+            .map(|(r, wps)| {
+                (!wps.is_empty())
+                    .then(|| legs_at(&r.path, &wps.iter().map(|w| w.approach).collect::<Vec<_>>()))
+            })
+            .collect();
+        let levitation = LevitationSetup::new(&scenario, map)?;
+        Ok(Self {
+            scenario,
+            map,
+            plans,
+            routes,
+            coverage_plan: Some(plan),
+            weights,
+            levitation,
+        })
+    }
+
+    /// The coverage task's plan, if this is one.
+    pub fn coverage_plan(&self) -> Option<&CoveragePlan> {
+        self.coverage_plan.as_ref()
+    }
+
+    /// Each robot's waypoints in order.
+    pub fn routes(&self) -> &[Vec<Waypoint>] {
+        &self.routes
+    }
+
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// Each robot's planned route (None where its task plans none).
+    pub fn plans(&self) -> &[Option<RoutePlan>] {
+        &self.plans
+    }
+
+    /// Runs with the scenario's seed replaced by `seed`; `progress(t, duration)` is called now
+    /// and then with simulated time.
+    pub fn run(
+        &self,
+        seed: u64,
+        opts: RunOptions,
+        progress: impl FnMut(f64, f64),
+    ) -> Result<RunOutput, TwinError> {
+        self.run_observed(seed, opts, None, progress)
+    }
+
+    /// [`Twin::run`] with an observer fed telemetry rows and events as the run goes: the
+    /// simulated fleet, boards and policies, through the one loop.
+    pub fn run_observed(
+        &self,
+        seed: u64,
+        opts: RunOptions,
+        observer: Option<&mut dyn RunObserver>,
+        progress: impl FnMut(f64, f64),
+    ) -> Result<RunOutput, TwinError> {
+        let sc = &self.scenario;
+        let mut world = self.sim_world(seed)?;
+        let mut boards = self.sim_boards(&world, seed)?;
+        let started = Instant::now();
+        let spec = self.run_spec(opts);
+        let mut team = Team {
+            boards: boards
+                .iter_mut()
+                .map(|b| b.as_mut().map(|b| b as &mut dyn Board))
+                .collect(),
+            fleet: &mut world,
+            policies: self.policies(),
+        };
+        let out = run_loop(&spec, &mut team, observer, progress).map_err(|e| match e {
+            LoopError::Board { robot, why } => TwinError::Levitation {
+                file: sc.file.clone(),
+                robot,
+                why,
+            },
+            LoopError::Fleet { robot, source } => TwinError::Backend {
+                file: sc.file.clone(),
+                robot,
+                source,
+            },
+        })?;
+        let wall = started.elapsed().as_secs_f64();
+        let reports: Vec<Option<BoardReport>> = team
+            .boards
+            .iter()
+            .map(|b| b.as_deref().map(|b| b.report()))
+            .collect();
+        Ok(self.output(seed, wall, out, &reports))
+    }
+
+    /// What the loop needs of this twin's scenario.
+    pub fn run_spec(&self, opts: RunOptions) -> RunSpec<'_> {
+        let lev = self.levitation.as_ref();
+        RunSpec {
+            scenario: &self.scenario,
+            map: self.map,
+            field: self.field(),
+            routes: &self.routes,
+            display: lev.map(|l| &l.table),
+            neighbour_range: lev.map_or(0.0, |l| l.spec.neighbour_range),
+            keep_telemetry: opts.telemetry,
+        }
+    }
+
+    /// The layer φ the robots sense.
+    pub fn field(&self) -> &'m FieldLayer {
+        self.map
+            .layer(&self.scenario.field)
+            .unwrap_or_else(|| self.map.population())
+    }
+
+    /// The simulated fleet: the robots on rapier2d among the coast's colliders.
+    fn sim_world(&self, seed: u64) -> Result<SimWorld, TwinError> {
+        let sc = &self.scenario;
+        let robot_cfgs = sc
+            .robots
+            .iter()
+            .map(|r| SimRobotConfig {
+                id: r.id.clone(),
+                profile: r.profile.clone(),
+                start: r.start,
+                odometry: r.odometry,
+                mocap: r.mocap,
+            })
+            .collect();
+        SimWorld::new(sc.world, &coast_boxes(&self.map.grid), robot_cfgs, seed).map_err(|source| {
+            TwinError::World {
+                file: sc.file.clone(),
+                source,
+            }
+        })
+    }
+
+    /// One simulated board per robot (with levitation on), at the level φ gives its start.
+    fn sim_boards(&self, world: &SimWorld, seed: u64) -> Result<Vec<Option<SimBoard>>, TwinError> {
+        let sc = &self.scenario;
+        let Some(ls) = self.levitation.as_ref() else {
+            return Ok(sc.robots.iter().map(|_| None).collect());
+        };
+        let field = self.field();
+        (0..sc.robots.len())
+            .map(|i| {
+                let level = ls.table.level_of(field.at(sc.robots[i].start.xy()));
+                SimBoard::new(
+                    &ls.spec,
+                    &ls.table,
+                    &ls.controller,
+                    level,
+                    world.last_motion(i),
+                    &sc.floor,
+                    seed.wrapping_add(i as u64),
+                    Box::new(NullLink),
+                )
+                .map(Some)
+                .map_err(|why| TwinError::Levitation {
+                    file: sc.file.clone(),
+                    robot: sc.robots[i].id.clone(),
+                    why,
+                })
+            })
+            .collect()
+    }
+
+    /// Each robot's policy: the waypoint follower along its plan (giving way to robots listed
+    /// before it), or its script.
+    pub fn policies(&self) -> Vec<Box<dyn Policy>> {
+        let sc = &self.scenario;
+        let max_radius = sc
+            .robots
+            .iter()
+            .map(|r| r.profile.footprint_radius)
+            .fold(0.0, f64::max);
+        sc.robots
+            .iter()
+            .zip(self.plans.iter().zip(&self.routes))
+            .enumerate()
+            .map(|(index, (r, (plan, route)))| -> Box<dyn Policy> {
+                let Some(p) = plan else {
+                    return Box::new(ScriptPlayer::new(r.script.clone()));
+                };
+                // Pass each approach point close enough that the city is within tolerance.
+                let tolerances = route
+                    .iter()
+                    .map(|w| (sc.tolerance - dist(w.approach, w.pos)).max(FOLLOWER_MIN_TOLERANCE))
+                    .collect();
+                let follower = WaypointFollower::new(
+                    FollowerConfig::for_limits(r.profile.v_max, r.profile.w_max),
+                    p.polyline(),
+                    &p.waypoint_indices(),
+                    tolerances,
+                );
+                Box::new(GiveWay {
+                    inner: follower,
+                    index,
+                    reach: 2.0 * max_radius + GIVE_WAY_GAP,
+                })
+            })
+            .collect()
+    }
+
+    /// The run's output: the loop's records summarised, with the boards' reports.
+    fn output(
+        &self,
+        seed: u64,
+        wall: f64,
+        out: LoopOutput,
+        reports: &[Option<BoardReport>],
+    ) -> RunOutput {
+        let sc = &self.scenario;
+        let robots: Vec<RobotSummary> = out
+            .records
+            .iter()
+            .zip(reports)
+            .enumerate()
+            .map(|(i, (rec, rep))| self.robot_summary(i, rec, rep.as_ref()))
+            .collect();
+        let coverage = self.coverage_summary(&out, &robots);
+        let summary = RunSummary {
+            scenario: sc.name.clone(),
+            file: sc.file.clone(),
+            seed,
+            task: sc.task,
+            success: coverage
+                .as_ref()
+                .map_or(robots.iter().all(|r| r.success), |c| c.success),
+            sim_time: out.sim_time,
+            wall_time: wall,
+            real_time_factor: if wall > 0.0 {
+                out.sim_time / wall
+            } else {
+                f64::INFINITY
+            },
+            steps: out.steps,
+            robots,
+            coverage,
+            notes: sc
+                .notes
+                .iter()
+                .chain(self.levitation.iter().flat_map(|ls| ls.table.notes.iter()))
+                .cloned()
+                .collect(),
+        };
+        RunOutput {
+            summary,
+            telemetry: out.telemetry,
+            events: out.events,
+            coverage: out.coverage,
+            plans: self.plans.clone(),
+        }
+    }
+
+    fn robot_summary(&self, i: usize, rec: &RobotRecord, rep: Option<&BoardReport>) -> RobotSummary {
+        let sc = &self.scenario;
+        let r = &sc.robots[i];
+        let success = match sc.task {
+            TaskKind::Route | TaskKind::Coverage => rec.waypoints.iter().all(|w| w.reached),
+            TaskKind::Script => rec.finish.is_some(),
+        };
+        let levitation = self
+            .levitation
+            .as_ref()
+            .zip(rep)
+            .zip(rec.safety.as_ref())
+            .map(|((ls, rep), safety)| LevitationSummary {
+                board: ls.spec.board_name.clone(),
+                bead: ls.spec.bead_name.clone(),
+                survived: rep.dropped.is_none(),
+                dropped: rep.dropped.clone(),
+                fidelity: rep.fidelity.clone(),
+                level_heights: ls.table.levels.iter().map(|l| l.height).collect(),
+                level_commanded: ls.table.levels.iter().map(|l| l.commanded).collect(),
+                peak_pressure: safety.peak_pressure,
+                pressure_limit: sc.supervisor.pressure_limit,
+                min_margin: safety.min_margin,
+                interventions: safety.interventions,
+                bead_dt: rep.bead_dt,
+                max_trap_offset: rep.max_trap_offset,
+            });
+        RobotSummary {
+            id: r.id.clone(),
+            profile: r.profile.name.clone(),
+            start: r.start.xy(),
+            waypoints: rec.waypoints.clone(),
+            success,
+            planned_length: self.plans[i].as_ref().map(|p| p.length),
+            distance: rec.distance,
+            collisions: rec.collisions(),
+            coast_collisions: rec.coast_collisions,
+            robot_collisions: rec.robot_collisions,
+            finish_time: rec.finish,
+            cells_visited: rec.visits.visited_count(),
+            levitation,
+        }
+    }
+
+    fn coverage_summary(&self, out: &LoopOutput, robots: &[RobotSummary]) -> Option<CoverageSummary> {
+        let plan = self.coverage_plan.as_ref()?;
+        let sc = &self.scenario;
+        let reached: Vec<String> = out
+            .records
+            .iter()
+            .flat_map(|r| &r.waypoints)
+            .filter(|w| w.reached)
+            .map(|w| w.name.clone())
+            .collect();
+        let grid = &self.map.grid;
+        let driven: f64 = out
+            .covered
+            .iter()
+            .enumerate()
+            .filter(|&(k, &c)| c && grid.is_free((k % grid.cols(), k / grid.cols())))
+            .map(|(k, _)| self.weights[k])
+            .sum();
+        let used: f64 = robots.iter().map(|r| r.distance).sum();
+        let budget = sc.budget.unwrap_or(f64::INFINITY);
+        Some(CoverageSummary {
+            targets: sc.targets.iter().map(|t| t.name.clone()).collect(),
+            success: reached.len() == sc.targets.len()
+                && used <= budget
+                && robots.iter().all(|r| r.collisions == 0),
+            reached,
+            planned_coverage: plan.coverage,
+            driven_coverage: driven,
+            achievable: plan.achievable,
+            driven_fraction: if plan.achievable > 0.0 {
+                driven / plan.achievable
+            } else {
+                0.0
+            },
+            budget,
+            planned_length: plan.budget_used,
+            budget_used: used,
+        })
+    }
+}

@@ -1,0 +1,183 @@
+//! The one run loop needs nothing simulation-only: it runs a route on a scripted fleet that has
+//! no ground truth (a unicycle integrating the commands it is sent, as a real robot's odometry
+//! would report), with a board whose link records its frames, and the frames the acoustic
+//! controller makes reach the link at the board's rate.
+
+use acoustics::{AcousticController, BoardLink, LinkError};
+use robots::{
+    BackendError, DriveState, Fleet, FleetEvent, Health, Odometry, Pose2, RobotView, Truth, Twist,
+};
+use sim::board::{Board, LinkedBoard};
+use sim::events::EventKind;
+use sim::run_loop::{run_loop, Team};
+use sim::scenario::Scenario;
+use sim::twin::{RunOptions, Twin};
+use std::path::Path;
+use std::sync::{Arc, Mutex};
+
+/// A fleet of perfect unicycles: the pose integrates the last command exactly; no tracker, no
+/// truth, no contacts. What a fleet of real robots looks like to the loop.
+struct ScriptedFleet {
+    ids: Vec<String>,
+    dt: f64,
+    t: f64,
+    poses: Vec<Pose2>,
+    cmds: Vec<Twist>,
+    sent: usize,
+}
+
+impl ScriptedFleet {
+    fn new(starts: &[(String, Pose2)], dt: f64) -> Self {
+        Self {
+            ids: starts.iter().map(|(id, _)| id.clone()).collect(),
+            dt,
+            t: 0.0,
+            poses: starts.iter().map(|&(_, p)| p).collect(),
+            cmds: vec![Twist::default(); starts.len()],
+            sent: 0,
+        }
+    }
+}
+
+impl Fleet for ScriptedFleet {
+    fn len(&self) -> usize {
+        self.ids.len()
+    }
+    fn id(&self, i: usize) -> &str {
+        &self.ids[i]
+    }
+    fn now(&self) -> f64 {
+        self.t
+    }
+    fn step_period(&self) -> f64 {
+        self.dt
+    }
+    fn view(&self, i: usize) -> RobotView {
+        let odometry = Odometry {
+            t: self.t,
+            pose: self.poses[i],
+            twist: self.cmds[i],
+        };
+        RobotView {
+            t: self.t,
+            estimate: self.poses[i],
+            tracked: None,
+            odometry,
+            health: Health::default(),
+            drive: DriveState {
+                command: self.cmds[i],
+                ..Default::default()
+            },
+        }
+    }
+    fn send(&mut self, i: usize, cmd: Twist) -> Result<(), BackendError> {
+        self.cmds[i] = cmd;
+        self.sent += 1;
+        Ok(())
+    }
+    fn advance_to(&mut self, t: f64) -> Result<Vec<FleetEvent>, BackendError> {
+        while self.t + 0.5 * self.dt < t {
+            for (p, c) in self.poses.iter_mut().zip(&self.cmds) {
+                *p = p.advanced(*c, self.dt);
+            }
+            self.t += self.dt;
+        }
+        Ok(Vec::new())
+    }
+    fn truth(&self, _i: usize) -> Option<Truth> {
+        None
+    }
+}
+
+/// A link that keeps (time, frame) of everything sent, readable after the run.
+#[derive(Clone, Default)]
+struct SharedLink(Arc<Mutex<Vec<(f64, Vec<u8>)>>>);
+
+impl BoardLink for SharedLink {
+    fn send(&mut self, t: f64, frame: &[u8]) -> Result<(), LinkError> {
+        self.0
+            .lock()
+            .map_err(|e| LinkError::Down(e.to_string()))?
+            .push((t, frame.to_vec()));
+        Ok(())
+    }
+}
+
+const ROUTE: &str = r#"
+name = "fake fleet"
+seed = 5
+duration = 40.0
+[task]
+kind = "route"
+tolerance = 0.2
+[[robots]]
+id = "r1"
+start = "London"
+heading_deg = 90.0
+route = ["Birmingham"]
+"#;
+
+#[test]
+fn the_loop_runs_a_route_on_a_fleet_without_ground_truth_and_a_board_on_a_recording_link() {
+    let (sc, map) = Scenario::from_str(ROUTE, "fake.toml", Path::new(".")).expect("loads");
+    let lev = sc.levitation.clone().expect("levitation is on by default");
+    let starts: Vec<(String, Pose2)> = sc.robots.iter().map(|r| (r.id.clone(), r.start)).collect();
+    let twin = Twin::new(sc, &map).expect("plans");
+    let spec = twin.run_spec(RunOptions { telemetry: true });
+    let table = spec.display.expect("levels");
+    let level = table.level_of(spec.field.at(starts[0].1.xy()));
+    let controller =
+        AcousticController::new(lev.board.clone(), lev.model, lev.particle, lev.controller)
+            .expect("controller");
+    let rate = controller.update_rate();
+    let link = SharedLink::default();
+    let mut board = LinkedBoard::new(
+        controller,
+        Box::new(link.clone()),
+        level,
+        table.levels[level].commanded,
+        lev.mount_height,
+    )
+    .expect("board");
+    let mut fleet = ScriptedFleet::new(&starts, 0.01);
+    let mut team = Team {
+        fleet: &mut fleet,
+        boards: vec![Some(&mut board as &mut dyn Board)],
+        policies: twin.policies(),
+    };
+    let out = run_loop(&spec, &mut team, None, |_, _| {}).expect("the loop runs");
+
+    // The referee judged from the robot's own estimate: it reached Birmingham and stopped.
+    let rec = &out.records[0];
+    assert!(rec.waypoints.iter().all(|w| w.reached), "{:?}", rec.waypoints);
+    assert!(rec.finish.is_some(), "finished");
+    assert!(out
+        .events
+        .iter()
+        .any(|e| matches!(&e.kind, EventKind::Waypoint { name, .. } if name == "Birmingham")));
+    assert!(fleet.sent >= 10, "commands were sent: {}", fleet.sent);
+    // Telemetry comes from the fleet's view: the estimate, no bead (the board simulates none).
+    let last = out.telemetry.last().expect("rows");
+    assert_eq!((last.x, last.y), (last.est_x, last.est_y));
+    assert!(last.bead_h.is_none() && last.level.is_some());
+
+    // Every update went out as a frame, one per period of the controller's rate.
+    let frames = link.0.lock().expect("link");
+    let expected = (out.sim_time * rate).floor() as usize;
+    assert!(
+        frames.len().abs_diff(expected) <= 1,
+        "{} frames for {:.2} s at {rate} Hz",
+        frames.len(),
+        out.sim_time
+    );
+    let period = 1.0 / rate;
+    for w in frames.windows(2) {
+        assert!(((w[1].0 - w[0].0) - period).abs() < 1e-9, "{} → {}", w[0].0, w[1].0);
+    }
+    let n = lev.board.len();
+    assert!(frames.iter().all(|(_, f)| f.len() == 2 * n && f[0] >= 128), "AcoustoBots frames");
+    assert_eq!(board.node.frames_sent as usize, frames.len());
+    // The display changed levels on the way, and the frames followed the focus.
+    let distinct = frames.iter().map(|(_, f)| f).collect::<std::collections::HashSet<_>>();
+    assert!(distinct.len() > 10, "{} distinct frames", distinct.len());
+}
