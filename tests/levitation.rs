@@ -4,9 +4,9 @@
 
 use acoustics::{Acoustic, Board, Particle, Signature, TrapModel};
 use rayon::prelude::*;
+use sim::events::{EventKind, Safety};
 use sim::scenario::Scenario;
 use sim::telemetry_logger::TelemetryRow;
-use sim::events::{EventKind, Safety};
 use sim::twin::{RunOptions, RunOutput, Twin};
 use std::path::Path;
 
@@ -223,15 +223,12 @@ fn the_supervisors_gate_prevents_a_drop_that_happens_without_it() {
         crossed && v_at_bump < 0.2,
         "crossed {crossed}, speed on the bump {v_at_bump}"
     );
-    assert!(gated
-        .events
-        .iter()
-        .any(|e| matches!(
-            e.kind,
-            EventKind::Safety {
-                action: Safety::Slowed { .. }
-            }
-        )));
+    assert!(gated.events.iter().any(|e| matches!(
+        e.kind,
+        EventKind::Safety {
+            action: Safety::Slowed { .. }
+        }
+    )));
 }
 
 #[test]

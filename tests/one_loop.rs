@@ -146,10 +146,15 @@ fn the_loop_runs_a_route_on_a_fleet_without_ground_truth_and_a_board_on_a_record
         policies: twin.policies(),
     };
     let out = run_loop(&spec, &mut team, None, |_, _| {}).expect("the loop runs");
+    drop(team);
 
     // The referee judged from the robot's own estimate: it reached Birmingham and stopped.
     let rec = &out.records[0];
-    assert!(rec.waypoints.iter().all(|w| w.reached), "{:?}", rec.waypoints);
+    assert!(
+        rec.waypoints.iter().all(|w| w.reached),
+        "{:?}",
+        rec.waypoints
+    );
     assert!(rec.finish.is_some(), "finished");
     assert!(out
         .events
@@ -172,12 +177,23 @@ fn the_loop_runs_a_route_on_a_fleet_without_ground_truth_and_a_board_on_a_record
     );
     let period = 1.0 / rate;
     for w in frames.windows(2) {
-        assert!(((w[1].0 - w[0].0) - period).abs() < 1e-9, "{} → {}", w[0].0, w[1].0);
+        assert!(
+            ((w[1].0 - w[0].0) - period).abs() < 1e-9,
+            "{} → {}",
+            w[0].0,
+            w[1].0
+        );
     }
     let n = lev.board.len();
-    assert!(frames.iter().all(|(_, f)| f.len() == 2 * n && f[0] >= 128), "AcoustoBots frames");
+    assert!(
+        frames.iter().all(|(_, f)| f.len() == 2 * n && f[0] >= 128),
+        "AcoustoBots frames"
+    );
     assert_eq!(board.node.frames_sent as usize, frames.len());
     // The display changed levels on the way, and the frames followed the focus.
-    let distinct = frames.iter().map(|(_, f)| f).collect::<std::collections::HashSet<_>>();
+    let distinct = frames
+        .iter()
+        .map(|(_, f)| f)
+        .collect::<std::collections::HashSet<_>>();
     assert!(distinct.len() > 10, "{} distinct frames", distinct.len());
 }

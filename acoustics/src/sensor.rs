@@ -50,7 +50,9 @@ mod tests {
     #[test]
     fn readings_scatter_with_the_given_sigma_and_repeat_with_the_seed() {
         let mut s = HeightSensor::new(1e-3, 7).unwrap();
-        let r: Vec<f64> = (0..20_000).map(|_| s.measure(0.03).unwrap() - 0.03).collect();
+        let r: Vec<f64> = (0..20_000)
+            .map(|_| s.measure(0.03).unwrap() - 0.03)
+            .collect();
         let mean = r.iter().sum::<f64>() / r.len() as f64;
         let sd = (r.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / r.len() as f64).sqrt();
         assert!(mean.abs() < 3e-5, "mean {mean}");

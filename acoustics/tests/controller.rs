@@ -154,7 +154,10 @@ fn hold(
             c.command_height(h1).unwrap();
         }
         let measured = sim.state.position.z + bias;
-        if let Some(u) = c.update_sensed(t + 0.5 * bc.dt, measured, &mut sensor).unwrap() {
+        if let Some(u) = c
+            .update_sensed(t + 0.5 * bc.dt, measured, &mut sensor)
+            .unwrap()
+        {
             if u.activations != last {
                 changes += 1;
                 last.clone_from(&u.activations);

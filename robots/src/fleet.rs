@@ -60,7 +60,10 @@ pub struct Truth {
 pub enum FleetEvent {
     Contact(ContactEvent),
     /// A robot's link went down (real robots: no messages within the watchdog's time).
-    LinkDown { robot: String, why: String },
+    LinkDown {
+        robot: String,
+        why: String,
+    },
 }
 
 /// Every robot of a run.

@@ -3,8 +3,8 @@
 //! DejaVu Sans embedded from assets/fonts (its licence beside it), so nothing is needed from the
 //! system.
 
-use crate::mapper::FloorMap;
 use crate::events::{Event, EventKind};
+use crate::mapper::FloorMap;
 use crate::telemetry_logger::TelemetryRow;
 use plotters::coord::Shift;
 use plotters::prelude::*;

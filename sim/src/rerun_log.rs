@@ -32,11 +32,11 @@
 //! | `series/height/<id>/cmd`, `…/target`, `…/actual` | Scalars | the controller's command, what φ at the true pose asks for, the bead's height above the board (m; actual ends at a drop) |
 //! | `series/trap_margin/<id>`, `series/pressure/<id>`, `series/level/<id>` | Scalars | 1 − demand/hold, peak probe pressure (Pa), level 1–n |
 
+use crate::events::{Event, EventKind};
 use crate::levitation::LevitationSpec;
 use crate::mapper::FloorMap;
 use crate::planner::RoutePlan;
 use crate::scenario::RobotSpec;
-use crate::events::{Event, EventKind};
 use crate::telemetry_logger::TelemetryRow;
 use crate::twin::RunObserver;
 use anyhow::{Context, Result};

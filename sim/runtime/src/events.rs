@@ -59,7 +59,9 @@ impl fmt::Display for Safety {
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum EventKind {
     /// Something said about the run as a whole (start moved, levels substituted).
-    Note { text: String },
+    Note {
+        text: String,
+    },
     /// A contact started; `counted` is false within the debounce of the same pair's last one.
     Contact {
         other: ContactKind,
@@ -67,16 +69,28 @@ pub enum EventKind {
         counted: bool,
     },
     /// The referee saw waypoint `index` (`name`) reached.
-    Waypoint { index: usize, name: String },
+    Waypoint {
+        index: usize,
+        name: String,
+    },
     /// The task is finished and the robot has stopped.
     Done,
     /// The bead was lost.
-    Drop { record: DropRecord },
-    Safety { action: Safety },
+    Drop {
+        record: DropRecord,
+    },
+    Safety {
+        action: Safety,
+    },
     /// A robot's or board's link went down.
-    LinkDown { why: String },
+    LinkDown {
+        why: String,
+    },
     /// Reality and the twin parted by more than the threshold (shadow runs).
-    Divergence { error: f64, threshold: f64 },
+    Divergence {
+        error: f64,
+        threshold: f64,
+    },
 }
 
 impl EventKind {

@@ -74,7 +74,8 @@ impl LevelTable {
         let p = &spec.particle;
         let damping =
             6.0 * std::f64::consts::PI * spec.model.medium.viscosity * p.radius / p.mass();
-        let nearest = |k: usize| nearest_of(holdable.iter().copied(), &heights, heights[k]).unwrap_or(k);
+        let nearest =
+            |k: usize| nearest_of(holdable.iter().copied(), &heights, heights[k]).unwrap_or(k);
         let levels: Vec<Level> = (0..n)
             .map(|k| {
                 let near = nearest(k);
@@ -89,37 +90,8 @@ impl LevelTable {
                 }
             })
             .collect();
-        // One note per commanded substitute, naming every level it stands in for.
-        let mut notes = Vec::new();
-        for &sub in &holdable {
-            let replaced: Vec<usize> = (0..n).filter(|&k| k != sub && nearest(k) == sub).collect();
-            if let (Some(&first), Some(&last)) = (replaced.first(), replaced.last()) {
-                notes.push(format!(
-                    "levels {}–{} ({:.0}–{:.0} mm) cannot be held by {} with {} ({}); {:.0} mm is commanded instead",
-                    first + 1,
-                    last + 1,
-                    heights[first] * 1e3,
-                    heights[last] * 1e3,
-                    spec.board_name,
-                    spec.bead_name,
-                    reports[first].reason.as_deref().unwrap_or("the planner found no trap"),
-                    heights[sub] * 1e3
-                ));
-            }
-        }
-        let thresholds = match spec.mapping {
-            HeightMapping::Linear => (1..n).map(|k| k as f64 / n as f64).collect(),
-            HeightMapping::Quantile => {
-                let layer = map
-                    .layer(field)
-                    .ok_or_else(|| format!("no layer `{field}`"))?;
-                let mut land: Vec<f64> = map.grid.free_cells().map(|c| layer.value(c)).collect();
-                land.sort_by(f64::total_cmp);
-                (1..n)
-                    .map(|k| land.get(k * land.len() / n).copied().unwrap_or(1.0))
-                    .collect()
-            }
-        };
+        let notes = substitution_notes(spec, &levels, &reports);
+        let thresholds = thresholds(spec, map, field)?;
         let (f_max, at) = holdable
             .iter()
             .filter_map(|&k| Some((reports[k].frequency_hz?.into_iter().fold(0.0, f64::max), k)))
@@ -152,6 +124,52 @@ impl LevelTable {
         self.fixed
             .unwrap_or_else(|| self.thresholds.partition_point(|&t| t <= phi))
     }
+}
+
+/// One note per commanded substitute, naming every level it stands in for.
+fn substitution_notes(
+    spec: &LevitationSpec,
+    levels: &[Level],
+    reports: &[HeightReport],
+) -> Vec<String> {
+    let mut notes = Vec::new();
+    for (sub, lv) in levels.iter().enumerate().filter(|(_, l)| l.holdable) {
+        let replaced: Vec<usize> = (0..levels.len())
+            .filter(|&k| k != sub && !levels[k].holdable && levels[k].commanded == lv.height)
+            .collect();
+        if let (Some(&first), Some(&last)) = (replaced.first(), replaced.last()) {
+            notes.push(format!(
+                "levels {}–{} ({:.0}–{:.0} mm) cannot be held by {} with {} ({}); {:.0} mm is commanded instead",
+                first + 1,
+                last + 1,
+                levels[first].height * 1e3,
+                levels[last].height * 1e3,
+                spec.board_name,
+                spec.bead_name,
+                reports[first].reason.as_deref().unwrap_or("the planner found no trap"),
+                lv.height * 1e3
+            ));
+        }
+    }
+    notes
+}
+
+/// φ thresholds between the levels: equal steps, or equal shares of the land's φ.
+pub fn thresholds(spec: &LevitationSpec, map: &FloorMap, field: &str) -> Result<Vec<f64>, String> {
+    let n = spec.levels.max(1);
+    Ok(match spec.mapping {
+        HeightMapping::Linear => (1..n).map(|k| k as f64 / n as f64).collect(),
+        HeightMapping::Quantile => {
+            let layer = map
+                .layer(field)
+                .ok_or_else(|| format!("no layer `{field}`"))?;
+            let mut land: Vec<f64> = map.grid.free_cells().map(|c| layer.value(c)).collect();
+            land.sort_by(f64::total_cmp);
+            (1..n)
+                .map(|k| land.get(k * land.len() / n).copied().unwrap_or(1.0))
+                .collect()
+        }
+    })
 }
 
 /// The index among `candidates` whose height is nearest `h` (the first of equals).
@@ -358,4 +376,3 @@ pub fn array_pose(
         angular_velocity: Vector3::new(0.0, 0.0, v.w),
     }
 }
-

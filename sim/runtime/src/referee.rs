@@ -96,7 +96,11 @@ impl RobotRecord {
                 w.reached = true;
                 w.t = Some(t);
                 let name = w.name.clone();
-                events.push(Event::new(t, &self.id, EventKind::Waypoint { index: k, name }));
+                events.push(Event::new(
+                    t,
+                    &self.id,
+                    EventKind::Waypoint { index: k, name },
+                ));
             }
         }
         let still = now.velocity.v.abs() < 1e-9 && now.velocity.w.abs() < 1e-9;

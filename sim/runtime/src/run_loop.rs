@@ -156,12 +156,16 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
         let mut coverage = spec.map.coverage();
         let records = (0..team.fleet.len())
             .map(|i| {
-                let mut r = RobotRecord::new(team.fleet.id(i), &spec.routes[i], spec.map.coverage());
+                let mut r =
+                    RobotRecord::new(team.fleet.id(i), &spec.routes[i], spec.map.coverage());
                 let start = sc.robots[i].start.xy();
                 coverage.visit(start);
                 r.visits.visit(start);
-                let centre = team.boards[i].as_ref().map(|b| b.node().controller.planner().board.centre());
-                r.safety = centre.map(|c| crate::safety_supervisor::Supervisor::new(sc.supervisor, c));
+                let centre = team.boards[i]
+                    .as_ref()
+                    .map(|b| b.node().controller.planner().board.centre());
+                r.safety =
+                    centre.map(|c| crate::safety_supervisor::Supervisor::new(sc.supervisor, c));
                 r
             })
             .collect();
@@ -225,7 +229,9 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
                 cmd = gated;
                 if let Some(action) = event {
                     let kind = EventKind::Safety { action };
-                    self.out.events.push(Event::new(t, &self.out.records[i].id, kind));
+                    self.out
+                        .events
+                        .push(Event::new(t, &self.out.records[i].id, kind));
                 }
             }
             self.team
@@ -309,7 +315,13 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
                         let theirs1 = o.array_pose(&their.motion, t);
                         let geometry = &o.node().controller.planner().board;
                         let act = &o.node().activations;
-                        Some(neighbour_of(geometry, act, (&theirs0, &mine0), (&theirs1, &mine1), w))
+                        Some(neighbour_of(
+                            geometry,
+                            act,
+                            (&theirs0, &mine0),
+                            (&theirs1, &mine1),
+                            w,
+                        ))
                     })
                     .collect()
             })
@@ -383,7 +395,12 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
             self.out.coverage.visit(now.pose.xy());
             if sc.task == TaskKind::Coverage {
                 let grid = &self.spec.map.grid;
-                mark_covered(grid, now.pose.xy(), sc.sensing_radius, &mut self.out.covered);
+                mark_covered(
+                    grid,
+                    now.pose.xy(),
+                    sc.sensing_radius,
+                    &mut self.out.covered,
+                );
             }
             let events = self.out.records[i].judge(t, before[i], now, done, sc.tolerance);
             self.out.events.extend(events);

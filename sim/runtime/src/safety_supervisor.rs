@@ -9,8 +9,8 @@
 use crate::board::BoardNode;
 use crate::events::Safety;
 use crate::levitation::Level;
-use scenario::floor::{Floor, Vibration};
 use robots::{Pose2, Twist};
+use scenario::floor::{Floor, Vibration};
 use serde::{Deserialize, Serialize};
 
 pub use scenario::supervisor::SupervisorConfig;

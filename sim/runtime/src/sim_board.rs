@@ -90,7 +90,10 @@ impl SimBoard {
         let dt = spec
             .bead_dt
             .unwrap_or_else(|| auto_bead_dt(table.omega_max, floor));
-        let config = aligned_step(BeadConfig { dt, ..spec.bead }, node.controller.update_rate());
+        let config = aligned_step(
+            BeadConfig { dt, ..spec.bead },
+            node.controller.update_rate(),
+        );
         let mut bead = BeadSim::new(
             &spec.board,
             &spec.model,
@@ -184,8 +187,7 @@ impl SimBoard {
     fn record(&mut self, m: &impl ArrayMotion, target: f64, dt: f64) {
         let ra = self.bead.position_in_array(m);
         let c = self.bead.capture_centre;
-        let offset =
-            ((ra.x - c[0]).powi(2) + (ra.y - c[1]).powi(2) + (ra.z - c[2]).powi(2)).sqrt();
+        let offset = ((ra.x - c[0]).powi(2) + (ra.y - c[1]).powi(2) + (ra.z - c[2]).powi(2)).sqrt();
         let s = &mut self.sums;
         s.max_trap_offset = s.max_trap_offset.max(offset);
         let err = (target - ra.z).abs();
@@ -213,7 +215,10 @@ impl SimBoard {
         }
         let t1 = motion.t0 + motion.dt;
         let mount = self.mount;
-        let (floor, vib) = (std::mem::take(&mut self.floor), std::mem::take(&mut self.vib));
+        let (floor, vib) = (
+            std::mem::take(&mut self.floor),
+            std::mem::take(&mut self.vib),
+        );
         // The bead step, the drop test, the controller and the error all ask for the pose at the
         // same instants: one evaluation each.
         let last = std::cell::Cell::new(None::<(f64, PoseState)>);

@@ -193,6 +193,31 @@ struct LevitationSetup {
     controller: AcousticController,
 }
 
+/// Everything the level table and the controller's focus table depend on.
+#[derive(Debug, Clone, PartialEq)]
+struct PlanKey {
+    board: acoustics::Board,
+    model: acoustics::Acoustic,
+    particle: acoustics::Particle,
+    controller: acoustics::ControllerConfig,
+    levels: usize,
+    mapping: crate::levitation::HeightMapping,
+    fixed_height: Option<f64>,
+    bead_dt: Option<f64>,
+    field: String,
+}
+
+type Built = std::sync::Arc<(LevelTable, AcousticController)>;
+
+/// Trap plans made in this process. Both tables run the trap planner (about a second), so
+/// trials, sweeps and tests that share a board and bead pay once; a handful of entries at most,
+/// so a list compared by value serves.
+fn plans() -> &'static std::sync::Mutex<Vec<(PlanKey, Built)>> {
+    static PLANS: std::sync::OnceLock<std::sync::Mutex<Vec<(PlanKey, Built)>>> =
+        std::sync::OnceLock::new();
+    PLANS.get_or_init(Default::default)
+}
+
 impl LevitationSetup {
     fn new(scenario: &Scenario, map: &FloorMap) -> Result<Option<Self>, TwinError> {
         let Some(spec) = scenario.levitation.clone() else {
@@ -203,25 +228,21 @@ impl LevitationSetup {
             robot: "every robot".into(),
             why,
         };
-        // Both run the trap planner (about a second): memoised per process on everything they
-        // depend on, so trials, sweeps and tests that share a board and bead pay once.
-        type Built = std::sync::Arc<(LevelTable, AcousticController)>;
-        static MEMO: std::sync::OnceLock<
-            std::sync::Mutex<std::collections::HashMap<String, Built>>,
-        > = std::sync::OnceLock::new();
-        let key = format!(
-            "{:?}|{:?}|{:?}|{:?}|{}|{:?}|{:?}|{}",
-            spec.board,
-            spec.model,
-            spec.particle,
-            spec.controller,
-            spec.levels,
-            spec.mapping,
-            spec.fixed_height,
-            scenario.field
-        );
-        let memo = MEMO.get_or_init(Default::default);
-        let hit = memo.lock().ok().and_then(|m| m.get(&key).cloned());
+        let key = PlanKey {
+            board: spec.board.clone(),
+            model: spec.model,
+            particle: spec.particle,
+            controller: spec.controller,
+            levels: spec.levels,
+            mapping: spec.mapping,
+            fixed_height: spec.fixed_height,
+            bead_dt: spec.bead_dt,
+            field: scenario.field.clone(),
+        };
+        let hit = plans()
+            .lock()
+            .ok()
+            .and_then(|m| m.iter().find(|(k, _)| *k == key).map(|(_, b)| b.clone()));
         let built = match hit {
             Some(b) => b,
             None => {
@@ -234,15 +255,19 @@ impl LevitationSetup {
                 )
                 .map_err(|e| err(e.to_string()))?;
                 let b: Built = std::sync::Arc::new((table, controller));
-                if let Ok(mut m) = memo.lock() {
-                    m.insert(key, b.clone());
+                if let Ok(mut m) = plans().lock() {
+                    m.push((key, b.clone()));
                 }
                 b
             }
         };
+        // φ's quantiles depend on the layer's values, not only its name: never from the memo.
+        let mut table = built.0.clone();
+        table.thresholds =
+            crate::levitation::thresholds(&spec, map, &scenario.field).map_err(err)?;
         Ok(Some(Self {
             spec,
-            table: built.0.clone(),
+            table,
             controller: built.1.clone(),
         }))
     }
@@ -641,7 +666,12 @@ impl<'m> Twin<'m> {
         }
     }
 
-    fn robot_summary(&self, i: usize, rec: &RobotRecord, rep: Option<&BoardReport>) -> RobotSummary {
+    fn robot_summary(
+        &self,
+        i: usize,
+        rec: &RobotRecord,
+        rep: Option<&BoardReport>,
+    ) -> RobotSummary {
         let sc = &self.scenario;
         let r = &sc.robots[i];
         let success = match sc.task {
@@ -685,7 +715,11 @@ impl<'m> Twin<'m> {
         }
     }
 
-    fn coverage_summary(&self, out: &LoopOutput, robots: &[RobotSummary]) -> Option<CoverageSummary> {
+    fn coverage_summary(
+        &self,
+        out: &LoopOutput,
+        robots: &[RobotSummary],
+    ) -> Option<CoverageSummary> {
         let plan = self.coverage_plan.as_ref()?;
         let sc = &self.scenario;
         let reached: Vec<String> = out

@@ -107,4 +107,3 @@ pub struct Floor {
     pub bumps: Vec<Bump>,
     pub vibration: Vibration,
 }
-

@@ -40,4 +40,3 @@ pub struct LevitationSpec {
     /// The scenario's largest bead step (s); `None`: chosen from the stiffest trap.
     pub bead_dt: Option<f64>,
 }
-

@@ -7,13 +7,13 @@ pub mod floor;
 pub mod levitation;
 pub mod supervisor;
 
-use world::mapper::{FloorMap, OccupancyGrid};
 use robots::{MocapConfig, OdometryNoise, Pose2, ProfileOverrides, RobotProfile, SimWorldConfig};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 use toml::Spanned;
+use world::mapper::{FloorMap, OccupancyGrid};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
@@ -845,7 +845,12 @@ pub fn fit_point(grid: &OccupancyGrid, p: [f64; 2], radius: f64) -> Option<[f64;
 
 /// Where a body of `radius` drives to reach `pos`: the nearest point where it fits
 /// ([`fit_point`]), if that is close enough for the follower to bring `pos` within `tolerance`.
-fn approach_point(grid: &OccupancyGrid, pos: [f64; 2], radius: f64, tolerance: f64) -> Option<[f64; 2]> {
+fn approach_point(
+    grid: &OccupancyGrid,
+    pos: [f64; 2],
+    radius: f64,
+    tolerance: f64,
+) -> Option<[f64; 2]> {
     fit_point(grid, pos, radius)
         .filter(|a| (a[0] - pos[0]).hypot(a[1] - pos[1]) <= tolerance - FOLLOWER_MIN_TOLERANCE)
 }
@@ -971,10 +976,7 @@ fn resolve_levitation(
     }))
 }
 
-fn check_floor(
-    f: &crate::floor::Floor,
-    cx: &Ctx,
-) -> Result<crate::floor::Floor, ScenarioError> {
+fn check_floor(f: &crate::floor::Floor, cx: &Ctx) -> Result<crate::floor::Floor, ScenarioError> {
     for (k, b) in f.bumps.iter().enumerate() {
         if !(b.at.iter().all(|x| x.is_finite())
             && b.height.is_finite()
