@@ -424,7 +424,7 @@ pub fn time_trace(path: &Path, tr: &Trace) -> Result<(), FigureError> {
     Ok(())
 }
 
-fn short(s: &str, n: usize) -> String {
+pub fn short(s: &str, n: usize) -> String {
     if s.chars().count() <= n {
         s.to_string()
     } else {
@@ -700,6 +700,100 @@ pub fn run_figure(
         font(13.0),
     ))
     .map_err(|e| f(e.to_string()))?;
+    root.present().map_err(|e| f(e.to_string()))?;
+    Ok(())
+}
+
+/// One bar chart of `values` (one per scenario, labelled underneath) on `area`.
+fn bars(
+    area: &Area,
+    title: &str,
+    labels: &[String],
+    values: &[f64],
+    top: f64,
+    colour: RGBColor,
+) -> Result<(), String> {
+    let n = values.len().max(1) as f64;
+    let mut c = ChartBuilder::on(area)
+        .caption(title, font(15.0))
+        .margin(12)
+        .x_label_area_size(70)
+        .y_label_area_size(50)
+        .build_cartesian_2d(0f64..n, 0f64..top)
+        .map_err(|e| e.to_string())?;
+    c.configure_mesh()
+        .disable_x_mesh()
+        .x_labels(0)
+        .label_style(font(12.0))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    for (k, &v) in values.iter().enumerate() {
+        let x = k as f64;
+        c.draw_series(std::iter::once(Rectangle::new(
+            [(x + 0.2, 0.0), (x + 0.8, v.clamp(0.0, top))],
+            colour.filled(),
+        )))
+        .map_err(|e| e.to_string())?;
+        c.draw_series(std::iter::once(Text::new(
+            format!("{v:.2}"),
+            (x + 0.35, (v + 0.04 * top).min(0.97 * top)),
+            font(12.0),
+        )))
+        .map_err(|e| e.to_string())?;
+    }
+    let plot = c.plotting_area().clone();
+    for (k, l) in labels.iter().enumerate() {
+        // map_coordinate gives backend pixels; `area` draws relative to its own corner.
+        let (px, py) = plot.map_coordinate(&(k as f64 + 0.5, 0.0));
+        let (bx, by) = area.get_base_pixel();
+        let (px, py) = (px - bx, py - by);
+        let x = px - 5 * l.chars().count().min(28) as i32 / 2;
+        area.draw(&Text::new(short(l, 28), (x.max(0), py + 10), font(11.0)))
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// The evaluation figure (`acoustobots evaluate --out`): success rate and collisions per trial,
+/// one bar per scenario, as the paper's Table 1 reports them.
+pub fn evaluation_figure(
+    path: &Path,
+    rows: &[crate::cli::evaluate_cmd::EvalRow],
+) -> Result<(), FigureError> {
+    register_font();
+    let f = fail(path);
+    let root = BitMapBackend::new(path, (1100, 480)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| f(e.to_string()))?;
+    let trials = rows.iter().map(|r| r.trials).max().unwrap_or(0);
+    let root = root
+        .titled(
+            &format!("Evaluation: {trials} trials per scenario, planner policy"),
+            font(18.0),
+        )
+        .map_err(|e| f(e.to_string()))?;
+    let (left, right) = root.split_horizontally(550);
+    let labels: Vec<String> = rows.iter().map(|r| r.scenario.clone()).collect();
+    let success: Vec<f64> = rows.iter().map(|r| 100.0 * r.success_rate).collect();
+    let hits: Vec<f64> = rows.iter().map(|r| r.collisions_per_trial).collect();
+    let top = hits.iter().copied().fold(1.0, f64::max) * 1.2;
+    bars(
+        &left,
+        "success (%)",
+        &labels,
+        &success,
+        110.0,
+        RGBColor(44, 160, 44),
+    )
+    .map_err(&f)?;
+    bars(
+        &right,
+        "collisions per trial",
+        &labels,
+        &hits,
+        top,
+        RGBColor(200, 0, 160),
+    )
+    .map_err(&f)?;
     root.present().map_err(|e| f(e.to_string()))?;
     Ok(())
 }

@@ -10,7 +10,7 @@ pub mod stress;
 
 pub use ::scenario;
 pub use runtime::{
-    board, events, levitation, policy_node, referee, run_loop, safety_supervisor, sim_board,
-    telemetry_logger, twin,
+    board, events, levitation, policy_node, recovery, referee, run_loop, safety_supervisor,
+    sim_board, telemetry_logger, twin,
 };
 pub use world::{mapper, planner};

@@ -46,6 +46,19 @@ Prints the worst cell and a one-line safe envelope; --out writes cells.csv, surv
 Example:\n  acoustobots stress scenarios/stress/turn-rate-height.toml --out out/stress/turn"
     )]
     Stress(cli::stress_cmd::StressArgs),
+    /// The paper's evaluation (its Table 1): each scenario over fixed seeds; success rate,
+    /// collisions, path length, time, coverage and budget; text, JSON and a PNG
+    #[command(
+        long_about = "The paper's evaluation (its Table 1) as a command: every scenario given (by default the \
+three shipped ones) runs over seeds first-seed … first-seed + N − 1, in parallel, with its policy (the A* \
+planner and path follower for now; the learned policy will be a column when it lands). One row per \
+scenario: success rate (and the seeds that failed), collisions per trial, the team's path length, the time \
+until every robot finished, the longest any robot sat against an obstacle and, for coverage, the \
+informative coverage (share of the achievable) and the budget used. --out writes evaluation.json and \
+evaluation.png.\n\n\
+Examples:\n  acoustobots evaluate\n  acoustobots evaluate scenarios/coverage-two-robots.toml --seeds 20 --out out/eval"
+    )]
+    Evaluate(cli::evaluate_cmd::EvaluateArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -57,6 +70,7 @@ fn main() -> std::process::ExitCode {
         Command::Solve(a) => cli::acoustics_cmds::run_solve(&a),
         Command::Map(a) => cli::map_cmd::run(&a),
         Command::Stress(a) => cli::stress_cmd::run(&a),
+        Command::Evaluate(a) => cli::evaluate_cmd::run(&a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -752,7 +752,9 @@ impl RerunLogger {
         self.time(e.t);
         let level = match e.kind {
             EventKind::Contact { counted: false, .. } => rerun::TextLogLevel::DEBUG,
-            EventKind::Contact { .. } | EventKind::Safety { .. } => rerun::TextLogLevel::WARN,
+            EventKind::Contact { .. } | EventKind::Safety { .. } | EventKind::Recovery { .. } => {
+                rerun::TextLogLevel::WARN
+            }
             EventKind::Drop { .. } | EventKind::LinkDown { .. } => rerun::TextLogLevel::ERROR,
             _ => rerun::TextLogLevel::INFO,
         };

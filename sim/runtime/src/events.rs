@@ -55,6 +55,30 @@ impl fmt::Display for Safety {
     }
 }
 
+/// What a robot's recovery did after a bumper stop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "step", rename_all = "snake_case")]
+pub enum Recovery {
+    /// Blocked by a contact: reversing away from it.
+    BackingOff,
+    /// A new route from where it stopped, of `length` m.
+    Replanned { length: f64 },
+    /// No more tries: the robot stops where it is.
+    GaveUp { why: String },
+}
+
+impl fmt::Display for Recovery {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Recovery::BackingOff => f.write_str("blocked by a contact: backing off"),
+            Recovery::Replanned { length } => {
+                write!(f, "replanned from where it stopped: {length:.2} m to go")
+            }
+            Recovery::GaveUp { why } => write!(f, "gave up: {why}"),
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum EventKind {
@@ -82,6 +106,11 @@ pub enum EventKind {
     Safety {
         action: Safety,
     },
+    /// Recovery after a bumper stop, try `attempt`.
+    Recovery {
+        attempt: u32,
+        action: Recovery,
+    },
     /// A robot's or board's link went down.
     LinkDown {
         why: String,
@@ -103,6 +132,7 @@ impl EventKind {
             EventKind::Done => "done",
             EventKind::Drop { .. } => "drop",
             EventKind::Safety { .. } => "safety",
+            EventKind::Recovery { .. } => "recovery",
             EventKind::LinkDown { .. } => "link_down",
             EventKind::Divergence { .. } => "divergence",
         }
@@ -129,6 +159,7 @@ impl fmt::Display for EventKind {
                 d.at[0], d.at[1], d.cause
             ),
             EventKind::Safety { action } => action.fmt(f),
+            EventKind::Recovery { attempt, action } => write!(f, "try {attempt}: {action}"),
             EventKind::LinkDown { why } => write!(f, "link down: {why}"),
             EventKind::Divergence { error, threshold } => write!(
                 f,

@@ -7,6 +7,7 @@ pub mod board;
 pub mod events;
 pub mod levitation;
 pub mod policy_node;
+pub mod recovery;
 pub mod referee;
 pub mod run_loop;
 pub mod safety_supervisor;

@@ -4,6 +4,7 @@
 //! baseline policy), a script player (timed commands, for tests and manoeuvres), and give-way
 //! as a wrapper around any policy.
 
+use crate::events::EventKind;
 use robots::backend::wrap_angle;
 use robots::{Pose2, RobotView, Twist};
 
@@ -27,6 +28,10 @@ pub trait Policy {
     /// Index of the next waypoint, for policies that follow waypoints (telemetry).
     fn next_waypoint(&self) -> usize {
         0
+    }
+    /// What the policy did that the run should record (recoveries), since the last call.
+    fn take_events(&mut self) -> Vec<EventKind> {
+        Vec::new()
     }
 }
 
@@ -131,9 +136,17 @@ impl WaypointFollower {
         [a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1])]
     }
 
-    /// Projects `p` on the path, searching forward from the current progress within a window.
+    /// Projects `p` on the path, searching forward from the current progress within a window
+    /// that ends at the next waypoint: a path that doubles back passes close to its own later
+    /// legs, and progress that jumped onto one would skip the waypoints between (a waypoint is
+    /// passed only by coming within its tolerance).
     fn project(&mut self, p: [f64; 2]) {
-        let window = self.s + 2.0 * self.cfg.lookahead + 0.2;
+        let next_wp = self
+            .waypoint_s
+            .get(self.next)
+            .copied()
+            .unwrap_or(f64::INFINITY);
+        let window = (self.s + 2.0 * self.cfg.lookahead + 0.2).min(next_wp);
         let mut best = (f64::INFINITY, self.s);
         for i in 1..self.path.len() {
             if self.cum[i] < self.s {
@@ -152,7 +165,7 @@ impl WaypointFollower {
             };
             let q = [a[0] + u * d[0], a[1] + u * d[1]];
             let dist = (p[0] - q[0]).hypot(p[1] - q[1]);
-            let s = self.cum[i - 1] + u * len2.sqrt();
+            let s = (self.cum[i - 1] + u * len2.sqrt()).min(next_wp);
             if dist < best.0 && s >= self.s {
                 best = (dist, s);
             }
@@ -287,6 +300,9 @@ impl<P: Policy> Policy for GiveWay<P> {
     }
     fn next_waypoint(&self) -> usize {
         self.inner.next_waypoint()
+    }
+    fn take_events(&mut self) -> Vec<EventKind> {
+        self.inner.take_events()
     }
 }
 

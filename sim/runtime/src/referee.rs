@@ -33,13 +33,18 @@ pub struct RobotRecord {
     pub visits: Coverage,
     /// Its safety supervisor (robots carrying a board).
     pub safety: Option<Supervisor>,
+    /// Longest stretch its drive was held by a contact (s), and when the current one began.
+    pub longest_blocked: f64,
+    blocked_since: Option<f64>,
 }
 
-/// Where a robot is judged to be after a step, and how fast it moves.
+/// Where a robot is judged to be after a step, how fast it moves, and whether a contact
+/// holds its drive.
 #[derive(Debug, Clone, Copy)]
 pub struct Judged {
     pub pose: Pose2,
     pub velocity: Twist,
+    pub blocked: bool,
 }
 
 impl RobotRecord {
@@ -61,6 +66,8 @@ impl RobotRecord {
             robot_collisions: 0,
             visits,
             safety: None,
+            longest_blocked: 0.0,
+            blocked_since: None,
         }
     }
 
@@ -88,6 +95,7 @@ impl RobotRecord {
         tolerance: f64,
     ) -> Vec<Event> {
         let mut events = Vec::new();
+        self.time_blocked(t, now.blocked);
         self.distance += now.pose.distance_to(before.xy());
         self.visits.visit(now.pose.xy());
         if let Some(k) = self.waypoints.iter().position(|w| !w.reached) {
@@ -109,6 +117,17 @@ impl RobotRecord {
             events.push(Event::new(t, &self.id, EventKind::Done));
         }
         events
+    }
+}
+
+impl RobotRecord {
+    /// Times the stretches a contact holds the drive (pressed against an obstacle).
+    fn time_blocked(&mut self, t: f64, blocked: bool) {
+        match (blocked, self.blocked_since) {
+            (true, None) => self.blocked_since = Some(t),
+            (true, Some(t0)) => self.longest_blocked = self.longest_blocked.max(t - t0),
+            (false, _) => self.blocked_since = None,
+        }
     }
 }
 

@@ -1,7 +1,8 @@
 //! The run loop, written once for every fleet, board and policy: at each base step, in order,
 //! the named stages
 //!
-//!   policies → supervisor → fleet advance → contacts → boards → referee → telemetry
+//!   policies (recovery included) → supervisor → fleet advance → contacts → boards → referee →
+//!   telemetry
 //!
 //! on the fleet's clock. Policies fire at `policy_hz` on the first base step at or after each
 //! tick; the supervisor gates what they decide before it is sent; the fleet advances one base
@@ -198,18 +199,19 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
 
     /// Where the referee puts robot `i`: the truth where there is one, else its estimate.
     fn judged(&self, i: usize) -> Judged {
+        let view = self.team.fleet.view(i);
+        let blocked = view.health.blocked;
         match self.team.fleet.truth(i) {
             Some(t) => Judged {
                 pose: t.pose,
                 velocity: t.velocity,
+                blocked,
             },
-            None => {
-                let v = self.team.fleet.view(i);
-                Judged {
-                    pose: v.estimate,
-                    velocity: v.odometry.twist,
-                }
-            }
+            None => Judged {
+                pose: view.estimate,
+                velocity: view.odometry.twist,
+                blocked,
+            },
         }
     }
 
@@ -225,6 +227,11 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
         };
         for (i, view) in views.iter().enumerate() {
             let mut cmd = self.team.policies[i].decide(view, &team);
+            for kind in self.team.policies[i].take_events() {
+                self.out
+                    .events
+                    .push(Event::new(t, &self.out.records[i].id, kind));
+            }
             if let Some((gated, event)) = self.supervise(i, cmd, view.estimate) {
                 cmd = gated;
                 if let Some(action) = event {

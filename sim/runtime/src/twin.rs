@@ -4,6 +4,7 @@
 use crate::board::{Board, BoardReport};
 use crate::levitation::{DropRecord, Fidelity, LevelTable, LevitationSpec};
 use crate::policy_node::{FollowerConfig, GiveWay, Policy, ScriptPlayer, WaypointFollower};
+use crate::recovery::{Recovering, RecoveryConfig, Replanner};
 use crate::referee::RobotRecord;
 use crate::run_loop::{run_loop, LoopError, LoopOutput, RunSpec, Team};
 use crate::sim_board::SimBoard;
@@ -12,6 +13,7 @@ use acoustics::{AcousticController, NullLink};
 use robots::{SimRobotConfig, SimWorld};
 use scenario::{Scenario, TaskKind, Waypoint, FOLLOWER_MIN_TOLERANCE};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 use std::time::Instant;
 use world::mapper::{Coverage, FieldLayer, FloorMap, OccupancyGrid};
 use world::planner::{
@@ -86,6 +88,8 @@ pub struct RobotSummary {
     pub robot_collisions: u32,
     /// When the robot finished its task (s).
     pub finish_time: Option<f64>,
+    /// Longest stretch a contact held its drive (s): pressed against the coast or a robot.
+    pub longest_blocked: f64,
     /// Cells of the grid the robot's centre passed through.
     pub cells_visited: usize,
     /// The bead: survival, fidelity, pressure, safety (None with levitation off).
@@ -183,6 +187,10 @@ pub struct Twin<'m> {
     /// |∇φ| per cell: the coverage task's weights.
     weights: Vec<f64>,
     levitation: Option<LevitationSetup>,
+    /// Coverage task: robots that can reach none of the targets from their start (they fail).
+    stranded: Vec<bool>,
+    /// The map's grid, shared by the policies that replan.
+    grid: Arc<OccupancyGrid>,
 }
 
 /// The levitation set-up shared by every run of a twin: levels and a prototype controller
@@ -299,6 +307,31 @@ pub struct LevitationSummary {
     pub max_trap_offset: f64,
 }
 
+/// Coverage task: whether each robot given no targets can reach none of them at all (as the
+/// planner plans legs: the footprint with the clearance margin, relaxed only at its own cell).
+fn stranded(
+    scenario: &Scenario,
+    map: &FloorMap,
+    robots: &[CoverageRobot],
+    routes: &[Vec<Waypoint>],
+) -> Vec<bool> {
+    robots
+        .iter()
+        .zip(routes)
+        .map(|(r, route)| {
+            let cfg = PlannerConfig {
+                relax_radius: Some(0.0),
+                ..PlannerConfig::new(r.footprint_radius)
+            };
+            route.is_empty()
+                && scenario
+                    .targets
+                    .iter()
+                    .all(|t| plan_route_with(&map.grid, &cfg, r.start, &[t.approach]).is_err())
+        })
+        .collect()
+}
+
 /// Splits a joined polyline at the given waypoint positions, in order: the legs of a plan.
 fn legs_at(path: &[[f64; 2]], points: &[[f64; 2]]) -> RoutePlan {
     let mut legs = Vec::new();
@@ -359,6 +392,7 @@ impl<'m> Twin<'m> {
         let routes = scenario.robots.iter().map(|r| r.route.clone()).collect();
         let levitation = LevitationSetup::new(&scenario, map)?;
         Ok(Self {
+            stranded: vec![false; scenario.robots.len()],
             scenario,
             map,
             plans,
@@ -366,11 +400,12 @@ impl<'m> Twin<'m> {
             coverage_plan: None,
             weights,
             levitation,
+            grid: Arc::new(map.grid.clone()),
         })
     }
 
     fn new_coverage(
-        scenario: Scenario,
+        mut scenario: Scenario,
         map: &'m FloorMap,
         weights: Vec<f64>,
     ) -> Result<Self, TwinError> {
@@ -421,6 +456,14 @@ impl<'m> Twin<'m> {
             })
             .collect();
         let levitation = LevitationSetup::new(&scenario, map)?;
+        let stranded = stranded(&scenario, map, &robots, &routes);
+        for (r, _) in scenario.robots.iter().zip(&stranded).filter(|(_, &s)| s) {
+            let note = format!(
+                "robot `{}` can reach none of the targets from its start: it is reported as failed",
+                r.id
+            );
+            scenario.notes.push(note);
+        }
         Ok(Self {
             scenario,
             map,
@@ -429,6 +472,8 @@ impl<'m> Twin<'m> {
             coverage_plan: Some(plan),
             weights,
             levitation,
+            stranded,
+            grid: Arc::new(map.grid.clone()),
         })
     }
 
@@ -527,7 +572,7 @@ impl<'m> Twin<'m> {
     }
 
     /// The simulated fleet: the robots on rapier2d among the coast's colliders.
-    fn sim_world(&self, seed: u64) -> Result<SimWorld, TwinError> {
+    pub fn sim_world(&self, seed: u64) -> Result<SimWorld, TwinError> {
         let sc = &self.scenario;
         let robot_cfgs = sc
             .robots
@@ -578,8 +623,9 @@ impl<'m> Twin<'m> {
             .collect()
     }
 
-    /// Each robot's policy: the waypoint follower along its plan (giving way to robots listed
-    /// before it), or its script.
+    /// Each robot's policy: the waypoint follower along its plan, recovering from bumper
+    /// stops by backing off and replanning, and giving way to robots listed before it; or its
+    /// script.
     pub fn policies(&self) -> Vec<Box<dyn Policy>> {
         let sc = &self.scenario;
         let max_radius = sc
@@ -596,18 +642,32 @@ impl<'m> Twin<'m> {
                     return Box::new(ScriptPlayer::new(r.script.clone()));
                 };
                 // Pass each approach point close enough that the city is within tolerance.
-                let tolerances = route
+                let tolerances: Vec<f64> = route
                     .iter()
                     .map(|w| (sc.tolerance - dist(w.approach, w.pos)).max(FOLLOWER_MIN_TOLERANCE))
                     .collect();
+                let cfg = FollowerConfig::for_limits(r.profile.v_max, r.profile.w_max);
                 let follower = WaypointFollower::new(
-                    FollowerConfig::for_limits(r.profile.v_max, r.profile.w_max),
+                    cfg,
                     p.polyline(),
                     &p.waypoint_indices(),
+                    tolerances.clone(),
+                );
+                let replanner = Replanner {
+                    grid: self.grid.clone(),
+                    config: PlannerConfig::new(r.profile.footprint_radius + sc.clearance_margin),
+                };
+                let goals = route.iter().map(|w| w.approach).collect();
+                let recovering = Recovering::new(
+                    follower,
+                    cfg,
+                    goals,
                     tolerances,
+                    replanner,
+                    RecoveryConfig::default(),
                 );
                 Box::new(GiveWay {
-                    inner: follower,
+                    inner: recovering,
                     index,
                     reach: 2.0 * max_radius + GIVE_WAY_GAP,
                 })
@@ -675,7 +735,9 @@ impl<'m> Twin<'m> {
         let sc = &self.scenario;
         let r = &sc.robots[i];
         let success = match sc.task {
-            TaskKind::Route | TaskKind::Coverage => rec.waypoints.iter().all(|w| w.reached),
+            TaskKind::Route | TaskKind::Coverage => {
+                !self.stranded[i] && rec.waypoints.iter().all(|w| w.reached)
+            }
             TaskKind::Script => rec.finish.is_some(),
         };
         let levitation = self
@@ -710,6 +772,7 @@ impl<'m> Twin<'m> {
             coast_collisions: rec.coast_collisions,
             robot_collisions: rec.robot_collisions,
             finish_time: rec.finish,
+            longest_blocked: rec.longest_blocked,
             cells_visited: rec.visits.visited_count(),
             levitation,
         }

@@ -593,20 +593,22 @@ impl Scenario {
                             "expected a finite angle",
                         ));
                     }
-                    let fitted =
-                        fit_point(&map.grid, pos, profile.footprint_radius).ok_or_else(|| {
-                            cx.err(
-                                name.span(),
-                                f("start"),
-                                format!(
-                                    "a {} (radius {} m) fits nowhere on land near {cname}",
-                                    profile.name, profile.footprint_radius
-                                ),
-                            )
-                        })?;
+                    // Fitted with the clearance margin, like every approach point: a start
+                    // where only the bare body fits is one the planner cannot leave.
+                    let room = profile.footprint_radius + margin;
+                    let fitted = fit_point(&map.grid, pos, room).ok_or_else(|| {
+                        cx.err(
+                            name.span(),
+                            f("start"),
+                            format!(
+                                "a {} (radius {} m, plus the {margin} m clearance margin) fits nowhere on land near {cname}",
+                                profile.name, profile.footprint_radius
+                            ),
+                        )
+                    })?;
                     let moved = (fitted[0] - pos[0]).hypot(fitted[1] - pos[1]);
                     if moved > 1e-9 {
-                        notes.push(format!("robot `{id}`: {cname} is too close to the coast for a {} of radius {} m; it starts {moved:.2} m away, at ({:.2}, {:.2})", profile.name, profile.footprint_radius, fitted[0], fitted[1]));
+                        notes.push(format!("robot `{id}`: {cname} is too close to the coast for a {} of radius {} m plus the {margin} m clearance margin; it starts {moved:.2} m away, at ({:.2}, {:.2})", profile.name, profile.footprint_radius, fitted[0], fitted[1]));
                     }
                     (Pose2::new(fitted[0], fitted[1], theta), Some(cname))
                 }
@@ -818,11 +820,17 @@ pub fn point_clearance(grid: &OccupancyGrid, p: [f64; 2]) -> f64 {
 }
 
 /// `p` itself if a body of `radius` fits there, else the nearest point of a 1 cm lattice around
-/// `p` (within 0.5 m) where it does.
+/// `p` (within 0.5 m) where it does, on the same land as `p` (a city by the sea is never moved
+/// across it; a point in the sea may move to any land).
 pub fn fit_point(grid: &OccupancyGrid, p: [f64; 2], radius: f64) -> Option<[f64; 2]> {
     if point_clearance(grid, p) >= radius {
         return Some(p);
     }
+    let land = grid.cell_at(p).filter(|&c| grid.is_free(c)).and_then(|c| {
+        let any_free = world::planner::Footprint::new(0.0).ok()?;
+        Some(world::planner::reachable_cells(grid, &any_free, c))
+    });
+    let same_land = |c| land.as_ref().is_none_or(|l| l[grid.index(c)]);
     const STEP: f64 = 0.01;
     const REACH: i32 = 50;
     let mut best: Option<(f64, [f64; 2])> = None;
@@ -833,7 +841,9 @@ pub fn fit_point(grid: &OccupancyGrid, p: [f64; 2], radius: f64) -> Option<[f64;
                 continue;
             }
             let q = [p[0] + STEP * f64::from(i), p[1] + STEP * f64::from(j)];
-            if grid.cell_at(q).is_some_and(|c| grid.is_free(c))
+            if grid
+                .cell_at(q)
+                .is_some_and(|c| grid.is_free(c) && same_land(c))
                 && point_clearance(grid, q) >= radius
             {
                 best = Some((d, q));

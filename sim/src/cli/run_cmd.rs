@@ -137,7 +137,8 @@ pub struct TrialSet {
     pub runs: Vec<RunSummary>,
 }
 
-fn bar(len: u64, quiet: bool, msg: &str) -> ProgressBar {
+/// A progress bar (hidden when `quiet`).
+pub fn bar(len: u64, quiet: bool, msg: &str) -> ProgressBar {
     if quiet {
         return ProgressBar::hidden();
     }
