@@ -42,7 +42,8 @@ pub struct EvalRow {
     pub scenario: String,
     pub file: String,
     pub task: TaskKind,
-    /// The policy that drove the robots.
+    /// The policy that drove the robots: "planner" (A* routes or the coverage plan, a
+    /// pure-pursuit follower with recovery).
     pub policy: String,
     pub robots: usize,
     pub trials: usize,
@@ -90,7 +91,7 @@ pub fn row(file: &Path, runs: &[RunSummary], robots: usize, seeds: [u64; 2]) -> 
         scenario: first.scenario.clone(),
         file: file.display().to_string(),
         task: first.task,
-        policy: "planner (A* + follower)".into(),
+        policy: "planner".into(),
         robots,
         trials: runs.len(),
         seeds,
@@ -147,8 +148,9 @@ fn evaluate_file(file: &Path, args: &EvaluateArgs) -> Result<EvalRow> {
 
 fn print_table(e: &Evaluation) {
     println!(
-        "{:<44} {:<9} {:>6} {:>7} {:>9} {:>10} {:>8} {:>7} {:>9} {:>9}",
-        "scenario (policy: planner)",
+        "{:<44} {:<8} {:<9} {:>6} {:>7} {:>9} {:>10} {:>8} {:>7} {:>9} {:>9}",
+        "scenario",
+        "policy",
         "task",
         "robots",
         "trials",
@@ -166,8 +168,9 @@ fn print_table(e: &Evaluation) {
             None => "—".into(),
         };
         println!(
-            "{:<44} {:<9} {:>6} {:>7} {:>7.0} % {:>10.2} {:>8.2} {:>7.1} {:>9} {:>9}",
+            "{:<44} {:<8} {:<9} {:>6} {:>7} {:>7.0} % {:>10.2} {:>8.2} {:>7.1} {:>9} {:>9}",
             super::super::figure::short(&r.scenario, 44),
+            r.policy,
             format!("{:?}", r.task).to_lowercase(),
             r.robots,
             r.trials,
