@@ -155,7 +155,7 @@ impl AcousticController {
             Some(cap) => config.update_rate_hz.min(cap),
             None => config.update_rate_hz,
         };
-        let planner = TrapModel::new(board, model, particle, config.signature)?;
+        let planner = TrapModel::new(board, model, particle, config.signature)?.with_peak()?;
         let [lo, hi] = config.table_range;
         let n = ((hi - lo) / config.table_step).round().max(0.0) as usize;
         // Heights are planned independently: in parallel, collected in order.

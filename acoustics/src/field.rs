@@ -3,7 +3,8 @@
 //! p(r) = Σ_t P_ref · g_t · A_t · D(θ_t) / d_t · exp(i(k d_t + φ_t))  (physics.md §1)
 //!
 //! with g_t the channel's `amplitude_gain`, (A_t, φ_t) the *emitted* activation, d_t the distance
-//! and θ_t the angle from the transducer's normal. The time convention is exp(−iωt): a wave
+//! and θ_t the angle from the transducer's normal. Each transducer sits in a baffle: a point
+//! behind its face (n̂·(r − r_t) ≤ 0) gets nothing from it. The time convention is exp(−iωt): a wave
 //! travelling away from the source has phase +k·d. Everything is in the array frame.
 //!
 //! The hot path ([`ArrayField::derivs`]) allocates nothing; per transducer it costs one sqrt,
@@ -332,6 +333,10 @@ impl ArrayField {
         let d2 = (rx * rx + ry * ry + rz * rz).max(self.min_d2);
         let d = d2.sqrt();
         let z = n[0] * rx + n[1] * ry + n[2] * rz;
+        if z <= 0.0 {
+            // Behind its face: a transducer in a baffle does not radiate backwards.
+            return C64::new(0.0, 0.0);
+        }
         let q = self.ka2 * (1.0 - z * z / d2);
         let g = directivity_g(q);
         C64::from_polar(g / d, self.k * d)
@@ -361,6 +366,10 @@ impl ArrayField {
         let d = d2.sqrt();
         let inv_d = 1.0 / d;
         let z = n[0] * rv[0] + n[1] * rv[1] + n[2] * rv[2];
+        if z <= 0.0 {
+            // Behind its face (see `propagator`): nothing, nor any derivative.
+            return [C64::new(0.0, 0.0); UNIT_TERMS];
+        }
         let z2 = z * z;
         let q = ka2 * (1.0 - z2 * inv_d2);
         let (g, g1, g2) = directivity_q(q);

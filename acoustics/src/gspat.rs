@@ -137,7 +137,13 @@ impl GsPat {
                 s += v.norm_sqr();
                 self.f.push(v);
             }
-            if !(s.is_finite() && s > 0.0) {
+            if s == 0.0 {
+                return Err(AcousticsError::NoSolution(format!(
+                    "point {p:?} is behind every transducer's face: a board in a baffle radiates \
+                     only in front of it"
+                )));
+            }
+            if !s.is_finite() {
                 return Err(AcousticsError::NonFinite {
                     context: format!("GS-PAT propagation to point {p:?}"),
                 });

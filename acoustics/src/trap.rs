@@ -32,6 +32,9 @@ pub struct TrapModel {
     pub gravity: f64,
     gorkov: Gorkov,
     solver: GsPat,
+    /// [`TrapModel::peak`] once found, for continuous and for quantised phases (clones made
+    /// after it share it).
+    peak: [Option<Option<(f64, f64)>>; 2],
 }
 
 /// One trap: focus, the activations emitted, and the field they make.
@@ -89,6 +92,7 @@ impl TrapModel {
             gravity: G0,
             gorkov,
             solver,
+            peak: [None; 2],
         })
     }
 
@@ -134,14 +138,35 @@ impl TrapModel {
         Ok(self.gorkov.force_at(field, r)?[2] - self.weight())
     }
 
-    /// The stable axial equilibrium nearest the focus, on the vertical through (x, y).
-    /// Searches z ∈ [focus − 0.75λ, focus + 0.4λ].
+    /// Bisects a stable crossing of the net axial force in [a, b] (up below, down above).
+    fn bisect_crossing(&self, field: &ArrayField, xy: [f64; 2], a: f64, b: f64) -> Result<f64> {
+        let (mut a, mut b) = (a, b);
+        // 40 halvings of the scan step: below f64's resolution of z
+        for _ in 0..40 {
+            let m = 0.5 * (a + b);
+            if self.net_z(field, [xy[0], xy[1], m])? > 0.0 {
+                a = m;
+            } else {
+                b = m;
+            }
+        }
+        Ok(0.5 * (a + b))
+    }
+
+    /// The stable axial equilibrium of `trap` on the vertical through (x, y): the one nearest
+    /// the focus within [focus − 0.75λ, focus + 0.4λ], else — a weak trap sags further — the
+    /// highest one in the [`Self::SAG_SEARCH_WAVELENGTHS`] below that window, at the same step
+    /// (λ/104). (The old window alone missed the sag of every trap above ≈ 43 mm on the 8×8
+    /// board; its largest holdable sag is 2.5λ. Further down, a crossing belongs to the board's
+    /// near field, not to this focus.)
     pub fn equilibrium(&self, trap: &Trap, xy: [f64; 2]) -> Result<Option<f64>> {
         let lam = self.model.wavelength();
         let zf = trap.focus[2];
-        let lo = (zf - 0.75 * lam).max(self.particle.radius * 1.01);
+        let floor = self.particle.radius * 1.01;
+        let lo = (zf - 0.75 * lam).max(floor);
         let hi = zf + 0.4 * lam;
         let n = 120;
+        let step = (hi - lo) / n as f64;
         let mut best: Option<f64> = None;
         let mut z_prev = lo;
         let mut f_prev = self.net_z(&trap.field, [xy[0], xy[1], lo])?;
@@ -149,18 +174,8 @@ impl TrapModel {
             let z = lo + (hi - lo) * i as f64 / n as f64;
             let f = self.net_z(&trap.field, [xy[0], xy[1], z])?;
             if f_prev > 0.0 && f <= 0.0 {
-                // stable crossing (net force up below, down above): bisect
-                let (mut a, mut b) = (z_prev, z);
-                // 40 halvings of the 61 µm scan step: below f64's resolution of z
-                for _ in 0..40 {
-                    let m = 0.5 * (a + b);
-                    if self.net_z(&trap.field, [xy[0], xy[1], m])? > 0.0 {
-                        a = m;
-                    } else {
-                        b = m;
-                    }
-                }
-                let root = 0.5 * (a + b);
+                // stable crossing (net force up below, down above)
+                let root = self.bisect_crossing(&trap.field, xy, z_prev, z)?;
                 if best.is_none_or(|bz| (root - zf).abs() < (bz - zf).abs()) {
                     best = Some(root);
                 }
@@ -168,7 +183,21 @@ impl TrapModel {
             z_prev = z;
             f_prev = f;
         }
-        Ok(best)
+        if best.is_some() || step <= 0.0 {
+            return Ok(best);
+        }
+        // Below the window, stepping down: the first stable crossing met is the highest.
+        let bottom = (lo - Self::SAG_SEARCH_WAVELENGTHS * lam).max(floor);
+        let (mut z_hi, mut f_hi) = (lo, self.net_z(&trap.field, [xy[0], xy[1], lo])?);
+        while z_hi - step > bottom {
+            let z = z_hi - step;
+            let f = self.net_z(&trap.field, [xy[0], xy[1], z])?;
+            if f > 0.0 && f_hi <= 0.0 {
+                return Ok(Some(self.bisect_crossing(&trap.field, xy, z, z_hi)?));
+            }
+            (z_hi, f_hi) = (z, f);
+        }
+        Ok(None)
     }
 
     /// Finds the focus height whose trap has its stable equilibrium at `height` (on the
@@ -182,6 +211,13 @@ impl TrapModel {
         let found = self.plan_continuous(height);
         self.quantise = quantised;
         let (trap, eq) = found?;
+        if (eq - height).abs() > 1e-6 {
+            return Err(AcousticsError::NoSolution(format!(
+                "the focus search for {:.2} mm ended at an equilibrium of {:.2} mm",
+                height * 1e3,
+                eq * 1e3
+            )));
+        }
         if !quantised {
             return Ok((trap, eq));
         }
@@ -199,31 +235,166 @@ impl TrapModel {
     fn plan_continuous(&mut self, height: f64) -> Result<(Trap, f64)> {
         let c = self.board.centre();
         let mut zf = height;
-        let mut last_err = f64::INFINITY;
         for _ in 0..40 {
             let trap = self.trap([c[0], c[1], zf])?;
-            let eq = self.equilibrium(&trap, [c[0], c[1]])?.ok_or_else(|| {
-                AcousticsError::NoSolution(format!(
-                    "no stable axial equilibrium near a focus at {:.2} mm: the axial radiation force \
-                     never balances the weight",
-                    zf * 1e3
-                ))
-            })?;
+            let Some(eq) = self.equilibrium(&trap, [c[0], c[1]])? else {
+                break;
+            };
             let err = height - eq;
             if err.abs() < 1e-8 {
                 return Ok((trap, eq));
             }
-            last_err = err;
             zf += err;
             if !(zf > 0.0 && zf < 1.0) {
                 break;
             }
         }
+        // Near the top of the range the equilibrium hardly follows the focus (and then falls
+        // as the trap weakens), so the step above overshoots: scan the foci instead.
+        self.plan_by_scan(height)
+    }
+
+    /// How far below the equilibrium search's window (in wavelengths) a sagging trap is followed.
+    pub const SAG_SEARCH_WAVELENGTHS: f64 = 4.0;
+
+    /// Focus spacing of the scan in [`TrapModel::plan_by_scan`] and [`TrapModel::holdable_range`] (m).
+    pub const FOCUS_SCAN_STEP: f64 = 1e-3;
+    /// Highest focus scanned (m).
+    pub const FOCUS_SCAN_TOP: f64 = 0.25;
+    /// The scan stops this far (m) above the focus of the highest equilibrium seen.
+    pub const FOCUS_SCAN_PAST: f64 = 0.02;
+
+    /// The equilibrium of the trap focused at `zf` on the board's axis, if it has one.
+    fn equilibrium_for(&mut self, zf: f64) -> Result<Option<(Trap, f64)>> {
+        let c = self.board.centre();
+        let trap = self.trap([c[0], c[1], zf])?;
+        Ok(self.equilibrium(&trap, [c[0], c[1]])?.map(|eq| (trap, eq)))
+    }
+
+    /// The lowest focus at or above `height` whose equilibrium reaches `height`: foci scanned
+    /// upwards every [`Self::FOCUS_SCAN_STEP`], the crossing then bisected.
+    fn plan_by_scan(&mut self, height: f64) -> Result<(Trap, f64)> {
+        let peak = self.peak()?;
+        if peak.is_none_or(|(h, _)| height > h) {
+            return Err(self.unreachable(height, peak));
+        }
+        // Near the board a trap sits above its focus: the focus for `height` may lie below it.
+        if let Some(found) = self.plan_below(height)? {
+            return Ok(found);
+        }
+        let mut prev: Option<f64> = None;
+        let mut zf = height;
+        let mut misses = 0u32;
+        while zf <= Self::FOCUS_SCAN_TOP
+            && f64::from(misses) * Self::FOCUS_SCAN_STEP <= Self::FOCUS_SCAN_PAST
+        {
+            match self.equilibrium_for(zf)? {
+                Some((_, eq)) if eq >= height => return self.bisect_focus(height, prev, zf),
+                Some(_) => {
+                    prev = Some(zf);
+                    misses = 0;
+                }
+                None => {
+                    prev = None;
+                    misses += 1;
+                }
+            }
+            zf += Self::FOCUS_SCAN_STEP;
+        }
+        Err(self.unreachable(height, peak))
+    }
+
+    /// Why no focus holds `height`, given the highest equilibrium of any focus.
+    fn unreachable(&self, height: f64, peak: Option<(f64, f64)>) -> AcousticsError {
+        AcousticsError::NoSolution(match peak {
+            Some((h, f)) => format!(
+                "no focus holds {:.2} mm: the highest stable axial equilibrium of any focus is \
+                 {:.2} mm (focus {:.1} mm)",
+                height * 1e3,
+                h * 1e3,
+                f * 1e3
+            ),
+            None => "no stable axial equilibrium near a focus at any height: the axial radiation \
+                     force never balances the weight"
+                .into(),
+        })
+    }
+
+    /// When the trap focused at `height` sits above it, the lower focus whose equilibrium is
+    /// `height` (scanned down, then bisected); `None` when the trap there does not sit above.
+    fn plan_below(&mut self, height: f64) -> Result<Option<(Trap, f64)>> {
+        match self.equilibrium_for(height)? {
+            Some((_, eq)) if eq > height => {}
+            _ => return Ok(None),
+        }
+        let mut zf = height;
+        let floor = self.particle.radius;
+        while zf - Self::FOCUS_SCAN_STEP > floor {
+            let lower = zf - Self::FOCUS_SCAN_STEP;
+            match self.equilibrium_for(lower)? {
+                Some((_, eq)) if eq > height => zf = lower,
+                Some(_) => return self.bisect_focus(height, Some(lower), zf).map(Some),
+                None => break,
+            }
+        }
         Err(AcousticsError::NoSolution(format!(
-            "focus search for height {:.2} mm did not converge (last error {:.3} mm)",
-            height * 1e3,
-            last_err * 1e3
+            "no focus holds {:.2} mm: it is below the lowest stable axial equilibrium of any focus",
+            height * 1e3
         )))
+    }
+
+    /// The focus in (`below`, `at`] whose equilibrium is `height` (bisection; `below`, when
+    /// known, reaches less than `height`).
+    fn bisect_focus(&mut self, height: f64, below: Option<f64>, at: f64) -> Result<(Trap, f64)> {
+        let (mut a, mut b) = (below.unwrap_or(at), at);
+        for _ in 0..30 {
+            let m = 0.5 * (a + b);
+            match self.equilibrium_for(m)? {
+                Some((_, e)) if e >= height => b = m,
+                _ => a = m,
+            }
+        }
+        self.equilibrium_for(b)?.ok_or_else(|| {
+            AcousticsError::NoSolution(format!(
+                "the trap focused at {:.2} mm lost its equilibrium",
+                b * 1e3
+            ))
+        })
+    }
+
+    /// The highest equilibrium over the foci scanned every [`Self::FOCUS_SCAN_STEP`] from one
+    /// bead diameter up, and its focus.
+    pub fn peak(&mut self) -> Result<Option<(f64, f64)>> {
+        if let Some(p) = self.peak[usize::from(self.quantise)] {
+            return Ok(p);
+        }
+        let mut best: Option<(f64, f64)> = None;
+        let mut zf = (2.0 * self.particle.radius).max(Self::FOCUS_SCAN_STEP);
+        while zf <= Self::FOCUS_SCAN_TOP {
+            if let Some((_, eq)) = self.equilibrium_for(zf)? {
+                if best.is_none_or(|(h, _)| eq > h) {
+                    best = Some((eq, zf));
+                }
+            }
+            // Past the highest equilibrium the trap only weakens as its focus rises.
+            if best.is_some_and(|(_, f)| zf > f + Self::FOCUS_SCAN_PAST) {
+                break;
+            }
+            zf += Self::FOCUS_SCAN_STEP;
+        }
+        self.peak[usize::from(self.quantise)] = Some(best);
+        Ok(best)
+    }
+
+    /// This model with the peak that [`TrapModel::plan`] searches against already found, so
+    /// that clones planning heights in parallel do not each scan for it.
+    pub fn with_peak(mut self) -> Result<Self> {
+        let quantised = self.quantise;
+        self.quantise = false;
+        let found = self.peak();
+        self.quantise = quantised;
+        found?;
+        Ok(self)
     }
 
     /// Stiffness matrix ∂F/∂x at `r` for `trap`.
@@ -364,10 +535,74 @@ impl TrapModel {
         Ok(rep)
     }
 
+    /// The heights this board, drive and bead can hold on the board's axis: from the lowest
+    /// to the highest holdable equilibrium over every focus (a scan of foci every
+    /// [`Self::FOCUS_SCAN_STEP`], the top refined between them), each with the planner's
+    /// report. `None` when no height can be held.
+    pub fn holdable_range(&mut self) -> Result<Option<HoldableRange>> {
+        let r = self.particle.radius;
+        let Some((_, f_best)) = self.peak()? else {
+            return Ok(None);
+        };
+        let top = self.refine_top(f_best)?;
+        // The top equilibrium may not hold sideways: step down to the first holdable height.
+        let step = 0.25e-3;
+        let mut highest = None;
+        let mut h = top;
+        while h > 2.0 * r {
+            let rep = self.report(h)?;
+            if rep.holdable {
+                highest = Some(rep);
+                break;
+            }
+            h -= step;
+        }
+        let Some(highest) = highest else {
+            return Ok(None);
+        };
+        let mut h = 2.0 * r;
+        let lowest = loop {
+            let rep = self.report(h)?;
+            if rep.holdable || h >= highest.height {
+                break rep;
+            }
+            h += step;
+        };
+        Ok(Some(HoldableRange { lowest, highest }))
+    }
+
+    /// The highest equilibrium of foci within one scan step of `zf` (golden-section search).
+    fn refine_top(&mut self, zf: f64) -> Result<f64> {
+        let g = 0.5 * (5f64.sqrt() - 1.0);
+        let (mut a, mut b) = (zf - Self::FOCUS_SCAN_STEP, zf + Self::FOCUS_SCAN_STEP);
+        let eq = |s: &mut Self, z: f64| -> Result<f64> {
+            Ok(s.equilibrium_for(z)?.map_or(f64::NEG_INFINITY, |(_, e)| e))
+        };
+        let mut best = eq(self, zf)?;
+        for _ in 0..24 {
+            let (c, d) = (b - g * (b - a), a + g * (b - a));
+            let (ec, ed) = (eq(self, c)?, eq(self, d)?);
+            best = best.max(ec).max(ed);
+            if ec > ed {
+                b = d;
+            } else {
+                a = c;
+            }
+        }
+        Ok(best)
+    }
+
     /// Reports for every height in `heights`.
     pub fn table(&mut self, heights: &[f64]) -> Result<Vec<HeightReport>> {
         heights.iter().map(|&h| self.report(h)).collect()
     }
+}
+
+/// The lowest and highest heights a board, drive and bead hold, with their reports.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct HoldableRange {
+    pub lowest: HeightReport,
+    pub highest: HeightReport,
 }
 
 /// The issue's 1–10 cm range in 1 cm steps.

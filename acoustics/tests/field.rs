@@ -344,3 +344,59 @@ fn stored_unit_terms_recombine_to_the_direct_field_bit_for_bit() {
         f = first;
     }
 }
+
+#[test]
+fn a_point_behind_a_transducers_face_gets_nothing_from_it() {
+    let m = Acoustic::default();
+    let f = ArrayField::new(&single(), &m, &[Activation::on(0.0)]).unwrap();
+    let zero = C64::new(0.0, 0.0);
+    for r in [[0.0, 0.0, -0.02], [0.01, -0.02, -1e-4], [0.03, 0.0, 0.0]] {
+        let d = f.derivs(r);
+        assert_eq!(d.p, zero, "p at {r:?}");
+        assert!(d.grad.iter().all(|g| *g == zero) && d.hess.iter().flatten().all(|h| *h == zero));
+        assert_eq!(f.pressure(r), zero);
+    }
+    // In front, the same distance away: the full piston field.
+    let front = f.pressure([0.0, 0.0, 0.02]).norm();
+    assert!(
+        (front - m.transducer.p_ref / 0.02).abs() < 1e-9 * front,
+        "{front}"
+    );
+}
+
+#[test]
+fn a_board_turned_upside_down_holds_nothing_above_it() {
+    let model = Acoustic::default();
+    let bead = Particle::preset("eps-1mm").unwrap();
+    let up = Board::acoustobots_8x8();
+    let mut down = up.clone();
+    for t in &mut down.transducers {
+        t.normal = [0.0, 0.0, -1.0];
+    }
+    let on = vec![Activation::on(0.0); up.len()];
+    let above = [0.0, 0.0, 0.03];
+    let p_up = ArrayField::new(&up, &model, &on).unwrap().pressure(above);
+    let p_down = ArrayField::new(&down, &model, &on).unwrap().pressure(above);
+    assert!(
+        p_up.norm() > 1e3,
+        "an upright board fills the space above: {p_up}"
+    );
+    assert_eq!(
+        p_down.norm(),
+        0.0,
+        "a board facing down radiates nothing upwards"
+    );
+    let mut upright = TrapModel::new(up, model, bead, Signature::default()).unwrap();
+    assert!(upright.report(0.02).unwrap().holdable);
+    let mut flipped = TrapModel::new(down, model, bead, Signature::default()).unwrap();
+    let rep = flipped.report(0.02).unwrap();
+    assert!(!rep.holdable, "{rep:?}");
+    assert!(
+        rep.reason
+            .as_deref()
+            .unwrap_or("")
+            .contains("behind every transducer"),
+        "{:?}",
+        rep.reason
+    );
+}

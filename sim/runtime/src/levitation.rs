@@ -54,6 +54,7 @@ impl LevelTable {
             spec.particle,
             spec.controller.signature,
         )
+        .and_then(TrapModel::with_peak)
         .map_err(|e| e.to_string())?;
         let n = spec.levels.max(1);
         let heights: Vec<f64> = (0..n)

@@ -245,6 +245,13 @@ pub struct TrapArgs {
 }
 
 /// Prints the planner's answer for one height or the table.
+/// The margin of a height: the smallest acceleration the trap holds along any axis (m/s²;
+/// up, down and both lateral), None where it holds nothing.
+fn hold_margin(r: &acoustics::HeightReport) -> Option<f64> {
+    let l = r.accel_lateral?;
+    Some(r.accel_up?.min(r.accel_down?).min(l[0]).min(l[1])).filter(|_| r.holdable)
+}
+
 pub fn run_trap(a: &TrapArgs) -> Result<()> {
     let board = a.model.board()?;
     let m = a.model.acoustic()?;
@@ -257,6 +264,7 @@ pub fn run_trap(a: &TrapArgs) -> Result<()> {
         _ => bail!("give exactly one of --height H or --table"),
     };
     let reports = tm.table(&heights)?;
+    let range = if a.table { tm.holdable_range()? } else { None };
     if a.model.json {
         let mut out = model_json(&board, &m, Some(&bead));
         out["signature"] = json!(sig);
@@ -269,6 +277,8 @@ pub fn run_trap(a: &TrapArgs) -> Result<()> {
             }
         } else {
             out["table"] = json!(reports);
+            out["margin"] = json!(reports.iter().map(hold_margin).collect::<Vec<_>>());
+            out["range"] = json!(range);
         }
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
@@ -279,8 +289,19 @@ pub fn run_trap(a: &TrapArgs) -> Result<()> {
             m.transducer.p_ref,
             sig
         );
+        match &range {
+            Some(r) => println!(
+                "holdable on the axis: {:.1}–{:.1} mm (focus {:.1} mm for the lowest, {:.1} mm for the highest)",
+                r.lowest.height * 1e3,
+                r.highest.height * 1e3,
+                r.lowest.focus_z.unwrap_or(f64::NAN) * 1e3,
+                r.highest.focus_z.unwrap_or(f64::NAN) * 1e3,
+            ),
+            None if a.table => println!("holdable on the axis: nothing"),
+            None => {}
+        }
         println!(
-            "{:>6} {:>5} {:>8} {:>8} {:>7} {:>24} {:>8} {:>8} {:>16}",
+            "{:>6} {:>5} {:>8} {:>8} {:>7} {:>24} {:>8} {:>8} {:>16} {:>8}",
             "h(mm)",
             "hold",
             "focus",
@@ -289,14 +310,15 @@ pub fn run_trap(a: &TrapArgs) -> Result<()> {
             "k x,y,z (N/m)",
             "a_up",
             "a_down",
-            "a_lat x,y (m/s²)"
+            "a_lat x,y (m/s²)",
+            "margin"
         );
         for r in &reports {
             if r.holdable || r.focus_z.is_some() {
                 let k = r.stiffness.unwrap_or_default();
                 let l = r.accel_lateral.unwrap_or_default();
                 println!(
-                    "{:>6.1} {:>5} {:>8.2} {:>8.3} {:>7.2} {:>24} {:>8.1} {:>8.1} {:>16}",
+                    "{:>6.1} {:>5} {:>8.2} {:>8.3} {:>7.2} {:>24} {:>8.1} {:>8.1} {:>16} {:>8}",
                     r.height * 1e3,
                     if r.holdable { "yes" } else { "NO" },
                     r.focus_z.unwrap_or(f64::NAN) * 1e3,
@@ -306,6 +328,7 @@ pub fn run_trap(a: &TrapArgs) -> Result<()> {
                     r.accel_up.unwrap_or(f64::NAN),
                     r.accel_down.unwrap_or(f64::NAN),
                     format!("{:.0},{:.0}", l[0], l[1]),
+                    hold_margin(r).map_or("—".into(), |m| format!("{m:.1}")),
                 );
             }
             if let Some(why) = &r.reason {
