@@ -134,8 +134,8 @@ fn the_loop_runs_a_route_on_a_fleet_without_ground_truth_and_a_board_on_a_record
     let mut board = LinkedBoard::new(
         controller,
         Box::new(link.clone()),
-        level,
-        table.levels[level].commanded,
+        None,
+        (level, table.levels[level].commanded),
         lev.mount_height,
     )
     .expect("board");

@@ -155,11 +155,11 @@ impl AcousticController {
             Some(cap) => config.update_rate_hz.min(cap),
             None => config.update_rate_hz,
         };
-        let planner = TrapModel::new(board, model, particle, config.signature)?.with_peak()?;
+        let mut planner = TrapModel::new(board, model, particle, config.signature)?.with_peak()?;
         let [lo, hi] = config.table_range;
         let n = ((hi - lo) / config.table_step).round().max(0.0) as usize;
         // Heights are planned independently: in parallel, collected in order.
-        let planned: Vec<(f64, f64, f64)> = (0..=n)
+        let mut planned: Vec<(f64, f64, f64)> = (0..=n)
             .into_par_iter()
             .filter_map(|i| {
                 let h = lo + i as f64 * config.table_step;
@@ -167,6 +167,16 @@ impl AcousticController {
                 Some((h, trap.focus[2], eq))
             })
             .collect();
+        // The top of what the board holds lies between two table steps: tabulate it too, so
+        // that every holdable height can be commanded.
+        planner.quantise = false;
+        let top = planner.peak()?.map(|(eq, _)| eq - 1e-7);
+        planner.quantise = true;
+        if let Some(h) = top.filter(|&h| h <= hi && planned.last().is_some_and(|l| h > l.0)) {
+            if let Ok((trap, eq)) = planner.clone().plan(h) {
+                planned.push((h, trap.focus[2], eq));
+            }
+        }
         let table: Vec<(f64, f64)> = planned.iter().map(|&(h, f, _)| (h, f - h)).collect();
         let sag: Vec<(f64, f64)> = planned.iter().map(|&(_, f, eq)| (f, f - eq)).collect();
         if table.is_empty() {

@@ -1,12 +1,14 @@
 //! The board on each robot behind one trait: take a display level, advance with the run, report
 //! its state. Every board runs the same [`BoardNode`] — the acoustic controller, the safety
-//! supervisor's drive scale and a [`BoardLink`] that carries its frames. The simulated board
+//! supervisor's pressure cap on every frame and a [`BoardLink`] that carries its frames. The simulated board
 //! ([`crate::sim_board::SimBoard`]) adds the bead, its height sensor and the floor under it; a
 //! real board ([`LinkedBoard`]) is the node alone, its frames going out over the link.
 
+use crate::events::Safety;
 use crate::levitation::{DropRecord, Fidelity, Neighbour};
+use crate::safety_supervisor::{Capped, PressureCap};
 use acoustics::bead::PoseState;
-use acoustics::{AcousticController, Activation, ArrayField, BoardLink, PhaseUpdate};
+use acoustics::{AcousticController, Activation, BoardLink, PhaseUpdate};
 use robots::StepMotion;
 
 /// One base step as a board sees it.
@@ -70,23 +72,42 @@ pub struct BoardNode {
     pub controller: AcousticController,
     pub link: Box<dyn BoardLink>,
     pub level: usize,
-    /// Latest emitted activations (drive scale applied).
+    /// Latest emitted activations (after the pressure cap).
     pub activations: Vec<Activation>,
-    /// Amplitude scale applied by the safety supervisor (1 = none).
-    pub drive_scale: f64,
+    /// The safety supervisor's pressure cap, applied to every frame before it is sent.
+    pub cap: Option<PressureCap>,
+    /// Probe pressure of the last frame and the peak over every frame sent (Pa).
+    pub last_pressure: f64,
+    pub peak_pressure: f64,
+    /// Set when the cap starts scaling frames (after frames it left as they were).
+    pub cap_started: Option<Safety>,
+    capping: bool,
+    /// The controller's last frame and what the cap made of it (the controller reuses a
+    /// solution while its focus moves less than 20 µm: no need to check it again).
+    last: Option<(Vec<Activation>, Capped)>,
     /// Frames sent, and the first link error (the run reports it).
     pub frames_sent: u64,
     pub link_error: Option<String>,
 }
 
 impl BoardNode {
-    pub fn new(controller: AcousticController, link: Box<dyn BoardLink>, level: usize) -> Self {
+    pub fn new(
+        controller: AcousticController,
+        link: Box<dyn BoardLink>,
+        level: usize,
+        cap: Option<PressureCap>,
+    ) -> Self {
         Self {
             controller,
             link,
             level,
             activations: Vec::new(),
-            drive_scale: 1.0,
+            cap,
+            last_pressure: 0.0,
+            peak_pressure: 0.0,
+            cap_started: None,
+            capping: false,
+            last: None,
             frames_sent: 0,
             link_error: None,
         }
@@ -99,15 +120,40 @@ impl BoardNode {
         }
     }
 
-    /// Takes a phase update: scales it by the drive scale and sends its frame.
+    /// Takes a phase update: the pressure cap passes or scales it, then its frame is sent and
+    /// its activations are what the board emits.
     pub fn apply(&mut self, u: PhaseUpdate) {
-        self.activations = u.activations;
-        if self.drive_scale < 1.0 {
-            for a in &mut self.activations {
-                a.amplitude *= self.drive_scale;
+        let capped = match (&self.cap, &self.last) {
+            (_, Some((raw, c))) if *raw == u.activations => c.clone(),
+            (Some(cap), _) => {
+                let board = &self.controller.planner().board;
+                cap.apply(board, u.activations.clone(), u.frame)
             }
+            (None, _) => Capped {
+                activations: u.activations.clone(),
+                frame: u.frame,
+                pressure: f64::NAN,
+                scaled: None,
+            },
+        };
+        match (capped.scaled, self.capping) {
+            (Some((pressure, scale)), false) => {
+                let limit = self.cap.as_ref().map_or(f64::INFINITY, |c| c.limit);
+                self.cap_started = Some(Safety::PressureCapped {
+                    pressure,
+                    limit,
+                    scale,
+                });
+                self.capping = true;
+            }
+            (None, true) => self.capping = false,
+            _ => {}
         }
-        if let Some(frame) = &u.frame {
+        if capped.pressure.is_finite() {
+            self.last_pressure = capped.pressure;
+            self.peak_pressure = self.peak_pressure.max(capped.pressure);
+        }
+        if let Some(frame) = &capped.frame {
             match self.link.send(u.t, frame) {
                 Ok(()) => self.frames_sent += 1,
                 Err(e) => {
@@ -115,18 +161,8 @@ impl BoardNode {
                 }
             }
         }
-    }
-
-    /// Peak |p| (Pa) at probe points in the array frame, for the current activations.
-    pub fn probe_pressure(&self, probes: &[[f64; 3]]) -> f64 {
-        let planner = self.controller.planner();
-        match ArrayField::new(&planner.board, &planner.model, &self.activations) {
-            Ok(f) => probes
-                .iter()
-                .map(|&r| f.pressure(r).norm())
-                .fold(0.0, f64::max),
-            Err(_) => f64::NAN,
-        }
+        self.activations.clone_from(&capped.activations);
+        self.last = Some((u.activations, capped));
     }
 
     pub fn state(&self) -> (usize, f64, f64, f64) {
@@ -152,11 +188,11 @@ impl LinkedBoard {
     pub fn new(
         controller: AcousticController,
         link: Box<dyn BoardLink>,
-        level: usize,
-        height: f64,
+        cap: Option<PressureCap>,
+        (level, height): (usize, f64),
         mount: f64,
     ) -> Result<Self, String> {
-        let mut node = BoardNode::new(controller, link, level);
+        let mut node = BoardNode::new(controller, link, level, cap);
         node.controller
             .start_at(height)
             .map_err(|e| e.to_string())?;

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use world::mapper::FloorMap;
 
 pub use scenario::floor::{Bump, Floor, Vibration};
-pub use scenario::levitation::{HeightMapping, LevitationSpec};
+pub use scenario::levitation::{HeightMapping, LevelHeights, LevitationSpec};
 
 /// One height level: what it asks for and what is commanded.
 #[derive(Debug, Clone, Serialize)]
@@ -46,9 +46,10 @@ pub struct LevelTable {
 }
 
 impl LevelTable {
-    /// Heights 1..n cm from 1 to 10 cm, judged by the trap planner; `None` if nothing holds.
+    /// The levels' heights (1–10 cm, or the part of it the board holds: [`LevelHeights`]),
+    /// judged by the trap planner; an error if nothing holds.
     pub fn build(spec: &LevitationSpec, map: &FloorMap, field: &str) -> Result<Self, String> {
-        let planner = TrapModel::new(
+        let mut planner = TrapModel::new(
             spec.board.clone(),
             spec.model,
             spec.particle,
@@ -57,8 +58,18 @@ impl LevelTable {
         .and_then(TrapModel::with_peak)
         .map_err(|e| e.to_string())?;
         let n = spec.levels.max(1);
+        let (lo, hi) = match spec.level_heights {
+            LevelHeights::Paper => (0.01, 0.10),
+            LevelHeights::Holdable => {
+                let range = planner.holdable_range().map_err(|e| e.to_string())?;
+                let r = range.ok_or_else(|| {
+                    format!("{} holds no {} anywhere", spec.board_name, spec.bead_name)
+                })?;
+                (r.lowest.height.max(0.01), r.highest.height.min(0.10))
+            }
+        };
         let heights: Vec<f64> = (0..n)
-            .map(|k| 0.01 + 0.09 * k as f64 / (n.max(2) - 1) as f64)
+            .map(|k| lo + (hi - lo) * k as f64 / (n.max(2) - 1) as f64)
             .collect();
         // Heights are judged independently: in parallel, collected in order.
         let reports: Vec<HeightReport> = heights
@@ -118,6 +129,16 @@ impl LevelTable {
             fixed,
             omega_max,
         })
+    }
+
+    /// The level whose height level `level` shows: itself when holdable, else the holdable
+    /// one it stands in for (what time at a level counts).
+    pub fn shown(&self, level: usize) -> usize {
+        let h = self.levels[level].commanded;
+        self.levels
+            .iter()
+            .position(|l| l.height == h)
+            .unwrap_or(level)
     }
 
     /// The level index for φ.

@@ -17,7 +17,7 @@ use crate::events::{Event, EventKind};
 use crate::levitation::{fade_in, neighbour_of, neighbour_weight, LevelTable, Neighbour};
 use crate::policy_node::{Policy, TeamView};
 use crate::referee::{mark_covered, Judged, RobotRecord};
-use crate::safety_supervisor::{GateInput, PRESSURE_CHECK_EVERY};
+use crate::safety_supervisor::GateInput;
 use crate::telemetry_logger::TelemetryRow;
 use robots::{BackendError, Fleet, FleetEvent, Pose2, RobotView, Truth};
 use scenario::{Scenario, TaskKind};
@@ -162,11 +162,9 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
                 let start = sc.robots[i].start.xy();
                 coverage.visit(start);
                 r.visits.visit(start);
-                let centre = team.boards[i]
+                r.safety = team.boards[i]
                     .as_ref()
-                    .map(|b| b.node().controller.planner().board.centre());
-                r.safety =
-                    centre.map(|c| crate::safety_supervisor::Supervisor::new(sc.supervisor, c));
+                    .map(|_| crate::safety_supervisor::Supervisor::new(sc.supervisor));
                 r
             })
             .collect();
@@ -335,9 +333,9 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
             .collect()
     }
 
-    /// Boards: each takes its level from φ at its robot's estimate and advances over the step;
-    /// a drop is an event; the supervisor caps the probe pressure every
-    /// [`PRESSURE_CHECK_EVERY`] steps.
+    /// Boards: each takes its level from φ at its robot's estimate and advances over the step
+    /// (its pressure cap checks every frame before it leaves); a drop is an event, and so is the
+    /// cap starting to scale frames.
     fn boards(
         &mut self,
         t: f64,
@@ -379,15 +377,16 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
                 let kind = EventKind::Drop { record: d };
                 self.out.events.push(Event::new(t_drop, &record.id, kind));
             }
-            if self.step.is_multiple_of(PRESSURE_CHECK_EVERY) && !board.dropped() {
-                let capped = record
-                    .safety
-                    .as_mut()
-                    .and_then(|s| s.cap_pressure(board.node_mut()));
-                if let Some(action) = capped {
-                    let kind = EventKind::Safety { action };
-                    self.out.events.push(Event::new(t, &record.id, kind));
-                }
+            let node = board.node_mut();
+            let started = node.cap_started.take();
+            let (last, peak) = (node.last_pressure, node.peak_pressure);
+            let capped = record
+                .safety
+                .as_mut()
+                .and_then(|s| s.observe_cap(last, peak, started));
+            if let Some(action) = capped {
+                let kind = EventKind::Safety { action };
+                self.out.events.push(Event::new(t, &record.id, kind));
             }
         }
         Ok(())
@@ -480,7 +479,7 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
         row.bead_h = s.bead_height;
         row.target_h = Some(table.levels[table.level_of(self.spec.field.at(pose.xy()))].commanded);
         row.cmd_h = Some(s.command);
-        row.level = Some(s.level + 1);
+        row.level = Some(table.shown(s.level) + 1);
         row.focus_z = Some(s.focus_z);
         row.trap_h = Some(s.trap_h);
         row.margin = safety.and_then(|s| s.margin.is_finite().then_some(s.margin));

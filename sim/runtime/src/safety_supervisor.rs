@@ -6,9 +6,11 @@
 //! slowing the robot, or stopping it, before the bead would fall. Every intervention is an event.
 //! [`Supervisor`] holds one robot's safety state: both checks live there, and nowhere else.
 
-use crate::board::BoardNode;
 use crate::events::Safety;
 use crate::levitation::Level;
+use acoustics::{
+    dequantise, quantise, wire_frame, Acoustic, Activation, ArrayField, Board, QuantiseOptions, C64,
+};
 use robots::{Pose2, Twist};
 use scenario::floor::{Floor, Vibration};
 use serde::{Deserialize, Serialize};
@@ -224,20 +226,141 @@ pub fn probes(cfg: &SupervisorConfig, c: [f64; 3]) -> Vec<[f64; 3]> {
         .collect()
 }
 
-/// The supervisor's pressure probes are read every this many base steps (10 Hz at 100 Hz).
-pub const PRESSURE_CHECK_EVERY: u64 = 10;
+/// The pressure cap, applied to every frame before it leaves: the peak |p| at the probes of the
+/// activations about to be emitted is computed, and a frame over the limit is scaled down
+/// (amplitudes re-quantised as the board will emit them, checked again) until it is not.
+#[derive(Debug, Clone)]
+pub struct PressureCap {
+    pub probes: Vec<[f64; 3]>,
+    pub limit: f64,
+    /// Per probe, every transducer's full-drive field there (Pa): the probes sit still in the
+    /// array frame, so a frame's probe pressures are one weighted sum each.
+    units: Vec<Vec<C64>>,
+}
+
+/// A frame after the cap: what is emitted and sent, its probe pressure, and the pressure and
+/// scale of the frame as the controller made it when the cap changed it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Capped {
+    pub activations: Vec<Activation>,
+    pub frame: Option<Vec<u8>>,
+    pub pressure: f64,
+    pub scaled: Option<(f64, f64)>,
+}
+
+impl PressureCap {
+    /// The cap for `cfg` on `board` in `model`.
+    pub fn new(cfg: &SupervisorConfig, board: &Board, model: &Acoustic) -> Result<Self, String> {
+        let probes = probes(cfg, board.centre());
+        let full = vec![Activation::on(0.0); board.len()];
+        let f = ArrayField::new(board, model, &full).map_err(|e| e.to_string())?;
+        let units = probes
+            .iter()
+            .map(|&r| {
+                (0..f.len())
+                    .map(|t| f.coefficient(t) * f.propagator(t, r))
+                    .collect()
+            })
+            .collect();
+        Ok(Self {
+            probes,
+            limit: cfg.pressure_limit,
+            units,
+        })
+    }
+
+    /// Peak |p| (Pa) at the probes for `activations` (NaN when they are not one per transducer).
+    pub fn pressure(&self, activations: &[Activation]) -> f64 {
+        let mut peak = 0.0f64;
+        for u in &self.units {
+            if u.len() != activations.len() {
+                return f64::NAN;
+            }
+            let p: C64 = u
+                .iter()
+                .zip(activations)
+                .map(|(g, a)| g * C64::from_polar(a.amplitude, a.phase))
+                .sum();
+            peak = peak.max(p.norm());
+        }
+        peak
+    }
+
+    /// `activations` (with `frame`, their wire frame) as they may leave: unchanged when within
+    /// the limit, else scaled down and re-quantised until they are; all off when nothing else
+    /// is (a frame whose pressure cannot be computed is never sent as it is).
+    pub fn apply(
+        &self,
+        board: &Board,
+        activations: Vec<Activation>,
+        frame: Option<Vec<u8>>,
+    ) -> Capped {
+        let p = self.pressure(&activations);
+        if p <= self.limit {
+            return Capped {
+                activations,
+                frame,
+                pressure: p,
+                scaled: None,
+            };
+        }
+        let opts = QuantiseOptions::default();
+        let mut scale = if p.is_finite() { self.limit / p } else { 0.0 };
+        for _ in 0..8 {
+            let scaled: Vec<Activation> = activations
+                .iter()
+                .map(|a| Activation {
+                    amplitude: a.amplitude * scale,
+                    phase: a.phase,
+                })
+                .collect();
+            let emitted = quantise(board, &scaled, opts).and_then(|q| {
+                let acts = dequantise(board, &q, opts)?;
+                Ok((acts, wire_frame(board, &q).ok()))
+            });
+            if let Ok((acts, frame)) = emitted {
+                let pq = self.pressure(&acts);
+                if pq <= self.limit {
+                    return Capped {
+                        activations: acts,
+                        frame,
+                        pressure: pq,
+                        scaled: Some((p, scale)),
+                    };
+                }
+                // Amplitude quantisation left it a hair over: a little lower.
+                scale *= 0.99 * self.limit / pq.max(self.limit);
+            } else {
+                scale *= 0.9;
+            }
+        }
+        let off = activations.iter().map(|a| Activation {
+            amplitude: 0.0,
+            phase: a.phase,
+        });
+        let off: Vec<Activation> = off.collect();
+        let frame = quantise(board, &off, opts)
+            .ok()
+            .and_then(|q| wire_frame(board, &q).ok());
+        Capped {
+            activations: off,
+            frame,
+            pressure: 0.0,
+            scaled: Some((p, 0.0)),
+        }
+    }
+}
 
 /// One robot's safety state over a run: the speed gate and the pressure cap, with what they saw.
 #[derive(Debug, Clone)]
 pub struct Supervisor {
     pub cfg: SupervisorConfig,
-    probes: Vec<[f64; 3]>,
     pub flags: Flags,
     /// Trap margin at the last policy step (infinite before the first).
     pub margin: f64,
     pub min_margin: f64,
     pub interventions: u32,
-    /// Probe pressure at the last check, and its peak (Pa).
+    /// Probe pressure of the last frame sent, and the peak over every frame sent (Pa).
     pub pressure: f64,
     pub peak_pressure: f64,
 }
@@ -253,11 +376,10 @@ pub struct GateInput<'a> {
 }
 
 impl Supervisor {
-    /// A supervisor for a board centred at `centre` (array frame).
-    pub fn new(cfg: SupervisorConfig, centre: [f64; 3]) -> Self {
+    /// A supervisor for a robot's board.
+    pub fn new(cfg: SupervisorConfig) -> Self {
         Self {
             cfg,
-            probes: probes(&cfg, centre),
             flags: Flags::default(),
             margin: f64::INFINITY,
             min_margin: f64::INFINITY,
@@ -294,23 +416,14 @@ impl Supervisor {
         (out.cmd, event)
     }
 
-    /// Reads the probes for the board's current drive and, above the limit, scales the drive
-    /// down to it (with 1 % hysteresis: amplitude quantisation keeps a scaled drive a hair off
-    /// the limit).
-    pub fn cap_pressure(&mut self, node: &mut BoardNode) -> Option<Safety> {
-        self.pressure = node.probe_pressure(&self.probes);
-        self.peak_pressure = self.peak_pressure.max(self.pressure);
-        let limit = self.cfg.pressure_limit;
-        if self.pressure <= 1.01 * limit {
-            return None;
-        }
-        node.drive_scale *= limit / self.pressure;
+    /// Takes what the board's pressure cap did since the last step: the pressure of its last
+    /// frame, the peak over its frames, and the intervention when it started capping.
+    pub fn observe_cap(&mut self, last: f64, peak: f64, started: Option<Safety>) -> Option<Safety> {
+        self.pressure = last;
+        self.peak_pressure = self.peak_pressure.max(peak);
+        let started = started?;
         self.interventions += 1;
         self.flags.pressure_limited = true;
-        Some(Safety::PressureCapped {
-            pressure: self.pressure,
-            limit,
-            scale: node.drive_scale,
-        })
+        Some(started)
     }
 }

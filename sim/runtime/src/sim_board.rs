@@ -8,6 +8,7 @@ use crate::levitation::{
     aligned_step, array_pose, auto_bead_dt, DropRecord, Fidelity, Floor, LevelTable,
     LevitationSpec, Neighbour, Shake, NEIGHBOUR_REFRESH_S,
 };
+use crate::safety_supervisor::PressureCap;
 use acoustics::bead::{ArrayMotion, BeadConfig, BeadSim, BeadState, PoseState};
 use acoustics::{AcousticController, BoardLink, HeightSensor};
 use rand::{Rng, SeedableRng};
@@ -38,6 +39,8 @@ pub struct SimBoard {
     motion: StepMotion,
     dropped: Option<DropRecord>,
     sums: FidelitySums,
+    /// The level each level shows ([`LevelTable::shown`]).
+    shown: Vec<usize>,
 }
 
 /// The base's vibration tones for one board: the floor's band with random phases.
@@ -56,7 +59,7 @@ fn shake_for(floor: &Floor, start: f64, seed: u64) -> Shake {
 
 impl SimBoard {
     /// A board at rest at `start`, its bead released at the equilibrium of `level`; frames go
-    /// out on `link`.
+    /// out on `link` through the pressure `cap`.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         spec: &LevitationSpec,
@@ -67,10 +70,11 @@ impl SimBoard {
         floor: &Floor,
         seed: u64,
         link: Box<dyn BoardLink>,
+        cap: Option<PressureCap>,
     ) -> Result<Self, String> {
         let sensor =
             HeightSensor::new(spec.height_noise, seed ^ 0x4e01_5e5e).map_err(|e| e.to_string())?;
-        let mut node = BoardNode::new(controller.clone(), link, level);
+        let mut node = BoardNode::new(controller.clone(), link, level, cap);
         let lv = &table.levels[level];
         node.controller
             .start_at(lv.commanded)
@@ -117,6 +121,7 @@ impl SimBoard {
                 time_at_level: vec![0.0; table.levels.len()],
                 ..Default::default()
             },
+            shown: (0..table.levels.len()).map(|k| table.shown(k)).collect(),
         })
     }
 
@@ -197,7 +202,8 @@ impl SimBoard {
             s.within += dt;
         }
         s.time += dt;
-        s.time_at_level[self.node.level] += dt;
+        // Time counts at the level really shown, not at one the board stands in for.
+        s.time_at_level[self.shown[self.node.level]] += dt;
     }
 
     /// Integrates the bead over the step, the neighbours moved every [`NEIGHBOUR_REFRESH_S`].

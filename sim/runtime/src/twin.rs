@@ -7,6 +7,7 @@ use crate::policy_node::{FollowerConfig, GiveWay, Policy, ScriptPlayer, Waypoint
 use crate::recovery::{Recovering, RecoveryConfig, Replanner};
 use crate::referee::RobotRecord;
 use crate::run_loop::{run_loop, LoopError, LoopOutput, RunSpec, Team};
+use crate::safety_supervisor::PressureCap;
 use crate::sim_board::SimBoard;
 use crate::telemetry_logger::TelemetryRow;
 use acoustics::{AcousticController, NullLink};
@@ -210,6 +211,7 @@ struct PlanKey {
     controller: acoustics::ControllerConfig,
     levels: usize,
     mapping: crate::levitation::HeightMapping,
+    level_heights: crate::levitation::LevelHeights,
     fixed_height: Option<f64>,
     bead_dt: Option<f64>,
     field: String,
@@ -243,6 +245,7 @@ impl LevitationSetup {
             controller: spec.controller,
             levels: spec.levels,
             mapping: spec.mapping,
+            level_heights: spec.level_heights,
             fixed_height: spec.fixed_height,
             bead_dt: spec.bead_dt,
             field: scenario.field.clone(),
@@ -292,8 +295,8 @@ pub struct LevitationSummary {
     /// Heights (m) of the levels, and what was commanded for each.
     pub level_heights: Vec<f64>,
     pub level_commanded: Vec<f64>,
-    /// Peak |p| at the probe points (Pa), as sampled at 10 Hz: a drive above the limit is
-    /// scaled at the sample that finds it, so the peak can exceed the limit for up to 0.1 s.
+    /// Peak |p| at the probe points (Pa) over every frame the board emitted: the cap scales a
+    /// frame over the limit before it leaves, so this is at most the limit.
     pub peak_pressure: f64,
     /// The supervisor's limit on it (Pa).
     pub pressure_limit: f64,
@@ -518,7 +521,7 @@ impl<'m> Twin<'m> {
     ) -> Result<RunOutput, TwinError> {
         let sc = &self.scenario;
         let mut world = self.sim_world(seed)?;
-        let mut boards = self.sim_boards(&world, seed)?;
+        let mut boards = self.sim_boards(&world, seed, |_| Box::new(NullLink))?;
         let started = Instant::now();
         let spec = self.run_spec(opts);
         let mut team = Team {
@@ -593,8 +596,14 @@ impl<'m> Twin<'m> {
         })
     }
 
-    /// One simulated board per robot (with levitation on), at the level φ gives its start.
-    fn sim_boards(&self, world: &SimWorld, seed: u64) -> Result<Vec<Option<SimBoard>>, TwinError> {
+    /// One simulated board per robot (with levitation on), at the level φ gives its start, its
+    /// frames going out on `link(robot index)`.
+    pub fn sim_boards(
+        &self,
+        world: &SimWorld,
+        seed: u64,
+        link: impl Fn(usize) -> Box<dyn acoustics::BoardLink>,
+    ) -> Result<Vec<Option<SimBoard>>, TwinError> {
         let sc = &self.scenario;
         let Some(ls) = self.levitation.as_ref() else {
             return Ok(sc.robots.iter().map(|_| None).collect());
@@ -603,6 +612,13 @@ impl<'m> Twin<'m> {
         (0..sc.robots.len())
             .map(|i| {
                 let level = ls.table.level_of(field.at(sc.robots[i].start.xy()));
+                let err = |why: String| TwinError::Levitation {
+                    file: sc.file.clone(),
+                    robot: sc.robots[i].id.clone(),
+                    why,
+                };
+                let cap = PressureCap::new(&sc.supervisor, &ls.spec.board, &ls.spec.model)
+                    .map_err(err)?;
                 SimBoard::new(
                     &ls.spec,
                     &ls.table,
@@ -611,14 +627,11 @@ impl<'m> Twin<'m> {
                     world.last_motion(i),
                     &sc.floor,
                     seed.wrapping_add(i as u64),
-                    Box::new(NullLink),
+                    link(i),
+                    Some(cap),
                 )
                 .map(Some)
-                .map_err(|why| TwinError::Levitation {
-                    file: sc.file.clone(),
-                    robot: sc.robots[i].id.clone(),
-                    why,
-                })
+                .map_err(err)
             })
             .collect()
     }

@@ -16,6 +16,20 @@ pub enum HeightMapping {
     Quantile,
 }
 
+/// Which heights the display's levels stand for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum LevelHeights {
+    /// The paper's scale: level k of n at 1 + 9(k−1)/(n−1) cm on every board, so a height means
+    /// the same value whichever board shows it; a level the board cannot hold shows the nearest
+    /// one it can (and the run says so).
+    #[default]
+    Paper,
+    /// The levels spread evenly over the part of 1–10 cm this board and bead can hold: every
+    /// level a distinct height, at the cost of a scale that differs between boards.
+    Holdable,
+}
+
 /// Everything that decides a robot's levitation, resolved from the scenario.
 #[derive(Debug, Clone)]
 pub struct LevitationSpec {
@@ -28,6 +42,7 @@ pub struct LevitationSpec {
     pub mount_height: f64,
     pub levels: usize,
     pub mapping: HeightMapping,
+    pub level_heights: LevelHeights,
     /// Pin every robot to the level nearest this height (m), whatever φ says.
     pub fixed_height: Option<f64>,
     /// Boards within this (m) add their fields in full, fading out by 1.5× the range.

@@ -98,6 +98,8 @@ pub struct LevitationSection {
     /// Number of height levels from 1 to 10 cm.
     pub levels: usize,
     pub mapping: crate::levitation::HeightMapping,
+    /// "paper" (1–10 cm on every board) or "holdable" (spread over what the board holds).
+    pub level_heights: crate::levitation::LevelHeights,
     /// Phase updates per second (capped by the board's link).
     pub update_rate_hz: f64,
     /// Largest focus move per phase update (m).
@@ -130,6 +132,7 @@ impl Default for LevitationSection {
             mount_height: 0.2,
             levels: 10,
             mapping: crate::levitation::HeightMapping::Linear,
+            level_heights: crate::levitation::LevelHeights::Paper,
             update_rate_hz: 1300.0,
             max_focus_step: 1e-4,
             height_noise: 2e-4,
@@ -977,6 +980,7 @@ fn resolve_levitation(
         mount_height: l.mount_height,
         levels: l.levels,
         mapping: l.mapping,
+        level_heights: l.level_heights,
         fixed_height: l.fixed_height,
         neighbour_range: l.neighbour_range,
         controller,

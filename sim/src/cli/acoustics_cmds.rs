@@ -236,9 +236,14 @@ pub struct TrapArgs {
     /// Commanded bead height h*, m
     #[arg(long)]
     pub height: Option<f64>,
-    /// The whole 1–10 cm table (1 cm steps)
+    /// The whole 1–10 cm table (1 cm steps), with the holdable range
     #[arg(long)]
     pub table: bool,
+    /// Which boards, drives, beads and signatures reach 10 cm: the holdable range of each of a
+    /// grid of them (AcoustoBots 8×8 and OpenMPD 16×16; P_ref 8.02, 12, 16 Pa·m; EPS of
+    /// 15 and 29.36 kg/m³; twin and vortex), in parallel, as a Markdown table
+    #[arg(long)]
+    pub reach: bool,
     /// Levitation signature: twin[:angle_deg], vortex[:charge], none
     #[arg(long, default_value = "twin")]
     pub signature: String,
@@ -252,7 +257,69 @@ fn hold_margin(r: &acoustics::HeightReport) -> Option<f64> {
     Some(r.accel_up?.min(r.accel_down?).min(l[0]).min(l[1])).filter(|_| r.holdable)
 }
 
+/// One row of `trap --reach`: a board, drive, bead and signature, and what it holds.
+fn reach_row(board: &str, p_ref: f64, density: f64, sig: &str) -> Result<String> {
+    let b = Board::preset(board)?;
+    let mut m = Acoustic::default();
+    m.transducer.p_ref = p_ref;
+    let mut bead = acoustics::Particle::eps(1e-3);
+    bead.density = density;
+    let mut tm = TrapModel::new(b, m, bead, Signature::parse(sig)?)?;
+    let range = tm.holdable_range()?;
+    let (span, top) = match &range {
+        Some(r) => (
+            format!(
+                "{:.1}–{:.1} mm",
+                r.lowest.height * 1e3,
+                r.highest.height * 1e3
+            ),
+            r.highest.height,
+        ),
+        None => ("nothing".into(), 0.0),
+    };
+    let at_10 = if top >= 0.10 {
+        let rep = tm.report(0.10)?;
+        hold_margin(&rep).map_or("no margin".into(), |m| format!("yes, {m:.1} m/s²"))
+    } else {
+        "no".into()
+    };
+    let margin_top = range
+        .as_ref()
+        .and_then(|r| hold_margin(&r.highest))
+        .map_or("—".into(), |m| format!("{m:.1}"));
+    Ok(format!(
+        "| {board} | {p_ref} | {density} | {sig} | {span} | {margin_top} | {at_10} |"
+    ))
+}
+
+/// `trap --reach`: the grid of boards, drives, densities and signatures.
+fn run_reach() -> Result<()> {
+    use rayon::prelude::*;
+    let mut grid = Vec::new();
+    for board in ["acoustobots-8x8", "openmpd-16x16"] {
+        for p_ref in [8.02, 12.0, 16.0] {
+            for density in [15.0, 29.36] {
+                for sig in ["twin", "vortex"] {
+                    grid.push((board, p_ref, density, sig));
+                }
+            }
+        }
+    }
+    let rows = grid
+        .par_iter()
+        .map(|&(b, p, d, s)| reach_row(b, p, d, s))
+        .collect::<Result<Vec<_>>>()?;
+    println!("1 mm EPS bead (radius does not change the hold accelerations: force, weight and stiffness all scale with r³)");
+    println!("| board | P_ref (Pa·m) | bead density (kg/m³) | signature | holdable on the axis | margin at the top (m/s²) | 10 cm held, margin |");
+    println!("|---|---|---|---|---|---|---|");
+    rows.iter().for_each(|r| println!("{r}"));
+    Ok(())
+}
+
 pub fn run_trap(a: &TrapArgs) -> Result<()> {
+    if a.reach {
+        return run_reach();
+    }
     let board = a.model.board()?;
     let m = a.model.acoustic()?;
     let bead = a.model.particle()?;

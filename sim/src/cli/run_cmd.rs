@@ -252,17 +252,9 @@ pub fn print_summary(s: &RunSummary) {
                 .map(|(k, t)| format!("L{} {:.1} s", k + 1, t))
                 .collect();
             println!("    time at level: {}", levels.join(", "));
-            let capped = if l.peak_pressure > l.pressure_limit {
-                format!(
-                    " (above the {:.0} Pa limit until the supervisor's 10 Hz check scaled the drive)",
-                    l.pressure_limit
-                )
-            } else {
-                String::new()
-            };
             println!(
-                "    peak probe pressure {:.0} Pa{capped}, min trap margin {:.2}, safety interventions {}",
-                l.peak_pressure, l.min_margin, l.interventions
+                "    peak probe pressure {:.0} Pa over every frame (limit {:.0} Pa), min trap margin {:.2}, safety interventions {}",
+                l.peak_pressure, l.pressure_limit, l.min_margin, l.interventions
             );
         }
         if let Some(t) = r.finish_time {
