@@ -169,3 +169,47 @@ fn holdable_level_heights_spread_the_display_over_what_the_board_holds() {
         l.fidelity.time_at_level
     );
 }
+
+/// Two boards 0.3 m apart for 2 s, their clocks `ppm` apart in the pair given.
+fn pair_offset(ppm: (f64, f64)) -> f64 {
+    let text = format!(
+        r#"
+name = "two boards"
+seed = 1
+duration = 2.0
+[task]
+kind = "script"
+[[robots]]
+id = "a"
+start_pose = [1.75, 0.95, 0.0]
+script = [[0.0, 0.0, 0.0], [1.9, 0.0, 0.0]]
+board_clock_ppm = {}
+[[robots]]
+id = "b"
+start_pose = [1.75, 1.25, 0.0]
+script = [[0.0, 0.0, 0.0], [1.9, 0.0, 0.0]]
+board_clock_ppm = {}
+[levitation]
+fixed_height = 0.04
+"#,
+        ppm.0, ppm.1
+    );
+    let (sc, map) = Scenario::from_str(&text, "pair.toml", root()).expect("loads");
+    let twin = Twin::new(sc, &map).expect("plans");
+    let out = twin
+        .run(1, RunOptions { telemetry: false }, |_, _| {})
+        .expect("runs");
+    let l = out.summary.robots[0].levitation.as_ref().expect("on");
+    assert!(l.survived);
+    l.max_trap_offset
+}
+
+#[test]
+fn only_the_difference_of_two_boards_clocks_changes_what_a_bead_feels() {
+    let same = pair_offset((0.0, 0.0));
+    let both_off = pair_offset((30.0, 30.0));
+    let apart = pair_offset((0.0, 30.0));
+    println!("offsets: same {same:.6e}, both 30 ppm {both_off:.6e}, 30 ppm apart {apart:.6e}");
+    assert_eq!(same, both_off, "a common offset changes nothing");
+    assert_ne!(same, apart, "a difference makes the fields beat");
+}

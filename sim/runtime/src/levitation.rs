@@ -250,13 +250,15 @@ pub fn neighbour_weight(d: f64, range: f64) -> f64 {
 /// Board `board` emitting `activations`, as another robot's bead sees it over a step:
 /// transducer positions in the bead's array frame at the step's start (`mine0`, `theirs0`: the
 /// bead's array and this board's, then) and end (`mine1`, `theirs1`), normals at the end, and
-/// the drive scaled by `weight`.
+/// the drive scaled by `weight` and turned by `phase` (rad: its clock's lead on the bead's
+/// board's, −2π·Δf·t for a carrier Δf above).
 pub fn neighbour_of(
     board: &Board,
     activations: &[Activation],
     (mine0, theirs0): (&PoseState, &PoseState),
     (mine1, theirs1): (&PoseState, &PoseState),
     weight: f64,
+    phase: f64,
 ) -> Neighbour {
     let seen = |mine: &PoseState, theirs: &PoseState, r: [f64; 3]| {
         let p = theirs.to_array(mine.to_world(Vector3::from(r)));
@@ -284,7 +286,7 @@ pub fn neighbour_of(
             .iter()
             .map(|a| Activation {
                 amplitude: a.amplitude * weight,
-                phase: a.phase,
+                phase: a.phase + phase,
             })
             .collect(),
     }

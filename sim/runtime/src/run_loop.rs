@@ -58,6 +58,8 @@ pub struct RunSpec<'a> {
     pub display: Option<&'a LevelTable>,
     /// Boards within this (m) feel each other's fields in full ([`neighbour_weight`]).
     pub neighbour_range: f64,
+    /// The boards' nominal carrier (Hz), which their clock offsets shift.
+    pub carrier_hz: f64,
     /// Keep the telemetry rows in the output.
     pub keep_telemetry: bool,
 }
@@ -320,17 +322,27 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
                         let theirs1 = o.array_pose(&their.motion, t);
                         let geometry = &o.node().controller.planner().board;
                         let act = &o.node().activations;
+                        let phase = self.clock_phase(i, j, t);
                         Some(neighbour_of(
                             geometry,
                             act,
                             (&theirs0, &mine0),
                             (&theirs1, &mine1),
                             w,
+                            phase,
                         ))
                     })
                     .collect()
             })
             .collect()
+    }
+
+    /// The phase (rad) board `j`'s field has turned through against board `i`'s by `t`: their
+    /// carriers differ by the clocks' offsets, so their fields beat at the difference.
+    fn clock_phase(&self, i: usize, j: usize, t: f64) -> f64 {
+        let robots = &self.spec.scenario.robots;
+        let dppm = robots[j].board_clock_ppm - robots[i].board_clock_ppm;
+        -std::f64::consts::TAU * self.spec.carrier_hz * dppm * 1e-6 * t
     }
 
     /// Boards: each takes its level from φ at its robot's estimate and advances over the step

@@ -43,6 +43,19 @@ pub struct SimBoard {
     shown: Vec<usize>,
 }
 
+/// The axial equilibrium on the board's axis of what `node` emits now, if it has one.
+fn emitted_equilibrium(node: &BoardNode, c: [f64; 3]) -> Option<f64> {
+    let planner = node.controller.planner();
+    let field =
+        acoustics::ArrayField::new(&planner.board, &planner.model, &node.activations).ok()?;
+    let trap = acoustics::Trap {
+        focus: [c[0], c[1], node.controller.focus_z()],
+        activations: node.activations.clone(),
+        field,
+    };
+    planner.equilibrium(&trap, [c[0], c[1]]).ok().flatten()
+}
+
 /// The base's vibration tones for one board: the floor's band with random phases.
 fn shake_for(floor: &Floor, start: f64, seed: u64) -> Shake {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_1e71);
@@ -88,7 +101,10 @@ impl SimBoard {
         }
         let vib = shake_for(floor, start.t0, seed);
         let c = spec.board.centre();
-        let eq = lv.report.equilibrium_z.unwrap_or(lv.commanded);
+        // Released at rest where the first frame really holds it: the pressure cap may have
+        // scaled that frame below the planner's full drive, which holds the bead lower.
+        let planned = lv.report.equilibrium_z.unwrap_or(lv.commanded);
+        let eq = emitted_equilibrium(&node, c).unwrap_or(planned);
         let motion = |t: f64| array_pose(start, t, spec.mount_height, floor, &vib);
         let state: BeadState = BeadSim::release_in_array(&motion, start.t0, [c[0], c[1], eq]);
         let dt = spec

@@ -563,6 +563,7 @@ impl<'m> Twin<'m> {
             routes: &self.routes,
             display: lev.map(|l| &l.table),
             neighbour_range: lev.map_or(0.0, |l| l.spec.neighbour_range),
+            carrier_hz: lev.map_or(0.0, |l| l.spec.model.transducer.frequency),
             keep_telemetry: opts.telemetry,
         }
     }

@@ -255,6 +255,15 @@ pub struct RobotSection {
     pub odometry: OdometryNoise,
     #[serde(default)]
     pub mocap: MocapConfig,
+    /// The board's clock offset from the nominal carrier (parts per million): boards with
+    /// independent crystals drive at slightly different frequencies, so two boards' fields at
+    /// a bead beat at the difference.
+    #[serde(default = "zero_ppm")]
+    pub board_clock_ppm: Spanned<f64>,
+}
+
+fn zero_ppm() -> Spanned<f64> {
+    Spanned::new(0..0, 0.0)
 }
 
 fn default_profile() -> Spanned<String> {
@@ -326,6 +335,8 @@ pub struct RobotSpec {
     pub script: Vec<[f64; 3]>,
     pub odometry: OdometryNoise,
     pub mocap: MocapConfig,
+    /// Its board's clock offset from the nominal carrier (ppm).
+    pub board_clock_ppm: f64,
 }
 
 /// A scenario checked against its map.
@@ -356,6 +367,9 @@ pub struct Scenario {
     /// Things the run should tell the user (moved cities, moved starts).
     pub notes: Vec<String>,
 }
+
+/// Largest board clock offset a scenario may give (ppm).
+pub const MAX_CLOCK_PPM: f64 = 1000.0;
 
 /// Highest mocap rate a scenario may ask for (Hz).
 pub const MAX_MOCAP_HZ: f64 = 10_000.0;
@@ -744,6 +758,14 @@ impl Scenario {
                     ));
                 }
             }
+            let ppm = *r.board_clock_ppm.get_ref();
+            if !(ppm.is_finite() && ppm.abs() <= MAX_CLOCK_PPM) {
+                return Err(cx.err(
+                    r.board_clock_ppm.span(),
+                    f("board_clock_ppm"),
+                    format!("expected a finite offset within ±{MAX_CLOCK_PPM} ppm (crystals are within ±50), got {ppm}"),
+                ));
+            }
             robots.push(RobotSpec {
                 id,
                 profile,
@@ -753,6 +775,7 @@ impl Scenario {
                 script,
                 odometry: r.odometry,
                 mocap: r.mocap,
+                board_clock_ppm: ppm,
             });
         }
         let widest = robots
