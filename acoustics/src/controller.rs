@@ -170,11 +170,20 @@ impl AcousticController {
         // The top of what the board holds lies between two table steps: tabulate it too, so
         // that every holdable height can be commanded.
         planner.quantise = false;
-        let top = planner.peak()?.map(|(eq, _)| eq - 1e-7);
+        let top = planner.peak()?;
+        let top_trap = match top {
+            Some((_, zf)) => planner.equilibrium_for(zf)?,
+            None => None,
+        };
         planner.quantise = true;
-        if let Some(h) = top.filter(|&h| h <= hi && planned.last().is_some_and(|l| h > l.0)) {
-            if let Ok((trap, eq)) = planner.clone().plan(h) {
-                planned.push((h, trap.focus[2], eq));
+        if let Some((trap, h)) = top_trap {
+            if h <= hi && planned.last().is_some_and(|l| h > l.0) {
+                // The quantised trap the board emits at that focus, as `plan` gives it.
+                let c = planner.board.centre();
+                let qt = planner.trap(trap.focus)?;
+                if let Some(qeq) = planner.equilibrium(&qt, [c[0], c[1]])? {
+                    planned.push((h, trap.focus[2], qeq));
+                }
             }
         }
         let table: Vec<(f64, f64)> = planned.iter().map(|&(h, f, _)| (h, f - h)).collect();

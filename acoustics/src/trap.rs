@@ -155,8 +155,8 @@ impl TrapModel {
 
     /// The stable axial equilibrium of `trap` on the vertical through (x, y): the one nearest
     /// the focus within [focus − 0.75λ, focus + 0.4λ], else — a weak trap sags further — the
-    /// highest one in the [`Self::SAG_SEARCH_WAVELENGTHS`] below that window, at the same step
-    /// (λ/104). (The old window alone missed the sag of every trap above ≈ 43 mm on the 8×8
+    /// highest one in the [`Self::SAG_SEARCH_WAVELENGTHS`] below that window (stepped at λ/32,
+    /// then bisected). (The old window alone missed the sag of every trap above ≈ 43 mm on the 8×8
     /// board; its largest holdable sag is 2.5λ. Further down, a crossing belongs to the board's
     /// near field, not to this focus.)
     pub fn equilibrium(&self, trap: &Trap, xy: [f64; 2]) -> Result<Option<f64>> {
@@ -186,7 +186,9 @@ impl TrapModel {
         if best.is_some() || step <= 0.0 {
             return Ok(best);
         }
-        // Below the window, stepping down: the first stable crossing met is the highest.
+        // Below the window, stepping down at λ/32 (the crossing is then bisected; tests/trap_range.rs
+        // checks against a 0.05 mm scan): the first stable crossing met is the highest.
+        let step = lam / 32.0;
         let bottom = (lo - Self::SAG_SEARCH_WAVELENGTHS * lam).max(floor);
         let (mut z_hi, mut f_hi) = (lo, self.net_z(&trap.field, [xy[0], xy[1], lo])?);
         while z_hi - step > bottom {
@@ -235,6 +237,7 @@ impl TrapModel {
     fn plan_continuous(&mut self, height: f64) -> Result<(Trap, f64)> {
         let c = self.board.centre();
         let mut zf = height;
+        let (mut last_err, mut stalled) = (f64::INFINITY, 0);
         for _ in 0..40 {
             let trap = self.trap([c[0], c[1], zf])?;
             let Some(eq) = self.equilibrium(&trap, [c[0], c[1]])? else {
@@ -244,6 +247,16 @@ impl TrapModel {
             if err.abs() < 1e-8 {
                 return Ok((trap, eq));
             }
+            // Near the top the step converges slowly or not at all: leave it to the scan.
+            stalled = if err.abs() > 0.5 * last_err {
+                stalled + 1
+            } else {
+                0
+            };
+            if stalled >= 3 {
+                break;
+            }
+            last_err = err.abs();
             zf += err;
             if !(zf > 0.0 && zf < 1.0) {
                 break;
@@ -265,7 +278,7 @@ impl TrapModel {
     pub const FOCUS_SCAN_PAST: f64 = 0.02;
 
     /// The equilibrium of the trap focused at `zf` on the board's axis, if it has one.
-    fn equilibrium_for(&mut self, zf: f64) -> Result<Option<(Trap, f64)>> {
+    pub fn equilibrium_for(&mut self, zf: f64) -> Result<Option<(Trap, f64)>> {
         let c = self.board.centre();
         let trap = self.trap([c[0], c[1], zf])?;
         Ok(self.equilibrium(&trap, [c[0], c[1]])?.map(|eq| (trap, eq)))
@@ -347,7 +360,8 @@ impl TrapModel {
     /// known, reaches less than `height`).
     fn bisect_focus(&mut self, height: f64, below: Option<f64>, at: f64) -> Result<(Trap, f64)> {
         let (mut a, mut b) = (below.unwrap_or(at), at);
-        for _ in 0..30 {
+        // 22 halvings of the 1 mm scan step: 0.24 nm of focus
+        for _ in 0..22 {
             let m = 0.5 * (a + b);
             match self.equilibrium_for(m)? {
                 Some((_, e)) if e >= height => b = m,
