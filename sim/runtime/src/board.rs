@@ -165,14 +165,18 @@ impl BoardNode {
         self.last = Some((u.activations, capped));
     }
 
-    pub fn state(&self) -> (usize, f64, f64, f64) {
+    /// The node's part of a board's state (no bead: a simulated board adds it).
+    pub fn state(&self) -> BoardState {
         let c = &self.controller;
-        (
-            self.level,
-            c.command(),
-            c.focus_z(),
-            c.equilibrium_for_focus(c.focus_z()),
-        )
+        BoardState {
+            level: self.level,
+            command: c.command(),
+            focus_z: c.focus_z(),
+            trap_h: c.equilibrium_for_focus(c.focus_z()),
+            bead: None,
+            bead_height: None,
+            dropped: false,
+        }
     }
 }
 
@@ -219,16 +223,7 @@ impl Board for LinkedBoard {
         }
     }
     fn state(&self) -> BoardState {
-        let (level, command, focus_z, trap_h) = self.node.state();
-        BoardState {
-            level,
-            command,
-            focus_z,
-            trap_h,
-            bead: None,
-            bead_height: None,
-            dropped: false,
-        }
+        self.node.state()
     }
     fn dropped(&self) -> bool {
         false

@@ -299,20 +299,16 @@ impl Board for SimBoard {
     }
 
     fn state(&self) -> BoardState {
-        let (level, command, focus_z, trap_h) = self.node.state();
         let p = self.bead.state.position;
         let m = |t: f64| self.array_pose(&self.motion, t);
         BoardState {
-            level,
-            command,
-            focus_z,
-            trap_h,
             bead: Some([p.x, p.y, p.z]),
             bead_height: self
                 .dropped
                 .is_none()
                 .then(|| self.bead.position_in_array(&m).z),
             dropped: self.dropped.is_some(),
+            ..self.node.state()
         }
     }
 
