@@ -181,7 +181,7 @@ impl AcousticController {
                 // The quantised trap the board emits at that focus, as `plan` gives it.
                 let c = planner.board.centre();
                 let qt = planner.trap(trap.focus)?;
-                if let Some(qeq) = planner.equilibrium(&qt, [c[0], c[1]])? {
+                if let Some(qeq) = planner.equilibrium_near(&qt, [c[0], c[1]], h)? {
                     planned.push((h, trap.focus[2], qeq));
                 }
             }

@@ -160,6 +160,12 @@ impl TrapModel {
     /// board; its largest holdable sag is 2.5λ. Further down, a crossing belongs to the board's
     /// near field, not to this focus.)
     pub fn equilibrium(&self, trap: &Trap, xy: [f64; 2]) -> Result<Option<f64>> {
+        self.equilibrium_near(trap, xy, trap.focus[2])
+    }
+
+    /// [`TrapModel::equilibrium`], choosing within the window the crossing nearest `z_ref`
+    /// (a standing wave has one every λ/2: the quantised trap's should be the continuous one's).
+    pub fn equilibrium_near(&self, trap: &Trap, xy: [f64; 2], z_ref: f64) -> Result<Option<f64>> {
         let lam = self.model.wavelength();
         let zf = trap.focus[2];
         let floor = self.particle.radius * 1.01;
@@ -176,7 +182,7 @@ impl TrapModel {
             if f_prev > 0.0 && f <= 0.0 {
                 // stable crossing (net force up below, down above)
                 let root = self.bisect_crossing(&trap.field, xy, z_prev, z)?;
-                if best.is_none_or(|bz| (root - zf).abs() < (bz - zf).abs()) {
+                if best.is_none_or(|bz| (root - z_ref).abs() < (bz - z_ref).abs()) {
                     best = Some(root);
                 }
             }
@@ -225,7 +231,7 @@ impl TrapModel {
         }
         let c = self.board.centre();
         let qt = self.trap(trap.focus)?;
-        match self.equilibrium(&qt, [c[0], c[1]])? {
+        match self.equilibrium_near(&qt, [c[0], c[1]], eq)? {
             Some(qeq) => Ok((qt, qeq)),
             None => Err(AcousticsError::NoSolution(format!(
                 "the quantised trap at focus {:.2} mm has no stable equilibrium",

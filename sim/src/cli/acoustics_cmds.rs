@@ -240,8 +240,9 @@ pub struct TrapArgs {
     #[arg(long)]
     pub table: bool,
     /// Which boards, drives, beads and signatures reach 10 cm: the holdable range of each of a
-    /// grid of them (AcoustoBots 8×8 and OpenMPD 16×16; P_ref 8.02, 12, 16 Pa·m; EPS of
-    /// 15 and 29.36 kg/m³; twin and vortex), in parallel, as a Markdown table
+    /// grid of them (AcoustoBots 8×8 and OpenMPD 16×16 at P_ref 8.02, 12, 16 Pa·m, twin and
+    /// vortex; two facing 16×16, plain focus and twin; EPS of 15 and 29.36 kg/m³), in parallel,
+    /// as a Markdown table
     #[arg(long)]
     pub reach: bool,
     /// Levitation signature: twin[:angle_deg], vortex[:charge], none
@@ -303,6 +304,12 @@ fn run_reach() -> Result<()> {
                     grid.push((board, p_ref, density, sig));
                 }
             }
+        }
+    }
+    // Two 16×16 facing each other 0.239 m apart: a standing wave needs no signature.
+    for density in [15.0, 29.36] {
+        for sig in ["none", "twin"] {
+            grid.push(("openmpd-pair", 8.02, density, sig));
         }
     }
     let rows = grid
