@@ -10,6 +10,7 @@ use robots::{
 use sim::board::{Board, LinkedBoard};
 use sim::events::EventKind;
 use sim::run_loop::{run_loop, Team};
+use sim::safety_supervisor::PressureCap;
 use sim::scenario::Scenario;
 use sim::twin::{RunOptions, Twin};
 use std::path::Path;
@@ -131,10 +132,11 @@ fn the_loop_runs_a_route_on_a_fleet_without_ground_truth_and_a_board_on_a_record
             .expect("controller");
     let rate = controller.update_rate();
     let link = SharedLink::default();
+    let cap = PressureCap::new(&twin.scenario().supervisor, &lev.board, &lev.model).expect("cap");
     let mut board = LinkedBoard::new(
         controller,
         Box::new(link.clone()),
-        None,
+        cap,
         (level, table.levels[level].commanded),
         lev.mount_height,
     )
@@ -190,6 +192,17 @@ fn the_loop_runs_a_route_on_a_fleet_without_ground_truth_and_a_board_on_a_record
         "AcoustoBots frames"
     );
     assert_eq!(board.node.frames_sent as usize, frames.len());
+    // A board off the simulator has the pressure cap too: nothing it sent was above the limit.
+    let limit = twin.scenario().supervisor.pressure_limit;
+    assert!(
+        board.node.peak_pressure <= limit,
+        "{}",
+        board.node.peak_pressure
+    );
+    assert!(
+        board.node.peak_pressure > 0.5 * limit,
+        "the cap saw real frames"
+    );
     // The display changed levels on the way, and the frames followed the focus.
     let distinct = frames
         .iter()

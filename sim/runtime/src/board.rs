@@ -188,15 +188,16 @@ pub struct LinkedBoard {
 }
 
 impl LinkedBoard {
-    /// Starts the controller holding `height` (level `level`), `mount` m above the floor.
+    /// Starts the controller holding `height` (level `level`), `mount` m above the floor. A
+    /// board that leaves the simulator always has the pressure cap.
     pub fn new(
         controller: AcousticController,
         link: Box<dyn BoardLink>,
-        cap: Option<PressureCap>,
+        cap: PressureCap,
         (level, height): (usize, f64),
         mount: f64,
     ) -> Result<Self, String> {
-        let mut node = BoardNode::new(controller, link, level, cap);
+        let mut node = BoardNode::new(controller, link, level, Some(cap));
         node.controller
             .start_at(height)
             .map_err(|e| e.to_string())?;
