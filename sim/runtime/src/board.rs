@@ -1,8 +1,9 @@
 //! The board on each robot behind one trait: take a display level, advance with the run, report
 //! its state. Every board runs the same [`BoardNode`] — the acoustic controller, the safety
-//! supervisor's pressure cap on every frame and a [`BoardLink`] that carries its frames. The simulated board
-//! ([`crate::sim_board::SimBoard`]) adds the bead, its height sensor and the floor under it; a
-//! real board ([`LinkedBoard`]) is the node alone, its frames going out over the link.
+//! supervisor's pressure cap on every frame and a [`BoardLink`] that carries its frames. The
+//! simulated board ([`crate::sim_board::SimBoard`]) adds the bead, its height sensor and the
+//! floor under it; a real board ([`LinkedBoard`]) is the node alone, its frames going out over
+//! the link.
 
 use crate::events::Safety;
 use crate::levitation::{DropRecord, Fidelity, Neighbour};

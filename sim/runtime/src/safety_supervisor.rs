@@ -1,10 +1,11 @@
 //! safety_supervisor: keeps people safe from the sound and the bead in its trap. It caps the
-//! acoustic pressure where a hand or face could be (a ring of probe points above the board) by
-//! lowering the drive amplitude, and it watches the trap's margin — the holding accelerations the
-//! trap planner predicts for the current level against the accelerations the robot is about to
-//! demand (its braking limit, the centripetal v·ω, floor bumps ahead at the current speed) —
-//! slowing the robot, or stopping it, before the bead would fall. Every intervention is an event.
-//! [`Supervisor`] holds one robot's safety state: both checks live there, and nowhere else.
+//! acoustic pressure where a hand or face could be (a ring of probe points above the board) on
+//! every frame before it leaves ([`PressureCap`], applied by each board's node), and it watches
+//! the trap's margin — the holding accelerations the trap planner predicts for the current level
+//! against the accelerations the robot is about to demand (its braking limit, the centripetal
+//! v·ω, floor bumps ahead at the current speed) — slowing the robot, or stopping it, before the
+//! bead would fall. Every intervention is an event; [`Supervisor`] holds one robot's safety
+//! state and counts them.
 
 use crate::events::Safety;
 use crate::levitation::Level;
