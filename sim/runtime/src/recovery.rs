@@ -141,7 +141,8 @@ impl Policy for Recovering {
         self.contacts = me.health.contacts;
         match self.phase {
             Phase::GaveUp => Twist::default(),
-            Phase::Following if hit => {
+            // A robot that has finished stays where it stopped, whatever touches it.
+            Phase::Following if hit && !self.follower.is_done() => {
                 if self.attempts >= self.recovery.max_attempts {
                     let n = self.attempts;
                     return self.give_up(format!("still blocked after {n} recoveries"));
