@@ -102,6 +102,44 @@ fn trap_height_and_table() {
     assert!(n(&weak) < n(&t), "{} vs {}", n(&weak), n(&t));
     let (ok, out, _) = run(&["trap", "--table"]);
     assert!(ok && out.contains("h(mm)"));
+    assert!(out.contains("holdable on the axis: 4.0–49.8 mm"), "{out}");
+    // The README's 10 cm answer: the 8×8 cannot hold it, an OpenMPD 16×16 can.
+    let big = json(&[
+        "trap",
+        "--json",
+        "--height",
+        "0.1",
+        "--board",
+        "openmpd-16x16",
+    ]);
+    assert_eq!(
+        big["report"]["holdable"],
+        Value::Bool(true),
+        "{}",
+        big["report"]
+    );
+    assert!(!rows[9]["holdable"].as_bool().unwrap());
+    // The JSON states the holdable range and a margin per row (null where nothing holds).
+    let range = &t["range"];
+    let (lo, hi) = (
+        range["lowest"]["height"].as_f64().unwrap(),
+        range["highest"]["height"].as_f64().unwrap(),
+    );
+    assert!(lo < 0.01 && hi > 0.045 && hi < 0.05, "{range}");
+    assert_eq!(range["highest"]["holdable"], Value::Bool(true));
+    let margins = t["margin"].as_array().unwrap();
+    assert_eq!(margins.len(), rows.len());
+    for (m, row) in margins.iter().zip(rows) {
+        assert_eq!(
+            m.is_null(),
+            !row["holdable"].as_bool().unwrap(),
+            "{m} {row}"
+        );
+        if let Some(m) = m.as_f64() {
+            let up = row["accel_up"].as_f64().unwrap();
+            assert!(m > 0.0 && m <= up, "margin {m} ≤ a_up {up}");
+        }
+    }
 }
 
 #[test]
