@@ -2,7 +2,7 @@
 //! leaves, the summary counts time only at levels the bead really showed, and the "holdable"
 //! level heights spread the display over what the board can hold.
 
-use acoustics::{dequantise, BoardLink, LinkError, QuantiseOptions, Quantised};
+use acoustics::{dequantise, QuantiseOptions, Quantised, RecordingLink};
 use robots::Fleet;
 use sim::board::Board as _;
 use sim::run_loop::{run_loop, Team};
@@ -10,23 +10,9 @@ use sim::safety_supervisor::PressureCap;
 use sim::scenario::Scenario;
 use sim::twin::{RunOptions, Twin};
 use std::path::Path;
-use std::sync::{Arc, Mutex};
 
 fn root() -> &'static Path {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
-}
-
-#[derive(Clone, Default)]
-struct Frames(Arc<Mutex<Vec<Vec<u8>>>>);
-
-impl BoardLink for Frames {
-    fn send(&mut self, _t: f64, frame: &[u8]) -> Result<(), LinkError> {
-        self.0
-            .lock()
-            .map_err(|e| LinkError::Down(e.to_string()))?
-            .push(frame.to_vec());
-        Ok(())
-    }
 }
 
 #[test]
@@ -36,7 +22,7 @@ fn every_frame_of_the_main_scenario_is_within_the_pressure_limit() {
     let twin = Twin::new(sc, &map).expect("plans");
     let sc = twin.scenario();
     let lev = sc.levitation.clone().expect("levitation on");
-    let frames = Frames::default();
+    let frames = RecordingLink::default();
     let mut world = twin.sim_world(sc.seed).expect("world");
     let mut boards = twin
         .sim_boards(&world, sc.seed, |_| Box::new(frames.clone()))
@@ -61,7 +47,12 @@ fn every_frame_of_the_main_scenario_is_within_the_pressure_limit() {
         .count();
     assert!(capped >= 1, "{:?}", out.events);
     let cap = PressureCap::new(&sc.supervisor, &lev.board, &lev.model).expect("cap");
-    let frames = frames.0.lock().expect("frames");
+    let frames: Vec<Vec<u8>> = frames
+        .recorded()
+        .frames
+        .into_iter()
+        .map(|(_, f)| f)
+        .collect();
     let n = lev.board.len();
     assert!(frames.len() > 1000, "{} frames", frames.len());
     let mut peak = 0.0f64;

@@ -3,7 +3,7 @@
 //! would report), with a board whose link records its frames, and the frames the acoustic
 //! controller makes reach the link at the board's rate.
 
-use acoustics::{AcousticController, BoardLink, LinkError};
+use acoustics::{AcousticController, RecordingLink};
 use robots::{
     BackendError, DriveState, Fleet, FleetEvent, Health, Odometry, Pose2, RobotView, Truth, Twist,
 };
@@ -14,7 +14,6 @@ use sim::safety_supervisor::PressureCap;
 use sim::scenario::Scenario;
 use sim::twin::{RunOptions, Twin};
 use std::path::Path;
-use std::sync::{Arc, Mutex};
 
 /// A fleet of perfect unicycles: the pose integrates the last command exactly; no tracker, no
 /// truth, no contacts. What a fleet of real robots looks like to the loop.
@@ -90,20 +89,6 @@ impl Fleet for ScriptedFleet {
     }
 }
 
-/// A link that keeps (time, frame) of everything sent, readable after the run.
-#[derive(Clone, Default)]
-struct SharedLink(Arc<Mutex<Vec<(f64, Vec<u8>)>>>);
-
-impl BoardLink for SharedLink {
-    fn send(&mut self, t: f64, frame: &[u8]) -> Result<(), LinkError> {
-        self.0
-            .lock()
-            .map_err(|e| LinkError::Down(e.to_string()))?
-            .push((t, frame.to_vec()));
-        Ok(())
-    }
-}
-
 const ROUTE: &str = r#"
 name = "fake fleet"
 seed = 5
@@ -131,7 +116,7 @@ fn the_loop_runs_a_route_on_a_fleet_without_ground_truth_and_a_board_on_a_record
         AcousticController::new(lev.board.clone(), lev.model, lev.particle, lev.controller)
             .expect("controller");
     let rate = controller.update_rate();
-    let link = SharedLink::default();
+    let link = RecordingLink::default();
     let cap = PressureCap::new(&twin.scenario().supervisor, &lev.board, &lev.model).expect("cap");
     let mut board = LinkedBoard::new(
         controller,
@@ -169,7 +154,12 @@ fn the_loop_runs_a_route_on_a_fleet_without_ground_truth_and_a_board_on_a_record
     assert!(last.bead_h.is_none() && last.level.is_some());
 
     // Every update went out as a frame, one per period of the controller's rate.
-    let frames = link.0.lock().expect("link");
+    let recorded = link.recorded();
+    assert!(
+        recorded.switched_off,
+        "the loop switches the board off when it ends"
+    );
+    let frames = &recorded.frames;
     let expected = (out.sim_time * rate).floor() as usize;
     assert!(
         frames.len().abs_diff(expected) <= 1,

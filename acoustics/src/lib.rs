@@ -39,7 +39,7 @@ pub use force_cache::{ForceCache, ForceCacheConfig, ForceCacheStats};
 pub use frame::{dequantise, quantise, wire_frame, QuantiseOptions, Quantised};
 pub use gorkov::{Gorkov, Particle};
 pub use gspat::{AmplitudeMode, GsPat, GsPatOptions};
-pub use link::{BoardLink, LinkError, NullLink, RecordingLink};
+pub use link::{BoardLink, LinkError, NullLink, Recorded, RecordingLink};
 pub use medium::{Acoustic, Medium, TransducerModel};
 pub use sensor::HeightSensor;
 pub use signature::Signature;

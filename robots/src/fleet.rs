@@ -19,11 +19,6 @@ pub fn estimate(now: f64, tracked: Option<PoseSample>, odometry: &Odometry) -> P
     }
 }
 
-/// [`estimate`] for one robot behind a [`RobotBackend`].
-pub fn estimate_pose(robot: &dyn RobotBackend) -> Pose2 {
-    estimate(robot.now(), robot.tracked_pose(), &robot.odometry())
-}
-
 /// What the robot's drive reports: the command it holds (after its own quantising and limits),
 /// its accelerations and its wheel speeds.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]

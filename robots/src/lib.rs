@@ -11,7 +11,7 @@ pub mod sim_backend;
 
 pub use backend::{BackendError, Health, Odometry, Pose2, PoseSample, RobotBackend, Twist};
 pub use base_ctrl::{AxisLimits, AxisState, BaseCtrl};
-pub use fleet::{estimate_pose, DriveState, Fleet, FleetEvent, RobotView, Truth};
+pub use fleet::{estimate, DriveState, Fleet, FleetEvent, RobotView, Truth};
 pub use profile::{ProfileError, ProfileOverrides, RobotProfile};
 pub use sim_backend::{
     ContactEvent, ContactKind, MocapConfig, OdometryNoise, SimRobotConfig, SimWorld,

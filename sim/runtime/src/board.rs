@@ -86,9 +86,10 @@ pub struct BoardNode {
     /// The controller's last frame and what the cap made of it (the controller reuses a
     /// solution while its focus moves less than 20 µm: no need to check it again).
     last: Option<(Vec<Activation>, Capped)>,
-    /// Frames sent, and the first link error (the run reports it).
+    /// Frames sent, and the first link error (reported once, as a link-down event).
     pub frames_sent: u64,
     pub link_error: Option<String>,
+    link_error_reported: bool,
 }
 
 impl BoardNode {
@@ -111,6 +112,7 @@ impl BoardNode {
             last: None,
             frames_sent: 0,
             link_error: None,
+            link_error_reported: false,
         }
     }
 
@@ -164,6 +166,15 @@ impl BoardNode {
         }
         self.activations.clone_from(&capped.activations);
         self.last = Some((u.activations, capped));
+    }
+
+    /// The link's first error, the first time it is asked for.
+    pub fn new_link_error(&mut self) -> Option<String> {
+        if self.link_error_reported {
+            return None;
+        }
+        self.link_error_reported = self.link_error.is_some();
+        self.link_error.clone()
     }
 
     /// The node's part of a board's state (no bead: a simulated board adds it).

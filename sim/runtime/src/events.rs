@@ -197,8 +197,4 @@ impl Event {
             },
         )
     }
-    /// A contact that is not a new collision (within the debounce of the last one).
-    pub fn is_repeat_contact(&self) -> bool {
-        matches!(self.kind, EventKind::Contact { counted: false, .. })
-    }
 }

@@ -58,19 +58,7 @@ impl LevelTable {
         .and_then(TrapModel::with_peak)
         .map_err(|e| e.to_string())?;
         let n = spec.levels.max(1);
-        let (lo, hi) = match spec.level_heights {
-            LevelHeights::Paper => (0.01, 0.10),
-            LevelHeights::Holdable => {
-                let range = planner.holdable_range().map_err(|e| e.to_string())?;
-                let r = range.ok_or_else(|| {
-                    format!("{} holds no {} anywhere", spec.board_name, spec.bead_name)
-                })?;
-                (r.lowest.height.max(0.01), r.highest.height.min(0.10))
-            }
-        };
-        let heights: Vec<f64> = (0..n)
-            .map(|k| lo + (hi - lo) * k as f64 / (n.max(2) - 1) as f64)
-            .collect();
+        let heights = level_heights(spec, &mut planner)?;
         // Heights are judged independently: in parallel, collected in order.
         let reports: Vec<HeightReport> = heights
             .par_iter()
@@ -141,11 +129,34 @@ impl LevelTable {
             .unwrap_or(level)
     }
 
+    /// The height commanded for φ (the level's, or the holdable one it stands in for).
+    pub fn commanded_for(&self, phi: f64) -> f64 {
+        self.levels[self.level_of(phi)].commanded
+    }
+
     /// The level index for φ.
     pub fn level_of(&self, phi: f64) -> usize {
         self.fixed
             .unwrap_or_else(|| self.thresholds.partition_point(|&t| t <= phi))
     }
+}
+
+/// The levels' heights: evenly over 1–10 cm, or over the part of it the board holds.
+fn level_heights(spec: &LevitationSpec, planner: &mut TrapModel) -> Result<Vec<f64>, String> {
+    let n = spec.levels.max(1);
+    let (lo, hi) = match spec.level_heights {
+        LevelHeights::Paper => (0.01, 0.10),
+        LevelHeights::Holdable => {
+            let range = planner.holdable_range().map_err(|e| e.to_string())?;
+            let r = range.ok_or_else(|| {
+                format!("{} holds no {} anywhere", spec.board_name, spec.bead_name)
+            })?;
+            (r.lowest.height.max(0.01), r.highest.height.min(0.10))
+        }
+    };
+    Ok((0..n)
+        .map(|k| lo + (hi - lo) * k as f64 / (n.max(2) - 1) as f64)
+        .collect())
 }
 
 /// One note per commanded substitute, naming every level it stands in for.

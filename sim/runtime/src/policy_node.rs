@@ -8,7 +8,7 @@ use crate::events::EventKind;
 use robots::backend::wrap_angle;
 use robots::{Pose2, RobotView, Twist};
 
-pub use robots::fleet::{estimate_pose, MAX_POSE_AGE, MIN_COND};
+pub use robots::fleet::{estimate, MAX_POSE_AGE, MIN_COND};
 
 /// The team as a policy sees it, read-only: every robot's view, in scenario order, and whether
 /// each is still under way (its policy not done).

@@ -5,7 +5,7 @@
 
 use crate::events::{Event, EventKind};
 use crate::safety_supervisor::Supervisor;
-use robots::{ContactKind, Pose2, Twist};
+use robots::{ContactKind, Pose2, RobotView, Truth, Twist};
 use scenario::Waypoint;
 use serde::{Deserialize, Serialize};
 use world::mapper::{Coverage, OccupancyGrid};
@@ -45,6 +45,22 @@ pub struct Judged {
     pub pose: Pose2,
     pub velocity: Twist,
     pub blocked: bool,
+}
+
+impl Judged {
+    /// From what the fleet says of a robot: its ground truth where there is one, else its own
+    /// estimate and odometry.
+    pub fn from(view: &RobotView, truth: Option<&Truth>) -> Self {
+        let (pose, velocity) = match truth {
+            Some(t) => (t.pose, t.velocity),
+            None => (view.estimate, view.odometry.twist),
+        };
+        Self {
+            pose,
+            velocity,
+            blocked: view.health.blocked,
+        }
+    }
 }
 
 impl RobotRecord {

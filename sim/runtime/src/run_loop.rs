@@ -94,6 +94,8 @@ struct Run<'s, 't, 'o> {
     /// Events up to here have been shown to the observer.
     observed: usize,
     step: u64,
+    /// Where the referee put each robot at the end of the last step.
+    judged_before: Vec<Pose2>,
 }
 
 /// Runs `team` for the scenario's duration, or until every robot is done.
@@ -104,52 +106,75 @@ pub fn run_loop(
     mut progress: impl FnMut(f64, f64),
 ) -> Result<LoopOutput, LoopError> {
     let mut run = Run::new(spec, team, observer);
-    let sc = spec.scenario;
-    let dt = run.team.fleet.step_period();
-    let telemetry_every = (sc.rates.base_hz / sc.rates.telemetry_hz).round().max(1.0) as u64;
-    let max_steps = (sc.duration / dt).round() as u64;
-    let mut policy_k: u64 = 0;
-    while run.step < max_steps {
-        let t = run.team.fleet.now();
-        // The policy fires at k / policy_hz, on the first base step at or after that time.
-        if t + 1e-9 >= policy_k as f64 / sc.rates.policy_hz {
-            run.policies(t)?;
-            policy_k += 1;
-        }
-        let before: Vec<Pose2> = (0..run.len()).map(|i| run.judged(i).pose).collect();
-        let happened = run
-            .team
-            .fleet
-            .advance_to((run.step + 1) as f64 * dt)
-            .map_err(|source| LoopError::Fleet {
-                robot: String::new(),
-                source,
-            })?;
-        run.step += 1;
-        let t = run.team.fleet.now();
-        run.contacts(happened);
-        let views: Vec<RobotView> = (0..run.len()).map(|i| run.team.fleet.view(i)).collect();
-        let truths: Vec<Option<Truth>> = (0..run.len()).map(|i| run.team.fleet.truth(i)).collect();
-        run.boards(t, dt, &views, &truths)?;
-        run.referee(t, &before);
-        if run.step.is_multiple_of(telemetry_every) {
-            run.telemetry(t, &views, &truths);
-        }
-        run.show_events();
-        if run.step.is_multiple_of(1000) {
-            progress(t, sc.duration);
-        }
-        if run.out.records.iter().all(|r| r.finish.is_some()) {
-            break;
-        }
-    }
-    progress(run.team.fleet.now(), sc.duration);
+    let out = run.steps(&mut progress);
+    // Every exit switches the boards off, a failed run's too.
+    run.switch_off();
+    out?;
     run.out.steps = run.step;
     run.out.sim_time = run.team.fleet.now();
     Ok(run.out)
 }
 
 impl<'s, 't, 'o> Run<'s, 't, 'o> {
+    /// The stages, base step after base step, until the duration or every robot is done.
+    fn steps(&mut self, progress: &mut impl FnMut(f64, f64)) -> Result<(), LoopError> {
+        let sc = self.spec.scenario;
+        let dt = self.team.fleet.step_period();
+        let telemetry_every = (sc.rates.base_hz / sc.rates.telemetry_hz).round().max(1.0) as u64;
+        let max_steps = (sc.duration / dt).round() as u64;
+        let mut policy_k: u64 = 0;
+        while self.step < max_steps {
+            let t = self.team.fleet.now();
+            // The policy fires at k / policy_hz, on the first base step at or after that time.
+            if t + 1e-9 >= policy_k as f64 / sc.rates.policy_hz {
+                self.policies(t)?;
+                policy_k += 1;
+            }
+            let happened = self
+                .team
+                .fleet
+                .advance_to((self.step + 1) as f64 * dt)
+                .map_err(|source| LoopError::Fleet {
+                    robot: String::new(),
+                    source,
+                })?;
+            self.step += 1;
+            let t = self.team.fleet.now();
+            self.contacts(happened);
+            let views: Vec<RobotView> = (0..self.len()).map(|i| self.team.fleet.view(i)).collect();
+            let truths: Vec<Option<Truth>> =
+                (0..self.len()).map(|i| self.team.fleet.truth(i)).collect();
+            self.boards(t, dt, &views, &truths)?;
+            self.referee(t, &views, &truths);
+            if self.step.is_multiple_of(telemetry_every) {
+                self.telemetry(t, &views, &truths);
+            }
+            self.show_events();
+            if self.step.is_multiple_of(1000) {
+                progress(t, sc.duration);
+            }
+            if self.out.records.iter().all(|r| r.finish.is_some()) {
+                break;
+            }
+        }
+        progress(self.team.fleet.now(), sc.duration);
+        Ok(())
+    }
+
+    /// Switches every board's output off (amplitudes 0) through its link.
+    fn switch_off(&mut self) {
+        for (i, b) in self.team.boards.iter_mut().enumerate() {
+            if let Some(Err(e)) = b.as_deref_mut().map(|b| b.node_mut().link.switch_off()) {
+                let why = format!("switching the board off: {e}");
+                let t = self.team.fleet.now();
+                let kind = EventKind::LinkDown { why };
+                self.out
+                    .events
+                    .push(Event::new(t, &self.out.records[i].id, kind));
+            }
+        }
+    }
+
     fn new(
         spec: &'s RunSpec<'s>,
         team: &'s mut Team<'t>,
@@ -175,7 +200,11 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
             events.extend(table.notes.iter().map(|m| Event::note(m)));
         }
         let grid = &spec.map.grid;
+        let judged_before = (0..team.fleet.len())
+            .map(|i| Judged::from(&team.fleet.view(i), team.fleet.truth(i).as_ref()).pose)
+            .collect();
         Self {
+            judged_before,
             spec,
             team,
             observer,
@@ -195,24 +224,6 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
 
     fn len(&self) -> usize {
         self.out.records.len()
-    }
-
-    /// Where the referee puts robot `i`: the truth where there is one, else its estimate.
-    fn judged(&self, i: usize) -> Judged {
-        let view = self.team.fleet.view(i);
-        let blocked = view.health.blocked;
-        match self.team.fleet.truth(i) {
-            Some(t) => Judged {
-                pose: t.pose,
-                velocity: t.velocity,
-                blocked,
-            },
-            None => Judged {
-                pose: view.estimate,
-                velocity: view.odometry.twist,
-                blocked,
-            },
-        }
     }
 
     /// Policies and supervisor: every robot decides from its view and the team's; a robot with
@@ -364,11 +375,11 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
             let Some(board) = self.team.boards[i].as_deref_mut() else {
                 continue;
             };
-            let level = table.level_of(field.at(views[i].estimate.xy()));
-            board.command_level(level, table.levels[level].commanded);
+            let phi = field.at(views[i].estimate.xy());
+            board.command_level(table.level_of(phi), table.commanded_for(phi));
             let target = truths[i]
                 .as_ref()
-                .map(|tr| table.levels[table.level_of(field.at(tr.pose.xy()))].commanded);
+                .map(|tr| table.commanded_for(field.at(tr.pose.xy())));
             let step = BoardStep {
                 t0: t - dt,
                 t1: t,
@@ -390,6 +401,10 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
                 self.out.events.push(Event::new(t_drop, &record.id, kind));
             }
             let node = board.node_mut();
+            if let Some(why) = node.new_link_error() {
+                let kind = EventKind::LinkDown { why };
+                self.out.events.push(Event::new(t, &record.id, kind));
+            }
             let started = node.cap_started.take();
             let (last, peak) = (node.last_pressure, node.peak_pressure);
             let capped = record
@@ -405,10 +420,11 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
     }
 
     /// Referee: judges each robot's step (waypoints, done, distance, coverage).
-    fn referee(&mut self, t: f64, before: &[Pose2]) {
+    fn referee(&mut self, t: f64, views: &[RobotView], truths: &[Option<Truth>]) {
         let sc = self.spec.scenario;
         for i in 0..self.len() {
-            let now = self.judged(i);
+            let now = Judged::from(&views[i], truths[i].as_ref());
+            let before = std::mem::replace(&mut self.judged_before[i], now.pose);
             let done = self.team.policies[i].done(t);
             self.out.coverage.visit(now.pose.xy());
             if sc.task == TaskKind::Coverage {
@@ -420,7 +436,7 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
                     &mut self.out.covered,
                 );
             }
-            let events = self.out.records[i].judge(t, before[i], now, done, sc.tolerance);
+            let events = self.out.records[i].judge(t, before, now, done, sc.tolerance);
             self.out.events.extend(events);
         }
     }
@@ -445,10 +461,11 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
     }
 
     fn row(&self, i: usize, t: f64, view: &RobotView, truth: Option<&Truth>) -> TelemetryRow {
-        let (pose, vel) = match truth {
-            Some(tr) => (tr.pose, tr.velocity),
-            None => (view.estimate, view.odometry.twist),
-        };
+        let Judged {
+            pose,
+            velocity: vel,
+            ..
+        } = Judged::from(view, truth);
         let d = &view.drive;
         let mut row = TelemetryRow {
             t,
@@ -489,7 +506,7 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
         row.bead_y = s.bead.map(|b| b[1]);
         row.bead_z = s.bead.map(|b| b[2]);
         row.bead_h = s.bead_height;
-        row.target_h = Some(table.levels[table.level_of(self.spec.field.at(pose.xy()))].commanded);
+        row.target_h = Some(table.commanded_for(self.spec.field.at(pose.xy())));
         row.cmd_h = Some(s.command);
         row.level = Some(table.shown(s.level) + 1);
         row.focus_z = Some(s.focus_z);
