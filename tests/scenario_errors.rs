@@ -351,13 +351,13 @@ fn non_positive_or_non_finite_durations_are_refused() {
             &file,
             3,
             "duration",
-            &["expected a finite number > 0", shown],
+            &["expected a number in [0.01, 1e6] s", shown],
         );
         invalid_at(&text, 3, "duration");
     }
     let text = replace_line(3, "duration = 1e9");
     let (file, err) = refused(&text);
-    says(&err, &file, 3, "duration", &["at most"]);
+    says(&err, &file, 3, "duration", &["[0.01, 1e6] s", "1e9"]);
 }
 
 #[test]
@@ -374,7 +374,7 @@ fn a_toml_syntax_error_gives_line_and_column() {
 fn other_checked_fields_name_their_line() {
     let cases: &[(usize, &str, usize, &str, &str)] = &[
         (5, "kind = \"dance\"", 5, "kind", "unknown variant `dance`"),
-        (6, "tolerance = -0.1", 6, "task.tolerance", "> 0"),
+        (6, "tolerance = -0.1", 6, "task.tolerance", "[0.02, 1] m"),
         (
             9,
             "profile = \"roomba\"",
@@ -388,16 +388,16 @@ fn other_checked_fields_name_their_line() {
         (
             9,
             "profile = \"burger\"\nmocap = { rate_hz = 1e308 }",
-            8,
+            10,
             "robots[0].mocap.rate_hz",
-            "≤ 10000",
+            "[0, 10000] Hz",
         ),
         (
             9,
             "profile = \"burger\"\noverrides = { v_max = -1.0 }",
-            9,
-            "robots[0].profile",
-            "v_max",
+            10,
+            "robots[0].overrides.v_max",
+            "[0.001, 5] m/s",
         ),
     ];
     for &(n, with, line, field, msg) in cases {
@@ -410,15 +410,16 @@ fn other_checked_fields_name_their_line() {
 #[test]
 fn bad_levitation_keys_name_their_field() {
     let cases: &[(&str, &str, &str)] = &[
-        ("phase_levels = 1", "levitation.phase_levels", "2 to 256"),
+        ("phase_levels = 1", "levitation.phase_levels", "[2, 256]"),
         // The AcoustoBots frame flags bit 7 of its first byte: 200 levels do not fit.
         ("phase_levels = 200", "levitation.phase_levels", "≤ 128"),
-        ("neighbour_range = 0.0", "levitation.neighbour_range", "> 0"),
-        ("bead_dt = 0.01", "levitation.bead_dt", "at most 2 ms"),
+        ("neighbour_range = 0.0", "levitation.neighbour_range", "[0.01, 10] m"),
+        ("bead_dt = 0.01", "levitation.bead_dt", "[1e-6, 0.002] s"),
     ];
     for &(with, field, msg) in cases {
+        // Each key is named at its own line, below the section's.
         let text = format!("{BASE}[levitation]\n{with}\n");
-        let e = invalid_at(&text, 12, field);
+        let e = invalid_at(&text, 13, field);
         assert!(e.contains(msg), "{with}: {e}");
     }
 }

@@ -124,13 +124,30 @@ pub fn grid_positions(nx: usize, ny: usize, pitch: f64, z: f64) -> Vec<[f64; 3]>
     v
 }
 
+/// Most transducers a board may have: a 32×32 array (every computation scales with the count;
+/// the largest research arrays are two 16×16).
+pub const MAX_TRANSDUCERS: usize = 1024;
+
+/// Largest board file read (bytes): 1024 transducers take about 200 kB.
+pub const MAX_BOARD_FILE_BYTES: u64 = 4 << 20;
+
+/// Closest two transducers' centres may be (m): 10 mm transducers sit at 10.5 mm.
+pub const MIN_TRANSDUCER_SPACING: f64 = 1e-3;
+
 impl Board {
     /// A centred upward grid board with ideal calibration.
     pub fn grid(name: &str, nx: usize, ny: usize, pitch: f64) -> Result<Board> {
-        if nx == 0 || ny == 0 {
-            return Err(AcousticsError::InvalidBoard("grid needs nx, ny ≥ 1".into()));
+        if nx == 0 || ny == 0 || nx.saturating_mul(ny) > MAX_TRANSDUCERS {
+            return Err(AcousticsError::InvalidBoard(format!(
+                "a {nx}×{ny} grid: expected 1 to {MAX_TRANSDUCERS} transducers (32×32)"
+            )));
         }
         crate::error::positive("pitch", pitch)?;
+        if !(MIN_TRANSDUCER_SPACING..=0.1).contains(&pitch) {
+            return Err(AcousticsError::InvalidBoard(format!(
+                "pitch {pitch} m: expected {MIN_TRANSDUCER_SPACING} to 0.1 m"
+            )));
+        }
         let transducers = grid_positions(nx, ny, pitch, 0.0)
             .into_iter()
             .map(|position| Transducer {
@@ -241,9 +258,9 @@ impl Board {
         Ok(b)
     }
 
-    /// Loads a board file from disk.
+    /// Loads a board file from disk (a regular file of at most [`MAX_BOARD_FILE_BYTES`]).
     pub fn load(path: &std::path::Path) -> Result<Board> {
-        let s = std::fs::read_to_string(path).map_err(|e| AcousticsError::Load {
+        let s = userfile::read_text(path, MAX_BOARD_FILE_BYTES).map_err(|e| AcousticsError::Load {
             path: path.display().to_string(),
             reason: e.to_string(),
         })?;
@@ -263,8 +280,11 @@ impl Board {
 
     /// Checks positions finite, normals unit, gains in (0,1], levels ≥ 2, rate > 0.
     pub fn validate(&self) -> Result<()> {
-        if self.transducers.is_empty() {
-            return Err(AcousticsError::InvalidBoard("no transducers".into()));
+        if self.transducers.is_empty() || self.transducers.len() > MAX_TRANSDUCERS {
+            return Err(AcousticsError::InvalidBoard(format!(
+                "{} transducers: expected 1 to {MAX_TRANSDUCERS}",
+                self.transducers.len()
+            )));
         }
         if self.phase_levels < 2 || self.amplitude_levels < 2 {
             return Err(AcousticsError::InvalidBoard("levels must be ≥ 2".into()));
@@ -298,10 +318,30 @@ impl Board {
                     "transducer {i}: normal must be a unit vector (|n| = {n})"
                 )));
             }
-            if !(t.amplitude_gain > 0.0 && t.amplitude_gain <= 1.0 && t.phase_offset.is_finite()) {
+            let tau = std::f64::consts::TAU;
+            if !(t.amplitude_gain > 0.0 && t.amplitude_gain <= 1.0 && t.phase_offset.abs() <= tau)
+            {
                 return Err(AcousticsError::InvalidBoard(format!(
-                    "transducer {i}: amplitude_gain must be in (0,1], phase_offset finite"
+                    "transducer {i}: expected amplitude_gain in (0, 1] and phase_offset in [−2π, 2π] rad, got {} and {}",
+                    t.amplitude_gain, t.phase_offset
                 )));
+            }
+        }
+        self.check_spacing()
+    }
+
+    /// No two transducers closer than [`MIN_TRANSDUCER_SPACING`]: two at one place are a typo.
+    fn check_spacing(&self) -> Result<()> {
+        let ts = &self.transducers;
+        for (i, a) in ts.iter().enumerate() {
+            for (j, b) in ts.iter().enumerate().skip(i + 1) {
+                let d = Vector3::from(a.position) - Vector3::from(b.position);
+                if d.norm() < MIN_TRANSDUCER_SPACING {
+                    return Err(AcousticsError::InvalidBoard(format!(
+                        "transducers {i} and {j} are {:.2e} m apart: expected at least {MIN_TRANSDUCER_SPACING} m",
+                        d.norm()
+                    )));
+                }
             }
         }
         Ok(())

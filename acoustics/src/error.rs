@@ -6,11 +6,26 @@ use thiserror::Error;
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum AcousticsError {
     /// A parameter is out of its physical or allowed range.
-    #[error("invalid parameter `{name}` = {value}: {reason}")]
+    #[error("invalid parameter `{name}` = {}: {reason}", show(*.value))]
     InvalidParameter {
         name: &'static str,
         value: f64,
         reason: &'static str,
+    },
+    /// A number outside its physically meaningful range.
+    #[error("`{name}` = {}: expected a number from {lo} to {hi}", show(*.value))]
+    OutOfRange {
+        name: &'static str,
+        value: f64,
+        lo: f64,
+        hi: f64,
+    },
+    /// A name or spelled value that is not one of those known.
+    #[error("unknown {what} `{given}`: expected {expected}")]
+    Unknown {
+        what: &'static str,
+        given: String,
+        expected: &'static str,
     },
     /// Two inputs that must agree in length do not.
     #[error("length mismatch in {context}: expected {expected}, got {got}")]
@@ -49,5 +64,28 @@ pub(crate) fn positive(name: &'static str, value: f64) -> Result<f64> {
             value,
             reason: "must be finite and > 0",
         })
+    }
+}
+
+/// Checks a user parameter: finite and within [lo, hi].
+pub(crate) fn within(name: &'static str, value: f64, lo: f64, hi: f64) -> Result<f64> {
+    if value.is_finite() && (lo..=hi).contains(&value) {
+        Ok(value)
+    } else {
+        Err(AcousticsError::OutOfRange {
+            name,
+            value,
+            lo,
+            hi,
+        })
+    }
+}
+
+/// A number as people write it: 8.02, 1e308, 1e-300.
+pub fn show(x: f64) -> String {
+    if x.is_finite() && x != 0.0 && (x.abs() < 1e-3 || x.abs() >= 1e6) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
     }
 }

@@ -51,10 +51,10 @@ impl Particle {
             "eps-1.25mm" => 0.00125,
             "eps-1.5mm" => 0.0015,
             _ => {
-                return Err(AcousticsError::InvalidParameter {
-                    name: "bead preset",
-                    value: f64::NAN,
-                    reason: "unknown (eps-0.5mm, eps-0.75mm, eps-1mm, eps-1.25mm, eps-1.5mm)",
+                return Err(AcousticsError::Unknown {
+                    what: "bead preset",
+                    given: name.to_string(),
+                    expected: "eps-0.5mm, eps-0.75mm, eps-1mm, eps-1.25mm or eps-1.5mm (set bead_radius, bead_density and bead_sound_speed for other beads)",
                 })
             }
         };

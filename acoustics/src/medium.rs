@@ -19,7 +19,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{positive, Result};
+use crate::error::{positive, within, Result};
 
 /// The propagation medium (air).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -46,9 +46,10 @@ impl Default for Medium {
 impl Medium {
     /// Checks every field is finite and positive.
     pub fn validate(&self) -> Result<()> {
-        positive("medium.sound_speed", self.sound_speed)?;
-        positive("medium.density", self.density)?;
-        positive("medium.viscosity", self.viscosity)?;
+        // Gases and liquids a levitator might work in, air at 343 m/s and 1.2 kg/m³ among them.
+        within("medium.sound_speed", self.sound_speed, 100.0, 2000.0)?;
+        within("medium.density", self.density, 0.01, 2000.0)?;
+        within("medium.viscosity", self.viscosity, 1e-7, 1.0)?;
         Ok(())
     }
 }
@@ -78,9 +79,12 @@ impl Default for TransducerModel {
 impl TransducerModel {
     /// Checks every field is finite and positive.
     pub fn validate(&self) -> Result<()> {
-        positive("transducer.frequency", self.frequency)?;
-        positive("transducer.p_ref", self.p_ref)?;
+        // Ultrasonic transducers from audio-adjacent to MHz, of a few millimetres.
+        within("transducer.frequency", self.frequency, 1e3, 1e6)?;
+        within("transducer.p_ref", self.p_ref, 0.1, 100.0)?;
+        // A vanishing radius is the point source, which tests compare against.
         positive("transducer.piston_radius", self.piston_radius)?;
+        within("transducer.piston_radius", self.piston_radius, 0.0, 0.05)?;
         Ok(())
     }
 }

@@ -25,6 +25,10 @@ impl Default for Signature {
     }
 }
 
+/// Largest vortex charge: the phase winds |l| turns round the board, which the 28 (8×8) or 60
+/// (16×16) transducers of its edge sample only while |l| stays well below half their count.
+pub const MAX_VORTEX_CHARGE: i32 = 16;
+
 impl Signature {
     /// Parses `none`, `twin`, `twin:<angle deg>`, `vortex`, `vortex:<charge>`.
     pub fn parse(s: &str) -> Result<Signature> {
@@ -32,29 +36,28 @@ impl Signature {
             Some((k, a)) => (k, Some(a)),
             None => (s, None),
         };
-        let bad = |value: f64| AcousticsError::InvalidParameter {
-            name: "signature",
-            value,
-            reason: "expected none | twin[:angle_deg] | vortex[:charge]",
+        let bad = |expected| AcousticsError::Unknown {
+            what: "signature",
+            given: s.to_string(),
+            expected,
         };
         match (kind, arg) {
             ("none", None) => Ok(Signature::None),
             ("twin", None) => Ok(Signature::Twin { angle: 0.0 }),
             ("twin", Some(a)) => {
-                let deg: f64 = a.trim().parse().map_err(|_| bad(f64::NAN))?;
-                if !deg.is_finite() {
-                    return Err(bad(deg));
-                }
+                let deg = a.trim().parse::<f64>().ok().filter(|d| d.abs() <= 360.0);
+                let deg = deg.ok_or_else(|| bad("twin:ANGLE with the angle in degrees, −360 to 360"))?;
                 Ok(Signature::Twin {
                     angle: deg.to_radians(),
                 })
             }
             ("vortex", None) => Ok(Signature::Vortex { charge: 1 }),
             ("vortex", Some(a)) => {
-                let c: i32 = a.trim().parse().map_err(|_| bad(f64::NAN))?;
+                let c = a.trim().parse::<i32>().ok().filter(|c| c.abs() <= MAX_VORTEX_CHARGE);
+                let c = c.ok_or_else(|| bad("vortex:CHARGE with an integer charge, −16 to 16"))?;
                 Ok(Signature::Vortex { charge: c })
             }
-            _ => Err(bad(f64::NAN)),
+            _ => Err(bad("none, twin[:angle_deg] or vortex[:charge]")),
         }
     }
 

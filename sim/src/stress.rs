@@ -35,7 +35,7 @@
 //! twin then commands the nearest holdable level) is recorded as not holdable, and so is one
 //! where no level holds at all (not simulated).
 
-use crate::scenario::{line_of, syntax_error, Scenario, ScenarioError, ScenarioFile};
+use crate::scenario::{line_of, syntax_error, Scenario, ScenarioError};
 use crate::telemetry_logger::TelemetryRow;
 use crate::twin::{RunOptions, Twin, TwinError};
 use rayon::prelude::*;
@@ -224,6 +224,178 @@ pub struct CellResult {
     pub sim_time: f64,
 }
 
+/// The base scenario: a file (checked as a scenario, so that its errors name its own file and
+/// line) or the inline `[scenario]` table (its errors name this file's lines).
+fn resolve_base(
+    sf: &SweepFile,
+    cx: &SweepCtx,
+    dir: &Path,
+) -> Result<(toml::Table, PathBuf), StressError> {
+    match (&sf.base, &sf.scenario) {
+        (Some(b), None) => {
+            let p = dir.join(b.get_ref());
+            let t = userfile::read_text(&p, scenario::MAX_FILE_BYTES).map_err(|e| {
+                cx.err(b.span(), "base", format!("cannot read {}: {e}", p.display()))
+            })?;
+            let base_dir = p.parent().unwrap_or(Path::new(".")).to_path_buf();
+            Scenario::from_str(&t, &p.display().to_string(), &base_dir)?;
+            let table: toml::Table = toml::from_str(&t)
+                .map_err(|e| cx.err(b.span(), "base", e.message().to_string()))?;
+            Ok((table, base_dir))
+        }
+        (None, Some(s)) => {
+            let table = s.get_ref().clone();
+            let text = toml::to_string(&table).unwrap_or_default();
+            Scenario::from_str(&text, cx.file, dir).map_err(|e| inline_error(cx, e))?;
+            Ok((table, dir.to_path_buf()))
+        }
+        (Some(b), Some(_)) => Err(cx.err(
+            b.span(),
+            "base",
+            "give `base` (a scenario file) or an inline [scenario], not both".into(),
+        )),
+        (None, None) => Err(cx.err(
+            0..0,
+            "base",
+            "expected `base = \"scenario.toml\"` or an inline [scenario] table".into(),
+        )),
+    }
+}
+
+/// An inline scenario's error, moved to the line of this file that holds the key.
+fn inline_error(cx: &SweepCtx, e: ScenarioError) -> StressError {
+    match e {
+        ScenarioError::Invalid { field, message, .. } => {
+            let path = format!("scenario.{}", dotted(&field));
+            let span = scenario::keys::span_of(cx.text, &path);
+            cx.err(span, &format!("scenario.{field}"), message)
+        }
+        ScenarioError::Syntax { message, .. } => {
+            let span = scenario::keys::span_of(cx.text, "scenario");
+            cx.err(span, "scenario", message)
+        }
+        other => other.into(),
+    }
+}
+
+/// `robots[0].start` → `robots.0.start`.
+fn dotted(display: &str) -> String {
+    display.replace('[', ".").replace(']', "")
+}
+
+fn resolve_axis(
+    cx: &SweepCtx,
+    k: usize,
+    a: &AxisSection,
+    base: &toml::Table,
+) -> Result<Axis, StressError> {
+    let field = format!("axes[{k}]");
+    let name = a.name.get_ref().clone();
+    let at = a.name.span();
+    if name.is_empty() || name.contains(['*', '-', ' ', ',']) {
+        return Err(cx.err(
+            at,
+            &format!("{field}.name"),
+            format!("`{name}`: expected a name without spaces, commas, * or -"),
+        ));
+    }
+    let values = match (&a.values, a.range, a.steps) {
+        (Some(v), None, None) if !v.is_empty() && v.len() <= MAX_AXIS_STEPS => v.clone(),
+        (None, Some([lo, hi]), Some(n))
+            if (1..=MAX_AXIS_STEPS).contains(&n) && lo.is_finite() && hi.is_finite() =>
+        {
+            let at = |i: usize| if n == 1 { lo } else { lo + (hi - lo) * i as f64 / (n - 1) as f64 };
+            (0..n).map(|i| Value::Float(at(i))).collect()
+        }
+        _ => {
+            return Err(cx.err(at, &field, format!(
+                "expected `values = [...]` (1 to {MAX_AXIS_STEPS}), or `range = [lo, hi]` (finite) with `steps = n` (1 to {MAX_AXIS_STEPS})"
+            )))
+        }
+    };
+    let keys: Vec<String> = a.key.iter().chain(&a.keys).cloned().collect();
+    for key in &keys {
+        let mut probe = base.clone();
+        set_path(&mut probe, key, &values[0]).map_err(|m| cx.err(at.clone(), &format!("{field}.key"), m))?;
+        for v in &values {
+            scenario::keys::check_value(key, v).map_err(|e| {
+                let path = scenario::display_path(&e.path);
+                cx.err(at.clone(), &format!("{field}.values"), format!("`{path}`: {}", e.message))
+            })?;
+        }
+    }
+    Ok(Axis {
+        name,
+        keys,
+        values,
+        unit: a.unit.clone(),
+    })
+}
+
+fn resolve_seeds(sf: &SweepFile, cx: &SweepCtx, base: &toml::Table) -> Result<Vec<u64>, StressError> {
+    let scenario_seed = base
+        .get("seed")
+        .and_then(Value::as_integer)
+        .unwrap_or(1)
+        .max(0) as u64;
+    match sf.seeds.as_ref().map(|s| s.get_ref().clone()) {
+        None => Ok(vec![scenario_seed]),
+        Some(Seeds::Count(n)) if (1..=10_000).contains(&n) => {
+            Ok((0..n).map(|k| scenario_seed.wrapping_add(k)).collect())
+        }
+        Some(Seeds::List(l)) if !l.is_empty() && l.len() <= 10_000 => Ok(l),
+        Some(_) => {
+            let s = sf.seeds.as_ref().map(|s| s.span()).unwrap_or(0..0);
+            Err(cx.err(s, "seeds", "expected a count from 1 to 10000 or a list of 1 to 10000 seeds".into()))
+        }
+    }
+}
+
+/// The ids of the base scenario's robots, in order.
+fn robot_ids(base: &toml::Table) -> Vec<String> {
+    base.get("robots")
+        .and_then(Value::as_array)
+        .map(|rs| {
+            rs.iter()
+                .map(|r| r.get("id").and_then(Value::as_str).unwrap_or_default().to_string())
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// The manoeuvring robot and its script template, each entry checked against the axes.
+fn resolve_manoeuvre(
+    sf: &SweepFile,
+    cx: &SweepCtx,
+    axes: &[Axis],
+    ids: &[String],
+) -> Result<(usize, Option<Vec<Vec<Value>>>), StressError> {
+    let Some(m) = &sf.manoeuvre else {
+        return Ok((0, None));
+    };
+    let at = m.script.span();
+    let robot = match &m.robot {
+        None => 0,
+        Some(id) => ids.iter().position(|x| x == id).ok_or_else(|| {
+            cx.err(at.clone(), "manoeuvre.robot", format!("no robot `{id}` in the base scenario (it has {ids:?})"))
+        })?,
+    };
+    let params: Vec<(String, f64)> = axes
+        .iter()
+        .filter(|a| a.numeric())
+        .map(|a| (a.name.clone(), a.number(0)))
+        .collect();
+    for row in m.script.get_ref() {
+        if row.len() != 3 {
+            return Err(cx.err(at, "manoeuvre.script", "expected [t, v, ω] triples".into()));
+        }
+        for v in row {
+            script_value(v, &params).map_err(|e| cx.err(at.clone(), "manoeuvre.script", e))?;
+        }
+    }
+    Ok((robot, Some(m.script.get_ref().clone())))
+}
+
 /// Sets a dotted path in a TOML table (creating tables on the way; `*` runs over an array).
 pub fn set_path(table: &mut toml::Table, path: &str, v: &Value) -> Result<(), String> {
     let parts: Vec<&str> = path.split('.').collect();
@@ -299,12 +471,35 @@ fn script_value(v: &Value, params: &[(String, f64)]) -> Result<f64, String> {
     Ok(if neg { -x * factor } else { x * factor })
 }
 
+/// Most values one axis may have, and most cells a sweep may have.
+pub const MAX_AXIS_STEPS: usize = 100_000;
+pub const MAX_CELLS: usize = 100_000;
+
+/// Errors at `file`'s lines, for a sweep file being read.
+struct SweepCtx<'a> {
+    file: &'a str,
+    text: &'a str,
+}
+
+impl SweepCtx<'_> {
+    fn err(&self, span: std::ops::Range<usize>, field: &str, message: String) -> StressError {
+        StressError::Invalid {
+            file: self.file.into(),
+            line: line_of(self.text, span.start),
+            field: field.into(),
+            message,
+        }
+    }
+}
+
 impl Sweep {
     pub fn load(path: &Path) -> Result<Sweep, StressError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| StressError::Io {
-            file: file.clone(),
-            source,
+        let text = userfile::read_text(path, scenario::MAX_FILE_BYTES).map_err(|source| {
+            StressError::Io {
+                file: file.clone(),
+                source,
+            }
         })?;
         Self::from_str(&text, &file, path.parent().unwrap_or(Path::new(".")))
     }
@@ -312,201 +507,50 @@ impl Sweep {
     pub fn from_str(text: &str, file: &str, dir: &Path) -> Result<Sweep, StressError> {
         // The scenario parser's error shape (file:line:column, the key path) serves here too.
         let sf: SweepFile = toml::from_str(text).map_err(|e| syntax_error(&e, text, file))?;
-        let err =
-            |span: std::ops::Range<usize>, field: &str, message: String| StressError::Invalid {
-                file: file.into(),
-                line: line_of(text, span.start),
-                field: field.into(),
-                message,
-            };
-        let (base, base_dir) = match (&sf.base, &sf.scenario) {
-            (Some(b), None) => {
-                let p = dir.join(b.get_ref());
-                let t = std::fs::read_to_string(&p).map_err(|e| {
-                    err(
-                        b.span(),
-                        "base",
-                        format!("cannot read {}: {e}", p.display()),
-                    )
-                })?;
-                // Parse it as a scenario first so its own errors name its own file and line.
-                ScenarioFile::parse(&t, &p.display().to_string())?;
-                let table: toml::Table = toml::from_str(&t)
-                    .map_err(|e| err(b.span(), "base", e.message().to_string()))?;
-                (table, p.parent().unwrap_or(Path::new(".")).to_path_buf())
-            }
-            (None, Some(s)) => (s.get_ref().clone(), dir.to_path_buf()),
-            (Some(b), Some(_)) => {
-                return Err(err(
-                    b.span(),
-                    "base",
-                    "give `base` (a scenario file) or an inline [scenario], not both".into(),
-                ))
-            }
-            (None, None) => {
-                return Err(err(
-                    0..0,
-                    "base",
-                    "expected `base = \"scenario.toml\"` or an inline [scenario] table".into(),
-                ))
-            }
-        };
+        let cx = SweepCtx { file, text };
+        let (mut base, base_dir) = resolve_base(&sf, &cx, dir)?;
         let mut axes = Vec::new();
         for (k, a) in sf.axes.get_ref().iter().enumerate() {
-            let field = format!("axes[{k}]");
-            let name = a.name.get_ref().clone();
-            if name.is_empty() || name.contains(['*', '-', ' ', ',']) {
-                return Err(err(
-                    a.name.span(),
-                    &format!("{field}.name"),
-                    format!("`{name}`: expected a name without spaces, commas, * or -"),
-                ));
+            let axis = resolve_axis(&cx, k, a, &base)?;
+            if axes.iter().any(|x: &Axis| x.name == axis.name) {
+                let msg = format!("axis `{}` given twice", axis.name);
+                return Err(cx.err(a.name.span(), &format!("axes[{k}].name"), msg));
             }
-            if axes.iter().any(|x: &Axis| x.name == name) {
-                return Err(err(
-                    a.name.span(),
-                    &format!("{field}.name"),
-                    format!("axis `{name}` given twice"),
-                ));
-            }
-            let values = match (&a.values, a.range, a.steps) {
-                (Some(v), None, None) if !v.is_empty() => v.clone(),
-                (None, Some([lo, hi]), Some(n)) if n >= 1 && lo.is_finite() && hi.is_finite() => {
-                    (0..n)
-                        .map(|i| {
-                            Value::Float(if n == 1 {
-                                lo
-                            } else {
-                                lo + (hi - lo) * i as f64 / (n - 1) as f64
-                            })
-                        })
-                        .collect()
-                }
-                _ => {
-                    return Err(err(
-                        a.name.span(),
-                        &field,
-                        "expected a non-empty `values = [...]`, or `range = [lo, hi]` with `steps = n ≥ 1`"
-                            .into(),
-                    ))
-                }
-            };
-            let keys: Vec<String> = a.key.iter().chain(&a.keys).cloned().collect();
-            for key in &keys {
-                let mut probe = base.clone();
-                set_path(&mut probe, key, &values[0])
-                    .map_err(|m| err(a.name.span(), &format!("{field}.key"), m))?;
-            }
-            axes.push(Axis {
-                name,
-                keys,
-                values,
-                unit: a.unit.clone(),
-            });
+            axes.push(axis);
         }
         if axes.is_empty() {
-            return Err(err(
-                sf.axes.span(),
-                "axes",
-                "expected at least one axis".into(),
-            ));
+            return Err(cx.err(sf.axes.span(), "axes", "expected at least one axis".into()));
         }
-        let scenario_seed = base
-            .get("seed")
-            .and_then(Value::as_integer)
-            .unwrap_or(1)
-            .max(0) as u64;
-        let seeds = match sf.seeds.as_ref().map(|s| s.get_ref().clone()) {
-            None => vec![scenario_seed],
-            Some(Seeds::Count(n)) if (1..=10_000).contains(&n) => {
-                (0..n).map(|k| scenario_seed.wrapping_add(k)).collect()
-            }
-            Some(Seeds::List(l)) if !l.is_empty() => l,
-            Some(_) => {
-                let s = sf.seeds.as_ref().map(|s| s.span()).unwrap_or(0..0);
-                return Err(err(
-                    s,
-                    "seeds",
-                    "expected a count from 1 to 10000 or a non-empty list".into(),
-                ));
-            }
-        };
-        let ncells = axes.iter().map(|a| a.values.len()).product::<usize>() * seeds.len();
-        if ncells > 100_000 {
-            return Err(err(
-                sf.axes.span(),
-                "axes",
-                format!("{ncells} cells: expected at most 100000"),
-            ));
+        let seeds = resolve_seeds(&sf, &cx, &base)?;
+        let ncells = axes
+            .iter()
+            .try_fold(seeds.len(), |n, a| n.checked_mul(a.values.len()))
+            .filter(|&n| n <= MAX_CELLS);
+        if ncells.is_none() {
+            let counts: Vec<String> = axes.iter().map(|a| a.values.len().to_string()).collect();
+            let msg = format!(
+                "{} values × {} seeds: expected at most {MAX_CELLS} cells",
+                counts.join(" × "),
+                seeds.len()
+            );
+            return Err(cx.err(sf.axes.span(), "axes", msg));
         }
-        let mut base = base;
         if let Some(d) = &sf.duration {
             let x = *d.get_ref();
-            if !(x.is_finite() && x > 0.0) {
-                return Err(err(
-                    d.span(),
-                    "duration",
-                    format!("expected a number > 0, got {x}"),
-                ));
+            let r = scenario::keys::range_of("duration").map(|r| r.check(x));
+            if let Some(Err(msg)) = r {
+                return Err(cx.err(d.span(), "duration", msg));
             }
             base.insert("duration".into(), Value::Float(x));
         }
-        let ids: Vec<String> = base
-            .get("robots")
-            .and_then(Value::as_array)
-            .map(|rs| {
-                rs.iter()
-                    .map(|r| {
-                        r.get("id")
-                            .and_then(Value::as_str)
-                            .unwrap_or_default()
-                            .to_string()
-                    })
-                    .collect()
-            })
-            .unwrap_or_default();
-        let (robot, script) = match &sf.manoeuvre {
-            None => (0, None),
-            Some(m) => {
-                let robot = match &m.robot {
-                    None => 0,
-                    Some(id) => ids.iter().position(|x| x == id).ok_or_else(|| {
-                        err(
-                            m.script.span(),
-                            "manoeuvre.robot",
-                            format!("no robot `{id}` in the base scenario (it has {ids:?})"),
-                        )
-                    })?,
-                };
-                let params: Vec<(String, f64)> = axes
-                    .iter()
-                    .filter(|a| a.numeric())
-                    .map(|a| (a.name.clone(), a.number(0)))
-                    .collect();
-                for row in m.script.get_ref() {
-                    if row.len() != 3 {
-                        return Err(err(
-                            m.script.span(),
-                            "manoeuvre.script",
-                            "expected [t, v, ω] triples".into(),
-                        ));
-                    }
-                    for v in row {
-                        script_value(v, &params)
-                            .map_err(|e| err(m.script.span(), "manoeuvre.script", e))?;
-                    }
-                }
-                (robot, Some(m.script.get_ref().clone()))
-            }
-        };
+        let ids = robot_ids(&base);
+        let (robot, script) = resolve_manoeuvre(&sf, &cx, &axes, &ids)?;
         let find = |n: &Option<String>, field: &str| -> Result<Option<usize>, StressError> {
             match n {
                 None => Ok(None),
-                Some(n) => axes
-                    .iter()
-                    .position(|a| &a.name == n)
-                    .map(Some)
-                    .ok_or_else(|| err(0..0, field, format!("`{n}` is not an axis of this sweep"))),
+                Some(n) => axes.iter().position(|a| &a.name == n).map(Some).ok_or_else(|| {
+                    cx.err(0..0, field, format!("`{n}` is not an axis of this sweep"))
+                }),
             }
         };
         let px = find(&sf.plot.x, "plot.x")?.unwrap_or(0);
@@ -618,9 +662,14 @@ impl Sweep {
             source,
         };
         let text = self.cell_scenario(cell).map_err(|e| cell_err(e.into()))?;
-        let name = format!("{} (cell {})", self.file, cell.index);
+        // The cell's text is generated: its line numbers would mislead, so only the key is named.
         let (scenario, map) =
-            Scenario::from_str(&text, &name, &self.base_dir).map_err(|e| cell_err(e.into()))?;
+            Scenario::from_str(&text, &self.file, &self.base_dir).map_err(|e| match e {
+                ScenarioError::Invalid { field, message, .. } => {
+                    cell_err(format!("`{field}`: {message}").into())
+                }
+                other => cell_err(other.into()),
+            })?;
         let mut res = CellResult {
             cell: cell.clone(),
             survived: false,
@@ -645,7 +694,7 @@ impl Sweep {
         });
         let twin = match Twin::new(scenario, &map) {
             Ok(t) => t,
-            Err(TwinError::Levitation { why, .. }) => {
+            Err(TwinError::LevitationSetup { why, .. }) => {
                 res.not_holdable = true;
                 res.drop_cause = format!("not holdable: {why}");
                 res.time_to_drop = Some(0.0);

@@ -109,12 +109,209 @@ pub fn write_csv<T: Serialize>(path: &Path, rows: &[T]) -> Result<(), TelemetryE
     Ok(())
 }
 
-/// Reads rows written by [`write_csv`].
+/// Largest CSV read back (bytes): a day of ten robots at 100 rows/s is about 30 GB, so
+/// this admits weeks of telemetry and refuses a device or a runaway file.
+pub const MAX_CSV_BYTES: u64 = 1 << 40;
+
+/// Reads rows written by [`write_csv`] or [`CsvStream`].
 pub fn read_csv<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<Vec<T>, TelemetryError> {
+    let mut rows = Vec::new();
+    for_each_row(path, |r| rows.push(r))?;
+    Ok(rows)
+}
+
+/// Reads rows one at a time (a long run's telemetry need not fit in memory).
+pub fn for_each_row<T: for<'de> Deserialize<'de>>(
+    path: &Path,
+    mut f: impl FnMut(T),
+) -> Result<(), TelemetryError> {
     let err = |source| TelemetryError::Csv {
         path: path.display().to_string(),
         source,
     };
-    let mut r = csv::Reader::from_path(path).map_err(err)?;
-    r.deserialize().collect::<Result<Vec<T>, _>>().map_err(err)
+    let file = userfile::open(path, MAX_CSV_BYTES).map_err(|e| err(e.into()))?;
+    let mut r = csv::Reader::from_reader(std::io::BufReader::new(file));
+    for row in r.deserialize() {
+        f(row.map_err(err)?);
+    }
+    Ok(())
+}
+
+/// Rows streamed to a CSV file as a run goes: whole rows reach the file at least every
+/// [`FLUSH_EVERY`] (and every [`FLUSH_ROWS`] rows), so a run that is killed leaves every row up
+/// to about a second before, and memory stays flat however long the run.
+pub struct CsvStream {
+    path: String,
+    /// Rows since the last flush, formatted; a fresh writer (without header) after each flush.
+    rows: csv::Writer<Vec<u8>>,
+    pending: usize,
+    file: std::fs::File,
+    flushed: std::time::Instant,
+}
+
+/// Most rows held before they go to the file (a few hundred kB).
+pub const FLUSH_ROWS: usize = 2048;
+
+/// Longest a written row waits before it reaches the file.
+pub const FLUSH_EVERY: std::time::Duration = std::time::Duration::from_secs(1);
+
+impl CsvStream {
+    /// Creates (or truncates) `path`.
+    pub fn create(path: &Path) -> Result<Self, TelemetryError> {
+        let file = std::fs::File::create(path).map_err(|e| TelemetryError::Csv {
+            path: path.display().to_string(),
+            source: e.into(),
+        })?;
+        Ok(Self {
+            path: path.display().to_string(),
+            rows: csv::Writer::from_writer(Vec::new()),
+            pending: 0,
+            file,
+            flushed: std::time::Instant::now(),
+        })
+    }
+
+    /// Adds a row (the header comes with the first); moves whole rows to the file when due.
+    pub fn write<T: Serialize>(&mut self, row: &T) -> Result<(), TelemetryError> {
+        self.rows.serialize(row).map_err(|source| TelemetryError::Csv {
+            path: self.path.clone(),
+            source,
+        })?;
+        self.pending += 1;
+        if self.pending >= FLUSH_ROWS || self.flushed.elapsed() >= FLUSH_EVERY {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Moves every whole row written so far to the file.
+    pub fn flush(&mut self) -> Result<(), TelemetryError> {
+        use std::io::Write;
+        let err = |e: std::io::Error| TelemetryError::Csv {
+            path: self.path.clone(),
+            source: e.into(),
+        };
+        let fresh = csv::WriterBuilder::new()
+            .has_headers(false)
+            .from_writer(Vec::new());
+        let rows = std::mem::replace(&mut self.rows, fresh);
+        let buf = rows.into_inner().map_err(|e| err(e.into_error()))?;
+        self.file.write_all(&buf).map_err(err)?;
+        self.pending = 0;
+        self.flushed = std::time::Instant::now();
+        Ok(())
+    }
+}
+
+impl Drop for CsvStream {
+    fn drop(&mut self) {
+        // A run that fails still leaves its rows; an error here has nowhere left to go.
+        let _ = self.flush();
+    }
+}
+
+/// telemetry.csv and events.csv of one run, written as it goes ([`CsvStream`]); keeps a
+/// thinned copy of the rows (at most [`KEPT_ROWS`], evenly spread in time) for figures.
+pub struct RunFiles {
+    telemetry: CsvStream,
+    events: CsvStream,
+    kept: Thinned,
+    /// The first error writing; the run goes on, and the caller reports it at the end.
+    pub error: Option<TelemetryError>,
+}
+
+/// Most rows [`RunFiles`] keeps in memory for figures.
+pub const KEPT_ROWS: usize = 50_000;
+
+impl RunFiles {
+    /// Creates `dir/telemetry.csv` and `dir/events.csv`.
+    pub fn create(dir: &Path) -> Result<Self, TelemetryError> {
+        Ok(Self {
+            telemetry: CsvStream::create(&dir.join("telemetry.csv"))?,
+            events: CsvStream::create(&dir.join("events.csv"))?,
+            kept: Thinned::default(),
+            error: None,
+        })
+    }
+
+    /// Flushes both files; returns the kept rows and the first error, if any.
+    pub fn finish(mut self) -> Result<Vec<TelemetryRow>, TelemetryError> {
+        if let Some(e) = self.error.take() {
+            return Err(e);
+        }
+        self.telemetry.flush()?;
+        self.events.flush()?;
+        Ok(std::mem::take(&mut self.kept).rows())
+    }
+
+    fn keep_error(&mut self, r: Result<(), TelemetryError>) {
+        if let (Err(e), None) = (r, &self.error) {
+            self.error = Some(e);
+        }
+    }
+}
+
+impl crate::run_loop::RunObserver for RunFiles {
+    fn on_telemetry(&mut self, row: &TelemetryRow) {
+        let r = self.telemetry.write(row);
+        self.keep_error(r);
+        self.kept.push(row);
+    }
+    fn on_event(&mut self, event: &Event) {
+        let r = self.events.write(&EventRecord::from(event));
+        self.keep_error(r);
+    }
+}
+
+/// Rows of whole telemetry steps, every `stride`-th step, the stride doubling whenever more
+/// than [`KEPT_ROWS`] are held: an even thinning over however long a run.
+#[derive(Default)]
+struct Thinned {
+    rows: Vec<(u64, TelemetryRow)>,
+    stride: u64,
+    step: u64,
+    last_t: Option<f64>,
+}
+
+impl Thinned {
+    fn push(&mut self, row: &TelemetryRow) {
+        if self.last_t.is_some_and(|t| t != row.t) {
+            self.step += 1;
+        }
+        self.last_t = Some(row.t);
+        let stride = self.stride.max(1);
+        if self.step % stride == 0 {
+            self.rows.push((self.step, row.clone()));
+        }
+        if self.rows.len() > KEPT_ROWS {
+            self.stride = stride * 2;
+            let s = self.stride;
+            self.rows.retain(|(k, _)| k % s == 0);
+        }
+    }
+
+    fn rows(self) -> Vec<TelemetryRow> {
+        self.rows.into_iter().map(|(_, r)| r).collect()
+    }
+}
+
+/// Two observers fed alike (files and a Rerun recording, say).
+pub struct Both<'a>(
+    pub &'a mut dyn crate::run_loop::RunObserver,
+    pub &'a mut dyn crate::run_loop::RunObserver,
+);
+
+impl crate::run_loop::RunObserver for Both<'_> {
+    fn on_telemetry(&mut self, row: &TelemetryRow) {
+        self.0.on_telemetry(row);
+        self.1.on_telemetry(row);
+    }
+    fn on_event(&mut self, event: &Event) {
+        self.0.on_event(event);
+        self.1.on_event(event);
+    }
+    fn on_phases(&mut self, t: f64, robot: &str, activations: &[acoustics::Activation]) {
+        self.0.on_phases(t, robot, activations);
+        self.1.on_phases(t, robot, activations);
+    }
 }

@@ -28,15 +28,19 @@ pub use crate::run_loop::RunObserver;
 
 #[derive(Debug, thiserror::Error)]
 pub enum TwinError {
+    /// The board and bead of `[levitation]` cannot serve (`at`: the section's `file:line`).
+    #[error("{at}: `levitation`: {why}")]
+    LevitationSetup { at: String, why: String },
     #[error("{file}: robot `{robot}`: levitation: {why}")]
     Levitation {
         file: String,
         robot: String,
         why: String,
     },
-    #[error("{file}: robot `{robot}`: cannot plan its route: {source}")]
+    /// `at`: the `file:line` of the route (or the coverage targets) that cannot be planned.
+    #[error("{at}: robot `{robot}`: cannot plan its route: {source}")]
     Plan {
-        file: String,
+        at: String,
         robot: String,
         #[source]
         source: world::planner::PlanError,
@@ -233,9 +237,8 @@ impl LevitationSetup {
         let Some(spec) = scenario.levitation.clone() else {
             return Ok(None);
         };
-        let err = |why: String| TwinError::Levitation {
-            file: scenario.file.clone(),
-            robot: "every robot".into(),
+        let err = |why: String| TwinError::LevitationSetup {
+            at: scenario.source.at("levitation"),
             why,
         };
         let key = PlanKey {
@@ -369,7 +372,7 @@ impl<'m> Twin<'m> {
             return Self::new_coverage(scenario, map, weights);
         }
         let mut plans = Vec::new();
-        for r in &scenario.robots {
+        for (i, r) in scenario.robots.iter().enumerate() {
             plans.push(match scenario.task {
                 TaskKind::Route => {
                     // Waypoints are approach points where the body fits, so no leg needs the
@@ -382,7 +385,7 @@ impl<'m> Twin<'m> {
                     Some(
                         plan_route_with(&map.grid, &cfg, r.start.xy(), &wps).map_err(|source| {
                             TwinError::Plan {
-                                file: scenario.file.clone(),
+                                at: scenario.source.at(&format!("robots.{i}.route")),
                                 robot: r.id.clone(),
                                 source,
                             }
@@ -435,7 +438,7 @@ impl<'m> Twin<'m> {
             ..CoverageConfig::default()
         };
         let plan = plan_coverage(&problem, &cfg).map_err(|source| TwinError::Plan {
-            file: scenario.file.clone(),
+            at: scenario.source.at("task.targets"),
             robot: "team".into(),
             source,
         })?;

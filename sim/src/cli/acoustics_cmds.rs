@@ -12,17 +12,19 @@ use clap::Args;
 use serde_json::{json, Value};
 use std::path::PathBuf;
 
+use super::{key_range, number_in};
+
 /// Board, medium, transducer and bead: shared by the three commands.
 #[derive(Args, Debug, Clone)]
 pub struct ModelArgs {
     /// Board preset (acoustobots-8x8, openmpd-16x16, openmpd-pair) or a board JSON file
     #[arg(long, default_value = "acoustobots-8x8")]
     pub board: String,
-    /// Replace the board by a centred N×N grid (same levels and link) …
-    #[arg(long)]
-    pub grid: Option<usize>,
-    /// … at this pitch, m (default 0.0105)
-    #[arg(long)]
+    /// Replace the board by a centred N×N grid, N from 1 to 32 (same levels and link) …
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=32))]
+    pub grid: Option<u16>,
+    /// … at this pitch, m (default 0.0105; 0.001 to 0.1)
+    #[arg(long, value_parser = number_in(0.001, 0.1, "m"))]
     pub pitch: Option<f64>,
     /// Medium/transducer JSON file: {"medium":{"sound_speed","density","viscosity"},"transducer":{"frequency","p_ref","piston_radius"}}
     #[arg(long)]
@@ -45,14 +47,14 @@ pub struct ModelArgs {
     /// Bead preset: eps-0.5mm, eps-0.75mm, eps-1mm, eps-1.25mm, eps-1.5mm
     #[arg(long, default_value = "eps-1mm")]
     pub bead: String,
-    /// Bead radius, m (overrides the preset)
-    #[arg(long)]
+    /// Bead radius, m (overrides the preset; 1e-5 to 2.5e-3)
+    #[arg(long, value_parser = key_range("levitation.bead_radius"))]
     pub bead_radius: Option<f64>,
     /// Bead density, kg/m³ [EPS 29.36]
-    #[arg(long)]
+    #[arg(long, value_parser = key_range("levitation.bead_density"))]
     pub bead_density: Option<f64>,
     /// Speed of sound in the bead, m/s [EPS 1052]
-    #[arg(long)]
+    #[arg(long, value_parser = key_range("levitation.bead_sound_speed"))]
     pub bead_sound_speed: Option<f64>,
     /// Print JSON
     #[arg(long)]
@@ -67,7 +69,7 @@ impl ModelArgs {
             Board::preset(&self.board)?
         };
         if self.grid.is_some() || self.pitch.is_some() {
-            let n = self.grid.unwrap_or(((b.len() as f64).sqrt()) as usize);
+            let n = self.grid.map_or(((b.len() as f64).sqrt()) as usize, usize::from);
             let g = Board::grid(&format!("{n}x{n}"), n, n, self.pitch.unwrap_or(0.0105))?;
             b.transducers = g.transducers;
             b.name = format!("{}-{}x{}", b.name, n, n);
@@ -77,7 +79,7 @@ impl ModelArgs {
     fn acoustic(&self) -> Result<Acoustic> {
         let mut m = match &self.medium {
             Some(p) => {
-                let s = std::fs::read_to_string(p)
+                let s = userfile::read_text(p, scenario::MAX_FILE_BYTES)
                     .with_context(|| format!("reading {}", p.display()))?;
                 serde_json::from_str::<Acoustic>(&s)
                     .with_context(|| format!("parsing {}", p.display()))?
@@ -233,8 +235,8 @@ pub fn run_field(a: &FieldArgs) -> Result<()> {
 pub struct TrapArgs {
     #[command(flatten)]
     pub model: ModelArgs,
-    /// Commanded bead height h*, m
-    #[arg(long)]
+    /// Commanded bead height h*, m (0.005 to 0.2)
+    #[arg(long, allow_negative_numbers = true, value_parser = key_range("levitation.fixed_height"))]
     pub height: Option<f64>,
     /// The whole 1–10 cm table (1 cm steps), with the holdable range
     #[arg(long)]

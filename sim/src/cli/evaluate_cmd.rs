@@ -2,6 +2,7 @@
 //! run over fixed seeds with its policy; one row per scenario: success rate, collisions per
 //! trial, path length, time, and for coverage the informative coverage and the budget used.
 
+use super::run_cmd::{clean_json, num};
 use crate::scenario::{Scenario, TaskKind};
 use crate::twin::{RunOptions, RunSummary, Twin};
 use anyhow::{Context, Result};
@@ -163,21 +164,21 @@ fn print_table(e: &Evaluation) {
     );
     for r in &e.rows {
         let opt = |x: Option<f64>, pct: bool| match x {
-            Some(v) if pct => format!("{:.0} %", 100.0 * v),
-            Some(v) => format!("{v:.2}"),
+            Some(v) if pct => format!("{} %", num(100.0 * v, 0)),
+            Some(v) => num(v, 2),
             None => "—".into(),
         };
         println!(
-            "{:<44} {:<8} {:<9} {:>6} {:>7} {:>7.0} % {:>10.2} {:>8.2} {:>7.1} {:>9} {:>9}",
+            "{:<44} {:<8} {:<9} {:>6} {:>7} {:>7} % {:>10} {:>8} {:>7} {:>9} {:>9}",
             super::super::figure::short(&r.scenario, 44),
             r.policy,
             format!("{:?}", r.task).to_lowercase(),
             r.robots,
             r.trials,
-            100.0 * r.success_rate,
-            r.collisions_per_trial,
-            r.path_length,
-            r.time,
+            num(100.0 * r.success_rate, 0),
+            num(r.collisions_per_trial, 2),
+            num(r.path_length, 2),
+            num(r.time, 1),
             opt(r.coverage_fraction, true),
             opt(r.budget_used, false),
         );
@@ -204,12 +205,12 @@ pub fn run(args: &EvaluateArgs) -> Result<()> {
     let e = Evaluation { rows };
     if let Some(dir) = &args.out {
         let json = dir.join("evaluation.json");
-        std::fs::write(&json, serde_json::to_string_pretty(&e)? + "\n")
+        std::fs::write(&json, clean_json(&e, true)? + "\n")
             .with_context(|| format!("writing {}", json.display()))?;
         crate::figure::evaluation_figure(&dir.join("evaluation.png"), &e.rows)?;
     }
     if args.json {
-        println!("{}", serde_json::to_string(&e)?);
+        println!("{}", clean_json(&e, false)?);
     } else {
         print_table(&e);
     }

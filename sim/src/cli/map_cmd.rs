@@ -3,7 +3,7 @@
 
 use crate::mapper::FloorMap;
 use crate::scenario::Scenario;
-use crate::telemetry_logger::{read_csv, TelemetryRow};
+use crate::telemetry_logger::{for_each_row, TelemetryRow};
 use crate::twin::Twin;
 use anyhow::Result;
 use std::path::PathBuf;
@@ -54,8 +54,7 @@ pub fn run(args: &MapArgs) -> Result<()> {
         }
     }
     if let Some(csv) = &args.telemetry {
-        let rows: Vec<TelemetryRow> = read_csv(csv)?;
-        marks.extend(rows.iter().map(|r| ([r.x, r.y], 'o')));
+        for_each_row(csv, |r: TelemetryRow| marks.push(([r.x, r.y], 'o')))?;
     }
     let grid = &map.grid;
     let z = args.zoom as usize;

@@ -2,8 +2,8 @@
 
 use crate::mapper::FloorMap;
 use crate::scenario::Scenario;
-use crate::telemetry_logger::{event_records, write_csv};
-use crate::twin::{RunOptions, RunOutput, RunSummary, Twin};
+use crate::telemetry_logger::{Both, RunFiles};
+use crate::twin::{RunObserver, RunOptions, RunOutput, RunSummary, Twin};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
@@ -53,19 +53,20 @@ impl RunArgs {
     }
 }
 
-/// Runs one trial, logged to Rerun when asked (the recording gets the static map first).
+/// Runs one trial, its telemetry and events streamed to `files` and, when asked, to Rerun
+/// (the recording gets the static map first).
 #[cfg(feature = "rerun")]
 fn run_one(
     twin: &Twin,
     map: &FloorMap,
     args: &RunArgs,
     seed: u64,
-    opts: RunOptions,
+    files: Option<&mut dyn RunObserver>,
     progress: impl FnMut(f64, f64),
 ) -> Result<RunOutput> {
     use crate::rerun_log::{local_url, RerunSinks, DEFAULT_PORT};
     if !args.wants_rerun() {
-        return Ok(twin.run(seed, opts, progress)?);
+        return Ok(twin.run_observed(seed, NOTHING_KEPT, files, progress)?);
     }
     let sinks = RerunSinks {
         connect: args
@@ -75,18 +76,21 @@ fn run_one(
         spawn: args.rerun_spawn,
         rrd: args.rrd.clone(),
     };
-    run_recorded(twin, map, &sinks, seed, opts, progress)
+    run_recorded(twin, map, &sinks, seed, files, progress)
 }
 
+/// Telemetry goes to observers (files, Rerun) as the run goes, never into memory.
+const NOTHING_KEPT: RunOptions = RunOptions { telemetry: false };
+
 /// Runs one trial logged to the given Rerun sinks (`run --rrd`, and `stress --rrd` for its
-/// worst cell).
+/// worst cell), and to `also` (the run's files) when given.
 #[cfg(feature = "rerun")]
 pub fn run_recorded(
     twin: &Twin,
     map: &FloorMap,
     sinks: &crate::rerun_log::RerunSinks,
     seed: u64,
-    opts: RunOptions,
+    also: Option<&mut dyn RunObserver>,
     progress: impl FnMut(f64, f64),
 ) -> Result<RunOutput> {
     use crate::rerun_log::{RerunLogger, RerunObserver};
@@ -103,7 +107,13 @@ pub fn run_recorded(
         logger,
         error: None,
     };
-    let out = twin.run_observed(seed, opts, Some(&mut obs), progress)?;
+    let out = match also {
+        Some(files) => {
+            let mut both = Both(&mut obs, files);
+            twin.run_observed(seed, NOTHING_KEPT, Some(&mut both), progress)?
+        }
+        None => twin.run_observed(seed, NOTHING_KEPT, Some(&mut obs), progress)?,
+    };
     obs.finish()?;
     Ok(out)
 }
@@ -114,17 +124,90 @@ fn run_one(
     _map: &FloorMap,
     args: &RunArgs,
     seed: u64,
-    opts: RunOptions,
+    files: Option<&mut dyn RunObserver>,
     progress: impl FnMut(f64, f64),
 ) -> Result<RunOutput> {
     anyhow::ensure!(
         !args.wants_rerun(),
         "this acoustobots was built without Rerun (cargo feature `rerun`): --rerun, --rerun-spawn, --rerun-url and --rrd need it"
     );
-    Ok(twin.run(seed, opts, progress)?)
+    Ok(twin.run_observed(seed, NOTHING_KEPT, files, progress)?)
 }
 
-/// Success rate and collisions over a set of trials (the paper's Table 1 columns).
+/// Makes `dir` (an output folder) and checks that it can be written, before any run.
+pub fn prepare_out(dir: &Path, flag: &str) -> Result<()> {
+    if dir.exists() && !dir.is_dir() {
+        anyhow::bail!("{flag} {}: exists and is not a folder", dir.display());
+    }
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("{flag} {}: cannot create the folder", dir.display()))?;
+    let probe = dir.join(".acoustobots-write-check");
+    std::fs::write(&probe, b"")
+        .with_context(|| format!("{flag} {}: cannot write in the folder", dir.display()))?;
+    std::fs::remove_file(&probe)
+        .with_context(|| format!("{flag} {}: cannot write in the folder", dir.display()))?;
+    Ok(())
+}
+
+/// Checks, before any run, that the file `path` can be written (it is created empty).
+pub fn prepare_file(path: &Path, flag: &str) -> Result<()> {
+    if path.is_dir() {
+        anyhow::bail!("{flag} {}: is a folder; expected a file", path.display());
+    }
+    std::fs::File::create(path)
+        .with_context(|| format!("{flag} {}: cannot create the file", path.display()))?;
+    Ok(())
+}
+
+/// `value` as JSON with no negative zero (NaN and infinities are null already), its fields in
+/// their declared order; `pretty` for files people read.
+pub fn clean_json<T: Serialize>(value: &T, pretty: bool) -> Result<String> {
+    let text = if pretty {
+        serde_json::to_string_pretty(value)?
+    } else {
+        serde_json::to_string(value)?
+    };
+    Ok(without_negative_zero(&text))
+}
+
+/// JSON text with every number token that is a negative zero (`-0.0`, `-0`, `-0e0`) written
+/// as `0.0`; strings are left alone.
+fn without_negative_zero(json: &str) -> String {
+    let mut out = String::with_capacity(json.len());
+    let (mut in_string, mut escaped) = (false, false);
+    let mut chars = json.char_indices().peekable();
+    while let Some((i, c)) = chars.next() {
+        if in_string {
+            out.push(c);
+            (in_string, escaped) = match (escaped, c) {
+                (true, _) => (true, false),
+                (false, '\\') => (true, true),
+                (false, '"') => (false, false),
+                _ => (true, false),
+            };
+            continue;
+        }
+        if c != '-' {
+            in_string = c == '"';
+            out.push(c);
+            continue;
+        }
+        let mut end = i + 1;
+        while let Some(&(j, d)) = chars.peek() {
+            if !(d.is_ascii_digit() || matches!(d, '.' | 'e' | 'E' | '+' | '-')) {
+                break;
+            }
+            end = j + d.len_utf8();
+            chars.next();
+        }
+        let token = &json[i..end];
+        out.push_str(if token.parse::<f64>() == Ok(0.0) { "0.0" } else { token });
+    }
+    out
+}
+
+/// Success rate and collisions over a set of trials (the paper's Table 1 columns); `runs`,
+/// each trial's summary in seed order, is written from the spool ([`TrialSpool`]).
 #[derive(Debug, Clone, Serialize)]
 pub struct TrialSet {
     pub scenario: String,
@@ -134,7 +217,113 @@ pub struct TrialSet {
     pub collisions_per_trial: f64,
     pub mean_sim_time: f64,
     pub mean_real_time_factor: f64,
-    pub runs: Vec<RunSummary>,
+}
+
+/// Sums over the trials so far: nothing per trial is held but its spool offset.
+#[derive(Debug, Default)]
+struct Tally {
+    trials: usize,
+    successes: usize,
+    collisions: f64,
+    sim_time: f64,
+    real_time_factor: f64,
+}
+
+impl Tally {
+    fn add(&mut self, s: &RunSummary) {
+        self.trials += 1;
+        self.successes += usize::from(s.success);
+        self.collisions += s.robots.iter().map(|r| f64::from(r.collisions)).sum::<f64>();
+        self.sim_time += s.sim_time;
+        self.real_time_factor += s.real_time_factor;
+    }
+
+    fn set(&self, scenario: &str, seeds: [u64; 2]) -> TrialSet {
+        let n = self.trials.max(1) as f64;
+        TrialSet {
+            scenario: scenario.to_string(),
+            trials: self.trials,
+            seeds,
+            success_rate: self.successes as f64 / n,
+            collisions_per_trial: self.collisions / n,
+            mean_sim_time: self.sim_time / n,
+            mean_real_time_factor: self.real_time_factor / n,
+        }
+    }
+}
+
+/// Trial summaries as JSON lines, one per trial as it finishes (in `--out`'s trials.jsonl, or a
+/// temporary file): a killed run keeps every finished trial, and memory stays flat.
+struct TrialSpool {
+    path: PathBuf,
+    temporary: bool,
+    file: std::fs::File,
+    /// (seed, byte offset, length) of each line.
+    index: Vec<(u64, u64, usize)>,
+    written: u64,
+    tally: Tally,
+}
+
+impl TrialSpool {
+    fn create(out: Option<&Path>) -> Result<Self> {
+        let (path, temporary) = match out {
+            Some(dir) => (dir.join("trials.jsonl"), false),
+            None => {
+                let name = format!("acoustobots-trials-{}.jsonl", std::process::id());
+                (std::env::temp_dir().join(name), true)
+            }
+        };
+        let file = std::fs::File::create(&path)
+            .with_context(|| format!("creating {}", path.display()))?;
+        Ok(Self {
+            path,
+            temporary,
+            file,
+            index: Vec::new(),
+            written: 0,
+            tally: Tally::default(),
+        })
+    }
+
+    fn push(&mut self, seed: u64, s: &RunSummary) -> Result<()> {
+        use std::io::Write;
+        let line = clean_json(s, false)? + "\n";
+        self.file
+            .write_all(line.as_bytes())
+            .with_context(|| format!("writing {}", self.path.display()))?;
+        self.index.push((seed, self.written, line.len() - 1));
+        self.written += line.len() as u64;
+        self.tally.add(s);
+        Ok(())
+    }
+
+    /// The set as one JSON object, its `runs` read back from the spool in seed order.
+    fn write_set(&mut self, set: &TrialSet, out: &mut dyn std::io::Write) -> Result<()> {
+        use std::io::{Read, Seek, SeekFrom};
+        let head = clean_json(set, false)?;
+        let head = head.strip_suffix('}').unwrap_or(&head);
+        write!(out, "{head},\"runs\":[")?;
+        self.index.sort_by_key(|&(seed, _, _)| seed);
+        let mut reader = std::fs::File::open(&self.path)?;
+        let mut line = Vec::new();
+        for (k, &(_, at, len)) in self.index.iter().enumerate() {
+            reader.seek(SeekFrom::Start(at))?;
+            line.resize(len, 0);
+            reader.read_exact(&mut line)?;
+            out.write_all(if k == 0 { b"" } else { b"," })?;
+            out.write_all(&line)?;
+        }
+        writeln!(out, "]}}")?;
+        Ok(())
+    }
+}
+
+impl Drop for TrialSpool {
+    fn drop(&mut self) {
+        if self.temporary {
+            let _ = std::fs::remove_file(&self.path);
+        }
+    }
 }
 
 /// A progress bar (hidden when `quiet`).
@@ -152,34 +341,16 @@ pub fn bar(len: u64, quiet: bool, msg: &str) -> ProgressBar {
     pb
 }
 
-/// Writes the run's files; with `figure` (the map and φ's layer), run.png too (it needs telemetry).
-fn write_outputs(
-    dir: &Path,
-    out: &RunOutput,
-    telemetry: bool,
-    figure: Option<(&FloorMap, &str)>,
-) -> Result<()> {
-    std::fs::create_dir_all(dir)
-        .with_context(|| format!("creating output folder {}", dir.display()))?;
-    if telemetry {
-        write_csv(&dir.join("telemetry.csv"), &out.telemetry)?;
-        write_csv(&dir.join("events.csv"), &event_records(&out.events))?;
+/// `x` with `digits` decimals, "n/a" where it could not be computed, and never "-0.00".
+pub fn num(x: f64, digits: usize) -> String {
+    if !x.is_finite() {
+        return "n/a".into();
     }
-    let json = serde_json::to_string_pretty(&out.summary)?;
-    std::fs::write(dir.join("summary.json"), json + "\n")
-        .with_context(|| format!("writing {}", dir.join("summary.json").display()))?;
-    if let Some((map, field)) = figure {
-        let title = format!("{} (seed {})", out.summary.scenario, out.summary.seed);
-        crate::figure::run_figure(
-            &dir.join("run.png"),
-            map,
-            field,
-            &title,
-            &out.telemetry,
-            &out.events,
-        )?;
+    let s = format!("{x:.digits$}");
+    match s.strip_prefix('-') {
+        Some(rest) if rest.chars().all(|c| c == '0' || c == '.') => rest.to_string(),
+        _ => s,
     }
-    Ok(())
 }
 
 pub fn print_summary(s: &RunSummary) {
@@ -197,89 +368,133 @@ pub fn print_summary(s: &RunSummary) {
         println!("  note: {n}");
     }
     for r in &s.robots {
-        println!(
-            "  robot {} ({}): {}",
-            r.id,
-            r.profile,
-            if r.success { "success" } else { "failed" }
-        );
-        for w in &r.waypoints {
-            match w.t {
-                Some(t) => println!("    reached {:<12} at {:7.2} s", w.name, t),
-                None => println!("    missed  {}", w.name),
-            }
-        }
-        if let Some(p) = r.planned_length {
-            println!("    planned {:.2} m, driven {:.2} m", p, r.distance);
-        } else {
-            println!("    driven {:.2} m", r.distance);
-        }
-        println!(
-            "    collisions: {} ({} coast, {} robot)",
-            r.collisions, r.coast_collisions, r.robot_collisions
-        );
-        if let Some(l) = &r.levitation {
-            match &l.dropped {
-                None => println!(
-                    "    bead ({} on {}, step {:.3} ms): held the whole run",
-                    l.bead,
-                    l.board,
-                    l.bead_dt * 1e3
-                ),
-                Some(d) => println!(
-                    "    bead ({} on {}, step {:.3} ms): DROPPED at {:.3} s at ({:.2}, {:.2}): {:?}",
-                    l.bead,
-                    l.board,
-                    l.bead_dt * 1e3,
-                    d.t,
-                    d.at[0],
-                    d.at[1],
-                    d.cause
-                ),
-            }
-            let f = &l.fidelity;
-            println!(
-                "    height fidelity: mean error {:.1} mm, max {:.1} mm, {:.0} % of the time within ±5 mm",
-                f.mean_error * 1e3,
-                f.max_error * 1e3,
-                100.0 * f.within_5mm
-            );
-            let levels: Vec<String> = f
-                .time_at_level
-                .iter()
-                .enumerate()
-                .filter(|(_, t)| **t > 0.0)
-                .map(|(k, t)| format!("L{} {:.1} s", k + 1, t))
-                .collect();
-            println!("    time at level: {}", levels.join(", "));
-            println!(
-                "    peak probe pressure {:.0} Pa over every frame (limit {:.0} Pa), min trap margin {:.2}, safety interventions {}",
-                l.peak_pressure, l.pressure_limit, l.min_margin, l.interventions
-            );
-        }
-        if let Some(t) = r.finish_time {
-            println!("    finished at {t:.2} s");
-        }
+        print_robot(r);
     }
     if let Some(c) = &s.coverage {
         println!(
-            "  coverage: {}/{} targets ({}), informative coverage {:.2} driven ({:.0} % of achievable {:.2}; plan {:.2}), budget {:.2}/{:.2} m (plan {:.2} m)",
+            "  coverage: {}/{} targets ({}), informative coverage {} driven ({} % of achievable {}; plan {}), budget {}/{} m (plan {} m)",
             c.reached.len(),
             c.targets.len(),
             c.reached.join(", "),
-            c.driven_coverage,
-            100.0 * c.driven_fraction,
-            c.achievable,
-            c.planned_coverage,
-            c.budget_used,
-            c.budget,
-            c.planned_length
+            num(c.driven_coverage, 2),
+            num(100.0 * c.driven_fraction, 0),
+            num(c.achievable, 2),
+            num(c.planned_coverage, 2),
+            num(c.budget_used, 2),
+            num(c.budget, 2),
+            num(c.planned_length, 2)
         );
     }
     println!(
-        "  simulated {:.1} s in {:.3} s wall: {:.0}× real time ({} steps)",
-        s.sim_time, s.wall_time, s.real_time_factor, s.steps
+        "  simulated {} s in {} s wall: {}× real time ({} steps)",
+        num(s.sim_time, 1),
+        num(s.wall_time, 3),
+        num(s.real_time_factor, 0),
+        s.steps
     );
+}
+
+fn print_robot(r: &crate::twin::RobotSummary) {
+    let state = if r.success { "success" } else { "failed" };
+    println!("  robot {} ({}): {state}", r.id, r.profile);
+    for w in &r.waypoints {
+        match w.t {
+            Some(t) => println!("    reached {:<12} at {:>7} s", w.name, num(t, 2)),
+            None => println!("    missed  {}", w.name),
+        }
+    }
+    match r.planned_length {
+        Some(p) => println!("    planned {} m, driven {} m", num(p, 2), num(r.distance, 2)),
+        None => println!("    driven {} m", num(r.distance, 2)),
+    }
+    println!(
+        "    collisions: {} ({} coast, {} robot)",
+        r.collisions, r.coast_collisions, r.robot_collisions
+    );
+    if let Some(l) = &r.levitation {
+        print_levitation(l);
+    }
+    if let Some(t) = r.finish_time {
+        println!("    finished at {} s", num(t, 2));
+    }
+}
+
+fn print_levitation(l: &crate::twin::LevitationSummary) {
+    let bead = format!("{} on {}, step {} ms", l.bead, l.board, num(l.bead_dt * 1e3, 3));
+    match &l.dropped {
+        None => println!("    bead ({bead}): held the whole run"),
+        Some(d) => println!(
+            "    bead ({bead}): DROPPED at {} s at ({}, {}): {:?}",
+            num(d.t, 3),
+            num(d.at[0], 2),
+            num(d.at[1], 2),
+            d.cause
+        ),
+    }
+    let f = &l.fidelity;
+    println!(
+        "    height fidelity: mean error {} mm, max {} mm, {} % of the time within ±5 mm",
+        num(f.mean_error * 1e3, 1),
+        num(f.max_error * 1e3, 1),
+        num(100.0 * f.within_5mm, 0)
+    );
+    let levels: Vec<String> = f
+        .time_at_level
+        .iter()
+        .enumerate()
+        .filter(|(_, t)| **t > 0.0)
+        .map(|(k, t)| format!("L{} {} s", k + 1, num(*t, 1)))
+        .collect();
+    let levels = if levels.is_empty() { "n/a".to_string() } else { levels.join(", ") };
+    println!("    time at level: {levels}");
+    println!(
+        "    peak probe pressure {} Pa over every frame (limit {} Pa), min trap margin {}, safety interventions {}",
+        num(l.peak_pressure, 0),
+        num(l.pressure_limit, 0),
+        num(l.min_margin, 2),
+        l.interventions
+    );
+}
+
+/// One trial: its files streamed under `dir` (when given), its summary.json, and for a single
+/// run the run.png figure.
+fn trial(
+    twin: &Twin,
+    map: &FloorMap,
+    args: &RunArgs,
+    seed: u64,
+    dir: Option<&Path>,
+    progress: impl FnMut(f64, f64),
+) -> Result<RunSummary> {
+    let telemetry = twin.scenario().outputs.telemetry;
+    let first = seed == args.seed.unwrap_or(twin.scenario().seed);
+    let mut files = match dir {
+        Some(d) if telemetry => {
+            std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
+            Some(RunFiles::create(d)?)
+        }
+        _ => None,
+    };
+    let observer = files.as_mut().map(|f| f as &mut dyn RunObserver);
+    // Only the first trial is logged to Rerun.
+    let out = if first {
+        run_one(twin, map, args, seed, observer, progress)?
+    } else {
+        twin.run_observed(seed, NOTHING_KEPT, observer, progress)?
+    };
+    let kept = files.map(RunFiles::finish).transpose()?;
+    if let Some(d) = dir {
+        let json = clean_json(&out.summary, true)?;
+        std::fs::write(d.join("summary.json"), json + "\n")
+            .with_context(|| format!("writing {}", d.join("summary.json").display()))?;
+        if let (Some(rows), 1) = (kept, args.trials) {
+            let sc = twin.scenario();
+            let title = format!("{} (seed {seed})", out.summary.scenario);
+            let png = d.join("run.png");
+            crate::figure::run_figure(&png, map, &sc.field, &title, &rows, &out.events)?;
+        }
+    }
+    Ok(out.summary)
 }
 
 pub fn run(args: &RunArgs) -> Result<()> {
@@ -294,94 +509,74 @@ pub fn run(args: &RunArgs) -> Result<()> {
             u64::MAX
         );
     }
-    let telemetry = scenario.outputs.telemetry && args.out.is_some();
+    // Planned first (a scenario that cannot run leaves nothing behind), checked before the run.
     let twin = Twin::new(scenario, &map)?;
-    let sc = twin.scenario();
-    if args.trials == 1 {
-        let steps = (sc.duration * 10.0).ceil() as u64;
-        let pb = bar(steps, args.quiet || args.json, "simulating (0.1 s)");
-        let out = run_one(&twin, &map, args, seed, RunOptions { telemetry }, |t, _| {
-            pb.set_position((t * 10.0) as u64)
-        })?;
-        pb.finish_and_clear();
-        if let Some(dir) = &args.out {
-            write_outputs(
-                dir,
-                &out,
-                telemetry,
-                telemetry.then_some((&map, sc.field.as_str())),
-            )?;
-        }
-        if args.json {
-            println!("{}", serde_json::to_string(&out.summary)?);
-        } else {
-            print_summary(&out.summary);
-            if let Some(dir) = &args.out {
-                println!("  wrote {}", dir.display());
-            }
-        }
-        return Ok(());
-    }
-    let pb = bar(args.trials, args.quiet || args.json, "trials");
-    let results: Vec<Result<RunOutput>> = (0..args.trials)
-        .into_par_iter()
-        .map(|k| {
-            // Only the first trial is logged to Rerun.
-            let out = if k == 0 {
-                run_one(&twin, &map, args, seed, RunOptions { telemetry }, |_, _| {})?
-            } else {
-                twin.run(seed + k, RunOptions { telemetry }, |_, _| {})?
-            };
-            if let Some(dir) = &args.out {
-                write_outputs(
-                    &dir.join(format!("seed-{}", seed + k)),
-                    &out,
-                    telemetry,
-                    None,
-                )?;
-            }
-            pb.inc(1);
-            Ok(out)
-        })
-        .collect();
-    pb.finish_and_clear();
-    let runs: Vec<RunSummary> = results
-        .into_iter()
-        .map(|r| r.map(|o| o.summary))
-        .collect::<Result<_>>()?;
-    let n = runs.len() as f64;
-    let set = TrialSet {
-        scenario: sc.name.clone(),
-        trials: runs.len(),
-        seeds: [seed, seed + args.trials - 1],
-        success_rate: runs.iter().filter(|r| r.success).count() as f64 / n,
-        collisions_per_trial: runs
-            .iter()
-            .map(|r| r.robots.iter().map(|x| x.collisions as f64).sum::<f64>())
-            .sum::<f64>()
-            / n,
-        mean_sim_time: runs.iter().map(|r| r.sim_time).sum::<f64>() / n,
-        mean_real_time_factor: runs.iter().map(|r| r.real_time_factor).sum::<f64>() / n,
-        runs,
-    };
     if let Some(dir) = &args.out {
-        std::fs::create_dir_all(dir)?;
-        std::fs::write(
-            dir.join("trials.json"),
-            serde_json::to_string_pretty(&set)? + "\n",
-        )?;
+        prepare_out(dir, "--out")?;
+    }
+    if let Some(rrd) = &args.rrd {
+        prepare_file(rrd, "--rrd")?;
+    }
+    if args.trials == 1 {
+        return run_single(&twin, &map, args, seed);
+    }
+    run_trials(&twin, &map, args, seed)
+}
+
+fn run_single(twin: &Twin, map: &FloorMap, args: &RunArgs, seed: u64) -> Result<()> {
+    let steps = (twin.scenario().duration * 10.0).ceil() as u64;
+    let pb = bar(steps, args.quiet || args.json, "simulating (0.1 s)");
+    let summary = trial(twin, map, args, seed, args.out.as_deref(), |t, _| {
+        pb.set_position((t * 10.0) as u64)
+    })?;
+    pb.finish_and_clear();
+    if args.json {
+        println!("{}", clean_json(&summary, false)?);
+    } else {
+        print_summary(&summary);
+        if let Some(dir) = &args.out {
+            println!("  wrote {}", dir.display());
+        }
+    }
+    Ok(())
+}
+
+fn run_trials(twin: &Twin, map: &FloorMap, args: &RunArgs, seed: u64) -> Result<()> {
+    let spool = std::sync::Mutex::new(TrialSpool::create(args.out.as_deref())?);
+    let pb = bar(args.trials, args.quiet || args.json, "trials");
+    (0..args.trials).into_par_iter().try_for_each(|k| -> Result<()> {
+        let dir = args.out.as_ref().map(|d| d.join(format!("seed-{}", seed + k)));
+        let summary = trial(twin, map, args, seed + k, dir.as_deref(), |_, _| {})?;
+        spool
+            .lock()
+            .map_err(|_| anyhow::anyhow!("a trial failed while writing its summary"))?
+            .push(seed + k, &summary)?;
+        pb.inc(1);
+        Ok(())
+    })?;
+    pb.finish_and_clear();
+    let mut spool = spool
+        .into_inner()
+        .map_err(|_| anyhow::anyhow!("a trial failed while writing its summary"))?;
+    let set = spool.tally.set(&twin.scenario().name, [seed, seed + args.trials - 1]);
+    if let Some(dir) = &args.out {
+        let path = dir.join("trials.json");
+        let mut f = std::io::BufWriter::new(
+            std::fs::File::create(&path).with_context(|| format!("writing {}", path.display()))?,
+        );
+        spool.write_set(&set, &mut f)?;
     }
     if args.json {
-        println!("{}", serde_json::to_string(&set)?);
-    } else {
-        println!(
-            "{} — {} trials, seeds {}..={}",
-            set.scenario, set.trials, set.seeds[0], set.seeds[1]
-        );
-        println!("  success rate        {:.1} %", 100.0 * set.success_rate);
-        println!("  collisions / trial  {:.2}", set.collisions_per_trial);
-        println!("  mean sim time       {:.1} s", set.mean_sim_time);
-        println!("  mean real-time      {:.0}×", set.mean_real_time_factor);
+        spool.write_set(&set, &mut std::io::stdout().lock())?;
+        return Ok(());
     }
+    println!(
+        "{} — {} trials, seeds {}..={}",
+        set.scenario, set.trials, set.seeds[0], set.seeds[1]
+    );
+    println!("  success rate        {} %", num(100.0 * set.success_rate, 1));
+    println!("  collisions / trial  {}", num(set.collisions_per_trial, 2));
+    println!("  mean sim time       {} s", num(set.mean_sim_time, 1));
+    println!("  mean real-time      {}×", num(set.mean_real_time_factor, 0));
     Ok(())
 }

@@ -1,6 +1,7 @@
 //! `acoustobots stress`: a sweep file's cells in parallel, a CSV, the survival map, the worst
 //! cell's time trace and the safe envelope.
 
+use super::run_cmd::num;
 use crate::figure::{survival_map, time_trace, Trace};
 use crate::stress::{CellResult, Sweep};
 use anyhow::{Context, Result};
@@ -39,8 +40,7 @@ fn record_cell(sweep: &Sweep, cell: &crate::stress::Cell, rrd: &std::path::Path)
         spawn: false,
         rrd: Some(rrd.to_path_buf()),
     };
-    let opts = crate::twin::RunOptions { telemetry: false };
-    crate::cli::run_cmd::run_recorded(&twin, &map, &sinks, cell.seed, opts, |_, _| {})?;
+    crate::cli::run_cmd::run_recorded(&twin, &map, &sinks, cell.seed, None, |_, _| {})?;
     Ok(())
 }
 
@@ -79,6 +79,12 @@ struct StressJson<'a> {
 
 pub fn run(args: &StressArgs) -> Result<()> {
     let sweep = Sweep::load(&args.file)?;
+    if let Some(dir) = &args.out {
+        crate::cli::run_cmd::prepare_out(dir, "--out")?;
+    }
+    if let Some(rrd) = &args.rrd {
+        crate::cli::run_cmd::prepare_file(rrd, "--rrd")?;
+    }
     let n = sweep.cells().len() as u64;
     let pb = if args.quiet || args.json {
         ProgressBar::hidden()
@@ -141,7 +147,7 @@ pub fn run(args: &StressArgs) -> Result<()> {
             cells_per_second: results.len() as f64 / wall.max(1e-9),
             threads: rayon::current_num_threads(),
         };
-        println!("{}", serde_json::to_string(&j)?);
+        println!("{}", super::run_cmd::clean_json(&j, false)?);
         return Ok(());
     }
     println!(
@@ -172,9 +178,9 @@ pub fn run(args: &StressArgs) -> Result<()> {
         );
     }
     println!(
-        "  {:.1} s wall, {:.2} cells/s on {} threads",
-        wall,
-        results.len() as f64 / wall.max(1e-9),
+        "  {} s wall, {} cells/s on {} threads",
+        num(wall, 1),
+        num(results.len() as f64 / wall.max(1e-9), 2),
         rayon::current_num_threads()
     );
     if let Some(dir) = &args.out {
@@ -187,11 +193,11 @@ pub fn run(args: &StressArgs) -> Result<()> {
 fn describe_outcome(r: &CellResult) -> String {
     match (r.survived, r.time_to_drop) {
         (true, _) => format!(
-            "held; max deviation {:.2} mm from the trap centre, {:.2} mm from the target height",
-            r.max_dev_trap * 1e3,
-            r.max_dev_target * 1e3
+            "held; max deviation {} mm from the trap centre, {} mm from the target height",
+            num(r.max_dev_trap * 1e3, 2),
+            num(r.max_dev_target * 1e3, 2)
         ),
-        (false, Some(t)) if !r.not_holdable => format!("dropped at {t:.3} s: {}", r.drop_cause),
+        (false, Some(t)) if !r.not_holdable => format!("dropped at {} s: {}", num(t, 3), r.drop_cause),
         _ => r.drop_cause.clone(),
     }
 }

@@ -14,6 +14,13 @@ use super::{City, MapError};
 /// the UK map).
 pub const DEFAULT_POPULATION_SIGMA: f64 = 0.15;
 
+/// Largest layer CSV read (bytes): 40 rows of 30 numbers take a few kB.
+pub const MAX_LAYER_BYTES: u64 = 1 << 20;
+
+/// Largest magnitude of a layer value: any data a layer shows (people, dB, vehicles) fits,
+/// and the span of two of them is still finite.
+pub const MAX_LAYER_VALUE: f64 = 1e100;
+
 /// A scalar layer over the grid's cells.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FieldLayer {
@@ -124,7 +131,7 @@ impl FieldLayer {
         grid: &OccupancyGrid,
     ) -> Result<Self, MapError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| MapError::Io {
+        let text = userfile::read_text(path, MAX_LAYER_BYTES).map_err(|source| MapError::Io {
             path: path.display().to_string(),
             source,
         })?;
@@ -181,11 +188,12 @@ impl FieldLayer {
                         format!("expected a number, found `{f}`"),
                     )
                 })?;
-                if !v.is_finite() {
+                // φ is normalised by the layer's span, which must itself be finite.
+                if !(v.is_finite() && v.abs() <= MAX_LAYER_VALUE) {
                     return Err(err(
                         lineno,
                         Some(j + 1),
-                        format!("expected a finite number, found `{f}`"),
+                        format!("expected a number within ±{MAX_LAYER_VALUE:e}, found `{f}`"),
                     ));
                 }
                 row.push(v);
@@ -489,7 +497,7 @@ mod tests {
         let s = FieldLayer::from_csv_str("n", "1,2,3\n4,NaN,6\n", "n.csv", &g)
             .unwrap_err()
             .to_string();
-        assert!(s.contains("n.csv:2") && s.contains("finite"), "{s}");
+        assert!(s.contains("n.csv:2") && s.contains("within ±1e100"), "{s}");
 
         let s = FieldLayer::from_csv_str("n", "1,2,3\n4,5\n", "n.csv", &g)
             .unwrap_err()

@@ -40,6 +40,9 @@ pub const UK_CITIES_CSV: &str = include_str!("../../../../assets/cities.csv");
 /// The name of the population layer in [`FloorMap::layers`].
 pub const POPULATION_LAYER: &str = "population";
 
+/// Largest GeoJSON or city table read (bytes).
+pub const MAX_MAP_FILE_BYTES: u64 = 64 << 20;
+
 /// Everything that can go wrong building a map or loading a layer.
 #[derive(Debug, thiserror::Error)]
 pub enum MapError {
@@ -155,7 +158,7 @@ impl FloorMap {
         config: &MapConfig,
     ) -> Result<FloorMap, MapError> {
         let read = |p: &Path| {
-            std::fs::read_to_string(p).map_err(|source| MapError::Io {
+            userfile::read_text(p, MAX_MAP_FILE_BYTES).map_err(|source| MapError::Io {
                 path: p.display().to_string(),
                 source,
             })

@@ -1,0 +1,116 @@
+//! The scenario and sweep fuzzer at scale, a benchmark-style command rather than a test:
+//! `cargo bench -p sim --no-default-features --bench fuzz` runs 10⁵ cases (FUZZ_CASES to
+//! change it), split evenly over the five kinds of case of tests/scenario_fuzz.rs and over
+//! the machine's cores, each part from its own fixed seed. It prints, per kind, how far the
+//! cases got (refused, planned, ran…), the cases per second, and the number of panics, which
+//! must be 0 (it exits with status 1 otherwise).
+
+#[path = "../../tests/fuzz/cases.rs"]
+mod cases;
+
+use cases::*;
+use proptest::prelude::*;
+use proptest::strategy::ValueTree;
+use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+use std::collections::BTreeMap;
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::time::Instant;
+
+/// One kind of case: a name and a generator of (case text, exercise).
+type Kind = (&'static str, fn(&mut TestRunner) -> &'static str);
+
+fn mutated(r: &mut TestRunner) -> &'static str {
+    let (w, m) = draw(r, (0..bases().len(), prop::collection::vec(mutation(), 1..6)));
+    exercise(&apply(&bases()[w], &m))
+}
+
+fn extreme_numbers(r: &mut TestRunner) -> &'static str {
+    let picks = prop::collection::vec((any::<usize>(), 0..EXTREMES.len()), 1..5);
+    let (w, p) = draw(r, (0..bases().len(), picks));
+    let muts: Vec<Mutation> = p.into_iter().map(|(i, x)| Mutation::ReplaceNumber(i, x)).collect();
+    exercise(&apply(&bases()[w], &muts))
+}
+
+fn inserted_lines(r: &mut TestRunner) -> &'static str {
+    let picks = prop::collection::vec((any::<usize>(), 0..SNIPPETS.len()), 1..5);
+    let (w, p) = draw(r, (0..bases().len(), picks));
+    let muts: Vec<Mutation> = p.into_iter().map(|(i, s)| Mutation::InsertLine(i, s)).collect();
+    exercise(&apply(&bases()[w], &muts))
+}
+
+fn every_key(r: &mut TestRunner) -> &'static str {
+    let (w, p) = draw(r, (0..bases().len(), prop::collection::vec(key_setting(), 1..4)));
+    exercise(&set_keys(&bases()[w], &p))
+}
+
+fn sweeps(r: &mut TestRunner) -> &'static str {
+    let (w, m) = draw(r, (0..sweep_bases().len(), prop::collection::vec(mutation(), 1..6)));
+    exercise_sweep(&apply(&sweep_bases()[w], &m))
+}
+
+fn draw<S: Strategy>(r: &mut TestRunner, s: S) -> S::Value {
+    s.new_tree(r).expect("a case").current()
+}
+
+const KINDS: [Kind; 5] = [
+    ("mutated scenarios", mutated),
+    ("extreme numbers", extreme_numbers),
+    ("inserted lines", inserted_lines),
+    ("every key at extremes", every_key),
+    ("mutated sweeps", sweeps),
+];
+
+/// Runs `n` cases of `kind` from `seed`; returns the stages reached and the panics.
+fn run(kind: &Kind, n: usize, seed: u64) -> (BTreeMap<&'static str, usize>, usize) {
+    let mut bytes = [0u8; 32];
+    bytes[..8].copy_from_slice(&seed.to_le_bytes());
+    let rng = TestRng::from_seed(RngAlgorithm::ChaCha, &bytes);
+    let mut runner = TestRunner::new_with_rng(Config::default(), rng);
+    let mut stages = BTreeMap::new();
+    let mut panics = 0;
+    for _ in 0..n {
+        match catch_unwind(AssertUnwindSafe(|| (kind.1)(&mut runner))) {
+            Ok(stage) => *stages.entry(stage).or_insert(0) += 1,
+            Err(_) => panics += 1,
+        }
+    }
+    (stages, panics)
+}
+
+fn main() {
+    let total: usize = std::env::var("FUZZ_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(100_000);
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let per_part = total.div_ceil(KINDS.len() * threads);
+    println!("{total} cases: {} kinds × {threads} threads × {per_part}", KINDS.len());
+    let mut all_panics = 0;
+    for (k, kind) in KINDS.iter().enumerate() {
+        let started = Instant::now();
+        let parts: Vec<_> = std::thread::scope(|s| {
+            let handles: Vec<_> = (0..threads)
+                .map(|t| s.spawn(move || run(kind, per_part, (k * 1000 + t) as u64)))
+                .collect();
+            handles.into_iter().map(|h| h.join().expect("a fuzz thread")).collect()
+        });
+        let mut stages: BTreeMap<&str, usize> = BTreeMap::new();
+        let mut panics = 0;
+        for (st, p) in parts {
+            st.into_iter().for_each(|(k, v)| *stages.entry(k).or_insert(0) += v);
+            panics += p;
+        }
+        let secs = started.elapsed().as_secs_f64();
+        let n = per_part * threads;
+        println!(
+            "{:<24} {n} cases in {secs:.1} s ({:.0}/s): {stages:?}, panics {panics}",
+            kind.0,
+            n as f64 / secs
+        );
+        all_panics += panics;
+    }
+    println!("panics: {all_panics}");
+    if all_panics > 0 {
+        std::process::exit(1);
+    }
+}
