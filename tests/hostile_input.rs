@@ -216,6 +216,23 @@ fn supervisor_settings_that_switch_safety_off_are_refused() {
     }
 }
 
+/// A limit within range but below what the traps need is run as asked, and said so up front.
+#[test]
+fn a_pressure_limit_below_the_traps_needs_is_said_before_the_bead_drops() {
+    let dir = TempDir::new();
+    let t = with("[supervisor]\npressure_limit = 100.0");
+    std::fs::write(dir.0.join("low.toml"), &t).expect("write");
+    let o = Command::new(env!("CARGO_BIN_EXE_acoustobots"))
+        .args(["run", "low.toml", "-q"])
+        .current_dir(&dir.0)
+        .output()
+        .expect("runs");
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.contains("note: supervisor.pressure_limit (100 Pa) is below the peak the traps of level(s) 1, 2"), "{out}");
+    assert!(out.contains("DROPPED"), "{out}");
+}
+
 #[test]
 fn coverage_settings_that_gave_negative_zero_or_double_counts_are_refused() {
     for (from, to, key) in [
@@ -370,5 +387,44 @@ fn every_shipped_scenario_and_sweep_lies_within_the_key_ranges() {
                 }
             }
         }
+    }
+}
+
+/// Tokens of `text` that show a NaN, an infinity or a negative zero.
+fn bad_numbers(text: &str) -> Vec<String> {
+    text.split(|c: char| c.is_whitespace() || ",:;()[]{}\"=%×".contains(c))
+        .filter(|t| {
+            let l = t.to_ascii_lowercase();
+            l == "nan" || l == "inf" || l == "-inf" || (t.starts_with('-') && t.parse::<f64>() == Ok(0.0))
+        })
+        .map(str::to_string)
+        .collect()
+}
+
+#[test]
+fn summaries_never_show_nan_infinities_or_negative_zero() {
+    // One base step, a coverage run that ends long before its budget, a trial set.
+    let one_step = STRESS_BASE.replace("duration = 1.0", "duration = 0.01");
+    let coverage = COVERAGE.replace("duration = 60.0", "duration = 1.0");
+    let dir = TempDir::new();
+    std::fs::write(dir.0.join("one.toml"), &one_step).expect("write");
+    std::fs::write(dir.0.join("cov.toml"), &coverage).expect("write");
+    for args in [
+        vec!["run", "one.toml", "-q"],
+        vec!["run", "one.toml", "-q", "--json"],
+        vec!["run", "cov.toml", "-q"],
+        vec!["run", "cov.toml", "-q", "--json"],
+        vec!["run", "one.toml", "-q", "--trials", "3"],
+        vec!["run", "one.toml", "-q", "--trials", "3", "--json"],
+    ] {
+        let o = Command::new(env!("CARGO_BIN_EXE_acoustobots"))
+            .args(&args)
+            .current_dir(&dir.0)
+            .output()
+            .expect("runs");
+        let out = String::from_utf8_lossy(&o.stdout);
+        assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+        assert!(out.contains("seed"), "{args:?}: {out}");
+        assert_eq!(bad_numbers(&out), Vec::<String>::new(), "{args:?}: {out}");
     }
 }

@@ -3,7 +3,8 @@
 //! change it), split evenly over the five kinds of case of tests/scenario_fuzz.rs and over
 //! the machine's cores, each part from its own fixed seed. It prints, per kind, how far the
 //! cases got (refused, planned, ran…), the cases per second, and the number of panics, which
-//! must be 0 (it exits with status 1 otherwise).
+//! must be 0, and any case that runs past a minute, a hang: it prints the case and exits with
+//! status 1 for either.
 
 #[path = "../../tests/fuzz/cases.rs"]
 mod cases;
@@ -14,38 +15,39 @@ use proptest::strategy::ValueTree;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
 use std::collections::BTreeMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
-use std::time::Instant;
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
 
-/// One kind of case: a name and a generator of (case text, exercise).
-type Kind = (&'static str, fn(&mut TestRunner) -> &'static str);
+/// One kind of case: a name and a generator of case texts (`true`: a sweep file).
+type Kind = (&'static str, fn(&mut TestRunner) -> (String, bool));
 
-fn mutated(r: &mut TestRunner) -> &'static str {
+fn mutated(r: &mut TestRunner) -> (String, bool) {
     let (w, m) = draw(r, (0..bases().len(), prop::collection::vec(mutation(), 1..6)));
-    exercise(&apply(&bases()[w], &m))
+    (apply(&bases()[w], &m), false)
 }
 
-fn extreme_numbers(r: &mut TestRunner) -> &'static str {
+fn extreme_numbers(r: &mut TestRunner) -> (String, bool) {
     let picks = prop::collection::vec((any::<usize>(), 0..EXTREMES.len()), 1..5);
     let (w, p) = draw(r, (0..bases().len(), picks));
     let muts: Vec<Mutation> = p.into_iter().map(|(i, x)| Mutation::ReplaceNumber(i, x)).collect();
-    exercise(&apply(&bases()[w], &muts))
+    (apply(&bases()[w], &muts), false)
 }
 
-fn inserted_lines(r: &mut TestRunner) -> &'static str {
+fn inserted_lines(r: &mut TestRunner) -> (String, bool) {
     let picks = prop::collection::vec((any::<usize>(), 0..SNIPPETS.len()), 1..5);
     let (w, p) = draw(r, (0..bases().len(), picks));
     let muts: Vec<Mutation> = p.into_iter().map(|(i, s)| Mutation::InsertLine(i, s)).collect();
-    exercise(&apply(&bases()[w], &muts))
+    (apply(&bases()[w], &muts), false)
 }
 
-fn every_key(r: &mut TestRunner) -> &'static str {
+fn every_key(r: &mut TestRunner) -> (String, bool) {
     let (w, p) = draw(r, (0..bases().len(), prop::collection::vec(key_setting(), 1..4)));
-    exercise(&set_keys(&bases()[w], &p))
+    (set_keys(&bases()[w], &p), false)
 }
 
-fn sweeps(r: &mut TestRunner) -> &'static str {
+fn sweeps(r: &mut TestRunner) -> (String, bool) {
     let (w, m) = draw(r, (0..sweep_bases().len(), prop::collection::vec(mutation(), 1..6)));
-    exercise_sweep(&apply(&sweep_bases()[w], &m))
+    (apply(&sweep_bases()[w], &m), true)
 }
 
 fn draw<S: Strategy>(r: &mut TestRunner, s: S) -> S::Value {
@@ -60,8 +62,14 @@ const KINDS: [Kind; 5] = [
     ("mutated sweeps", sweeps),
 ];
 
+/// A case running longer than this is a hang: the bench prints it and fails.
+const HANG: Duration = Duration::from_secs(60);
+
+/// The case a thread is on, and since when.
+type Current = Mutex<(Instant, String)>;
+
 /// Runs `n` cases of `kind` from `seed`; returns the stages reached and the panics.
-fn run(kind: &Kind, n: usize, seed: u64) -> (BTreeMap<&'static str, usize>, usize) {
+fn run(kind: &Kind, n: usize, seed: u64, current: &Current) -> (BTreeMap<&'static str, usize>, usize) {
     let mut bytes = [0u8; 32];
     bytes[..8].copy_from_slice(&seed.to_le_bytes());
     let rng = TestRng::from_seed(RngAlgorithm::ChaCha, &bytes);
@@ -69,12 +77,41 @@ fn run(kind: &Kind, n: usize, seed: u64) -> (BTreeMap<&'static str, usize>, usiz
     let mut stages = BTreeMap::new();
     let mut panics = 0;
     for _ in 0..n {
-        match catch_unwind(AssertUnwindSafe(|| (kind.1)(&mut runner))) {
+        let (text, sweep) = (kind.1)(&mut runner);
+        if let Ok(mut c) = current.lock() {
+            *c = (Instant::now(), text.clone());
+        }
+        let outcome = catch_unwind(AssertUnwindSafe(|| {
+            if sweep {
+                exercise_sweep(&text)
+            } else {
+                exercise(&text)
+            }
+        }));
+        match outcome {
             Ok(stage) => *stages.entry(stage).or_insert(0) += 1,
-            Err(_) => panics += 1,
+            Err(_) => {
+                eprintln!("panic on this case:\n{text}\n");
+                panics += 1;
+            }
         }
     }
     (stages, panics)
+}
+
+/// Exits with the case's text if a thread has been on one case for longer than [`HANG`].
+fn watchdog(currents: &[Current], done: &std::sync::atomic::AtomicBool) {
+    while !done.load(std::sync::atomic::Ordering::Relaxed) {
+        for c in currents {
+            if let Ok(c) = c.lock() {
+                if c.0.elapsed() > HANG {
+                    eprintln!("hang: a case ran past {HANG:?}:\n{}", c.1);
+                    std::process::exit(1);
+                }
+            }
+        }
+        std::thread::sleep(Duration::from_millis(500));
+    }
 }
 
 fn main() {
@@ -88,11 +125,18 @@ fn main() {
     let mut all_panics = 0;
     for (k, kind) in KINDS.iter().enumerate() {
         let started = Instant::now();
+        let currents: Vec<Current> = (0..threads).map(|_| Mutex::new((Instant::now(), String::new()))).collect();
+        let done = std::sync::atomic::AtomicBool::new(false);
         let parts: Vec<_> = std::thread::scope(|s| {
-            let handles: Vec<_> = (0..threads)
-                .map(|t| s.spawn(move || run(kind, per_part, (k * 1000 + t) as u64)))
+            s.spawn(|| watchdog(&currents, &done));
+            let handles: Vec<_> = currents
+                .iter()
+                .enumerate()
+                .map(|(t, c)| s.spawn(move || run(kind, per_part, (k * 1000 + t) as u64, c)))
                 .collect();
-            handles.into_iter().map(|h| h.join().expect("a fuzz thread")).collect()
+            let parts = handles.into_iter().map(|h| h.join().expect("a fuzz thread")).collect();
+            done.store(true, std::sync::atomic::Ordering::Relaxed);
+            parts
         });
         let mut stages: BTreeMap<&str, usize> = BTreeMap::new();
         let mut panics = 0;

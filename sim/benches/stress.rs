@@ -25,14 +25,14 @@ fn stress(c: &mut Criterion) {
             .build()
             .expect("a thread pool");
         // Warm the planners, then one timed sweep for the headline figure.
-        pool.install(|| sweep.run(|| {})).expect("the sweep runs");
+        pool.install(|| sweep.run(|_| {})).expect("the sweep runs");
         let t0 = Instant::now();
-        pool.install(|| sweep.run(|| {})).expect("the sweep runs");
+        pool.install(|| sweep.run(|_| {})).expect("the sweep runs");
         let rate = cells as f64 / t0.elapsed().as_secs_f64();
         println!("{cells} cells on {threads} thread(s): {rate:.1} cells/s");
         rates.push(rate);
         group.bench_function(format!("collision-speed, {threads} thread(s)"), |b| {
-            b.iter(|| pool.install(|| sweep.run(|| {})).map(|r| r.len()))
+            b.iter(|| pool.install(|| sweep.run(|_| {})).map(|r| r.len()))
         });
     }
     if let [one, many] = rates[..] {

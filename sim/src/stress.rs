@@ -756,7 +756,11 @@ impl Sweep {
     }
 
     /// Runs every cell in parallel (rayon); results in cell order whatever the thread count.
-    pub fn run(&self, on_done: impl Fn() + Sync) -> Result<Vec<CellResult>, StressError> {
+    /// Runs every cell in parallel; `on_done` sees each result as its cell finishes.
+    pub fn run(
+        &self,
+        on_done: impl Fn(&CellResult) + Sync,
+    ) -> Result<Vec<CellResult>, StressError> {
         let cells = self.cells();
         // Build each distinct trap planner once, before the parallel part, so threads do not
         // race to build the same one (the twin memoises them per process).
@@ -783,7 +787,9 @@ impl Sweep {
             .par_iter()
             .map(|c| {
                 let r = self.run_cell(c, false).map(|(r, _)| r);
-                on_done();
+                if let Ok(r) = &r {
+                    on_done(r);
+                }
                 r
             })
             .collect::<Result<_, _>>()?;
@@ -819,6 +825,16 @@ impl Sweep {
     /// Writes the CSV of every cell.
     pub fn write_csv(&self, path: &Path, results: &[CellResult]) -> Result<(), csv::Error> {
         let mut w = csv::Writer::from_path(path)?;
+        w.write_record(self.csv_header())?;
+        for r in results {
+            w.write_record(self.csv_record(r))?;
+        }
+        w.flush()?;
+        Ok(())
+    }
+
+    /// cells.csv's columns.
+    pub fn csv_header(&self) -> Vec<String> {
         let mut header: Vec<String> = vec!["cell".into()];
         header.extend(self.axes.iter().map(|a| a.name.clone()));
         header.extend(
@@ -841,38 +857,38 @@ impl Sweep {
             ]
             .map(String::from),
         );
-        w.write_record(&header)?;
+        header
+    }
+
+    /// One cell as cells.csv writes it (a quantity that could not be computed is empty).
+    pub fn csv_record(&self, r: &CellResult) -> Vec<String> {
         let num = |x: f64| {
             if x.is_finite() {
-                format!("{x:.6}")
+                crate::cli::run_cmd::num(x, 6)
             } else {
                 String::new()
             }
         };
-        for r in results {
-            let mut rec: Vec<String> = vec![r.cell.index.to_string()];
-            rec.extend(self.axes.iter().zip(&r.cell.at).map(|(a, &k)| a.label(k)));
-            rec.extend([
-                r.cell.seed.to_string(),
-                r.survived.to_string(),
-                r.not_holdable.to_string(),
-                r.time_to_drop.map(num).unwrap_or_default(),
-                r.drop_cause.clone(),
-                num(r.max_dev_trap * 1e3),
-                num(r.max_dev_target * 1e3),
-                num(r.mean_err * 1e3),
-                num(r.min_margin),
-                num(r.max_speed),
-                num(r.max_acc),
-                num(r.max_turn),
-                r.collisions.to_string(),
-                r.interventions.to_string(),
-                num(r.sim_time),
-            ]);
-            w.write_record(&rec)?;
-        }
-        w.flush()?;
-        Ok(())
+        let mut rec: Vec<String> = vec![r.cell.index.to_string()];
+        rec.extend(self.axes.iter().zip(&r.cell.at).map(|(a, &k)| a.label(k)));
+        rec.extend([
+            r.cell.seed.to_string(),
+            r.survived.to_string(),
+            r.not_holdable.to_string(),
+            r.time_to_drop.map(num).unwrap_or_default(),
+            r.drop_cause.clone(),
+            num(r.max_dev_trap * 1e3),
+            num(r.max_dev_target * 1e3),
+            num(r.mean_err * 1e3),
+            num(r.min_margin),
+            num(r.max_speed),
+            num(r.max_acc),
+            num(r.max_turn),
+            r.collisions.to_string(),
+            r.interventions.to_string(),
+            num(r.sim_time),
+        ]);
+        rec
     }
 
     /// Survived fraction per (x, y) value pair of the plot axes, over seeds and other axes,

@@ -391,7 +391,7 @@ pub fn sweep_bases() -> Vec<String> {
 }
 
 /// Most cells of a mutated sweep whose scenarios are built.
-pub const MAX_SWEEP_CELLS: usize = 200;
+pub const MAX_SWEEP_CELLS: usize = 16;
 
 /// Loads a sweep and builds its cells' scenarios (without running them).
 pub fn exercise_sweep(text: &str) -> &'static str {

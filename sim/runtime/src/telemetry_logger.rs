@@ -178,7 +178,15 @@ impl CsvStream {
             source,
         })?;
         self.pending += 1;
-        if self.pending >= FLUSH_ROWS || self.flushed.elapsed() >= FLUSH_EVERY {
+        if self.pending >= FLUSH_ROWS {
+            return self.flush();
+        }
+        self.flush_if_due()
+    }
+
+    /// Moves the rows written so far to the file if some have waited [`FLUSH_EVERY`].
+    pub fn flush_if_due(&mut self) -> Result<(), TelemetryError> {
+        if self.pending > 0 && self.flushed.elapsed() >= FLUSH_EVERY {
             self.flush()?;
         }
         Ok(())
@@ -254,6 +262,9 @@ impl RunFiles {
 impl crate::run_loop::RunObserver for RunFiles {
     fn on_telemetry(&mut self, row: &TelemetryRow) {
         let r = self.telemetry.write(row);
+        self.keep_error(r);
+        // An event written long ago reaches the file even when no other follows.
+        let r = self.events.flush_if_due();
         self.keep_error(r);
         self.kept.push(row);
     }

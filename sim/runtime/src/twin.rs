@@ -279,12 +279,41 @@ impl LevitationSetup {
         let mut table = built.0.clone();
         table.thresholds =
             crate::levitation::thresholds(&spec, map, &scenario.field).map_err(err)?;
+        table.notes.extend(cap_note(&spec, &table, &built.1, &scenario.supervisor));
         Ok(Some(Self {
             spec,
             table,
             controller: built.1.clone(),
         }))
     }
+}
+
+/// Says so when the pressure limit is below what some level's trap makes at the probes: the cap
+/// will scale those frames down, and a trap's force goes with the square of the scale.
+fn cap_note(
+    spec: &LevitationSpec,
+    table: &LevelTable,
+    controller: &AcousticController,
+    cfg: &scenario::supervisor::SupervisorConfig,
+) -> Option<String> {
+    let cap = PressureCap::new(cfg, &spec.board, &spec.model).ok()?;
+    let mut planner = controller.planner().clone();
+    let c = spec.board.centre();
+    let mut over: Vec<(usize, f64)> = Vec::new();
+    for (k, level) in table.levels.iter().enumerate() {
+        let Some(z) = level.report.focus_z else { continue };
+        let Ok(trap) = planner.trap([c[0], c[1], z]) else { continue };
+        let p = cap.pressure(&trap.activations);
+        if p > cfg.pressure_limit {
+            over.push((k + 1, p));
+        }
+    }
+    let worst = over.iter().map(|&(_, p)| p).fold(0.0, f64::max);
+    let scale = cfg.pressure_limit / worst;
+    let levels: Vec<String> = over.iter().map(|(k, _)| k.to_string()).collect();
+    (!over.is_empty()).then(|| format!(
+        "supervisor.pressure_limit ({} Pa) is below the peak the traps of level(s) {} make at the probes (up to {worst:.0} Pa): the cap scales those frames to as little as {:.0} %, the trap's force to {:.0} % of what was planned, and the bead may drop",
+        cfg.pressure_limit, levels.join(", "), 100.0 * scale, 100.0 * scale * scale))
 }
 
 /// Levitation figures of one robot's run.

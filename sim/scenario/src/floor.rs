@@ -2,6 +2,11 @@
 
 use serde::{Deserialize, Serialize};
 
+/// A bump crossed in more trap periods than this drives the bead quasi-statically, but for the
+/// steps of the raised cosine's acceleration at its edges, which ring: the response is the
+/// step response's peak, a closed form (the test below checks it against the integration).
+pub const QUASI_STATIC_PERIODS: f64 = 50.0;
+
 /// A floor bump: a raised-cosine hump of `height` and radius `radius` centred at `at`; the base
 /// (and the board on it) rises as the robot's centre crosses it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -28,23 +33,43 @@ impl Bump {
         0.5 * self.height * (std::f64::consts::PI * v / self.radius).powi(2)
     }
 
+    /// ω²·max|x_rel| for a slow crossing: the base's acceleration A = h/2·(πv/R)² switches on
+    /// as a step where the robot's centre meets the bump, and a damped oscillator overshoots a
+    /// step by exp(−ζπ/√(1−ζ²)) of it (ζ = γ/2ω; none when critically damped or more).
+    pub fn slow_crossing_response(&self, v: f64, omega: f64, gamma: f64) -> f64 {
+        let zeta = gamma / (2.0 * omega);
+        let overshoot = if zeta < 1.0 {
+            (-zeta * std::f64::consts::PI / (1.0 - zeta * zeta).sqrt()).exp()
+        } else {
+            0.0
+        };
+        self.peak_accel(v) * (1.0 + overshoot)
+    }
+
     /// The shock response of a trap to crossing this bump at speed `v`: the bead as a damped
     /// oscillator (natural frequency `omega`, damping rate `gamma` = c/m) driven by the base's
     /// vertical acceleration; returns ω²·max|x_rel|, the quasi-static acceleration that would
     /// displace it as far. Near resonance this is many times the base's peak acceleration: a
-    /// levitated bead is lightly damped (Q ≈ 10).
+    /// levitated bead is lightly damped (Q ≈ 10). A crossing slower than
+    /// [`QUASI_STATIC_PERIODS`] trap periods is answered in closed form
+    /// ([`Bump::slow_crossing_response`]): the integration would take as long as the crossing,
+    /// without end for a near-zero speed.
     pub fn shock_response(&self, v: f64, omega: f64, gamma: f64) -> f64 {
-        if v.abs() < 1e-9 || omega <= 0.0 {
+        if !(v.is_finite() && omega.is_finite() && gamma.is_finite()) || v.abs() < 1e-9 || omega <= 0.0 {
             return 0.0;
         }
         let v = v.abs();
         let cross = 2.0 * self.radius / v;
         // The crossing and five free periods after it, at 100 steps per period or per crossing.
         let period = std::f64::consts::TAU / omega;
+        if cross > QUASI_STATIC_PERIODS * period {
+            return self.slow_crossing_response(v, omega, gamma);
+        }
         let dt = (period.min(cross) / 100.0).max(1e-5);
         let k = std::f64::consts::PI * v / self.radius;
         let (mut x, mut xd, mut peak) = (0.0f64, 0.0f64, 0.0f64);
-        let steps = ((cross + 5.0 * period) / dt).ceil() as usize;
+        // Bounded whatever the trap: a period of seconds would otherwise ask for millions.
+        let steps = (((cross + 5.0 * period) / dt).ceil() as usize).min(200_000);
         let base_acc = |t: f64| {
             if t < cross {
                 -0.5 * self.height * k * k * (k * t - std::f64::consts::PI).cos()
@@ -106,4 +131,29 @@ impl Default for Vibration {
 pub struct Floor {
     pub bumps: Vec<Bump>,
     pub vibration: Vibration,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Just faster than the switch, the integrated response equals the closed form for light,
+    /// moderate and critical damping; slower crossings (a crawl, a bump of a kilometre) take
+    /// the closed form and end at once.
+    #[test]
+    fn a_slow_crossing_is_the_step_response_and_a_crawl_ends() {
+        let bump = Bump { at: [0.0, 0.0], height: 0.002, radius: 0.03 };
+        let omega = std::f64::consts::TAU * 10.0;
+        for gamma in [omega / 10.0, omega, 2.0 * omega] {
+            let cross = 0.99 * QUASI_STATIC_PERIODS * std::f64::consts::TAU / omega;
+            let v = 2.0 * bump.radius / cross;
+            let integrated = bump.shock_response(v, omega, gamma);
+            let closed = bump.slow_crossing_response(v, omega, gamma);
+            assert!((integrated / closed - 1.0).abs() < 0.03, "{integrated} vs {closed}");
+        }
+        let huge = Bump { radius: 1e6, ..bump };
+        let g = omega / 10.0;
+        assert_eq!(huge.shock_response(0.22, omega, g), huge.slow_crossing_response(0.22, omega, g));
+        assert_eq!(bump.shock_response(2e-9, omega, g), bump.slow_crossing_response(2e-9, omega, g));
+    }
 }

@@ -120,14 +120,27 @@ impl ModelArgs {
     }
 }
 
+/// Farthest a field point may be from the board (m): the floor is 4 m × 3 m.
+const MAX_POINT_M: f64 = 10.0;
+
+/// Most points one command evaluates or solves for.
+const MAX_POINTS: usize = 1024;
+
+fn parse_points(points: &[String]) -> Result<Vec<[f64; 3]>> {
+    if points.len() > MAX_POINTS {
+        bail!("{} points: expected at most {MAX_POINTS}", points.len());
+    }
+    points.iter().map(|s| parse_point(s)).collect()
+}
+
 fn parse_point(s: &str) -> Result<[f64; 3]> {
     let v: Vec<f64> = s
         .split(',')
         .map(|t| t.trim().parse::<f64>())
         .collect::<std::result::Result<_, _>>()
         .with_context(|| format!("point `{s}`: expected x,y,z in metres"))?;
-    if v.len() != 3 || !v.iter().all(|x| x.is_finite()) {
-        bail!("point `{s}`: expected three finite numbers x,y,z (m)");
+    if v.len() != 3 || !v.iter().all(|x| x.is_finite() && x.abs() <= MAX_POINT_M) {
+        bail!("point `{s}`: expected three numbers x,y,z within ±{MAX_POINT_M} m of the board");
     }
     Ok([v[0], v[1], v[2]])
 }
@@ -181,10 +194,7 @@ pub fn run_field(a: &FieldArgs) -> Result<()> {
     let pts: Vec<[f64; 3]> = if a.points.is_empty() {
         vec![focus]
     } else {
-        a.points
-            .iter()
-            .map(|s| parse_point(s))
-            .collect::<Result<_>>()?
+        parse_points(&a.points)?
     };
     let d = trap.field.derivs_batch(&pts)?;
     let rows: Vec<Value> = pts
@@ -420,15 +430,15 @@ pub fn run_trap(a: &TrapArgs) -> Result<()> {
 pub struct SolveArgs {
     #[command(flatten)]
     pub model: ModelArgs,
-    /// Target point x,y,z (m); repeat for several
-    #[arg(long = "point", required = true, allow_hyphen_values = true)]
+    /// Target point x,y,z (m); repeat for several (at most 1024)
+    #[arg(long = "point", required = true, allow_hyphen_values = true, num_args = 1)]
     pub points: Vec<String>,
-    /// Target |p| in Pa: one for all points, or one per point
-    #[arg(long = "amplitude", default_value = "1000")]
+    /// Target |p| in Pa (0 to 100000): one for all points, or one per point
+    #[arg(long = "amplitude", default_value = "1000", value_parser = number_in(0.0, 1e5, "Pa"))]
     pub amplitudes: Vec<f64>,
-    /// GS-PAT iterations
-    #[arg(long, default_value_t = 20)]
-    pub iterations: usize,
+    /// GS-PAT iterations (1 to 10000)
+    #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u16).range(1..=10_000))]
+    pub iterations: u16,
     /// phase-only or amplitude
     #[arg(long, default_value = "phase-only")]
     pub mode: String,
@@ -444,11 +454,7 @@ pub struct SolveArgs {
 pub fn run_solve(a: &SolveArgs) -> Result<()> {
     let board = a.model.board()?;
     let m = a.model.acoustic()?;
-    let pts: Vec<[f64; 3]> = a
-        .points
-        .iter()
-        .map(|s| parse_point(s))
-        .collect::<Result<_>>()?;
+    let pts = parse_points(&a.points)?;
     let targets: Vec<f64> = match a.amplitudes.len() {
         1 => vec![a.amplitudes[0]; pts.len()],
         n if n == pts.len() => a.amplitudes.clone(),
@@ -463,7 +469,7 @@ pub fn run_solve(a: &SolveArgs) -> Result<()> {
         o => bail!("--mode `{o}`: expected phase-only or amplitude"),
     };
     let opts = GsPatOptions {
-        iterations: a.iterations,
+        iterations: usize::from(a.iterations),
         mode,
         weighted: a.weighted,
     };

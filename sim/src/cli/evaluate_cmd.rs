@@ -195,8 +195,7 @@ pub fn run(args: &EvaluateArgs) -> Result<()> {
         args.files.clone()
     };
     if let Some(dir) = &args.out {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("creating output folder {}", dir.display()))?;
+        super::run_cmd::prepare_out(dir, "--out")?;
     }
     let rows = files
         .iter()

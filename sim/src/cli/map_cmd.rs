@@ -17,8 +17,8 @@ pub struct MapArgs {
     #[arg(long, value_name = "CSV")]
     pub telemetry: Option<PathBuf>,
     /// Characters per cell horizontally (2 looks square in most terminals)
-    #[arg(long, default_value_t = 2)]
-    pub width: usize,
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u8).range(1..=8))]
+    pub width: u8,
     /// Subdivisions per 10 cm cell (finer drawing of paths)
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=4))]
     pub zoom: u8,
@@ -98,7 +98,7 @@ pub fn run(args: &MapArgs) -> Result<()> {
     for r in (0..rows).rev() {
         let line: String = canvas[r]
             .iter()
-            .map(|&ch| ch.to_string().repeat(args.width.max(1)))
+            .map(|&ch| ch.to_string().repeat(usize::from(args.width)))
             .collect();
         let _ = writeln!(out, "{line}");
     }

@@ -2,7 +2,7 @@
 
 use crate::mapper::FloorMap;
 use crate::scenario::Scenario;
-use crate::telemetry_logger::{Both, RunFiles};
+use crate::telemetry_logger::RunFiles;
 use crate::twin::{RunObserver, RunOptions, RunOutput, RunSummary, Twin};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -14,14 +14,17 @@ use std::path::{Path, PathBuf};
 pub struct RunArgs {
     /// Scenario file (TOML), e.g. scenarios/london-liverpool-edinburgh.toml
     pub file: PathBuf,
-    /// Write telemetry.csv, events.csv and summary.json here (created if missing)
+    /// Write telemetry.csv and events.csv here as the run goes (whole rows at least every
+    /// second, so a run cut short keeps them), then summary.json and run.png; with --trials, a
+    /// seed-S folder per trial, trials.jsonl (a line per trial as it ends) and trials.json.
+    /// Checked before the run; created if missing
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Print one JSON object instead of the human summary
     #[arg(long)]
     pub json: bool,
-    /// Repeat with seeds seed, seed+1, …, seed+N−1 (in parallel) and report rates; Rerun
-    /// (--rrd, --rerun…) records the first trial only
+    /// Repeat with seeds seed, seed+1, …, seed+N−1 (in parallel; N at most 100000) and report
+    /// rates; Rerun (--rrd, --rerun…) records the first trial only
     #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=100_000))]
     pub trials: u64,
     /// Override the scenario's seed
@@ -94,6 +97,7 @@ pub fn run_recorded(
     progress: impl FnMut(f64, f64),
 ) -> Result<RunOutput> {
     use crate::rerun_log::{RerunLogger, RerunObserver};
+    use crate::telemetry_logger::Both;
     let sc = twin.scenario();
     let mut logger = RerunLogger::open(sinks, &format!("{} (seed {seed})", sc.name))?;
     logger.log_static_map(
@@ -134,11 +138,31 @@ fn run_one(
     Ok(twin.run_observed(seed, NOTHING_KEPT, files, progress)?)
 }
 
-/// Makes `dir` (an output folder) and checks that it can be written, before any run.
-pub fn prepare_out(dir: &Path, flag: &str) -> Result<()> {
+/// Checks, creating nothing, that `dir` is a folder this process can write in, or one it can
+/// create: so that a long planning step is not followed by a refusal.
+pub fn check_out(dir: &Path, flag: &str) -> Result<()> {
     if dir.exists() && !dir.is_dir() {
         anyhow::bail!("{flag} {}: exists and is not a folder", dir.display());
     }
+    let dot = Path::new(".");
+    let nearest = dir
+        .ancestors()
+        .map(|a| if a.as_os_str().is_empty() { dot } else { a })
+        .find(|a| a.exists())
+        .unwrap_or(dot);
+    if !nearest.is_dir() {
+        let why = format!("{} is not a folder", nearest.display());
+        anyhow::bail!("{flag} {}: cannot create the folder: {why}", dir.display());
+    }
+    let probe = nearest.join(format!(".acoustobots-write-check-{}", std::process::id()));
+    std::fs::write(&probe, b"")
+        .and_then(|()| std::fs::remove_file(&probe))
+        .with_context(|| format!("{flag} {}: cannot write in {}", dir.display(), nearest.display()))
+}
+
+/// Makes `dir` (an output folder) and checks that it can be written, before any run.
+pub fn prepare_out(dir: &Path, flag: &str) -> Result<()> {
+    check_out(dir, flag)?;
     std::fs::create_dir_all(dir)
         .with_context(|| format!("{flag} {}: cannot create the folder", dir.display()))?;
     let probe = dir.join(".acoustobots-write-check");
@@ -509,7 +533,14 @@ pub fn run(args: &RunArgs) -> Result<()> {
             u64::MAX
         );
     }
-    // Planned first (a scenario that cannot run leaves nothing behind), checked before the run.
+    // Checked before planning (which can take seconds), created after it (a scenario that
+    // cannot be planned leaves nothing behind).
+    if let Some(dir) = &args.out {
+        check_out(dir, "--out")?;
+    }
+    if let Some(parent) = args.rrd.as_deref().and_then(Path::parent) {
+        check_out(parent, "--rrd")?;
+    }
     let twin = Twin::new(scenario, &map)?;
     if let Some(dir) = &args.out {
         prepare_out(dir, "--out")?;
@@ -579,4 +610,30 @@ fn run_trials(twin: &Twin, map: &FloorMap, args: &RunArgs, seed: u64) -> Result<
     println!("  mean sim time       {} s", num(set.mean_sim_time, 1));
     println!("  mean real-time      {}×", num(set.mean_real_time_factor, 0));
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_that_cannot_be_computed_say_so_and_no_zero_is_negative() {
+        assert_eq!(num(f64::NAN, 2), "n/a");
+        assert_eq!(num(f64::INFINITY, 0), "n/a");
+        assert_eq!(num(-0.0, 2), "0.00");
+        assert_eq!(num(-0.004, 2), "0.00");
+        assert_eq!(num(-0.006, 2), "-0.01");
+        assert_eq!(num(12.345, 1), "12.3");
+    }
+
+    #[test]
+    fn json_loses_its_negative_zeros_and_nothing_else() {
+        let v = serde_json::json!({"a": -0.0, "b": [-0.0, -0.05, 0.0, -1e-3], "s": "-0.0 stays", "c": -0});
+        let text = clean_json(&v, false).unwrap();
+        let back: serde_json::Value = serde_json::from_str(&text).unwrap();
+        assert_eq!(back["a"].to_string(), "0.0");
+        assert_eq!(back["b"].to_string(), "[0.0,-0.05,0.0,-0.001]");
+        assert_eq!(back["s"], "-0.0 stays");
+        assert_eq!(without_negative_zero("[-0e0,\"\\\"-0\",-0]"), "[0.0,\"\\\"-0\",0.0]");
+    }
 }

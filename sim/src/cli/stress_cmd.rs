@@ -100,7 +100,23 @@ pub fn run(args: &StressArgs) -> Result<()> {
         pb
     };
     let started = std::time::Instant::now();
-    let results = sweep.run(|| pb.inc(1))?;
+    // Each finished cell goes to cells.partial.csv at once: a sweep cut short keeps them.
+    let partial = match &args.out {
+        Some(dir) => Some(std::sync::Mutex::new(PartialCells::create(&sweep, dir)?)),
+        None => None,
+    };
+    let results = sweep.run(|r| {
+        if let Some(p) = &partial {
+            if let Ok(mut p) = p.lock() {
+                p.push(&sweep, r);
+            }
+        }
+        pb.inc(1)
+    })?;
+    if let Some(p) = partial {
+        let p = p.into_inner().map_err(|_| anyhow::anyhow!("a cell failed while writing"))?;
+        p.finish()?;
+    }
     let wall = started.elapsed().as_secs_f64();
     pb.finish_and_clear();
     let envelope = sweep.envelope(&results);
@@ -112,6 +128,7 @@ pub fn run(args: &StressArgs) -> Result<()> {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("creating output folder {}", dir.display()))?;
         sweep.write_csv(&dir.join("cells.csv"), &results)?;
+        std::fs::remove_file(dir.join("cells.partial.csv"))?;
         survival_map(&dir.join("survival.png"), &sweep.survival_grid(&results))?;
         if let Some(w) = worst {
             write_trace(&sweep, w, &dir.join("worst.png"))?;
@@ -221,4 +238,43 @@ fn write_trace(sweep: &Sweep, w: &CellResult, path: &std::path::Path) -> Result<
     };
     time_trace(path, &trace)?;
     Ok(())
+}
+
+/// cells.partial.csv: every cell as it finishes (in the order they finish), flushed at once;
+/// removed once cells.csv (in cell order) is written.
+struct PartialCells {
+    path: PathBuf,
+    writer: csv::Writer<std::fs::File>,
+    error: Option<csv::Error>,
+}
+
+impl PartialCells {
+    fn create(sweep: &Sweep, dir: &std::path::Path) -> Result<Self> {
+        let path = dir.join("cells.partial.csv");
+        let mut writer = csv::Writer::from_path(&path)
+            .with_context(|| format!("creating {}", path.display()))?;
+        writer.write_record(sweep.csv_header())?;
+        writer.flush()?;
+        Ok(Self {
+            path,
+            writer,
+            error: None,
+        })
+    }
+
+    fn push(&mut self, sweep: &Sweep, r: &CellResult) {
+        let written = self.writer.write_record(sweep.csv_record(r));
+        let flushed = written.and_then(|()| Ok(self.writer.flush()?));
+        if let (Err(e), None) = (flushed, &self.error) {
+            self.error = Some(e);
+        }
+    }
+
+    /// Reports a write that failed during the sweep.
+    fn finish(self) -> Result<()> {
+        if let Some(e) = self.error {
+            return Err(e).with_context(|| format!("writing {}", self.path.display()));
+        }
+        Ok(())
+    }
 }
