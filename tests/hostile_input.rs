@@ -2,9 +2,12 @@
 //! aborted, hung, ran silently wrong or failed without saying where now exits with status 2
 //! and one line naming the file, the line and the key (or the flag) and what was expected.
 
-use std::path::{Path, PathBuf};
+#[path = "common/mod.rs"]
+mod common;
+use common::TempDir;
+
+use std::path::Path;
 use std::process::Command;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// A short route scenario; each case appends to it or replaces one of its lines.
 const BASE: &str = r#"name = "hostile"
@@ -35,31 +38,10 @@ start = "London"
 enabled = false
 "#;
 
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new() -> Self {
-        static N: AtomicUsize = AtomicUsize::new(0);
-        let p = std::env::temp_dir().join(format!(
-            "acoustobots-hostile-{}-{}",
-            std::process::id(),
-            N.fetch_add(1, Ordering::Relaxed)
-        ));
-        std::fs::create_dir_all(&p).expect("create temp dir");
-        Self(p)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
 /// Writes `files` into a fresh folder, runs `acoustobots ARGS` there and checks it was refused:
 /// exit status 2, one `error:` line, no panic, nothing on stdout. Returns stderr.
 fn refused(files: &[(&str, &str)], args: &[&str]) -> String {
-    let dir = TempDir::new();
+    let dir = TempDir::new("hostile");
     for (name, text) in files {
         std::fs::write(dir.0.join(name), text).expect("write input");
     }
@@ -194,6 +176,13 @@ fn settings_that_would_never_end_are_refused_with_their_bound() {
     assert!(e.contains("`axes[0].values`") && e.contains("floor.bumps[0].radius"), "{e}");
     let e = refused(&[], &["trap", "--grid", "300", "--table"]);
     assert!(e.contains("1..=32"), "{e}");
+    // Counts: robots, waypoints.
+    let many: String = (0..101).map(|k| format!("[[robots]]\nid = \"r{k}\"\nstart = \"London\"\nroute = [\"Leeds\"]\n")).collect();
+    let t = format!("{}{many}", BASE.split("[[robots]]").next().unwrap_or(BASE));
+    scenario_refused(&t, "[[robots]]", "robots", &["101 [[robots]] entries: expected 1 to 100"]);
+    let long = vec!["\"Leeds\""; 1001].join(", ");
+    let t = BASE.replace("route = [\"Liverpool\"]", &format!("route = [{long}]"));
+    scenario_refused(&t, "route", "robots[0].route", &["1001 entries: expected at most 1000"]);
 }
 
 // ---- what ran silently wrong ----
@@ -219,7 +208,7 @@ fn supervisor_settings_that_switch_safety_off_are_refused() {
 /// A limit within range but below what the traps need is run as asked, and said so up front.
 #[test]
 fn a_pressure_limit_below_the_traps_needs_is_said_before_the_bead_drops() {
-    let dir = TempDir::new();
+    let dir = TempDir::new("hostile");
     let t = with("[supervisor]\npressure_limit = 100.0");
     std::fs::write(dir.0.join("low.toml"), &t).expect("write");
     let o = Command::new(env!("CARGO_BIN_EXE_acoustobots"))
@@ -406,7 +395,7 @@ fn summaries_never_show_nan_infinities_or_negative_zero() {
     // One base step, a coverage run that ends long before its budget, a trial set.
     let one_step = STRESS_BASE.replace("duration = 1.0", "duration = 0.01");
     let coverage = COVERAGE.replace("duration = 60.0", "duration = 1.0");
-    let dir = TempDir::new();
+    let dir = TempDir::new("hostile");
     std::fs::write(dir.0.join("one.toml"), &one_step).expect("write");
     std::fs::write(dir.0.join("cov.toml"), &coverage).expect("write");
     for args in [

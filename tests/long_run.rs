@@ -3,7 +3,11 @@
 //! test watches a real `acoustobots` process (its own test binary, so that no other test's
 //! processes share the measurements).
 
-use std::path::{Path, PathBuf};
+#[path = "common/mod.rs"]
+mod common;
+use common::TempDir;
+
+use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -23,23 +27,6 @@ script = [[0.0, 0.05, 0.3]]
 enabled = {levitation}
 "#
     )
-}
-
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(tag: &str) -> Self {
-        let p = std::env::temp_dir().join(format!("acoustobots-long-{tag}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&p);
-        std::fs::create_dir_all(&p).expect("create temp dir");
-        Self(p)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
 }
 
 fn spawn(dir: &Path, args: &[&str]) -> Child {
@@ -82,7 +69,7 @@ fn whole_lines(path: &Path) -> Vec<String> {
 
 #[test]
 fn a_killed_run_leaves_its_telemetry_up_to_the_kill() {
-    let dir = TempDir::new("kill");
+    let dir = TempDir::new("long-kill");
     std::fs::write(dir.0.join("long.toml"), circles(1e5, true)).expect("write");
     let mut child = spawn(&dir.0, &["run", "long.toml", "--out", "out", "-q"]);
     let telemetry = dir.0.join("out/telemetry.csv");
@@ -114,7 +101,7 @@ fn a_killed_run_leaves_its_telemetry_up_to_the_kill() {
 
 #[test]
 fn memory_of_a_ten_thousand_second_run_stays_flat() {
-    let dir = TempDir::new("memory");
+    let dir = TempDir::new("long-memory");
     std::fs::write(dir.0.join("long.toml"), circles(1e4, false)).expect("write");
     let child = spawn(&dir.0, &["run", "long.toml", "--out", "out", "-q"]);
     let (status, peak) = watch(child);
@@ -127,7 +114,7 @@ fn memory_of_a_ten_thousand_second_run_stays_flat() {
 
 #[test]
 fn memory_of_many_trials_stays_flat_and_each_summary_is_on_disk_as_it_ends() {
-    let dir = TempDir::new("trials");
+    let dir = TempDir::new("long-trials");
     std::fs::write(dir.0.join("short.toml"), circles(5.0, false)).expect("write");
     let args = ["run", "short.toml", "--trials", "400", "--out", "out", "-q", "--json"];
     let (status, peak) = watch(spawn(&dir.0, &args));

@@ -2,12 +2,15 @@
 //! telemetry, robot–robot and robot–coast contacts, and determinism. Every run goes through the
 //! binary; telemetry is read back from the files it writes with `read_csv`.
 
+#[path = "common/mod.rs"]
+mod common;
+use common::TempDir;
+
 use serde_json::Value;
 use sim::scenario::{point_clearance, Scenario};
 use sim::telemetry_logger::{read_csv, EventRecord as Event, TelemetryRow};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 const ROUTE: &str = "scenarios/london-liverpool-edinburgh.toml";
 
@@ -27,34 +30,6 @@ const EPS: f64 = 1e-6;
 
 fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-/// A fresh folder under the system temp dir, removed when dropped.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(tag: &str) -> Self {
-        static N: AtomicUsize = AtomicUsize::new(0);
-        let nanos = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_nanos());
-        let p = std::env::temp_dir().join(format!(
-            "acoustobots-test-{tag}-{}-{}-{nanos}",
-            std::process::id(),
-            N.fetch_add(1, Ordering::Relaxed)
-        ));
-        std::fs::create_dir_all(&p).expect("create temp dir");
-        Self(p)
-    }
-    fn path(&self) -> &Path {
-        &self.0
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
 }
 
 fn acoustobots(args: &[&str], envs: &[(&str, &str)]) -> Output {

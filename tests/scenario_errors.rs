@@ -2,12 +2,15 @@
 //! message naming the file, the line and the field and saying what was expected; the library
 //! (`Scenario::from_str`, `Twin::new`) returns the same errors typed.
 
+#[path = "common/mod.rs"]
+mod common;
+use common::TempDir;
+
 use sim::planner::PlanError;
 use sim::scenario::{Scenario, ScenarioError};
 use sim::twin::{Twin, TwinError};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// A valid route scenario; the cases below change one line (numbered in the comments).
 const BASE: &str = r#"name = "bad"
@@ -31,35 +34,11 @@ fn replace_line(n: usize, with: &str) -> String {
     lines.join("\n") + "\n"
 }
 
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new() -> Self {
-        static N: AtomicUsize = AtomicUsize::new(0);
-        let nanos = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_nanos());
-        let p = std::env::temp_dir().join(format!(
-            "acoustobots-errors-{}-{}-{nanos}",
-            std::process::id(),
-            N.fetch_add(1, Ordering::Relaxed)
-        ));
-        std::fs::create_dir_all(&p).expect("create temp dir");
-        Self(p)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
 /// Runs `acoustobots run` on `text` written to a file; returns (file path, stderr) after
 /// checking it was refused with exit code 2, printed nothing on stdout, wrote no output folder
 /// and did not panic.
 fn refused(text: &str) -> (String, String) {
-    let dir = TempDir::new();
+    let dir = TempDir::new("errors");
     let file = dir.0.join("bad.toml");
     std::fs::write(&file, text).unwrap();
     refused_path(&file, &dir)
@@ -319,7 +298,7 @@ fn a_waffle_route_to_edinburgh_is_refused_by_the_planner_as_too_narrow() {
 
 #[test]
 fn a_missing_file_is_named() {
-    let dir = TempDir::new();
+    let dir = TempDir::new("errors");
     let file = dir.0.join("no-such-scenario.toml");
     let (name, err) = refused_path(&file, &dir);
     assert!(err.contains(&name), "{err}");

@@ -63,62 +63,28 @@ proptest! {
     })]
 
     #[test]
-    fn mutated_scenarios_give_errors_never_panics(
-        which in 0..4usize,
-        muts in prop::collection::vec(mutation(), 1..6),
-    ) {
-        let text = apply(&bases()[which], &muts);
+    fn mutated_scenarios_give_errors_never_panics(text in mutated_scenarios()) {
         exercise(&text);
     }
 
-    /// Only number replacements: the file stays valid TOML, so the checks after parsing (and
-    /// the run) see the extreme values.
     #[test]
-    fn extreme_numbers_give_errors_never_panics(
-        which in 0..4usize,
-        picks in prop::collection::vec((any::<usize>(), 0..EXTREMES.len()), 1..5),
-    ) {
-        let muts: Vec<Mutation> = picks.into_iter().map(|(i, x)| Mutation::ReplaceNumber(i, x)).collect();
-        let text = apply(&bases()[which], &muts);
+    fn extreme_numbers_give_errors_never_panics(text in extreme_numbers()) {
         exercise(&text);
     }
 
-    /// Only whole inserted lines: valid-looking keys in odd places and odd combinations.
     #[test]
-    fn inserted_lines_give_errors_never_panics(
-        which in 0..4usize,
-        picks in prop::collection::vec((any::<usize>(), 0..SNIPPETS.len()), 1..5),
-    ) {
-        let muts: Vec<Mutation> = picks.into_iter().map(|(i, s)| Mutation::InsertLine(i, s)).collect();
-        let text = apply(&bases()[which], &muts);
-        exercise(&text);
-    }
-}
-
-proptest! {
-    #![proptest_config(ProptestConfig {
-        cases: cases(),
-        max_shrink_iters: 2000,
-        ..ProptestConfig::default()
-    })]
-
-    /// Every numeric key of the range table, in every base, set to extreme values.
-    #[test]
-    fn every_key_at_extreme_values_gives_errors_never_panics(
-        which in 0..4usize,
-        picks in prop::collection::vec(key_setting(), 1..4),
-    ) {
-        let text = set_keys(&bases()[which], &picks);
+    fn inserted_lines_give_errors_never_panics(text in inserted_lines()) {
         exercise(&text);
     }
 
-    /// Sweep files, mutated like scenarios: loading them and building every cell's scenario.
     #[test]
-    fn mutated_sweeps_give_errors_never_panics(
-        which in 0..4usize,
-        muts in prop::collection::vec(mutation(), 1..6),
-    ) {
-        let text = apply(&sweep_bases()[which], &muts);
+    fn every_key_at_extreme_values_gives_errors_never_panics(text in every_key_extremes()) {
+        exercise(&text);
+    }
+
+    /// Loading mutated sweeps and building their cells' scenarios.
+    #[test]
+    fn mutated_sweeps_give_errors_never_panics(text in mutated_sweeps()) {
         exercise_sweep(&text);
     }
 }

@@ -18,48 +18,15 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-/// One kind of case: a name and a generator of case texts (`true`: a sweep file).
-type Kind = (&'static str, fn(&mut TestRunner) -> (String, bool));
-
-fn mutated(r: &mut TestRunner) -> (String, bool) {
-    let (w, m) = draw(r, (0..bases().len(), prop::collection::vec(mutation(), 1..6)));
-    (apply(&bases()[w], &m), false)
-}
-
-fn extreme_numbers(r: &mut TestRunner) -> (String, bool) {
-    let picks = prop::collection::vec((any::<usize>(), 0..EXTREMES.len()), 1..5);
-    let (w, p) = draw(r, (0..bases().len(), picks));
-    let muts: Vec<Mutation> = p.into_iter().map(|(i, x)| Mutation::ReplaceNumber(i, x)).collect();
-    (apply(&bases()[w], &muts), false)
-}
-
-fn inserted_lines(r: &mut TestRunner) -> (String, bool) {
-    let picks = prop::collection::vec((any::<usize>(), 0..SNIPPETS.len()), 1..5);
-    let (w, p) = draw(r, (0..bases().len(), picks));
-    let muts: Vec<Mutation> = p.into_iter().map(|(i, s)| Mutation::InsertLine(i, s)).collect();
-    (apply(&bases()[w], &muts), false)
-}
-
-fn every_key(r: &mut TestRunner) -> (String, bool) {
-    let (w, p) = draw(r, (0..bases().len(), prop::collection::vec(key_setting(), 1..4)));
-    (set_keys(&bases()[w], &p), false)
-}
-
-fn sweeps(r: &mut TestRunner) -> (String, bool) {
-    let (w, m) = draw(r, (0..sweep_bases().len(), prop::collection::vec(mutation(), 1..6)));
-    (apply(&sweep_bases()[w], &m), true)
-}
-
-fn draw<S: Strategy>(r: &mut TestRunner, s: S) -> S::Value {
-    s.new_tree(r).expect("a case").current()
-}
+/// One kind of case: a name, its strategy and whether its cases are sweep files.
+type Kind = (&'static str, fn() -> BoxedStrategy<String>, bool);
 
 const KINDS: [Kind; 5] = [
-    ("mutated scenarios", mutated),
-    ("extreme numbers", extreme_numbers),
-    ("inserted lines", inserted_lines),
-    ("every key at extremes", every_key),
-    ("mutated sweeps", sweeps),
+    ("mutated scenarios", || mutated_scenarios().boxed(), false),
+    ("extreme numbers", || extreme_numbers().boxed(), false),
+    ("inserted lines", || inserted_lines().boxed(), false),
+    ("every key at extremes", || every_key_extremes().boxed(), false),
+    ("mutated sweeps", || mutated_sweeps().boxed(), true),
 ];
 
 /// A case running longer than this is a hang: the bench prints it and fails.
@@ -74,15 +41,16 @@ fn run(kind: &Kind, n: usize, seed: u64, current: &Current) -> (BTreeMap<&'stati
     bytes[..8].copy_from_slice(&seed.to_le_bytes());
     let rng = TestRng::from_seed(RngAlgorithm::ChaCha, &bytes);
     let mut runner = TestRunner::new_with_rng(Config::default(), rng);
+    let strategy = (kind.1)();
     let mut stages = BTreeMap::new();
     let mut panics = 0;
     for _ in 0..n {
-        let (text, sweep) = (kind.1)(&mut runner);
+        let text = strategy.new_tree(&mut runner).expect("a case").current();
         if let Ok(mut c) = current.lock() {
             *c = (Instant::now(), text.clone());
         }
         let outcome = catch_unwind(AssertUnwindSafe(|| {
-            if sweep {
+            if kind.2 {
                 exercise_sweep(&text)
             } else {
                 exercise(&text)

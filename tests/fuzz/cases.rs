@@ -417,3 +417,40 @@ pub fn exercise_sweep(text: &str) -> &'static str {
     }
     stage
 }
+
+/// The five kinds of case, as strategies that the tests and the bench draw from alike.
+pub fn mutated_scenarios() -> impl Strategy<Value = String> {
+    (0..bases().len(), prop::collection::vec(mutation(), 1..6))
+        .prop_map(|(w, m)| apply(&bases()[w], &m))
+}
+
+/// Only number replacements: the file stays valid TOML, so the checks after parsing (and the
+/// run) see the extreme values.
+pub fn extreme_numbers() -> impl Strategy<Value = String> {
+    let picks = prop::collection::vec((any::<usize>(), 0..EXTREMES.len()), 1..5);
+    (0..bases().len(), picks).prop_map(|(w, p)| {
+        let muts: Vec<Mutation> = p.into_iter().map(|(i, x)| Mutation::ReplaceNumber(i, x)).collect();
+        apply(&bases()[w], &muts)
+    })
+}
+
+/// Only whole inserted lines: valid-looking keys in odd places and odd combinations.
+pub fn inserted_lines() -> impl Strategy<Value = String> {
+    let picks = prop::collection::vec((any::<usize>(), 0..SNIPPETS.len()), 1..5);
+    (0..bases().len(), picks).prop_map(|(w, p)| {
+        let muts: Vec<Mutation> = p.into_iter().map(|(i, s)| Mutation::InsertLine(i, s)).collect();
+        apply(&bases()[w], &muts)
+    })
+}
+
+/// Every numeric key of the range table, in every base, set to extreme values.
+pub fn every_key_extremes() -> impl Strategy<Value = String> {
+    (0..bases().len(), prop::collection::vec(key_setting(), 1..4))
+        .prop_map(|(w, p)| set_keys(&bases()[w], &p))
+}
+
+/// Sweep files, mutated like scenarios.
+pub fn mutated_sweeps() -> impl Strategy<Value = String> {
+    (0..sweep_bases().len(), prop::collection::vec(mutation(), 1..6))
+        .prop_map(|(w, m)| apply(&sweep_bases()[w], &m))
+}

@@ -16,6 +16,11 @@ use world::mapper::{FloorMap, OccupancyGrid};
 /// Largest scenario, sweep or board file read (bytes): hand-written files are a few kB.
 pub const MAX_FILE_BYTES: u64 = 4 << 20;
 
+/// Most robots, route waypoints per robot and script commands per robot a scenario may hold.
+pub const MAX_ROBOTS: usize = 100;
+pub const MAX_ROUTE: usize = 1000;
+pub const MAX_SCRIPT: usize = 100_000;
+
 impl Scenario {
     /// Reads, parses and resolves a scenario file against its map.
     pub fn load(path: &Path) -> Result<(Scenario, FloorMap), ScenarioError> {
@@ -178,11 +183,12 @@ fn resolve_robots(
     map: &FloorMap,
     notes: &mut Vec<String>,
 ) -> Result<Vec<RobotSpec>, ScenarioError> {
-    if sf.robots.get_ref().is_empty() {
+    let n = sf.robots.get_ref().len();
+    if !(1..=MAX_ROBOTS).contains(&n) {
         return Err(cx.err(
             sf.robots.span(),
             "robots",
-            "expected at least one [[robots]] entry",
+            format!("{n} [[robots]] entries: expected 1 to {MAX_ROBOTS}"),
         ));
     }
     let mut robots: Vec<RobotSpec> = Vec::new();
@@ -227,6 +233,15 @@ fn resolve_robot(
         .and_then(|p| p.with(&r.overrides))
         .map_err(|e| cx.err(r.profile.span(), f("profile"), e.to_string()))?;
     let (start, start_name) = resolve_start(cx, map, r, i, &profile, margin, &id, notes)?;
+    if r.route.len() > MAX_ROUTE || r.script.get_ref().len() > MAX_SCRIPT {
+        let (key, n, max) = if r.route.len() > MAX_ROUTE {
+            ("route", r.route.len(), MAX_ROUTE)
+        } else {
+            ("script", r.script.get_ref().len(), MAX_SCRIPT)
+        };
+        let msg = format!("{n} entries: expected at most {max}");
+        return Err(cx.at(&format!("robots.{i}.{key}"), msg));
+    }
     let mut route = Vec::new();
     for w in &r.route {
         let (name, pos) = city(cx, map, w, &f("route"))?;

@@ -5,7 +5,6 @@ use super::run_cmd::num;
 use crate::figure::{survival_map, time_trace, Trace};
 use crate::stress::{CellResult, Sweep};
 use anyhow::{Context, Result};
-use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 use std::path::PathBuf;
 
@@ -86,19 +85,7 @@ pub fn run(args: &StressArgs) -> Result<()> {
         crate::cli::run_cmd::prepare_file(rrd, "--rrd")?;
     }
     let n = sweep.cells().len() as u64;
-    let pb = if args.quiet || args.json {
-        ProgressBar::hidden()
-    } else {
-        let pb = ProgressBar::new(n);
-        pb.set_style(
-            ProgressStyle::with_template(
-                "cells [{bar:30}] {pos}/{len} {elapsed_precise} eta {eta}",
-            )
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-        );
-        pb
-    };
+    let pb = super::run_cmd::bar(n, args.quiet || args.json, "cells");
     let started = std::time::Instant::now();
     // Each finished cell goes to cells.partial.csv at once: a sweep cut short keeps them.
     let partial = match &args.out {
@@ -119,54 +106,65 @@ pub fn run(args: &StressArgs) -> Result<()> {
     }
     let wall = started.elapsed().as_secs_f64();
     pb.finish_and_clear();
-    let envelope = sweep.envelope(&results);
     let worst = sweep.worst(&results);
     if let (Some(rrd), Some(w)) = (&args.rrd, worst) {
         record_cell(&sweep, &w.cell, rrd)?;
     }
     if let Some(dir) = &args.out {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("creating output folder {}", dir.display()))?;
-        sweep.write_csv(&dir.join("cells.csv"), &results)?;
-        std::fs::remove_file(dir.join("cells.partial.csv"))?;
-        survival_map(&dir.join("survival.png"), &sweep.survival_grid(&results))?;
-        if let Some(w) = worst {
-            write_trace(&sweep, w, &dir.join("worst.png"))?;
-        }
+        write_outputs(&sweep, &results, dir)?;
     }
     if args.json {
-        let j = StressJson {
-            sweep: &sweep.name,
-            axes: sweep.axes.iter().map(|a| a.name.as_str()).collect(),
-            cells: results
-                .iter()
-                .map(|r| CellJson {
-                    cell: r.cell.index,
-                    values: sweep
-                        .axes
-                        .iter()
-                        .zip(&r.cell.at)
-                        .map(|(a, &k)| a.label(k))
-                        .collect(),
-                    seed: r.cell.seed,
-                    survived: r.survived,
-                    not_holdable: r.not_holdable,
-                    time_to_drop: r.time_to_drop,
-                    drop_cause: &r.drop_cause,
-                    max_dev_trap: r.max_dev_trap,
-                    max_dev_target: r.max_dev_target,
-                })
-                .collect(),
-            survived: results.iter().filter(|r| r.survived).count(),
-            envelope: envelope.clone(),
-            worst: worst.map(|w| w.cell.index),
-            wall_time: wall,
-            cells_per_second: results.len() as f64 / wall.max(1e-9),
-            threads: rayon::current_num_threads(),
-        };
+        let j = stress_json(&sweep, &results, wall);
         println!("{}", super::run_cmd::clean_json(&j, false)?);
-        return Ok(());
+    } else {
+        print_outcome(&sweep, &results, wall, args.out.as_deref());
     }
+    Ok(())
+}
+
+/// cells.csv (in cell order, replacing cells.partial.csv), survival.png and worst.png.
+fn write_outputs(sweep: &Sweep, results: &[CellResult], dir: &std::path::Path) -> Result<()> {
+    sweep.write_csv(&dir.join("cells.csv"), results)?;
+    std::fs::remove_file(dir.join("cells.partial.csv"))?;
+    survival_map(&dir.join("survival.png"), &sweep.survival_grid(results))?;
+    if let Some(w) = sweep.worst(results) {
+        write_trace(sweep, w, &dir.join("worst.png"))?;
+    }
+    Ok(())
+}
+
+fn stress_json<'a>(sweep: &'a Sweep, results: &'a [CellResult], wall: f64) -> StressJson<'a> {
+    let values = |r: &CellResult| {
+        let labels = sweep.axes.iter().zip(&r.cell.at).map(|(a, &k)| a.label(k));
+        labels.collect()
+    };
+    StressJson {
+        sweep: &sweep.name,
+        axes: sweep.axes.iter().map(|a| a.name.as_str()).collect(),
+        cells: results
+            .iter()
+            .map(|r| CellJson {
+                cell: r.cell.index,
+                values: values(r),
+                seed: r.cell.seed,
+                survived: r.survived,
+                not_holdable: r.not_holdable,
+                time_to_drop: r.time_to_drop,
+                drop_cause: &r.drop_cause,
+                max_dev_trap: r.max_dev_trap,
+                max_dev_target: r.max_dev_target,
+            })
+            .collect(),
+        survived: results.iter().filter(|r| r.survived).count(),
+        envelope: sweep.envelope(results),
+        worst: sweep.worst(results).map(|w| w.cell.index),
+        wall_time: wall,
+        cells_per_second: results.len() as f64 / wall.max(1e-9),
+        threads: rayon::current_num_threads(),
+    }
+}
+
+fn print_outcome(sweep: &Sweep, results: &[CellResult], wall: f64, out: Option<&std::path::Path>) {
     println!(
         "{} — {} cells ({} axes × {} seeds)",
         sweep.name,
@@ -175,17 +173,10 @@ pub fn run(args: &StressArgs) -> Result<()> {
         sweep.seeds.len()
     );
     let nh = results.iter().filter(|r| r.not_holdable).count();
-    let dropped = results
-        .iter()
-        .filter(|r| !r.survived && !r.not_holdable)
-        .count();
-    println!(
-        "  held {}, dropped {}, not holdable {}",
-        results.len() - dropped - nh,
-        dropped,
-        nh
-    );
-    if let Some(w) = worst {
+    let dropped = results.iter().filter(|r| !r.survived && !r.not_holdable).count();
+    let held = results.len() - dropped - nh;
+    println!("  held {held}, dropped {dropped}, not holdable {nh}");
+    if let Some(w) = sweep.worst(results) {
         println!(
             "  worst cell {} ({}, seed {}): {}",
             w.cell.index,
@@ -200,11 +191,10 @@ pub fn run(args: &StressArgs) -> Result<()> {
         num(results.len() as f64 / wall.max(1e-9), 2),
         rayon::current_num_threads()
     );
-    if let Some(dir) = &args.out {
+    if let Some(dir) = out {
         println!("  wrote {}", dir.display());
     }
-    println!("{envelope}");
-    Ok(())
+    println!("{}", sweep.envelope(results));
 }
 
 fn describe_outcome(r: &CellResult) -> String {

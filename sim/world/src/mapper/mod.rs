@@ -142,13 +142,19 @@ impl FloorMap {
     /// The UK map from the committed assets (embedded in the binary, so it works from any
     /// directory), with [`MapConfig::default`].
     pub fn uk() -> Result<FloorMap, MapError> {
-        Self::from_sources(
+        // Built once per process (rasterising the coast is the costly part), cloned after.
+        static UK: std::sync::OnceLock<FloorMap> = std::sync::OnceLock::new();
+        if let Some(m) = UK.get() {
+            return Ok(m.clone());
+        }
+        let m = Self::from_sources(
             UK_GEOJSON,
             "assets/uk.geojson",
             UK_CITIES_CSV,
             "assets/cities.csv",
             &MapConfig::default(),
-        )
+        )?;
+        Ok(UK.get_or_init(|| m).clone())
     }
 
     /// A map from a GeoJSON land file and a city table on disk.
