@@ -182,7 +182,7 @@ fn settings_that_would_never_end_are_refused_with_their_bound() {
     scenario_refused(&t, "[[robots]]", "robots", &["101 [[robots]] entries: expected 1 to 100"]);
     let long = vec!["\"Leeds\""; 1001].join(", ");
     let t = BASE.replace("route = [\"Liverpool\"]", &format!("route = [{long}]"));
-    scenario_refused(&t, "route", "robots[0].route", &["1001 entries: expected at most 1000"]);
+    scenario_refused(&t, "route = [", "robots[0].route", &["1001 entries: expected at most 1000"]);
 }
 
 // ---- what ran silently wrong ----

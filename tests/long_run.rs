@@ -136,3 +136,26 @@ fn memory_of_many_trials_stays_flat_and_each_summary_is_on_disk_as_it_ends() {
     // Held in memory, 400 trials' telemetry and summaries took about 340 MB.
     assert!(peak < 100 * 1024, "peak resident memory {peak} kB");
 }
+
+#[test]
+fn a_killed_trial_set_keeps_every_finished_trial() {
+    let dir = TempDir::new("long-trials-kill");
+    std::fs::write(dir.0.join("short.toml"), circles(5.0, false)).expect("write");
+    let args = ["run", "short.toml", "--trials", "100000", "--out", "out", "-q"];
+    let mut child = spawn(&dir.0, &args);
+    let spool = dir.0.join("out/trials.jsonl");
+    let started = Instant::now();
+    while std::fs::read_to_string(&spool).map_or(0, |t| t.lines().count()) < 50 {
+        assert!(started.elapsed() < Duration::from_secs(120), "no trial reached the disk");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    child.kill().expect("SIGKILL");
+    child.wait().expect("wait");
+    let lines = whole_lines(&spool);
+    assert!(lines.len() >= 50);
+    for l in &lines {
+        let s: sim::twin::RunSummary = serde_json::from_str(l).expect("a whole trial summary");
+        assert!(dir.0.join(format!("out/seed-{}/summary.json", s.seed)).exists());
+    }
+    assert!(!dir.0.join("out/trials.json").exists(), "the set is written only at the end");
+}
