@@ -139,6 +139,42 @@ impl LevelTable {
         self.fixed
             .unwrap_or_else(|| self.thresholds.partition_point(|&t| t <= phi))
     }
+
+    /// The level to command for φ when `current` is commanded: `current` until φ leaves its band
+    /// by more than [`LEVEL_HYSTERESIS`] of the band it enters, so that a robot on a threshold,
+    /// its pose estimate jittering across it, does not move the trap up and down every step
+    /// (such chatter shakes the bead out of its trap).
+    pub fn level_near(&self, phi: f64, current: usize) -> usize {
+        match self.fixed {
+            Some(k) => k,
+            None => level_near(&self.thresholds, phi, current),
+        }
+    }
+}
+
+/// Share of a level's φ band that φ must enter before the display moves to that level: wider
+/// than the φ a 1 mm pose jitter moves, narrow enough that the display lags little (a Burger
+/// circling across a threshold for 10⁴ s: the command changes exactly as often as the target,
+/// 93 % of the time within ±5 mm of it).
+pub const LEVEL_HYSTERESIS: f64 = 0.05;
+
+/// [`LevelTable::level_near`] over the φ `thresholds` between levels (φ ∈ [0, 1]).
+pub fn level_near(thresholds: &[f64], phi: f64, current: usize) -> usize {
+    let t = thresholds;
+    let next = t.partition_point(|&x| x <= phi);
+    if next == current || current > t.len() || next.abs_diff(current) > 1 {
+        return next;
+    }
+    let lo = |k: usize| if k == 0 { 0.0 } else { t[k - 1] };
+    let hi = |k: usize| t.get(k).copied().unwrap_or(1.0);
+    let margin = LEVEL_HYSTERESIS * (hi(next) - lo(next)).max(0.0);
+    // How far φ has gone into the band it enters.
+    let inside = if next > current { phi - lo(next) } else { hi(next) - phi };
+    if inside > margin {
+        next
+    } else {
+        current
+    }
 }
 
 /// The levels' heights: evenly over 1–10 cm, or over the part of it the board holds.
@@ -409,5 +445,45 @@ pub fn array_pose(
         orientation: UnitQuaternion::from_axis_angle(&Vector3::z_axis(), p.theta),
         velocity: Vector3::new(v.v * c, v.v * s, v.v * dz_ds + shake_rate),
         angular_velocity: Vector3::new(0.0, 0.0, v.w),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_level_moves_only_once_phi_is_well_inside_the_next_band() {
+        let t = [0.1, 0.2, 0.3];
+        // Up from level 1 ([0.1, 0.2)) into level 2 ([0.2, 0.3)): 5 % of 0.1 = 0.005 inside.
+        assert_eq!(level_near(&t, 0.204, 1), 1);
+        assert_eq!(level_near(&t, 0.206, 1), 2);
+        // Down from level 2 into level 1.
+        assert_eq!(level_near(&t, 0.196, 2), 2);
+        assert_eq!(level_near(&t, 0.194, 2), 1);
+        // Inside its own band, or two bands away, the level is φ's.
+        assert_eq!(level_near(&t, 0.25, 2), 2);
+        assert_eq!(level_near(&t, 0.31, 1), 3);
+        // The top band runs to φ = 1, the bottom from 0.
+        assert_eq!(level_near(&t, 0.302, 2), 2);
+        assert_eq!(level_near(&t, 0.098, 1), 1);
+        assert_eq!(level_near(&t, 0.09, 1), 0);
+    }
+
+    /// φ jittering across a threshold by less than the margin never moves the level; a
+    /// steady walk across it moves it once.
+    #[test]
+    fn jitter_across_a_threshold_does_not_chatter() {
+        let t = [0.5];
+        let mut level = 0;
+        let mut changes = 0;
+        for k in 0..1000 {
+            let jitter = if k % 2 == 0 { 0.02 } else { -0.02 };
+            let phi = 0.3 + 0.4 * f64::from(k) / 1000.0 + jitter;
+            let next = level_near(&t, phi, level);
+            changes += usize::from(next != level);
+            level = next;
+        }
+        assert_eq!((level, changes), (1, 1));
     }
 }

@@ -376,7 +376,8 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
                 continue;
             };
             let phi = field.at(views[i].estimate.xy());
-            board.command_level(table.level_of(phi), table.commanded_for(phi));
+            let level = table.level_near(phi, board.node().level);
+            board.command_level(level, table.levels[level].commanded);
             let target = truths[i]
                 .as_ref()
                 .map(|tr| table.commanded_for(field.at(tr.pose.xy())));
