@@ -26,9 +26,19 @@ enum Command {
 when, success, distance driven and collisions, and the run's real-time factor.\n\n\
 Examples:\n  acoustobots run scenarios/london-liverpool-edinburgh.toml\n  \
 acoustobots run scenarios/crossing-routes.toml --out out/crossing\n  \
-acoustobots run scenarios/london-liverpool-edinburgh.toml --trials 20 --json"
+acoustobots run scenarios/london-liverpool-edinburgh.toml --trials 20 --json\n  \
+acoustobots run scenarios/london-liverpool-edinburgh.toml --set levitation.enabled=false --set robots.0.profile=waffle_pi"
     )]
     Run(cli::run_cmd::RunArgs),
+    /// Print the scenario a run would use, every default filled in (it runs to the same result)
+    #[command(
+        long_about = "Print the scenario a run would use, as a scenario file with every default filled in: \
+each robot's whole profile, the bead's figures, the supervisor's settings. It runs to the same result as \
+the file it came from (saved beside it, so that relative paths still resolve).\n\n\
+Examples:\n  acoustobots show scenarios/london-liverpool-edinburgh.toml\n  \
+acoustobots show scenarios/london-liverpool-edinburgh.toml --set robots.0.profile=waffle_pi --set levitation.enabled=false"
+    )]
+    Show(cli::show_cmd::ShowArgs),
     /// Pressure, Gor'kov potential and radiation force at points, for a board, a trap and a bead
     Field(cli::acoustics_cmds::FieldArgs),
     /// Trap planner: focus, equilibrium, stiffness and holding accelerations for a height (or 1–10 cm)
@@ -65,6 +75,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(a) => cli::run_cmd::run(&a),
+        Command::Show(a) => cli::show_cmd::run(&a),
         Command::Field(a) => cli::acoustics_cmds::run_field(&a),
         Command::Trap(a) => cli::acoustics_cmds::run_trap(&a),
         Command::Solve(a) => cli::acoustics_cmds::run_solve(&a),

@@ -35,7 +35,9 @@
 //! twin then commands the nearest holdable level) is recorded as not holdable, and so is one
 //! where no level holds at all (not simulated).
 
-use crate::scenario::{line_of, syntax_error, Scenario, ScenarioError};
+use crate::scenario::overrides::{self, dotted};
+use crate::scenario::{line_of, syntax_error, Override, Scenario, ScenarioError};
+pub use crate::scenario::keys::set_path;
 use crate::telemetry_logger::TelemetryRow;
 use crate::twin::{RunOptions, Twin, TwinError};
 use rayon::prelude::*;
@@ -230,6 +232,7 @@ fn resolve_base(
     sf: &SweepFile,
     cx: &SweepCtx,
     dir: &Path,
+    overrides: &[Override],
 ) -> Result<(toml::Table, PathBuf), StressError> {
     match (&sf.base, &sf.scenario) {
         (Some(b), None) => {
@@ -238,15 +241,18 @@ fn resolve_base(
                 cx.err(b.span(), "base", format!("cannot read {}: {e}", p.display()))
             })?;
             let base_dir = p.parent().unwrap_or(Path::new(".")).to_path_buf();
-            Scenario::from_str(&t, &p.display().to_string(), &base_dir)?;
-            let table: toml::Table = toml::from_str(&t)
+            let name = p.display().to_string();
+            Scenario::from_str_with(&t, &name, &base_dir, overrides)?;
+            let merged = overrides::apply(&t, &name, overrides)?;
+            let table: toml::Table = toml::from_str(&merged)
                 .map_err(|e| cx.err(b.span(), "base", e.message().to_string()))?;
             Ok((table, base_dir))
         }
         (None, Some(s)) => {
-            let table = s.get_ref().clone();
-            let text = toml::to_string(&table).unwrap_or_default();
-            Scenario::from_str(&text, cx.file, dir).map_err(|e| inline_error(cx, e))?;
+            let text = toml::to_string(s.get_ref()).unwrap_or_default();
+            Scenario::from_str_with(&text, cx.file, dir, overrides).map_err(|e| inline_error(cx, e))?;
+            let merged = overrides::apply(&text, cx.file, overrides).map_err(|e| inline_error(cx, e))?;
+            let table: toml::Table = toml::from_str(&merged).unwrap_or_default();
             Ok((table, dir.to_path_buf()))
         }
         (Some(b), Some(_)) => Err(cx.err(
@@ -276,11 +282,6 @@ fn inline_error(cx: &SweepCtx, e: ScenarioError) -> StressError {
         }
         other => other.into(),
     }
-}
-
-/// `robots[0].start` → `robots.0.start`.
-fn dotted(display: &str) -> String {
-    display.replace('[', ".").replace(']', "")
 }
 
 fn resolve_axis(
@@ -396,52 +397,6 @@ fn resolve_manoeuvre(
     Ok((robot, Some(m.script.get_ref().clone())))
 }
 
-/// Sets a dotted path in a TOML table (creating tables on the way; `*` runs over an array).
-pub fn set_path(table: &mut toml::Table, path: &str, v: &Value) -> Result<(), String> {
-    let parts: Vec<&str> = path.split('.').collect();
-    if parts.iter().any(|p| p.is_empty()) {
-        return Err(format!("`{path}` is not a dotted key path"));
-    }
-    fn set_in(node: &mut Value, parts: &[&str], v: &Value, path: &str) -> Result<(), String> {
-        let Some((&head, rest)) = parts.split_first() else {
-            *node = v.clone();
-            return Ok(());
-        };
-        match node {
-            Value::Table(t) => {
-                let child = t
-                    .entry(head.to_string())
-                    .or_insert_with(|| Value::Table(toml::Table::new()));
-                set_in(child, rest, v, path)
-            }
-            Value::Array(a) => {
-                if head == "*" {
-                    if a.is_empty() {
-                        return Err(format!("`{path}`: the array at `*` is empty"));
-                    }
-                    a.iter_mut().try_for_each(|e| set_in(e, rest, v, path))
-                } else {
-                    let k: usize = head.parse().map_err(|_| {
-                        format!("`{path}`: `{head}` indexes an array: use a number or *")
-                    })?;
-                    let n = a.len();
-                    let e = a
-                        .get_mut(k)
-                        .ok_or_else(|| format!("`{path}`: index {k} past the array's {n} items"))?;
-                    set_in(e, rest, v, path)
-                }
-            }
-            _ => Err(format!("`{path}`: `{head}` is inside a value, not a table")),
-        }
-    }
-    let mut root = Value::Table(std::mem::take(table));
-    let r = set_in(&mut root, &parts, v, path);
-    if let Value::Table(t) = root {
-        *table = t;
-    }
-    r
-}
-
 /// Resolves a script template entry against the cell's parameters.
 fn script_value(v: &Value, params: &[(String, f64)]) -> Result<f64, String> {
     if let Some(x) = value_number(v) {
@@ -494,6 +449,11 @@ impl SweepCtx<'_> {
 
 impl Sweep {
     pub fn load(path: &Path) -> Result<Sweep, StressError> {
+        Self::load_with(path, &[])
+    }
+
+    /// [`Sweep::load`] with `--set` overrides applied to the base scenario, before the axes.
+    pub fn load_with(path: &Path, overrides: &[Override]) -> Result<Sweep, StressError> {
         let file = path.display().to_string();
         let text = userfile::read_text(path, scenario::MAX_FILE_BYTES).map_err(|source| {
             StressError::Io {
@@ -501,14 +461,23 @@ impl Sweep {
                 source,
             }
         })?;
-        Self::from_str(&text, &file, path.parent().unwrap_or(Path::new(".")))
+        Self::from_str_with(&text, &file, path.parent().unwrap_or(Path::new(".")), overrides)
     }
 
     pub fn from_str(text: &str, file: &str, dir: &Path) -> Result<Sweep, StressError> {
+        Self::from_str_with(text, file, dir, &[])
+    }
+
+    pub fn from_str_with(
+        text: &str,
+        file: &str,
+        dir: &Path,
+        overrides: &[Override],
+    ) -> Result<Sweep, StressError> {
         // The scenario parser's error shape (file:line:column, the key path) serves here too.
         let sf: SweepFile = toml::from_str(text).map_err(|e| syntax_error(&e, text, file))?;
         let cx = SweepCtx { file, text };
-        let (mut base, base_dir) = resolve_base(&sf, &cx, dir)?;
+        let (mut base, base_dir) = resolve_base(&sf, &cx, dir, overrides)?;
         let mut axes = Vec::new();
         for (k, a) in sf.axes.get_ref().iter().enumerate() {
             let axis = resolve_axis(&cx, k, a, &base)?;

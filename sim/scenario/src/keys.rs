@@ -215,3 +215,50 @@ pub fn check_table(table: &toml::Table) -> Result<(), KeyError> {
         .iter()
         .try_for_each(|(key, v)| check_value(key, v))
 }
+
+/// Sets a dotted path in a TOML table (creating tables on the way; `*` runs over an array).
+pub fn set_path(table: &mut toml::Table, path: &str, v: &Value) -> Result<(), String> {
+    let parts: Vec<&str> = path.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(format!("`{path}` is not a dotted key path"));
+    }
+    fn set_in(node: &mut Value, parts: &[&str], v: &Value, path: &str) -> Result<(), String> {
+        let Some((&head, rest)) = parts.split_first() else {
+            *node = v.clone();
+            return Ok(());
+        };
+        match node {
+            Value::Table(t) => {
+                let child = t
+                    .entry(head.to_string())
+                    .or_insert_with(|| Value::Table(toml::Table::new()));
+                set_in(child, rest, v, path)
+            }
+            Value::Array(a) => {
+                if head == "*" {
+                    if a.is_empty() {
+                        return Err(format!("`{path}`: the array at `*` is empty"));
+                    }
+                    a.iter_mut().try_for_each(|e| set_in(e, rest, v, path))
+                } else {
+                    let k: usize = head.parse().map_err(|_| {
+                        format!("`{path}`: `{head}` indexes an array: use a number or *")
+                    })?;
+                    let n = a.len();
+                    let e = a
+                        .get_mut(k)
+                        .ok_or_else(|| format!("`{path}`: index {k} past the array's {n} items"))?;
+                    set_in(e, rest, v, path)
+                }
+            }
+            _ => Err(format!("`{path}`: `{head}` is inside a value, not a table")),
+        }
+    }
+    let mut root = Value::Table(std::mem::take(table));
+    let r = set_in(&mut root, &parts, v, path);
+    if let Value::Table(t) = root {
+        *table = t;
+    }
+    r
+}
+

@@ -6,9 +6,12 @@
 pub mod floor;
 pub mod keys;
 pub mod levitation;
+pub mod overrides;
 mod resolve;
+mod shown;
 pub mod supervisor;
 
+pub use overrides::Override;
 pub use resolve::{display_path, fit_point, point_clearance, MAX_FILE_BYTES};
 
 use robots::{MocapConfig, OdometryNoise, Pose2, ProfileOverrides, RobotProfile, SimWorldConfig};
@@ -37,6 +40,13 @@ pub enum ScenarioError {
     Invalid {
         file: String,
         line: usize,
+        field: String,
+        message: String,
+    },
+    /// A `--set` that cannot be taken (`flag`: the flag as given).
+    #[error("{flag}: `{field}`: {message}")]
+    Override {
+        flag: String,
         field: String,
         message: String,
     },
@@ -301,7 +311,7 @@ pub struct SimWorldSection {
     pub contact_debounce: Option<f64>,
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Outputs {
     /// Write telemetry.csv and events.csv when the run has an output folder.
@@ -348,6 +358,26 @@ pub struct RobotSpec {
 pub struct Source {
     pub file: String,
     text: String,
+    /// Keys set by `--set`, with their flags: errors about them name the flag.
+    overrides: Vec<(String, String)>,
+}
+
+impl Source {
+    pub fn new(file: &str, text: &str, overrides: &[Override]) -> Self {
+        Self {
+            file: file.into(),
+            text: text.into(),
+            overrides: overrides.iter().map(|o| (o.key.clone(), o.flag.clone())).collect(),
+        }
+    }
+}
+
+/// A scenario file's text, if it is a regular file within [`MAX_FILE_BYTES`].
+pub(crate) fn read_scenario_text(path: &Path) -> Result<String, ScenarioError> {
+    userfile::read_text(path, MAX_FILE_BYTES).map_err(|source| ScenarioError::Io {
+        file: path.display().to_string(),
+        source,
+    })
 }
 
 /// A scenario checked against its map.
@@ -376,6 +406,8 @@ pub struct Scenario {
     pub supervisor: crate::supervisor::SupervisorConfig,
     /// The layer φ the robots sense.
     pub field: String,
+    /// Extra layers as the file names them: name → path (relative to the file).
+    pub layers: BTreeMap<String, PathBuf>,
     /// Things the run should tell the user (moved cities, moved starts).
     pub notes: Vec<String>,
 }

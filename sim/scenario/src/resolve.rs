@@ -24,15 +24,9 @@ pub const MAX_SCRIPT: usize = 100_000;
 impl Scenario {
     /// Reads, parses and resolves a scenario file against its map.
     pub fn load(path: &Path) -> Result<(Scenario, FloorMap), ScenarioError> {
-        let file = path.display().to_string();
-        let text = userfile::read_text(path, MAX_FILE_BYTES).map_err(|source| {
-            ScenarioError::Io {
-                file: file.clone(),
-                source,
-            }
-        })?;
+        let text = crate::read_scenario_text(path)?;
         let base = path.parent().unwrap_or(Path::new("."));
-        Self::from_str(&text, &file, base)
+        Self::from_str(&text, &path.display().to_string(), base)
     }
 
     /// Parses and resolves scenario text; relative layer paths resolve against `base`.
@@ -99,10 +93,7 @@ impl Scenario {
         notes.extend(moved_city_notes(map, &robots, &targets));
         Ok(Scenario {
             file: cx.file.into(),
-            source: Source {
-                file: cx.file.into(),
-                text: cx.text.into(),
-            },
+            source: Source::new(cx.file, cx.text, &[]),
             name: sf.name.clone(),
             description: sf.description.clone(),
             seed: sf.seed,
@@ -121,6 +112,12 @@ impl Scenario {
             floor: check_floor(&sf.floor, cx)?,
             supervisor: sf.supervisor,
             field,
+            layers: sf
+                .map
+                .layers
+                .iter()
+                .map(|(k, v)| (k.clone(), v.get_ref().clone()))
+                .collect(),
             notes,
         })
     }
@@ -521,6 +518,9 @@ impl Source {
     /// `file:line` of the key at dotted `path` (indices as numbers), or of the nearest enclosing
     /// key that the file spells out.
     pub fn at(&self, path: &str) -> String {
+        if let Some((_, flag)) = self.overrides.iter().find(|(k, _)| crate::overrides::covers(k, path)) {
+            return flag.clone();
+        }
         format!(
             "{}:{}",
             self.file,

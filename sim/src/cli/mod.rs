@@ -4,6 +4,7 @@ pub mod acoustics_cmds;
 pub mod evaluate_cmd;
 pub mod map_cmd;
 pub mod run_cmd;
+pub mod show_cmd;
 pub mod stress_cmd;
 
 /// A clap value parser for a number in the range a scenario key has ([`scenario::keys`]), so
