@@ -1,6 +1,6 @@
 //! `--set KEY=VALUE` and `acoustobots show`, through the binary: an override changes a run
 //! exactly as editing the file would, a bad one is refused naming its flag, and `show` prints
-//! a file that runs to the same result.
+//! a file that runs to the same result; completions and the man page cover every subcommand.
 
 #[path = "common/mod.rs"]
 mod common;
@@ -122,5 +122,29 @@ fn show_prints_a_file_that_runs_to_the_same_result() {
         // And shown again, it is the same file.
         let again = acoustobots(dir.path(), &["show", "shown.toml"]);
         assert_eq!(String::from_utf8_lossy(&again.stdout), shown);
+    }
+}
+
+/// Shell completions and the man page come from the same clap definitions as `--help`: every
+/// subcommand and the new flags are in them.
+#[test]
+fn completions_and_the_man_page_cover_every_subcommand() {
+    let dir = TempDir::new("man");
+    let subcommands = ["run", "show", "field", "trap", "solve", "map", "stress", "evaluate"];
+    for shell in ["bash", "zsh", "fish"] {
+        let o = acoustobots(dir.path(), &["completions", shell]);
+        assert!(o.status.success());
+        let text = String::from_utf8_lossy(&o.stdout);
+        for s in subcommands {
+            assert!(text.contains(s), "{shell}: no {s}");
+        }
+        assert!(text.contains("--set"), "{shell}: no --set");
+    }
+    let o = acoustobots(dir.path(), &["man"]);
+    assert!(o.status.success());
+    let roff = String::from_utf8_lossy(&o.stdout);
+    assert!(roff.starts_with(".ie") && roff.contains(".TH acoustobots 1"));
+    for s in subcommands {
+        assert!(roff.contains(&format!(".TH acoustobots-{s} ")), "no page for {s}");
     }
 }

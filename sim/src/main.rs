@@ -1,6 +1,6 @@
 //! `acoustobots`: the AcoustoBots digital twin on the command line.
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, Parser, Subcommand};
 use sim::cli;
 
 #[derive(Parser)]
@@ -69,6 +69,30 @@ evaluation.png.\n\n\
 Examples:\n  acoustobots evaluate\n  acoustobots evaluate scenarios/coverage-two-robots.toml --seeds 20 --out out/eval"
     )]
     Evaluate(cli::evaluate_cmd::EvaluateArgs),
+    /// Print shell completions (bash, zsh, fish, elvish, powershell) to standard output
+    #[command(
+        long_about = "Print a completion script for a shell to standard output.\n\n\
+Examples:\n  acoustobots completions bash > ~/.local/share/bash-completion/completions/acoustobots\n  \
+acoustobots completions zsh > ~/.zfunc/_acoustobots\n  \
+acoustobots completions fish > ~/.config/fish/completions/acoustobots.fish"
+    )]
+    Completions {
+        shell: clap_complete::Shell,
+    },
+    /// Print the man page (roff) to standard output: `acoustobots man > acoustobots.1; man ./acoustobots.1`
+    Man,
+}
+
+/// The man page of the command and, after it, of each subcommand.
+fn man_page() -> anyhow::Result<()> {
+    let cmd = Cli::command();
+    let mut out = std::io::stdout().lock();
+    clap_mangen::Man::new(cmd.clone()).render(&mut out)?;
+    for sub in cmd.get_subcommands().filter(|s| s.get_name() != "help") {
+        let name = format!("acoustobots-{}", sub.get_name());
+        clap_mangen::Man::new(sub.clone()).title(name).render(&mut out)?;
+    }
+    Ok(())
 }
 
 fn main() -> std::process::ExitCode {
@@ -82,6 +106,12 @@ fn main() -> std::process::ExitCode {
         Command::Map(a) => cli::map_cmd::run(&a),
         Command::Stress(a) => cli::stress_cmd::run(&a),
         Command::Evaluate(a) => cli::evaluate_cmd::run(&a),
+        Command::Completions { shell } => {
+            let mut cmd = Cli::command();
+            clap_complete::generate(shell, &mut cmd, "acoustobots", &mut std::io::stdout());
+            Ok(())
+        }
+        Command::Man => man_page(),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
