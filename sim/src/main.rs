@@ -11,7 +11,7 @@ use sim::cli;
     long_about = "Physics-based digital twin of AcoustoBots: TurtleBot3 robots carrying an 8×8 array of \
 40 kHz transducers that levitate a bead while they drive over a 4 m × 3 m floor map of the UK.\n\n\
 Start with:\n  acoustobots run scenarios/london-liverpool-edinburgh.toml\n\n\
-Scenario files are TOML; see the README for every key."
+Scenario files are TOML: docs/scenarios.md gives every key, `acoustobots show FILE` prints a scenario with\nevery default filled in, and `--set KEY=VALUE` changes one key from the command line."
 )]
 struct Cli {
     #[command(subcommand)]
