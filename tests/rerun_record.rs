@@ -1,6 +1,6 @@
 //! A Rerun recording of the README's main job, read back with the official reader of the same
 //! version (PyPI rerun-sdk 0.36.3 in the repository's .venv, installed on first use by
-//! scripts/setup-rerun-venv.sh): `rerun rrd verify`, then tests/rerun_record.py checks entity
+//! scripts/setup-test-venv.sh): `rerun rrd verify`, then tests/rerun_record.py checks entity
 //! paths, the sim_time time line and values against the run's telemetry and summary.
 #![cfg(feature = "rerun")]
 
@@ -13,7 +13,7 @@ fn workspace() -> PathBuf {
 
 /// The venv with the reader: set up now if missing (needs network to PyPI the first time).
 fn reader_venv() -> PathBuf {
-    let script = workspace().join("scripts/setup-rerun-venv.sh");
+    let script = workspace().join("scripts/setup-test-venv.sh");
     let o = Command::new("bash")
         .arg(&script)
         .output()

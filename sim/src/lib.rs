@@ -4,6 +4,7 @@
 
 pub mod cli;
 pub mod figure;
+pub mod mcap_log;
 #[cfg(feature = "rerun")]
 pub mod rerun_log;
 pub mod stress;

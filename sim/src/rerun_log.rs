@@ -906,7 +906,7 @@ fn grpc_sink(url: &str) -> Result<Box<dyn rerun::sink::LogSink>> {
     Ok(Box::new(rerun::sink::GrpcSink::new(uri)))
 }
 
-/// The viewer to spawn: `rerun` on PATH, else the repository's .venv (scripts/setup-rerun-venv.sh).
+/// The viewer to spawn: `rerun` on PATH, else the repository's .venv (scripts/setup-test-venv.sh).
 fn viewer_executable() -> Option<String> {
     let on_path = std::env::var_os("PATH")
         .is_some_and(|p| std::env::split_paths(&p).any(|d| d.join("rerun").is_file()));

@@ -306,23 +306,17 @@ impl Thinned {
     }
 }
 
-/// Two observers fed alike (files and a Rerun recording, say).
-pub struct Both<'a>(
-    pub &'a mut dyn crate::run_loop::RunObserver,
-    pub &'a mut dyn crate::run_loop::RunObserver,
-);
+/// Observers fed alike (the run's files, an MCAP file, a Rerun recording).
+pub struct All<'a>(pub Vec<&'a mut dyn crate::run_loop::RunObserver>);
 
-impl crate::run_loop::RunObserver for Both<'_> {
+impl crate::run_loop::RunObserver for All<'_> {
     fn on_telemetry(&mut self, row: &TelemetryRow) {
-        self.0.on_telemetry(row);
-        self.1.on_telemetry(row);
+        self.0.iter_mut().for_each(|o| o.on_telemetry(row));
     }
     fn on_event(&mut self, event: &Event) {
-        self.0.on_event(event);
-        self.1.on_event(event);
+        self.0.iter_mut().for_each(|o| o.on_event(event));
     }
     fn on_phases(&mut self, t: f64, robot: &str, activations: &[acoustics::Activation]) {
-        self.0.on_phases(t, robot, activations);
-        self.1.on_phases(t, robot, activations);
+        self.0.iter_mut().for_each(|o| o.on_phases(t, robot, activations));
     }
 }

@@ -2,7 +2,8 @@
 
 use crate::mapper::FloorMap;
 use crate::scenario::Scenario;
-use crate::telemetry_logger::RunFiles;
+use crate::mcap_log::McapLog;
+use crate::telemetry_logger::{All, RunFiles};
 use crate::twin::{RunObserver, RunOptions, RunOutput, RunSummary, Twin};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -32,6 +33,11 @@ pub struct RunArgs {
     /// word is a string); checked like the file. Repeatable
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<crate::scenario::Override>,
+    /// Record the run (the first trial with --trials) as MCAP with ROS 2 messages: pose, odom,
+    /// cmd_vel, bead and board state under each robot's namespace, events on /rosout. Opens in
+    /// Foxglove, PlotJuggler, `ros2 bag` and Rerun
+    #[arg(long, value_name = "FILE")]
+    pub mcap: Option<PathBuf>,
     /// Override the scenario's seed
     #[arg(long)]
     pub seed: Option<u64>,
@@ -69,12 +75,12 @@ fn run_one(
     map: &FloorMap,
     args: &RunArgs,
     seed: u64,
-    files: Option<&mut dyn RunObserver>,
+    files: Vec<&mut dyn RunObserver>,
     progress: impl FnMut(f64, f64),
 ) -> Result<RunOutput> {
     use crate::rerun_log::{local_url, RerunSinks, DEFAULT_PORT};
     if !args.wants_rerun() {
-        return Ok(twin.run_observed(seed, NOTHING_KEPT, files, progress)?);
+        return Ok(twin.run_observed(seed, NOTHING_KEPT, Some(&mut All(files)), progress)?);
     }
     let sinks = RerunSinks {
         connect: args
@@ -91,18 +97,17 @@ fn run_one(
 const NOTHING_KEPT: RunOptions = RunOptions { telemetry: false };
 
 /// Runs one trial logged to the given Rerun sinks (`run --rrd`, and `stress --rrd` for its
-/// worst cell), and to `also` (the run's files) when given.
+/// worst cell), and to `also` (the run's files, an MCAP file).
 #[cfg(feature = "rerun")]
 pub fn run_recorded(
     twin: &Twin,
     map: &FloorMap,
     sinks: &crate::rerun_log::RerunSinks,
     seed: u64,
-    also: Option<&mut dyn RunObserver>,
+    mut also: Vec<&mut dyn RunObserver>,
     progress: impl FnMut(f64, f64),
 ) -> Result<RunOutput> {
     use crate::rerun_log::{RerunLogger, RerunObserver};
-    use crate::telemetry_logger::Both;
     let sc = twin.scenario();
     let mut logger = RerunLogger::open(sinks, &format!("{} (seed {seed})", sc.name))?;
     logger.log_static_map(
@@ -116,13 +121,13 @@ pub fn run_recorded(
         logger,
         error: None,
     };
-    let out = match also {
-        Some(files) => {
-            let mut both = Both(&mut obs, files);
-            twin.run_observed(seed, NOTHING_KEPT, Some(&mut both), progress)?
-        }
-        None => twin.run_observed(seed, NOTHING_KEPT, Some(&mut obs), progress)?,
-    };
+    // The recording and the others, each borrowed for the run only.
+    let mut all: Vec<&mut dyn RunObserver> = also
+        .iter_mut()
+        .map(|o| &mut **o as &mut dyn RunObserver)
+        .collect();
+    all.push(&mut obs);
+    let out = twin.run_observed(seed, NOTHING_KEPT, Some(&mut All(all)), progress)?;
     obs.finish()?;
     Ok(out)
 }
@@ -133,14 +138,14 @@ fn run_one(
     _map: &FloorMap,
     args: &RunArgs,
     seed: u64,
-    files: Option<&mut dyn RunObserver>,
+    files: Vec<&mut dyn RunObserver>,
     progress: impl FnMut(f64, f64),
 ) -> Result<RunOutput> {
     anyhow::ensure!(
         !args.wants_rerun(),
         "this acoustobots was built without Rerun (cargo feature `rerun`): --rerun, --rerun-spawn, --rerun-url and --rrd need it"
     );
-    Ok(twin.run_observed(seed, NOTHING_KEPT, files, progress)?)
+    Ok(twin.run_observed(seed, NOTHING_KEPT, Some(&mut All(files)), progress)?)
 }
 
 /// Checks, creating nothing, that `dir` is a folder this process can write in, or one it can
@@ -504,13 +509,24 @@ fn trial(
         }
         _ => None,
     };
-    let observer = files.as_mut().map(|f| f as &mut dyn RunObserver);
-    // Only the first trial is logged to Rerun.
-    let out = if first {
-        run_one(twin, map, args, seed, observer, progress)?
-    } else {
-        twin.run_observed(seed, NOTHING_KEPT, observer, progress)?
+    // Only the first trial is recorded (Rerun, MCAP).
+    let mut mcap = match (&args.mcap, first) {
+        (Some(p), true) => Some(McapLog::create(p)?),
+        _ => None,
     };
+    let mut observers: Vec<&mut dyn RunObserver> = Vec::new();
+    if let Some(f) = files.as_mut() {
+        observers.push(f);
+    }
+    if let Some(m) = mcap.as_mut() {
+        observers.push(m);
+    }
+    let out = if first {
+        run_one(twin, map, args, seed, observers, progress)?
+    } else {
+        twin.run_observed(seed, NOTHING_KEPT, Some(&mut All(observers)), progress)?
+    };
+    mcap.map(McapLog::finish).transpose()?;
     let kept = files.map(RunFiles::finish).transpose()?;
     if let Some(d) = dir {
         let json = clean_json(&out.summary, true)?;
@@ -546,12 +562,18 @@ pub fn run(args: &RunArgs) -> Result<()> {
     if let Some(parent) = args.rrd.as_deref().and_then(Path::parent) {
         check_out(parent, "--rrd")?;
     }
+    if let Some(parent) = args.mcap.as_deref().and_then(Path::parent) {
+        check_out(parent, "--mcap")?;
+    }
     let twin = Twin::new(scenario, &map)?;
     if let Some(dir) = &args.out {
         prepare_out(dir, "--out")?;
     }
     if let Some(rrd) = &args.rrd {
         prepare_file(rrd, "--rrd")?;
+    }
+    if let Some(mcap) = &args.mcap {
+        prepare_file(mcap, "--mcap")?;
     }
     if args.trials == 1 {
         return run_single(&twin, &map, args, seed);

@@ -44,7 +44,7 @@ fn record_cell(sweep: &Sweep, cell: &crate::stress::Cell, rrd: &std::path::Path)
         spawn: false,
         rrd: Some(rrd.to_path_buf()),
     };
-    crate::cli::run_cmd::run_recorded(&twin, &map, &sinks, cell.seed, None, |_, _| {})?;
+    crate::cli::run_cmd::run_recorded(&twin, &map, &sinks, cell.seed, Vec::new(), |_, _| {})?;
     Ok(())
 }
 
