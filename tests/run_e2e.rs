@@ -571,3 +571,44 @@ fn trial_seeds_past_u64_max_are_refused_not_a_panic() {
     let s = ok_json(&["run", ROUTE, "--seed", &max, "--json"], &[]);
     assert_eq!(s["seed"].as_u64(), Some(u64::MAX));
 }
+
+/// The trap plans kept on disk between runs: a second run takes them and runs exactly as the
+/// first; a corrupted or stale file is planned again (same run) and rewritten; the folder is
+/// safe to delete.
+#[test]
+fn a_run_from_cached_trap_plans_equals_a_freshly_planned_one() {
+    let dir = TempDir::new("trap-cache");
+    let cache = dir.path().join("cache");
+    let cache_s = cache.display().to_string();
+    let envs = [("ACOUSTOBOTS_CACHE", cache_s.as_str())];
+    let run = |name: &str| -> Vec<u8> {
+        let out = dir.path().join(name);
+        let out_s = out.display().to_string();
+        let args = ["run", "scenarios/london-liverpool-edinburgh.toml", "-q", "--out", out_s.as_str()];
+        let o = acoustobots(&args, &envs);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        std::fs::read(out.join("telemetry.csv")).expect("telemetry")
+    };
+    let files = || -> Vec<std::path::PathBuf> {
+        std::fs::read_dir(&cache)
+            .map(|d| d.flatten().map(|e| e.path()).collect())
+            .unwrap_or_default()
+    };
+    let fresh = run("fresh");
+    let plans = files();
+    assert_eq!(plans.len(), 1, "one plan for one board and bead: {plans:?}");
+    let written = std::fs::read_to_string(&plans[0]).expect("the plan");
+    let stamp = || std::fs::metadata(&plans[0]).and_then(|m| m.modified()).expect("mtime");
+    let before = stamp();
+    assert_eq!(run("cached"), fresh, "the cached plan runs exactly as a fresh one");
+    assert_eq!(stamp(), before, "a hit reads the plan and writes nothing");
+    std::fs::write(&plans[0], "not a plan").expect("corrupt it");
+    assert_eq!(run("after-corruption"), fresh);
+    assert_eq!(std::fs::read_to_string(&plans[0]).expect("rewritten"), written);
+    let stale = written.replacen("\"version\":\"", "\"version\":\"0.0.0 ", 1);
+    std::fs::write(&plans[0], stale).expect("make it stale");
+    assert_eq!(run("after-staleness"), fresh);
+    assert_eq!(std::fs::read_to_string(&plans[0]).expect("rewritten"), written);
+    std::fs::remove_dir_all(&cache).expect("delete the cache");
+    assert_eq!(run("after-deletion"), fresh);
+}

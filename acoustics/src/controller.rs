@@ -86,6 +86,15 @@ pub struct PhaseUpdate {
     pub measured_height: Option<f64>,
 }
 
+/// What building a controller plans (the costly part), to be kept and given back to
+/// [`AcousticController::from_plan`]: the focus and sag tables and the planner's peaks.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ControllerPlan {
+    pub table: Vec<(f64, f64)>,
+    pub sag: Vec<(f64, f64)>,
+    pub peaks: [Option<Option<(f64, f64)>>; 2],
+}
+
 /// The acoustic controller of one board.
 #[derive(Debug, Clone)]
 pub struct AcousticController {
@@ -151,10 +160,6 @@ impl AcousticController {
                 });
             }
         }
-        let rate = match board.max_update_rate_hz {
-            Some(cap) => config.update_rate_hz.min(cap),
-            None => config.update_rate_hz,
-        };
         let mut planner = TrapModel::new(board, model, particle, config.signature)?.with_peak()?;
         let [lo, hi] = config.table_range;
         let n = ((hi - lo) / config.table_step).round().max(0.0) as usize;
@@ -186,13 +191,47 @@ impl AcousticController {
                 }
             }
         }
-        let table: Vec<(f64, f64)> = planned.iter().map(|&(h, f, _)| (h, f - h)).collect();
-        let sag: Vec<(f64, f64)> = planned.iter().map(|&(_, f, eq)| (f, f - eq)).collect();
-        if table.is_empty() {
+        let plan = ControllerPlan {
+            table: planned.iter().map(|&(h, f, _)| (h, f - h)).collect(),
+            sag: planned.iter().map(|&(_, f, eq)| (f, f - eq)).collect(),
+            peaks: planner.peaks(),
+        };
+        Self::with_planner(planner, config, plan)
+    }
+
+    /// What [`AcousticController::new`] planned, to keep (a cache on disk, say).
+    pub fn plan(&self) -> ControllerPlan {
+        ControllerPlan {
+            table: self.table.clone(),
+            sag: self.sag.clone(),
+            peaks: self.planner.peaks(),
+        }
+    }
+
+    /// The controller [`AcousticController::new`] would build, from its plan: nothing is
+    /// planned again, so it must be the plan of the same board, model, particle and config.
+    pub fn from_plan(
+        board: Board,
+        model: Acoustic,
+        particle: Particle,
+        config: ControllerConfig,
+        plan: ControllerPlan,
+    ) -> Result<Self> {
+        let planner = TrapModel::new(board, model, particle, config.signature)?.with_peaks(plan.peaks);
+        Self::with_planner(planner, config, plan)
+    }
+
+    fn with_planner(planner: TrapModel, config: ControllerConfig, plan: ControllerPlan) -> Result<Self> {
+        let ControllerPlan { table, sag, .. } = plan;
+        if table.is_empty() || table.len() != sag.len() {
             return Err(AcousticsError::NoSolution(
                 "no height in the table range can be held".into(),
             ));
         }
+        let rate = match planner.board.max_update_rate_hz {
+            Some(cap) => config.update_rate_hz.min(cap),
+            None => config.update_rate_hz,
+        };
         let h0 = table[0].0;
         Ok(AcousticController {
             focus_z: h0 + table[0].1,

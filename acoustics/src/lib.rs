@@ -32,7 +32,7 @@ pub use bead::{
     NeighbourBoard, PoseState, StaticArray, NEIGHBOUR_RECENTRE_WAVELENGTHS,
 };
 pub use board::{Board, FrameFormat, Transducer};
-pub use controller::{AcousticController, ControllerConfig, PhaseUpdate};
+pub use controller::{AcousticController, ControllerConfig, ControllerPlan, PhaseUpdate};
 pub use error::{AcousticsError, Result};
 pub use field::{Activation, ArrayField, FieldDerivs, C64};
 pub use force_cache::{ForceCache, ForceCacheConfig, ForceCacheStats};

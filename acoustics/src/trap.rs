@@ -408,6 +408,17 @@ impl TrapModel {
 
     /// This model with the peak that [`TrapModel::plan`] searches against already found, so
     /// that clones planning heights in parallel do not each scan for it.
+    /// The peaks found so far (continuous and quantised phases), for [`TrapModel::with_peaks`].
+    pub fn peaks(&self) -> [Option<Option<(f64, f64)>>; 2] {
+        self.peak
+    }
+
+    /// This planner with peaks found before (by an identical planner): no search again.
+    pub fn with_peaks(mut self, peaks: [Option<Option<(f64, f64)>>; 2]) -> Self {
+        self.peak = peaks;
+        self
+    }
+
     pub fn with_peak(mut self) -> Result<Self> {
         let quantised = self.quantise;
         self.quantise = false;

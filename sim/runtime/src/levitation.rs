@@ -16,7 +16,7 @@ pub use scenario::floor::{Bump, Floor, Vibration};
 pub use scenario::levitation::{HeightMapping, LevelHeights, LevitationSpec};
 
 /// One height level: what it asks for and what is commanded.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Level {
     /// The level's height (m): k cm for level k of 10.
     pub height: f64,
@@ -24,7 +24,6 @@ pub struct Level {
     /// The height actually commanded: this one if holdable, else the nearest holdable.
     pub commanded: f64,
     /// The planner's report for the commanded height.
-    #[serde(skip)]
     pub report: HeightReport,
     /// Axial natural frequency of the commanded trap (rad/s) and the bead's Stokes damping rate
     /// 6πμR/m (1/s): the oscillator the supervisor uses to predict vertical disturbances.
@@ -33,7 +32,7 @@ pub struct Level {
 }
 
 /// The levels of a board and bead, with the planner's verdict on each.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct LevelTable {
     pub levels: Vec<Level>,
     /// φ thresholds between levels (n − 1 of them).

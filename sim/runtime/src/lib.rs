@@ -13,4 +13,5 @@ pub mod run_loop;
 pub mod safety_supervisor;
 pub mod sim_board;
 pub mod telemetry_logger;
+pub mod trap_cache;
 pub mod twin;

@@ -207,7 +207,7 @@ struct LevitationSetup {
 }
 
 /// Everything the level table and the controller's focus table depend on.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 struct PlanKey {
     board: acoustics::Board,
     model: acoustics::Acoustic,
@@ -230,6 +230,39 @@ fn plans() -> &'static std::sync::Mutex<Vec<(PlanKey, Built)>> {
     static PLANS: std::sync::OnceLock<std::sync::Mutex<Vec<(PlanKey, Built)>>> =
         std::sync::OnceLock::new();
     PLANS.get_or_init(Default::default)
+}
+
+/// The level table and the controller for `key`: from the plan on disk when there is one
+/// ([`crate::trap_cache`]), else planned and stored. Either way the controller is built from
+/// its plan, so a run starts from the same state whether the plan was cached or not.
+fn planned(
+    spec: &LevitationSpec,
+    map: &FloorMap,
+    field: &str,
+    key: &PlanKey,
+) -> Result<(LevelTable, AcousticController), String> {
+    let key_text = serde_json::to_string(key).map_err(|e| e.to_string())?;
+    let (table, plan) = match crate::trap_cache::load(&key_text) {
+        Some(hit) => hit,
+        None => {
+            let table = LevelTable::build(spec, map, field)?;
+            let c = AcousticController::new(spec.board.clone(), spec.model, spec.particle, spec.controller)
+                .map_err(|e| e.to_string())?;
+            crate::trap_cache::store(&key_text, &table, &c.plan());
+            (table, c.plan())
+        }
+    };
+    let controller = AcousticController::from_plan(spec.board.clone(), spec.model, spec.particle, spec.controller, plan)
+        .map_err(|e| e.to_string())?;
+    Ok((table, controller))
+}
+
+/// Forgets the plans made in this process, so that the next twin reads them from disk (or plans
+/// again): what a new process does (the start-up benchmark).
+pub fn forget_plans() {
+    if let Ok(mut m) = plans().lock() {
+        m.clear();
+    }
 }
 
 impl LevitationSetup {
@@ -260,15 +293,7 @@ impl LevitationSetup {
         let built = match hit {
             Some(b) => b,
             None => {
-                let table = LevelTable::build(&spec, map, &scenario.field).map_err(err)?;
-                let controller = AcousticController::new(
-                    spec.board.clone(),
-                    spec.model,
-                    spec.particle,
-                    spec.controller,
-                )
-                .map_err(|e| err(e.to_string()))?;
-                let b: Built = std::sync::Arc::new((table, controller));
+                let b: Built = std::sync::Arc::new(planned(&spec, map, &scenario.field, &key).map_err(err)?);
                 if let Ok(mut m) = plans().lock() {
                     m.push((key, b.clone()));
                 }

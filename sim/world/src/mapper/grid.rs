@@ -129,15 +129,39 @@ impl OccupancyGrid {
 
     /// Distance from floor point `p` to the nearest blocked cell or the floor's edge (m): the
     /// room a body centred at `p` has before it touches the coast.
+    ///
+    /// The grid is its own spatial index: cells are searched in square rings around `p`'s, and
+    /// the search stops once a ring lies farther than the nearest found (a ring k cells out is
+    /// at least (k − 1) cells away), so the cost grows with the clearance, not the coastline.
     pub fn clearance_at(&self, p: [f64; 2]) -> f64 {
         let [w, h] = self.extent();
         let edge = p[0].min(w - p[0]).min(p[1]).min(h - p[1]);
-        self.blocked_cells().fold(edge, |best, (bc, br)| {
-            let (x0, y0) = (bc as f64 * self.cell, br as f64 * self.cell);
-            let dx = (x0 - p[0]).max(0.0).max(p[0] - (x0 + self.cell));
-            let dy = (y0 - p[1]).max(0.0).max(p[1] - (y0 + self.cell));
-            best.min(dx.hypot(dy))
-        })
+        if !(edge > 0.0) {
+            return edge;
+        }
+        let (pc, pr) = ((p[0] / self.cell) as i64, (p[1] / self.cell) as i64);
+        let mut best = edge;
+        let rings = self.cols.max(self.rows) as i64;
+        for k in 0..=rings {
+            if (k - 1) as f64 * self.cell >= best {
+                break;
+            }
+            for (c, r) in ring(pc, pr, k) {
+                let inside = (0..self.cols as i64).contains(&c) && (0..self.rows as i64).contains(&r);
+                if inside && !self.is_free((c as usize, r as usize)) {
+                    best = best.min(self.box_distance(p, (c as usize, r as usize)));
+                }
+            }
+        }
+        best
+    }
+
+    /// Distance from `p` to cell `(c, r)`'s square (0 inside it).
+    fn box_distance(&self, p: [f64; 2], (c, r): Cell) -> f64 {
+        let (x0, y0) = (c as f64 * self.cell, r as f64 * self.cell);
+        let dx = (x0 - p[0]).max(0.0).max(p[0] - (x0 + self.cell));
+        let dy = (y0 - p[1]).max(0.0).max(p[1] - (y0 + self.cell));
+        dx.hypot(dy)
     }
 
     fn compute_clearance(&self) -> Vec<f64> {
@@ -155,9 +179,40 @@ impl OccupancyGrid {
     }
 }
 
+/// The cells at Chebyshev distance `k` from `(c, r)` (the cell itself for k = 0).
+fn ring(c: i64, r: i64, k: i64) -> impl Iterator<Item = (i64, i64)> {
+    let side = (-k..=k).flat_map(move |d| [(c + d, r - k), (c + d, r + k)]);
+    let ends = (1 - k..k).flat_map(move |d| [(c - k, r + d), (c + k, r + d)]);
+    side.chain(ends).filter(move |_| k > 0).chain((k == 0).then_some((c, r)))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The ring search against the brute force it replaced (every blocked cell), at points on
+    /// a fine lattice over a grid with a coast, islands and the floor's edges.
+    #[test]
+    fn clearance_by_rings_equals_the_brute_force_everywhere() {
+        let g = OccupancyGrid::from_text(
+            "##########\n#........#\n#..##....#\n#..##..#.#\n#........#\n#.....####\n#.........\n..........\n",
+            0.1,
+        );
+        let brute = |p: [f64; 2]| {
+            let [w, h] = g.extent();
+            let edge = p[0].min(w - p[0]).min(p[1]).min(h - p[1]);
+            g.blocked_cells().fold(edge, |best, cell| best.min(g.box_distance(p, cell)))
+        };
+        for i in 0..=200 {
+            for j in 0..=160 {
+                let p = [f64::from(i) * 0.005, f64::from(j) * 0.005];
+                assert_eq!(g.clearance_at(p), brute(p), "at {p:?}");
+            }
+        }
+        let k: Vec<_> = ring(5, 5, 2).collect();
+        assert_eq!(k.len(), 16);
+        assert_eq!(ring(5, 5, 0).collect::<Vec<_>>(), vec![(5, 5)]);
+    }
 
     #[test]
     fn text_rows_run_north_to_south() {
