@@ -86,6 +86,19 @@ fn a_bad_override_is_refused_naming_its_flag() {
         assert!(e.starts_with(&format!("error: --set {set}: ")), "{set}: {e}");
         assert!(e.contains(says), "{set}: {e}");
     }
+    // The same on the other commands that read scenarios.
+    let sweep = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/stress/jerk-stop.toml");
+    let sweep = sweep.display().to_string();
+    for args in [
+        vec!["evaluate", "s.toml", "-q", "--set", "levitation.bead_dt=1e-300"],
+        vec!["stress", sweep.as_str(), "-q", "--set", "levitation.bead_dt=1e-300"],
+        vec!["show", "s.toml", "--set", "levitation.bead_dt=1e-300"],
+    ] {
+        let o = acoustobots(dir.path(), &args);
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {e}");
+        assert!(e.contains("--set levitation.bead_dt=1e-300: `levitation.bead_dt`: expected"), "{args:?}: {e}");
+    }
     // An error elsewhere still names the file's own line.
     let o = acoustobots(dir.path(), &["run", "s.toml", "-q", "--set", "robots.0.profile=waffle_pi"]);
     let e = String::from_utf8_lossy(&o.stderr);

@@ -24,18 +24,19 @@ pub struct EvaluateArgs {
     /// Trials per scenario: seeds first-seed … first-seed + N − 1
     #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(1..=10_000))]
     pub seeds: u64,
+    /// The first seed
     #[arg(long, default_value_t = 1)]
     pub first_seed: u64,
     /// Write evaluation.json and evaluation.png here (created if missing)
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
-    /// Print one JSON object instead of the table
-    #[arg(long)]
-    /// Change one setting of every scenario as editing the file would: KEY is a dotted path as sweep axes use
-    /// it (levitation.enabled, robots.0.profile, floor.bumps.*.height), VALUE is TOML (a bare
-    /// word is a string); checked like the file. Repeatable
+    /// Change one setting of every scenario as editing the file would: KEY is a dotted path as
+    /// sweep axes use it (levitation.enabled, robots.0.profile, floor.bumps.*.height), VALUE
+    /// is TOML (a bare word is a string); checked like the file. Repeatable
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<crate::scenario::Override>,
+    /// Print one JSON object instead of the table
+    #[arg(long)]
     pub json: bool,
     /// No progress bars
     #[arg(long, short)]

@@ -15,9 +15,9 @@ pub struct StressArgs {
     /// Write cells.csv, survival.png and worst.png here (created if missing)
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
-    /// Change one setting of the base scenario, before the axes as editing the file would: KEY is a dotted path as sweep axes use
-    /// it (levitation.enabled, robots.0.profile, floor.bumps.*.height), VALUE is TOML (a bare
-    /// word is a string); checked like the file. Repeatable
+    /// Change one setting of the base scenario as editing it would, before the axes: KEY is a
+    /// dotted path as sweep axes use it (levitation.enabled, robots.0.profile), VALUE is TOML
+    /// (a bare word is a string); checked like the file. Repeatable
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<crate::scenario::Override>,
     /// Print one JSON object instead of the human summary
