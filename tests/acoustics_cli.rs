@@ -103,7 +103,7 @@ fn trap_height_and_table() {
     let (ok, out, _) = run(&["trap", "--table"]);
     assert!(ok && out.contains("h(mm)"));
     assert!(out.contains("holdable on the axis: 4.0–49.8 mm"), "{out}");
-    // The README's 10 cm answer: the 8×8 cannot hold it, an OpenMPD 16×16 can.
+    // The 10 cm answer (docs/model.md): the 8×8 cannot hold it, an OpenMPD 16×16 can.
     let big = json(&[
         "trap",
         "--json",

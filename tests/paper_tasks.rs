@@ -20,7 +20,7 @@ fn root() -> &'static Path {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
 }
 
-/// A few seeds of each shipped scenario (`acoustobots evaluate` runs 20; the README gives them).
+/// A few seeds of each shipped scenario (`acoustobots evaluate` runs 20; docs/scenarios.md gives them).
 #[test]
 fn every_shipped_scenario_succeeds_over_several_seeds() {
     for file in sim::cli::evaluate_cmd::SHIPPED {

@@ -1,5 +1,5 @@
 //! telemetry_logger: time-stamped rows per robot and step, and events, written as CSV.
-//! The columns are documented in the README ("Telemetry"); `TelemetryRow`'s field order is
+//! The columns are documented in docs/outputs.md; `TelemetryRow`'s field order is
 //! the column order.
 
 use crate::events::Event;
