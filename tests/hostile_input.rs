@@ -53,7 +53,11 @@ fn refused(files: &[(&str, &str)], args: &[&str]) -> String {
     let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
     assert_eq!(o.status.code(), Some(2), "{args:?}: {stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");
-    assert!(o.stdout.is_empty(), "{}", String::from_utf8_lossy(&o.stdout));
+    assert!(
+        o.stdout.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
     assert!(stderr.starts_with("error: "), "{stderr}");
     stderr
 }
@@ -72,7 +76,10 @@ fn scenario_refused(text: &str, marker: &str, key: &str, says: &[&str]) {
     let stderr = refused(&[("bad.toml", text)], &["run", "bad.toml", "-q"]);
     let at = format!("bad.toml:{}:", line_of(text, marker));
     assert!(stderr.contains(&at), "expected `{at}` in: {stderr}");
-    assert!(stderr.contains(&format!("`{key}`")), "expected `{key}` in: {stderr}");
+    assert!(
+        stderr.contains(&format!("`{key}`")),
+        "expected `{key}` in: {stderr}"
+    );
     for s in says {
         assert!(stderr.contains(s), "expected `{s}` in: {stderr}");
     }
@@ -114,9 +121,18 @@ fn board_json(edit: impl FnOnce(&mut serde_json::Value)) -> String {
 #[test]
 fn sweep_steps_beyond_the_cap_are_refused_before_anything_is_allocated() {
     for steps in ["18446744073709551615", "2000000000"] {
-        let s = sweep("levitation.fixed_height", &format!("range = [0.01, 0.02]\nsteps = {steps}"));
-        let e = refused(&[("base.toml", STRESS_BASE), ("sweep.toml", &s)], &["stress", "sweep.toml", "-q"]);
-        assert!(e.contains(&format!("sweep.toml:{}:", line_of(&s, "name = \"x\""))), "{e}");
+        let s = sweep(
+            "levitation.fixed_height",
+            &format!("range = [0.01, 0.02]\nsteps = {steps}"),
+        );
+        let e = refused(
+            &[("base.toml", STRESS_BASE), ("sweep.toml", &s)],
+            &["stress", "sweep.toml", "-q"],
+        );
+        assert!(
+            e.contains(&format!("sweep.toml:{}:", line_of(&s, "name = \"x\""))),
+            "{e}"
+        );
         assert!(e.contains("`axes[0]`") && e.contains("100000"), "{e}");
     }
 }
@@ -130,13 +146,20 @@ fn a_board_larger_than_the_cap_is_refused_by_flag_and_by_file() {
         let ts: Vec<serde_json::Value> = (0..2000)
             .map(|i| {
                 let mut t = t.clone();
-                t["position"] = serde_json::json!([0.0105 * f64::from(i % 50), 0.0105 * f64::from(i / 50), 0.0]);
+                t["position"] = serde_json::json!([
+                    0.0105 * f64::from(i % 50),
+                    0.0105 * f64::from(i / 50),
+                    0.0
+                ]);
                 t
             })
             .collect();
         v["transducers"] = serde_json::Value::Array(ts);
     });
-    let e = refused(&[("big.json", &big)], &["trap", "--board", "big.json", "--height", "0.02"]);
+    let e = refused(
+        &[("big.json", &big)],
+        &["trap", "--board", "big.json", "--height", "0.02"],
+    );
     assert!(e.contains("2000 transducers: expected 1 to 1024"), "{e}");
 }
 
@@ -149,8 +172,14 @@ fn a_device_given_as_any_input_file_is_refused_before_it_is_read() {
         (vec![], vec!["run", "/dev/zero"]),
         (vec![], vec!["stress", "/dev/zero"]),
         (vec![], vec!["map", "--telemetry", "/dev/zero"]),
-        (vec![], vec!["trap", "--board", "/dev/zero", "--height", "0.02"]),
-        (vec![], vec!["trap", "--medium", "/dev/zero", "--height", "0.02"]),
+        (
+            vec![],
+            vec!["trap", "--board", "/dev/zero", "--height", "0.02"],
+        ),
+        (
+            vec![],
+            vec!["trap", "--medium", "/dev/zero", "--height", "0.02"],
+        ),
         (vec![("bad.toml", layer.as_str())], vec!["run", "bad.toml"]),
         (vec![("bad.toml", board.as_str())], vec!["run", "bad.toml"]),
         (vec![("sweep.toml", base)], vec!["stress", "sweep.toml"]),
@@ -166,23 +195,49 @@ fn a_device_given_as_any_input_file_is_refused_before_it_is_read() {
 #[test]
 fn settings_that_would_never_end_are_refused_with_their_bound() {
     let t = with("[levitation]\nbead_dt = 1e-300");
-    scenario_refused(&t, "bead_dt", "levitation.bead_dt", &["[1e-6, 0.002] s", "1e-300"]);
+    scenario_refused(
+        &t,
+        "bead_dt",
+        "levitation.bead_dt",
+        &["[1e-6, 0.002] s", "1e-300"],
+    );
     let t = with("[floor]\nbumps = [{ at = [1.0, 1.0], height = 0.001, radius = 1e6 }]");
     scenario_refused(&t, "bumps", "floor.bumps[0].radius", &["[0.005, 0.5] m"]);
     let t = BASE.replace("duration = 20.0", "duration = 1e7");
     scenario_refused(&t, "duration", "duration", &["[0.01, 1e6] s"]);
-    let s = sweep("floor.bumps", "values = [[{ at = [1.8, 0.85], height = 0.001, radius = 1e6 }]]");
-    let e = refused(&[("base.toml", STRESS_BASE), ("sweep.toml", &s)], &["stress", "sweep.toml", "-q"]);
-    assert!(e.contains("`axes[0].values`") && e.contains("floor.bumps[0].radius"), "{e}");
+    let s = sweep(
+        "floor.bumps",
+        "values = [[{ at = [1.8, 0.85], height = 0.001, radius = 1e6 }]]",
+    );
+    let e = refused(
+        &[("base.toml", STRESS_BASE), ("sweep.toml", &s)],
+        &["stress", "sweep.toml", "-q"],
+    );
+    assert!(
+        e.contains("`axes[0].values`") && e.contains("floor.bumps[0].radius"),
+        "{e}"
+    );
     let e = refused(&[], &["trap", "--grid", "300", "--table"]);
     assert!(e.contains("1..=32"), "{e}");
     // Counts: robots, waypoints.
-    let many: String = (0..101).map(|k| format!("[[robots]]\nid = \"r{k}\"\nstart = \"London\"\nroute = [\"Leeds\"]\n")).collect();
+    let many: String = (0..101)
+        .map(|k| format!("[[robots]]\nid = \"r{k}\"\nstart = \"London\"\nroute = [\"Leeds\"]\n"))
+        .collect();
     let t = format!("{}{many}", BASE.split("[[robots]]").next().unwrap_or(BASE));
-    scenario_refused(&t, "[[robots]]", "robots", &["101 [[robots]] entries: expected 1 to 100"]);
+    scenario_refused(
+        &t,
+        "[[robots]]",
+        "robots",
+        &["101 [[robots]] entries: expected 1 to 100"],
+    );
     let long = vec!["\"Leeds\""; 1001].join(", ");
     let t = BASE.replace("route = [\"Liverpool\"]", &format!("route = [{long}]"));
-    scenario_refused(&t, "route = [", "robots[0].route", &["1001 entries: expected at most 1000"]);
+    scenario_refused(
+        &t,
+        "route = [",
+        "robots[0].route",
+        &["1001 entries: expected at most 1000"],
+    );
 }
 
 // ---- what ran silently wrong ----
@@ -218,39 +273,69 @@ fn a_pressure_limit_below_the_traps_needs_is_said_before_the_bead_drops() {
         .expect("runs");
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(out.contains("note: supervisor.pressure_limit (100 Pa) is below the peak the traps of level(s) 1, 2"), "{out}");
+    assert!(
+        out.contains(
+            "note: supervisor.pressure_limit (100 Pa) is below the peak the traps of level(s) 1, 2"
+        ),
+        "{out}"
+    );
     assert!(out.contains("DROPPED"), "{out}");
 }
 
 #[test]
 fn coverage_settings_that_gave_negative_zero_or_double_counts_are_refused() {
     for (from, to, key) in [
-        ("sensing_radius = 0.15", "sensing_radius = 0", "task.sensing_radius"),
-        ("sensing_radius = 0.15", "sensing_radius = 1e308", "task.sensing_radius"),
+        (
+            "sensing_radius = 0.15",
+            "sensing_radius = 0",
+            "task.sensing_radius",
+        ),
+        (
+            "sensing_radius = 0.15",
+            "sensing_radius = 1e308",
+            "task.sensing_radius",
+        ),
         ("budget = 6.0", "budget = 1e-300", "task.budget"),
     ] {
         let t = COVERAGE.replace(from, to);
         scenario_refused(&t, to, key, &["expected a number in"]);
     }
-    let t = COVERAGE.replace("[\"Leeds\", \"Manchester\"]", "[\"Leeds\", \"Leeds\", \"Leeds\"]");
+    let t = COVERAGE.replace(
+        "[\"Leeds\", \"Manchester\"]",
+        "[\"Leeds\", \"Leeds\", \"Leeds\"]",
+    );
     scenario_refused(&t, "targets", "task.targets", &["Leeds is listed twice"]);
 }
 
 #[test]
 fn a_layer_whose_span_overflows_is_refused_at_its_line_and_column() {
-    let row = |k: usize| (0..30).map(|j| if (j + k) % 2 == 0 { "1e308" } else { "-1e308" }).collect::<Vec<_>>().join(",");
+    let row = |k: usize| {
+        (0..30)
+            .map(|j| if (j + k) % 2 == 0 { "1e308" } else { "-1e308" })
+            .collect::<Vec<_>>()
+            .join(",")
+    };
     let csv: String = (0..40).map(|k| row(k) + "\n").collect();
     let t = with("[map]\nfield = \"noise\"\nlayers = { noise = \"noise.csv\" }");
-    let e = refused(&[("bad.toml", &t), ("noise.csv", &csv)], &["run", "bad.toml"]);
+    let e = refused(
+        &[("bad.toml", &t), ("noise.csv", &csv)],
+        &["run", "bad.toml"],
+    );
     assert!(e.contains("noise.csv:1") && e.contains("1e100"), "{e}");
-    assert!(e.contains(&format!("bad.toml:{}:", line_of(&t, "layers"))), "{e}");
+    assert!(
+        e.contains(&format!("bad.toml:{}:", line_of(&t, "layers"))),
+        "{e}"
+    );
 }
 
 #[test]
 fn trap_heights_that_are_not_heights_are_refused_by_the_flag() {
     for h in ["nan", "inf", "0", "-0.02"] {
         let e = refused(&[], &["trap", "--height", h]);
-        assert!(e.contains("--height") && e.contains("[0.005, 0.2] m"), "{h}: {e}");
+        assert!(
+            e.contains("--height") && e.contains("[0.005, 0.2] m"),
+            "{h}: {e}"
+        );
     }
 }
 
@@ -258,10 +343,16 @@ fn trap_heights_that_are_not_heights_are_refused_by_the_flag() {
 fn durations_boards_and_vibration_that_meant_nothing_are_refused() {
     let t = BASE.replace("duration = 20.0", "duration = 1e-300");
     scenario_refused(&t, "duration", "duration", &["[0.01, 1e6] s"]);
-    let t = BASE.replace("duration = 20.0", "duration = 0.05") + "[rates]\nbase_hz = 10.0\npolicy_hz = 10.0\n";
+    let t = BASE.replace("duration = 20.0", "duration = 0.05")
+        + "[rates]\nbase_hz = 10.0\npolicy_hz = 10.0\n";
     scenario_refused(&t, "duration", "duration", &["shorter than one base step"]);
     let t = with("[levitation]\nmount_height = 1e308");
-    scenario_refused(&t, "mount_height", "levitation.mount_height", &["[0.05, 2] m"]);
+    scenario_refused(
+        &t,
+        "mount_height",
+        "levitation.mount_height",
+        &["[0.05, 2] m"],
+    );
     let t = with("[floor]\nvibration = { rms = 0.001, tones = 0 }");
     scenario_refused(&t, "vibration", "floor.vibration.tones", &["[1, 1000]"]);
     let stacked = board_json(|v| {
@@ -270,11 +361,20 @@ fn durations_boards_and_vibration_that_meant_nothing_are_refused() {
         }
     });
     let twisted = board_json(|v| v["transducers"][3]["phase_offset"] = serde_json::json!(1e308));
-    for (board, says) in [(stacked, "transducers 0 and 1 are"), (twisted, "phase_offset in [−2π, 2π]")] {
+    for (board, says) in [
+        (stacked, "transducers 0 and 1 are"),
+        (twisted, "phase_offset in [−2π, 2π]"),
+    ] {
         let t = with("[levitation]\nboard = \"board.json\"");
-        let e = refused(&[("bad.toml", &t), ("board.json", &board)], &["run", "bad.toml"]);
+        let e = refused(
+            &[("bad.toml", &t), ("board.json", &board)],
+            &["run", "bad.toml"],
+        );
         assert!(e.contains(says), "{e}");
-        assert!(e.contains(&format!("bad.toml:{}:", line_of(&t, "board.json"))), "{e}");
+        assert!(
+            e.contains(&format!("bad.toml:{}:", line_of(&t, "board.json"))),
+            "{e}"
+        );
     }
 }
 
@@ -283,9 +383,18 @@ fn durations_boards_and_vibration_that_meant_nothing_are_refused() {
 #[test]
 fn values_that_failed_mid_run_are_refused_at_load_with_their_key() {
     for (line, key) in [
-        ("odometry = { left_bias = nan }", "robots[0].odometry.left_bias"),
-        ("odometry = { wheel_std = 1e308 }", "robots[0].odometry.wheel_std"),
-        ("mocap = { heading_std = 1e308 }", "robots[0].mocap.heading_std"),
+        (
+            "odometry = { left_bias = nan }",
+            "robots[0].odometry.left_bias",
+        ),
+        (
+            "odometry = { wheel_std = 1e308 }",
+            "robots[0].odometry.wheel_std",
+        ),
+        (
+            "mocap = { heading_std = 1e308 }",
+            "robots[0].mocap.heading_std",
+        ),
         ("overrides = { v_max = 1e308 }", "robots[0].overrides.v_max"),
     ] {
         let t = BASE.replace("id = \"tb3_1\"", &format!("id = \"tb3_1\"\n{line}"));
@@ -295,24 +404,46 @@ fn values_that_failed_mid_run_are_refused_at_load_with_their_key() {
         ("height_noise = 1e308", "levitation.height_noise"),
         ("p_ref = 1e308", "levitation.p_ref"),
     ] {
-        scenario_refused(&with(&format!("[levitation]\n{line}")), line, key, &["expected a number in"]);
+        scenario_refused(
+            &with(&format!("[levitation]\n{line}")),
+            line,
+            key,
+            &["expected a number in"],
+        );
     }
     let t = with("[supervisor]\npressure_limit = -503");
-    scenario_refused(&t, "pressure_limit", "supervisor.pressure_limit", &["[50, 10000] Pa"]);
+    scenario_refused(
+        &t,
+        "pressure_limit",
+        "supervisor.pressure_limit",
+        &["[50, 10000] Pa"],
+    );
 }
 
 #[test]
 fn errors_found_after_parsing_name_their_line() {
     // Two robots one on top of the other: the second's start.
-    let t = format!("{BASE}[[robots]]\nid = \"tb3_2\"\nstart_pose = [1.80, 0.85, 0.0]\nroute = [\"Leeds\"]\n")
-        .replace("start = \"London\"", "start_pose = [1.75, 0.85, 0.0]");
-    scenario_refused(&t, "[1.80", "robots[1].start_pose", &["would start overlapping robot `tb3_1`"]);
+    let t = format!(
+        "{BASE}[[robots]]\nid = \"tb3_2\"\nstart_pose = [1.80, 0.85, 0.0]\nroute = [\"Leeds\"]\n"
+    )
+    .replace("start = \"London\"", "start_pose = [1.75, 0.85, 0.0]");
+    scenario_refused(
+        &t,
+        "[1.80",
+        "robots[1].start_pose",
+        &["would start overlapping robot `tb3_1`"],
+    );
     // A city across the sea.
     let t = BASE.replace("route = [\"Liverpool\"]", "route = [\"Belfast\"]");
     scenario_refused(&t, "Belfast", "robots[0].route", &["Belfast"]);
     // [world] and [floor]: the sub-field, at its own line.
     let t = with("[world]\ncontact_debounce = 0.5\npenetration_tolerance = -1");
-    scenario_refused(&t, "penetration", "world.penetration_tolerance", &["[0, 0.05] m"]);
+    scenario_refused(
+        &t,
+        "penetration",
+        "world.penetration_tolerance",
+        &["[0, 0.05] m"],
+    );
     let t = with("[floor.vibration]\nrms = 0.001\nf_lo = 50.0\nf_hi = 20.0");
     scenario_refused(&t, "f_hi", "floor.vibration.f_hi", &["f_hi ≥ f_lo"]);
     // No level of this board and bead holds: said at the [levitation] line.
@@ -322,22 +453,41 @@ fn errors_found_after_parsing_name_their_line() {
 
 #[test]
 fn spelled_values_are_reported_as_given() {
-    for (sig, says) in [("foo", "unknown signature `foo`"), ("vortex:1e9", "unknown signature `vortex:1e9`")] {
+    for (sig, says) in [
+        ("foo", "unknown signature `foo`"),
+        ("vortex:1e9", "unknown signature `vortex:1e9`"),
+    ] {
         let e = refused(&[], &["trap", "--height", "0.02", "--signature", sig]);
         assert!(e.contains(says), "{e}");
     }
     let t = with("[levitation]\nbead = \"steel-1mm\"");
-    scenario_refused(&t, "steel", "levitation.bead", &["unknown bead preset `steel-1mm`"]);
+    scenario_refused(
+        &t,
+        "steel",
+        "levitation.bead",
+        &["unknown bead preset `steel-1mm`"],
+    );
     let t = with("[levitation]\nbead_radius = 0.1");
-    scenario_refused(&t, "bead_radius", "levitation.bead_radius", &["[1e-5, 0.0025] m", "wavelength"]);
+    scenario_refused(
+        &t,
+        "bead_radius",
+        "levitation.bead_radius",
+        &["[1e-5, 0.0025] m", "wavelength"],
+    );
 }
 
 #[test]
 fn a_bad_base_file_is_blamed_on_itself() {
     let base = STRESS_BASE.replace("duration = 1.0", "duration = -1.0");
     let s = sweep("levitation.fixed_height", "values = [0.02]");
-    let e = refused(&[("base.toml", &base), ("sweep.toml", &s)], &["stress", "sweep.toml", "-q"]);
-    assert!(e.contains(&format!("base.toml:{}:", line_of(&base, "duration"))), "{e}");
+    let e = refused(
+        &[("base.toml", &base), ("sweep.toml", &s)],
+        &["stress", "sweep.toml", "-q"],
+    );
+    assert!(
+        e.contains(&format!("base.toml:{}:", line_of(&base, "duration"))),
+        "{e}"
+    );
     assert!(!e.contains("sweep.toml"), "{e}");
 }
 
@@ -350,13 +500,29 @@ fn outputs_that_cannot_be_written_are_refused_before_the_run() {
         .replace("route = [\"Liverpool\"]", "script = [[0.0, 0.1, 0.3]]");
     let files = [("long.toml", long.as_str()), ("a-file", "")];
     let e = refused(&files, &["run", "long.toml", "--out", "a-file"]);
-    assert!(e.contains("--out a-file: exists and is not a folder"), "{e}");
-    let e = refused(&files, &["run", "long.toml", "--rrd", "no/such/folder/x.rrd"]);
-    assert!(e.contains("--rrd no/such/folder/x.rrd: cannot create the file"), "{e}");
+    assert!(
+        e.contains("--out a-file: exists and is not a folder"),
+        "{e}"
+    );
+    let e = refused(
+        &files,
+        &["run", "long.toml", "--rrd", "no/such/folder/x.rrd"],
+    );
+    assert!(
+        e.contains("--rrd no/such/folder/x.rrd: cannot create the file"),
+        "{e}"
+    );
     let s = sweep("levitation.fixed_height", "values = [0.02]");
-    let files = [("base.toml", STRESS_BASE), ("sweep.toml", s.as_str()), ("a-file", "")];
+    let files = [
+        ("base.toml", STRESS_BASE),
+        ("sweep.toml", s.as_str()),
+        ("a-file", ""),
+    ];
     let e = refused(&files, &["stress", "sweep.toml", "--out", "a-file/x"]);
-    assert!(e.contains("--out a-file/x: cannot create the folder"), "{e}");
+    assert!(
+        e.contains("--out a-file/x: cannot create the folder"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -384,7 +550,10 @@ fn bad_numbers(text: &str) -> Vec<String> {
     text.split(|c: char| c.is_whitespace() || ",:;()[]{}\"=%×".contains(c))
         .filter(|t| {
             let l = t.to_ascii_lowercase();
-            l == "nan" || l == "inf" || l == "-inf" || (t.starts_with('-') && t.parse::<f64>() == Ok(0.0))
+            l == "nan"
+                || l == "inf"
+                || l == "-inf"
+                || (t.starts_with('-') && t.parse::<f64>() == Ok(0.0))
         })
         .map(str::to_string)
         .collect()
@@ -412,7 +581,11 @@ fn summaries_never_show_nan_infinities_or_negative_zero() {
             .output()
             .expect("runs");
         let out = String::from_utf8_lossy(&o.stdout);
-        assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+        assert!(
+            o.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
         assert!(out.contains("seed"), "{args:?}: {out}");
         assert_eq!(bad_numbers(&out), Vec::<String>::new(), "{args:?}: {out}");
     }

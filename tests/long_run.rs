@@ -76,8 +76,14 @@ fn a_killed_run_leaves_its_telemetry_up_to_the_kill() {
     // Let it run until rows have reached the disk, and a little more.
     let started = Instant::now();
     while std::fs::metadata(&telemetry).map_or(0, |m| m.len()) < 100_000 {
-        assert!(started.elapsed() < Duration::from_secs(120), "no telemetry reached the disk");
-        assert!(child.try_wait().expect("wait").is_none(), "the run ended early");
+        assert!(
+            started.elapsed() < Duration::from_secs(120),
+            "no telemetry reached the disk"
+        );
+        assert!(
+            child.try_wait().expect("wait").is_none(),
+            "the run ended early"
+        );
         std::thread::sleep(Duration::from_millis(50));
     }
     std::thread::sleep(Duration::from_millis(1500));
@@ -93,9 +99,14 @@ fn a_killed_run_leaves_its_telemetry_up_to_the_kill() {
         .collect::<Result<_, _>>()
         .expect("every whole row parses");
     assert!(rows.len() > 1000, "only {} rows", rows.len());
-    assert!(rows.windows(2).all(|w| w[1].t > w[0].t), "rows in time order");
+    assert!(
+        rows.windows(2).all(|w| w[1].t > w[0].t),
+        "rows in time order"
+    );
     // The levitation columns are there in every row.
-    assert!(rows.iter().all(|r| r.level.is_some() && r.pressure.is_some()));
+    assert!(rows
+        .iter()
+        .all(|r| r.level.is_some() && r.pressure.is_some()));
     assert!(dir.0.join("out/events.csv").exists());
 }
 
@@ -116,7 +127,16 @@ fn memory_of_a_ten_thousand_second_run_stays_flat() {
 fn memory_of_many_trials_stays_flat_and_each_summary_is_on_disk_as_it_ends() {
     let dir = TempDir::new("long-trials");
     std::fs::write(dir.0.join("short.toml"), circles(5.0, false)).expect("write");
-    let args = ["run", "short.toml", "--trials", "400", "--out", "out", "-q", "--json"];
+    let args = [
+        "run",
+        "short.toml",
+        "--trials",
+        "400",
+        "--out",
+        "out",
+        "-q",
+        "--json",
+    ];
     let (status, peak) = watch(spawn(&dir.0, &args));
     assert!(status.success());
     let spooled = whole_lines(&dir.0.join("out/trials.jsonl"));
@@ -141,12 +161,23 @@ fn memory_of_many_trials_stays_flat_and_each_summary_is_on_disk_as_it_ends() {
 fn a_killed_trial_set_keeps_every_finished_trial() {
     let dir = TempDir::new("long-trials-kill");
     std::fs::write(dir.0.join("short.toml"), circles(5.0, false)).expect("write");
-    let args = ["run", "short.toml", "--trials", "100000", "--out", "out", "-q"];
+    let args = [
+        "run",
+        "short.toml",
+        "--trials",
+        "100000",
+        "--out",
+        "out",
+        "-q",
+    ];
     let mut child = spawn(&dir.0, &args);
     let spool = dir.0.join("out/trials.jsonl");
     let started = Instant::now();
     while std::fs::read_to_string(&spool).map_or(0, |t| t.lines().count()) < 50 {
-        assert!(started.elapsed() < Duration::from_secs(120), "no trial reached the disk");
+        assert!(
+            started.elapsed() < Duration::from_secs(120),
+            "no trial reached the disk"
+        );
         std::thread::sleep(Duration::from_millis(50));
     }
     child.kill().expect("SIGKILL");
@@ -155,7 +186,13 @@ fn a_killed_trial_set_keeps_every_finished_trial() {
     assert!(lines.len() >= 50);
     for l in &lines {
         let s: sim::twin::RunSummary = serde_json::from_str(l).expect("a whole trial summary");
-        assert!(dir.0.join(format!("out/seed-{}/summary.json", s.seed)).exists());
+        assert!(dir
+            .0
+            .join(format!("out/seed-{}/summary.json", s.seed))
+            .exists());
     }
-    assert!(!dir.0.join("out/trials.json").exists(), "the set is written only at the end");
+    assert!(
+        !dir.0.join("out/trials.json").exists(),
+        "the set is written only at the end"
+    );
 }

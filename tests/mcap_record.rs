@@ -14,7 +14,10 @@ fn workspace() -> PathBuf {
 /// The venv with the readers: set up now if missing (needs network to PyPI the first time).
 fn reader_venv() -> PathBuf {
     let script = workspace().join("scripts/setup-test-venv.sh");
-    let o = Command::new("bash").arg(&script).output().expect("bash runs");
+    let o = Command::new("bash")
+        .arg(&script)
+        .output()
+        .expect("bash runs");
     assert!(
         o.status.success(),
         "{} failed, so the recording cannot be read back with the independent reader \
@@ -43,7 +46,12 @@ fn mcap_of_the_main_job_reads_back_with_ros2_types_times_and_values() {
     let out = dir.join("out");
     let o = Command::new(env!("CARGO_BIN_EXE_acoustobots"))
         .current_dir(workspace())
-        .args(["run", "scenarios/london-liverpool-edinburgh.toml", "-q", "--mcap"])
+        .args([
+            "run",
+            "scenarios/london-liverpool-edinburgh.toml",
+            "-q",
+            "--mcap",
+        ])
         .arg(&mcap)
         .arg("--out")
         .arg(&out)
@@ -55,7 +63,11 @@ fn mcap_of_the_main_job_reads_back_with_ros2_types_times_and_values() {
         .arg(&mcap)
         .output()
         .expect("python runs");
-    assert!(o.status.success(), "reader: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "reader: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let read: serde_json::Value = serde_json::from_slice(&o.stdout).expect("reader JSON");
     let rows: Vec<TelemetryRow> = read_csv(&out.join("telemetry.csv")).expect("telemetry");
     let events: Vec<EventRecord> = read_csv(&out.join("events.csv")).expect("events");
@@ -70,14 +82,30 @@ fn mcap_of_the_main_job_reads_back_with_ros2_types_times_and_values() {
     let num = |v: &serde_json::Value| v.as_f64().expect("a number");
     // One message per telemetry row on each robot topic, at the row's time, with its values.
     let checks: [(&str, &str, fn(&TelemetryRow) -> Vec<f64>); 5] = [
-        ("/tb3_1/pose", "geometry_msgs/msg/PoseStamped", |r| vec![r.x, r.y, r.theta]),
-        ("/tb3_1/odom", "nav_msgs/msg/Odometry", |r| vec![r.odom_x, r.odom_y, r.odom_theta, r.v, r.w]),
-        ("/tb3_1/cmd_vel", "geometry_msgs/msg/Twist", |r| vec![r.cmd_v, r.cmd_w]),
+        ("/tb3_1/pose", "geometry_msgs/msg/PoseStamped", |r| {
+            vec![r.x, r.y, r.theta]
+        }),
+        ("/tb3_1/odom", "nav_msgs/msg/Odometry", |r| {
+            vec![r.odom_x, r.odom_y, r.odom_theta, r.v, r.w]
+        }),
+        ("/tb3_1/cmd_vel", "geometry_msgs/msg/Twist", |r| {
+            vec![r.cmd_v, r.cmd_w]
+        }),
         ("/tb3_1/bead", "geometry_msgs/msg/PointStamped", |r| {
-            vec![r.bead_x.unwrap_or(f64::NAN), r.bead_y.unwrap_or(f64::NAN), r.bead_z.unwrap_or(f64::NAN)]
+            vec![
+                r.bead_x.unwrap_or(f64::NAN),
+                r.bead_y.unwrap_or(f64::NAN),
+                r.bead_z.unwrap_or(f64::NAN),
+            ]
         }),
         ("/tb3_1/board", "acoustobots_msgs/msg/BoardState", |r| {
-            vec![r.target_h.unwrap_or(f64::NAN), r.cmd_h.unwrap_or(f64::NAN), r.level.unwrap_or(0) as f64, r.focus_z.unwrap_or(f64::NAN), r.pressure.unwrap_or(f64::NAN)]
+            vec![
+                r.target_h.unwrap_or(f64::NAN),
+                r.cmd_h.unwrap_or(f64::NAN),
+                r.level.unwrap_or(0) as f64,
+                r.focus_z.unwrap_or(f64::NAN),
+                r.pressure.unwrap_or(f64::NAN),
+            ]
         }),
     ];
     for (name, schema, want) in checks {
@@ -98,7 +126,11 @@ fn mcap_of_the_main_job_reads_back_with_ros2_types_times_and_values() {
                 let g = num(&got[k]);
                 // Angles come back from a quaternion: equal as directions.
                 let angle = k == 2 && (name.ends_with("/pose") || name.ends_with("/odom"));
-                let ok = if angle { close(g.sin(), w.sin()) && close(g.cos(), w.cos()) } else { close(g, w) };
+                let ok = if angle {
+                    close(g.sin(), w.sin()) && close(g.cos(), w.cos())
+                } else {
+                    close(g, w)
+                };
                 assert!(ok, "{name} at t = {}: value {k}: {g} against {w}", r.t);
             }
         }
@@ -113,7 +145,10 @@ fn mcap_of_the_main_job_reads_back_with_ros2_types_times_and_values() {
     for (m, e) in log.iter().zip(&events) {
         assert_eq!(m[0].as_u64(), Some(ns(e.t)));
         assert_eq!(m[2][1].as_str(), Some(e.robot.as_str()));
-        assert_eq!(m[2][2].as_str(), Some(format!("{}: {}", e.kind, e.detail).as_str()));
+        assert_eq!(
+            m[2][2].as_str(),
+            Some(format!("{}: {}", e.kind, e.detail).as_str())
+        );
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -22,7 +22,11 @@ fn summary(dir: &Path, file: &str, args: &[&str]) -> serde_json::Value {
     let mut all = vec!["run", file, "--json", "-q"];
     all.extend_from_slice(args);
     let o = acoustobots(dir, &all);
-    assert!(o.status.success(), "{all:?}: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "{all:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let mut v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("summary JSON");
     let m = v.as_object_mut().expect("an object");
     for k in ["file", "wall_time", "real_time_factor"] {
@@ -32,7 +36,9 @@ fn summary(dir: &Path, file: &str, args: &[&str]) -> serde_json::Value {
 }
 
 fn shipped(name: &str) -> String {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(name);
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenarios")
+        .join(name);
     std::fs::read_to_string(p).expect("a shipped scenario")
 }
 
@@ -52,8 +58,11 @@ fn an_override_changes_the_run_exactly_as_editing_the_file_would() {
     for (k, v) in &sets {
         sim::stress::set_path(&mut edited, k, v).expect("set");
     }
-    std::fs::write(dir.path().join("edited.toml"), toml::to_string(&edited).expect("toml"))
-        .expect("write");
+    std::fs::write(
+        dir.path().join("edited.toml"),
+        toml::to_string(&edited).expect("toml"),
+    )
+    .expect("write");
     let flags: Vec<String> = sets.iter().map(|(k, v)| format!("{k}={v}")).collect();
     let mut args = Vec::new();
     for f in &flags {
@@ -70,39 +79,88 @@ fn an_override_changes_the_run_exactly_as_editing_the_file_would() {
 #[test]
 fn a_bad_override_is_refused_naming_its_flag() {
     let dir = TempDir::new("overrides-bad");
-    std::fs::write(dir.path().join("s.toml"), shipped("london-liverpool-edinburgh.toml")).expect("write");
+    std::fs::write(
+        dir.path().join("s.toml"),
+        shipped("london-liverpool-edinburgh.toml"),
+    )
+    .expect("write");
     for (set, says) in [
-        ("levitation.bead_dt=1e-300", "`levitation.bead_dt`: expected a number in [1e-6, 0.002] s"),
-        ("robots.0.profile=roomba", "`robots[0].profile`: unknown robot profile `roomba`"),
-        ("robots.0.route=[\"Belfast\"]", "`robots[0].route`: a burger"),
-        ("task.tolerance=abc", "`task.tolerance`: invalid type: string \"abc\""),
-        ("rates.policy_hz=1000", "`rates.policy_hz`: expected at most rates.base_hz"),
-        ("robots.0.profle=burger", "`robots[0].profle`: unknown field `profle`"),
-        ("robots.7.profile=burger", "index 7 past the array's 1 items"),
+        (
+            "levitation.bead_dt=1e-300",
+            "`levitation.bead_dt`: expected a number in [1e-6, 0.002] s",
+        ),
+        (
+            "robots.0.profile=roomba",
+            "`robots[0].profile`: unknown robot profile `roomba`",
+        ),
+        (
+            "robots.0.route=[\"Belfast\"]",
+            "`robots[0].route`: a burger",
+        ),
+        (
+            "task.tolerance=abc",
+            "`task.tolerance`: invalid type: string \"abc\"",
+        ),
+        (
+            "rates.policy_hz=1000",
+            "`rates.policy_hz`: expected at most rates.base_hz",
+        ),
+        (
+            "robots.0.profle=burger",
+            "`robots[0].profle`: unknown field `profle`",
+        ),
+        (
+            "robots.7.profile=burger",
+            "index 7 past the array's 1 items",
+        ),
     ] {
         let o = acoustobots(dir.path(), &["run", "s.toml", "-q", "--set", set]);
         let e = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{set}: {e}");
-        assert!(e.starts_with(&format!("error: --set {set}: ")), "{set}: {e}");
+        assert!(
+            e.starts_with(&format!("error: --set {set}: ")),
+            "{set}: {e}"
+        );
         assert!(e.contains(says), "{set}: {e}");
     }
     // The same on the other commands that read scenarios.
     let sweep = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/stress/jerk-stop.toml");
     let sweep = sweep.display().to_string();
     for args in [
-        vec!["evaluate", "s.toml", "-q", "--set", "levitation.bead_dt=1e-300"],
-        vec!["stress", sweep.as_str(), "-q", "--set", "levitation.bead_dt=1e-300"],
+        vec![
+            "evaluate",
+            "s.toml",
+            "-q",
+            "--set",
+            "levitation.bead_dt=1e-300",
+        ],
+        vec![
+            "stress",
+            sweep.as_str(),
+            "-q",
+            "--set",
+            "levitation.bead_dt=1e-300",
+        ],
         vec!["show", "s.toml", "--set", "levitation.bead_dt=1e-300"],
     ] {
         let o = acoustobots(dir.path(), &args);
         let e = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {e}");
-        assert!(e.contains("--set levitation.bead_dt=1e-300: `levitation.bead_dt`: expected"), "{args:?}: {e}");
+        assert!(
+            e.contains("--set levitation.bead_dt=1e-300: `levitation.bead_dt`: expected"),
+            "{args:?}: {e}"
+        );
     }
     // An error elsewhere still names the file's own line.
-    let o = acoustobots(dir.path(), &["run", "s.toml", "-q", "--set", "robots.0.profile=waffle_pi"]);
+    let o = acoustobots(
+        dir.path(),
+        &["run", "s.toml", "-q", "--set", "robots.0.profile=waffle_pi"],
+    );
     let e = String::from_utf8_lossy(&o.stderr);
-    assert!(e.starts_with("error: s.toml:18: `robots[0].route`: a waffle_pi"), "{e}");
+    assert!(
+        e.starts_with("error: s.toml:18: `robots[0].route`: a waffle_pi"),
+        "{e}"
+    );
     let o = acoustobots(dir.path(), &["run", "s.toml", "--set", "no-equals-sign"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("expected KEY=VALUE"));
@@ -113,7 +171,10 @@ fn show_prints_a_file_that_runs_to_the_same_result() {
     let dir = TempDir::new("show");
     for (name, extra) in [
         ("london-liverpool-edinburgh.toml", vec![]),
-        ("crossing-routes.toml", vec!["--set", "levitation.enabled=false"]),
+        (
+            "crossing-routes.toml",
+            vec!["--set", "levitation.enabled=false"],
+        ),
         ("coverage-two-robots.toml", vec!["--set", "duration=8.0"]),
     ] {
         std::fs::write(dir.path().join(name), shipped(name)).expect("write");
@@ -123,7 +184,13 @@ fn show_prints_a_file_that_runs_to_the_same_result() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let shown = String::from_utf8(o.stdout).expect("utf-8");
         // Every default is written out.
-        for key in ["[robots.overrides]", "lin_jerk_max", "[supervisor]", "pressure_limit", "[world]"] {
+        for key in [
+            "[robots.overrides]",
+            "lin_jerk_max",
+            "[supervisor]",
+            "pressure_limit",
+            "[world]",
+        ] {
             assert!(shown.contains(key), "{name}: no {key} in\n{shown}");
         }
         std::fs::write(dir.path().join("shown.toml"), &shown).expect("write");
@@ -143,7 +210,9 @@ fn show_prints_a_file_that_runs_to_the_same_result() {
 #[test]
 fn completions_and_the_man_page_cover_every_subcommand() {
     let dir = TempDir::new("man");
-    let subcommands = ["run", "show", "field", "trap", "solve", "map", "stress", "evaluate"];
+    let subcommands = [
+        "run", "show", "field", "trap", "solve", "map", "stress", "evaluate",
+    ];
     for shell in ["bash", "zsh", "fish"] {
         let o = acoustobots(dir.path(), &["completions", shell]);
         assert!(o.status.success());
@@ -158,6 +227,9 @@ fn completions_and_the_man_page_cover_every_subcommand() {
     let roff = String::from_utf8_lossy(&o.stdout);
     assert!(roff.starts_with(".ie") && roff.contains(".TH acoustobots 1"));
     for s in subcommands {
-        assert!(roff.contains(&format!(".TH acoustobots-{s} ")), "no page for {s}");
+        assert!(
+            roff.contains(&format!(".TH acoustobots-{s} ")),
+            "no page for {s}"
+        );
     }
 }

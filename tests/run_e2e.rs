@@ -584,7 +584,13 @@ fn a_run_from_cached_trap_plans_equals_a_freshly_planned_one() {
     let run = |name: &str| -> Vec<u8> {
         let out = dir.path().join(name);
         let out_s = out.display().to_string();
-        let args = ["run", "scenarios/london-liverpool-edinburgh.toml", "-q", "--out", out_s.as_str()];
+        let args = [
+            "run",
+            "scenarios/london-liverpool-edinburgh.toml",
+            "-q",
+            "--out",
+            out_s.as_str(),
+        ];
         let o = acoustobots(&args, &envs);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         std::fs::read(out.join("telemetry.csv")).expect("telemetry")
@@ -598,17 +604,31 @@ fn a_run_from_cached_trap_plans_equals_a_freshly_planned_one() {
     let plans = files();
     assert_eq!(plans.len(), 1, "one plan for one board and bead: {plans:?}");
     let written = std::fs::read_to_string(&plans[0]).expect("the plan");
-    let stamp = || std::fs::metadata(&plans[0]).and_then(|m| m.modified()).expect("mtime");
+    let stamp = || {
+        std::fs::metadata(&plans[0])
+            .and_then(|m| m.modified())
+            .expect("mtime")
+    };
     let before = stamp();
-    assert_eq!(run("cached"), fresh, "the cached plan runs exactly as a fresh one");
+    assert_eq!(
+        run("cached"),
+        fresh,
+        "the cached plan runs exactly as a fresh one"
+    );
     assert_eq!(stamp(), before, "a hit reads the plan and writes nothing");
     std::fs::write(&plans[0], "not a plan").expect("corrupt it");
     assert_eq!(run("after-corruption"), fresh);
-    assert_eq!(std::fs::read_to_string(&plans[0]).expect("rewritten"), written);
+    assert_eq!(
+        std::fs::read_to_string(&plans[0]).expect("rewritten"),
+        written
+    );
     let stale = written.replacen("\"version\":\"", "\"version\":\"0.0.0 ", 1);
     std::fs::write(&plans[0], stale).expect("make it stale");
     assert_eq!(run("after-staleness"), fresh);
-    assert_eq!(std::fs::read_to_string(&plans[0]).expect("rewritten"), written);
+    assert_eq!(
+        std::fs::read_to_string(&plans[0]).expect("rewritten"),
+        written
+    );
     std::fs::remove_dir_all(&cache).expect("delete the cache");
     assert_eq!(run("after-deletion"), fresh);
 }

@@ -392,7 +392,11 @@ fn bad_levitation_keys_name_their_field() {
         ("phase_levels = 1", "levitation.phase_levels", "[2, 256]"),
         // The AcoustoBots frame flags bit 7 of its first byte: 200 levels do not fit.
         ("phase_levels = 200", "levitation.phase_levels", "≤ 128"),
-        ("neighbour_range = 0.0", "levitation.neighbour_range", "[0.01, 10] m"),
+        (
+            "neighbour_range = 0.0",
+            "levitation.neighbour_range",
+            "[0.01, 10] m",
+        ),
         ("bead_dt = 0.01", "levitation.bead_dt", "[1e-6, 0.002] s"),
     ];
     for &(with, field, msg) in cases {

@@ -102,7 +102,11 @@ fn each_key_out_of_range_is_refused_naming_it() {
             .err()
             .unwrap_or_else(|| panic!("{} = 1e300 was accepted", r.key));
         let shown = sim::scenario::display_path(&r.key.replace('*', "0"));
-        assert!(err.to_string().contains(&format!("`{shown}`")), "{}: {err}", r.key);
+        assert!(
+            err.to_string().contains(&format!("`{shown}`")),
+            "{}: {err}",
+            r.key
+        );
     }
 }
 

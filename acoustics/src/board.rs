@@ -260,10 +260,11 @@ impl Board {
 
     /// Loads a board file from disk (a regular file of at most [`MAX_BOARD_FILE_BYTES`]).
     pub fn load(path: &std::path::Path) -> Result<Board> {
-        let s = userfile::read_text(path, MAX_BOARD_FILE_BYTES).map_err(|e| AcousticsError::Load {
-            path: path.display().to_string(),
-            reason: e.to_string(),
-        })?;
+        let s =
+            userfile::read_text(path, MAX_BOARD_FILE_BYTES).map_err(|e| AcousticsError::Load {
+                path: path.display().to_string(),
+                reason: e.to_string(),
+            })?;
         Self::from_json_str(&s).map_err(|e| match e {
             AcousticsError::Load { reason, .. } => AcousticsError::Load {
                 path: path.display().to_string(),
@@ -319,8 +320,7 @@ impl Board {
                 )));
             }
             let tau = std::f64::consts::TAU;
-            if !(t.amplitude_gain > 0.0 && t.amplitude_gain <= 1.0 && t.phase_offset.abs() <= tau)
-            {
+            if !(t.amplitude_gain > 0.0 && t.amplitude_gain <= 1.0 && t.phase_offset.abs() <= tau) {
                 return Err(AcousticsError::InvalidBoard(format!(
                     "transducer {i}: expected amplitude_gain in (0, 1] and phase_offset in [−2π, 2π] rad, got {} and {}",
                     t.amplitude_gain, t.phase_offset

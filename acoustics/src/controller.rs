@@ -217,11 +217,16 @@ impl AcousticController {
         config: ControllerConfig,
         plan: ControllerPlan,
     ) -> Result<Self> {
-        let planner = TrapModel::new(board, model, particle, config.signature)?.with_peaks(plan.peaks);
+        let planner =
+            TrapModel::new(board, model, particle, config.signature)?.with_peaks(plan.peaks);
         Self::with_planner(planner, config, plan)
     }
 
-    fn with_planner(planner: TrapModel, config: ControllerConfig, plan: ControllerPlan) -> Result<Self> {
+    fn with_planner(
+        planner: TrapModel,
+        config: ControllerConfig,
+        plan: ControllerPlan,
+    ) -> Result<Self> {
         let ControllerPlan { table, sag, .. } = plan;
         if table.is_empty() || table.len() != sag.len() {
             return Err(AcousticsError::NoSolution(

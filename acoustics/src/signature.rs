@@ -46,14 +46,19 @@ impl Signature {
             ("twin", None) => Ok(Signature::Twin { angle: 0.0 }),
             ("twin", Some(a)) => {
                 let deg = a.trim().parse::<f64>().ok().filter(|d| d.abs() <= 360.0);
-                let deg = deg.ok_or_else(|| bad("twin:ANGLE with the angle in degrees, −360 to 360"))?;
+                let deg =
+                    deg.ok_or_else(|| bad("twin:ANGLE with the angle in degrees, −360 to 360"))?;
                 Ok(Signature::Twin {
                     angle: deg.to_radians(),
                 })
             }
             ("vortex", None) => Ok(Signature::Vortex { charge: 1 }),
             ("vortex", Some(a)) => {
-                let c = a.trim().parse::<i32>().ok().filter(|c| c.abs() <= MAX_VORTEX_CHARGE);
+                let c = a
+                    .trim()
+                    .parse::<i32>()
+                    .ok()
+                    .filter(|c| c.abs() <= MAX_VORTEX_CHARGE);
                 let c = c.ok_or_else(|| bad("vortex:CHARGE with an integer charge, −16 to 16"))?;
                 Ok(Signature::Vortex { charge: c })
             }

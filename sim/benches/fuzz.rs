@@ -25,7 +25,11 @@ const KINDS: [Kind; 5] = [
     ("mutated scenarios", || mutated_scenarios().boxed(), false),
     ("extreme numbers", || extreme_numbers().boxed(), false),
     ("inserted lines", || inserted_lines().boxed(), false),
-    ("every key at extremes", || every_key_extremes().boxed(), false),
+    (
+        "every key at extremes",
+        || every_key_extremes().boxed(),
+        false,
+    ),
     ("mutated sweeps", || mutated_sweeps().boxed(), true),
 ];
 
@@ -36,7 +40,12 @@ const HANG: Duration = Duration::from_secs(60);
 type Current = Mutex<(Instant, String)>;
 
 /// Runs `n` cases of `kind` from `seed`; returns the stages reached and the panics.
-fn run(kind: &Kind, n: usize, seed: u64, current: &Current) -> (BTreeMap<&'static str, usize>, usize) {
+fn run(
+    kind: &Kind,
+    n: usize,
+    seed: u64,
+    current: &Current,
+) -> (BTreeMap<&'static str, usize>, usize) {
     let mut bytes = [0u8; 32];
     bytes[..8].copy_from_slice(&seed.to_le_bytes());
     let rng = TestRng::from_seed(RngAlgorithm::ChaCha, &bytes);
@@ -89,11 +98,16 @@ fn main() {
         .unwrap_or(100_000);
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     let per_part = total.div_ceil(KINDS.len() * threads);
-    println!("{total} cases: {} kinds × {threads} threads × {per_part}", KINDS.len());
+    println!(
+        "{total} cases: {} kinds × {threads} threads × {per_part}",
+        KINDS.len()
+    );
     let mut all_panics = 0;
     for (k, kind) in KINDS.iter().enumerate() {
         let started = Instant::now();
-        let currents: Vec<Current> = (0..threads).map(|_| Mutex::new((Instant::now(), String::new()))).collect();
+        let currents: Vec<Current> = (0..threads)
+            .map(|_| Mutex::new((Instant::now(), String::new())))
+            .collect();
         let done = std::sync::atomic::AtomicBool::new(false);
         let parts: Vec<_> = std::thread::scope(|s| {
             s.spawn(|| watchdog(&currents, &done));
@@ -102,14 +116,18 @@ fn main() {
                 .enumerate()
                 .map(|(t, c)| s.spawn(move || run(kind, per_part, (k * 1000 + t) as u64, c)))
                 .collect();
-            let parts = handles.into_iter().map(|h| h.join().expect("a fuzz thread")).collect();
+            let parts = handles
+                .into_iter()
+                .map(|h| h.join().expect("a fuzz thread"))
+                .collect();
             done.store(true, std::sync::atomic::Ordering::Relaxed);
             parts
         });
         let mut stages: BTreeMap<&str, usize> = BTreeMap::new();
         let mut panics = 0;
         for (st, p) in parts {
-            st.into_iter().for_each(|(k, v)| *stages.entry(k).or_insert(0) += v);
+            st.into_iter()
+                .for_each(|(k, v)| *stages.entry(k).or_insert(0) += v);
             panics += p;
         }
         let secs = started.elapsed().as_secs_f64();

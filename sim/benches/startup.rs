@@ -22,8 +22,10 @@ fn to_first_step(file: &Path) -> usize {
 }
 
 fn startup(c: &mut Criterion) {
-    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/london-liverpool-edinburgh.toml");
-    let cache = std::env::temp_dir().join(format!("acoustobots-bench-cache-{}", std::process::id()));
+    let file =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/london-liverpool-edinburgh.toml");
+    let cache =
+        std::env::temp_dir().join(format!("acoustobots-bench-cache-{}", std::process::id()));
     std::env::set_var("ACOUSTOBOTS_CACHE", &cache);
     let mut group = c.benchmark_group("startup");
     group.sample_size(10);

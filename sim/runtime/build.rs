@@ -5,7 +5,10 @@ use std::path::Path;
 
 fn main() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let sources = [root.join("../../acoustics/src"), root.join("src/levitation.rs")];
+    let sources = [
+        root.join("../../acoustics/src"),
+        root.join("src/levitation.rs"),
+    ];
     let mut files = Vec::new();
     for s in &sources {
         println!("cargo:rerun-if-changed={}", s.display());

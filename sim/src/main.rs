@@ -76,9 +76,7 @@ Examples:\n  acoustobots completions bash > ~/.local/share/bash-completion/compl
 acoustobots completions zsh > ~/.zfunc/_acoustobots\n  \
 acoustobots completions fish > ~/.config/fish/completions/acoustobots.fish"
     )]
-    Completions {
-        shell: clap_complete::Shell,
-    },
+    Completions { shell: clap_complete::Shell },
     /// Print the man page (roff) to standard output: `acoustobots man > acoustobots.1; man ./acoustobots.1`
     Man,
 }
@@ -90,7 +88,9 @@ fn man_page() -> anyhow::Result<()> {
     clap_mangen::Man::new(cmd.clone()).render(&mut out)?;
     for sub in cmd.get_subcommands().filter(|s| s.get_name() != "help") {
         let name = format!("acoustobots-{}", sub.get_name());
-        clap_mangen::Man::new(sub.clone()).title(name).render(&mut out)?;
+        clap_mangen::Man::new(sub.clone())
+            .title(name)
+            .render(&mut out)?;
     }
     Ok(())
 }

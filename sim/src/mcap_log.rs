@@ -48,8 +48,14 @@ fn schemas() -> Vec<(&'static str, String)> {
     let pose = ("geometry_msgs/Pose", POSE);
     let vec3 = ("geometry_msgs/Vector3", VECTOR3);
     let twist = ("geometry_msgs/Twist", TWIST);
-    let pwc = ("geometry_msgs/PoseWithCovariance", "Pose pose\nfloat64[36] covariance\n");
-    let twc = ("geometry_msgs/TwistWithCovariance", "Twist twist\nfloat64[36] covariance\n");
+    let pwc = (
+        "geometry_msgs/PoseWithCovariance",
+        "Pose pose\nfloat64[36] covariance\n",
+    );
+    let twc = (
+        "geometry_msgs/TwistWithCovariance",
+        "Twist twist\nfloat64[36] covariance\n",
+    );
     vec![
         ("geometry_msgs/msg/PoseStamped", definition("std_msgs/Header header\nPose pose\n", &[header, time, pose, point, quat])),
         ("geometry_msgs/msg/Twist", definition(TWIST, &[vec3])),
@@ -205,7 +211,10 @@ impl McapLog {
         if let Some(e) = self.error.take() {
             return Err(err(e));
         }
-        self.writer.finish().map(drop).map_err(|e| err(e.to_string()))
+        self.writer
+            .finish()
+            .map(drop)
+            .map_err(|e| err(e.to_string()))
     }
 }
 
@@ -215,7 +224,12 @@ impl RunObserver for McapLog {
         let mut pose = Cdr::new();
         pose.header(r.t, "map");
         pose.pose(r.x, r.y, 0.0, r.theta);
-        self.write(&format!("/{ns}/pose"), "geometry_msgs/msg/PoseStamped", r.t, pose);
+        self.write(
+            &format!("/{ns}/pose"),
+            "geometry_msgs/msg/PoseStamped",
+            r.t,
+            pose,
+        );
         let mut odom = Cdr::new();
         odom.header(r.t, "odom");
         odom.string(&format!("{ns}/base_footprint"));
@@ -230,12 +244,22 @@ impl RunObserver for McapLog {
         for v in [r.cmd_v, 0.0, 0.0, 0.0, 0.0, r.cmd_w] {
             cmd.f64(v);
         }
-        self.write(&format!("/{ns}/cmd_vel"), "geometry_msgs/msg/Twist", r.t, cmd);
+        self.write(
+            &format!("/{ns}/cmd_vel"),
+            "geometry_msgs/msg/Twist",
+            r.t,
+            cmd,
+        );
         if let (Some(x), Some(y), Some(z)) = (r.bead_x, r.bead_y, r.bead_z) {
             let mut bead = Cdr::new();
             bead.header(r.t, "map");
             [x, y, z].into_iter().for_each(|v| bead.f64(v));
-            self.write(&format!("/{ns}/bead"), "geometry_msgs/msg/PointStamped", r.t, bead);
+            self.write(
+                &format!("/{ns}/bead"),
+                "geometry_msgs/msg/PointStamped",
+                r.t,
+                bead,
+            );
         }
         if let Some(level) = r.level {
             let mut b = Cdr::new();
@@ -247,7 +271,12 @@ impl RunObserver for McapLog {
                 b.f64(v.unwrap_or(f64::NAN));
             }
             b.string(r.flags.as_deref().unwrap_or(""));
-            self.write(&format!("/{ns}/board"), "acoustobots_msgs/msg/BoardState", r.t, b);
+            self.write(
+                &format!("/{ns}/board"),
+                "acoustobots_msgs/msg/BoardState",
+                r.t,
+                b,
+            );
         }
     }
 

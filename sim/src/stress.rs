@@ -35,9 +35,9 @@
 //! twin then commands the nearest holdable level) is recorded as not holdable, and so is one
 //! where no level holds at all (not simulated).
 
+pub use crate::scenario::keys::set_path;
 use crate::scenario::overrides::{self, dotted};
 use crate::scenario::{line_of, syntax_error, Override, Scenario, ScenarioError};
-pub use crate::scenario::keys::set_path;
 use crate::telemetry_logger::TelemetryRow;
 use crate::twin::{RunOptions, Twin, TwinError};
 use rayon::prelude::*;
@@ -238,7 +238,11 @@ fn resolve_base(
         (Some(b), None) => {
             let p = dir.join(b.get_ref());
             let t = userfile::read_text(&p, scenario::MAX_FILE_BYTES).map_err(|e| {
-                cx.err(b.span(), "base", format!("cannot read {}: {e}", p.display()))
+                cx.err(
+                    b.span(),
+                    "base",
+                    format!("cannot read {}: {e}", p.display()),
+                )
             })?;
             let base_dir = p.parent().unwrap_or(Path::new(".")).to_path_buf();
             let name = p.display().to_string();
@@ -250,8 +254,10 @@ fn resolve_base(
         }
         (None, Some(s)) => {
             let text = toml::to_string(s.get_ref()).unwrap_or_default();
-            Scenario::from_str_with(&text, cx.file, dir, overrides).map_err(|e| inline_error(cx, e))?;
-            let merged = overrides::apply(&text, cx.file, overrides).map_err(|e| inline_error(cx, e))?;
+            Scenario::from_str_with(&text, cx.file, dir, overrides)
+                .map_err(|e| inline_error(cx, e))?;
+            let merged =
+                overrides::apply(&text, cx.file, overrides).map_err(|e| inline_error(cx, e))?;
             let table: toml::Table = toml::from_str(&merged).unwrap_or_default();
             Ok((table, dir.to_path_buf()))
         }
@@ -317,11 +323,16 @@ fn resolve_axis(
     let keys: Vec<String> = a.key.iter().chain(&a.keys).cloned().collect();
     for key in &keys {
         let mut probe = base.clone();
-        set_path(&mut probe, key, &values[0]).map_err(|m| cx.err(at.clone(), &format!("{field}.key"), m))?;
+        set_path(&mut probe, key, &values[0])
+            .map_err(|m| cx.err(at.clone(), &format!("{field}.key"), m))?;
         for v in &values {
             scenario::keys::check_value(key, v).map_err(|e| {
                 let path = scenario::display_path(&e.path);
-                cx.err(at.clone(), &format!("{field}.values"), format!("`{path}`: {}", e.message))
+                cx.err(
+                    at.clone(),
+                    &format!("{field}.values"),
+                    format!("`{path}`: {}", e.message),
+                )
             })?;
         }
     }
@@ -333,7 +344,11 @@ fn resolve_axis(
     })
 }
 
-fn resolve_seeds(sf: &SweepFile, cx: &SweepCtx, base: &toml::Table) -> Result<Vec<u64>, StressError> {
+fn resolve_seeds(
+    sf: &SweepFile,
+    cx: &SweepCtx,
+    base: &toml::Table,
+) -> Result<Vec<u64>, StressError> {
     let scenario_seed = base
         .get("seed")
         .and_then(Value::as_integer)
@@ -347,7 +362,11 @@ fn resolve_seeds(sf: &SweepFile, cx: &SweepCtx, base: &toml::Table) -> Result<Ve
         Some(Seeds::List(l)) if !l.is_empty() && l.len() <= 10_000 => Ok(l),
         Some(_) => {
             let s = sf.seeds.as_ref().map(|s| s.span()).unwrap_or(0..0);
-            Err(cx.err(s, "seeds", "expected a count from 1 to 10000 or a list of 1 to 10000 seeds".into()))
+            Err(cx.err(
+                s,
+                "seeds",
+                "expected a count from 1 to 10000 or a list of 1 to 10000 seeds".into(),
+            ))
         }
     }
 }
@@ -358,7 +377,12 @@ fn robot_ids(base: &toml::Table) -> Vec<String> {
         .and_then(Value::as_array)
         .map(|rs| {
             rs.iter()
-                .map(|r| r.get("id").and_then(Value::as_str).unwrap_or_default().to_string())
+                .map(|r| {
+                    r.get("id")
+                        .and_then(Value::as_str)
+                        .unwrap_or_default()
+                        .to_string()
+                })
                 .collect()
         })
         .unwrap_or_default()
@@ -378,7 +402,11 @@ fn resolve_manoeuvre(
     let robot = match &m.robot {
         None => 0,
         Some(id) => ids.iter().position(|x| x == id).ok_or_else(|| {
-            cx.err(at.clone(), "manoeuvre.robot", format!("no robot `{id}` in the base scenario (it has {ids:?})"))
+            cx.err(
+                at.clone(),
+                "manoeuvre.robot",
+                format!("no robot `{id}` in the base scenario (it has {ids:?})"),
+            )
         })?,
     };
     let params: Vec<(String, f64)> = axes
@@ -461,7 +489,12 @@ impl Sweep {
                 source,
             }
         })?;
-        Self::from_str_with(&text, &file, path.parent().unwrap_or(Path::new(".")), overrides)
+        Self::from_str_with(
+            &text,
+            &file,
+            path.parent().unwrap_or(Path::new(".")),
+            overrides,
+        )
     }
 
     pub fn from_str(text: &str, file: &str, dir: &Path) -> Result<Sweep, StressError> {
@@ -517,9 +550,13 @@ impl Sweep {
         let find = |n: &Option<String>, field: &str| -> Result<Option<usize>, StressError> {
             match n {
                 None => Ok(None),
-                Some(n) => axes.iter().position(|a| &a.name == n).map(Some).ok_or_else(|| {
-                    cx.err(0..0, field, format!("`{n}` is not an axis of this sweep"))
-                }),
+                Some(n) => axes
+                    .iter()
+                    .position(|a| &a.name == n)
+                    .map(Some)
+                    .ok_or_else(|| {
+                        cx.err(0..0, field, format!("`{n}` is not an axis of this sweep"))
+                    }),
             }
         };
         let px = find(&sf.plot.x, "plot.x")?.unwrap_or(0);

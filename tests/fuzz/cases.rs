@@ -294,7 +294,6 @@ pub fn exercise(text: &str) -> &'static str {
     }
 }
 
-
 /// A scripted scenario that writes out every key of `[levitation]`, `[supervisor]`, `[floor]`
 /// and `[world]`, so that number replacements reach each of them.
 pub fn every_key() -> String {
@@ -368,7 +367,10 @@ pub fn set_key(text: &str, key: &str, value: &str) -> String {
 
 /// Which key of the range table, and which extreme.
 pub fn key_setting() -> impl Strategy<Value = (usize, usize)> {
-    (0..sim::scenario::keys::SCENARIO_KEYS.len(), 0..EXTREMES.len())
+    (
+        0..sim::scenario::keys::SCENARIO_KEYS.len(),
+        0..EXTREMES.len(),
+    )
 }
 
 /// `text` with each picked key set to its picked extreme.
@@ -401,7 +403,10 @@ pub fn exercise_sweep(text: &str) -> &'static str {
         Err(e) => {
             // Refusals name the sweep or its base scenario.
             let m = e.to_string();
-            assert!(m.starts_with("fuzz-sweep.toml") || m.contains("base.toml"), "{m}");
+            assert!(
+                m.starts_with("fuzz-sweep.toml") || m.contains("base.toml"),
+                "{m}"
+            );
             return "refused";
         }
     };
@@ -429,7 +434,10 @@ pub fn mutated_scenarios() -> impl Strategy<Value = String> {
 pub fn extreme_numbers() -> impl Strategy<Value = String> {
     let picks = prop::collection::vec((any::<usize>(), 0..EXTREMES.len()), 1..5);
     (0..bases().len(), picks).prop_map(|(w, p)| {
-        let muts: Vec<Mutation> = p.into_iter().map(|(i, x)| Mutation::ReplaceNumber(i, x)).collect();
+        let muts: Vec<Mutation> = p
+            .into_iter()
+            .map(|(i, x)| Mutation::ReplaceNumber(i, x))
+            .collect();
         apply(&bases()[w], &muts)
     })
 }
@@ -438,7 +446,10 @@ pub fn extreme_numbers() -> impl Strategy<Value = String> {
 pub fn inserted_lines() -> impl Strategy<Value = String> {
     let picks = prop::collection::vec((any::<usize>(), 0..SNIPPETS.len()), 1..5);
     (0..bases().len(), picks).prop_map(|(w, p)| {
-        let muts: Vec<Mutation> = p.into_iter().map(|(i, s)| Mutation::InsertLine(i, s)).collect();
+        let muts: Vec<Mutation> = p
+            .into_iter()
+            .map(|(i, s)| Mutation::InsertLine(i, s))
+            .collect();
         apply(&bases()[w], &muts)
     })
 }
@@ -451,6 +462,9 @@ pub fn every_key_extremes() -> impl Strategy<Value = String> {
 
 /// Sweep files, mutated like scenarios.
 pub fn mutated_sweeps() -> impl Strategy<Value = String> {
-    (0..sweep_bases().len(), prop::collection::vec(mutation(), 1..6))
+    (
+        0..sweep_bases().len(),
+        prop::collection::vec(mutation(), 1..6),
+    )
         .prop_map(|(w, m)| apply(&sweep_bases()[w], &m))
 }

@@ -71,7 +71,10 @@ mod tests {
         std::fs::write(&p, "0123456789").unwrap();
         assert_eq!(read_text(&p, 10).unwrap(), "0123456789");
         let e = read_text(&p, 9).unwrap_err();
-        assert!(e.to_string().contains("10 B is larger than the 9 B limit"), "{e}");
+        assert!(
+            e.to_string().contains("10 B is larger than the 9 B limit"),
+            "{e}"
+        );
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

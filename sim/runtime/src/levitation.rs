@@ -168,7 +168,11 @@ pub fn level_near(thresholds: &[f64], phi: f64, current: usize) -> usize {
     let hi = |k: usize| t.get(k).copied().unwrap_or(1.0);
     let margin = LEVEL_HYSTERESIS * (hi(next) - lo(next)).max(0.0);
     // How far φ has gone into the band it enters.
-    let inside = if next > current { phi - lo(next) } else { hi(next) - phi };
+    let inside = if next > current {
+        phi - lo(next)
+    } else {
+        hi(next) - phi
+    };
     if inside > margin {
         next
     } else {

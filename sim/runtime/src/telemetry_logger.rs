@@ -173,10 +173,12 @@ impl CsvStream {
 
     /// Adds a row (the header comes with the first); moves whole rows to the file when due.
     pub fn write<T: Serialize>(&mut self, row: &T) -> Result<(), TelemetryError> {
-        self.rows.serialize(row).map_err(|source| TelemetryError::Csv {
-            path: self.path.clone(),
-            source,
-        })?;
+        self.rows
+            .serialize(row)
+            .map_err(|source| TelemetryError::Csv {
+                path: self.path.clone(),
+                source,
+            })?;
         self.pending += 1;
         if self.pending >= FLUSH_ROWS {
             return self.flush();
@@ -317,6 +319,8 @@ impl crate::run_loop::RunObserver for All<'_> {
         self.0.iter_mut().for_each(|o| o.on_event(event));
     }
     fn on_phases(&mut self, t: f64, robot: &str, activations: &[acoustics::Activation]) {
-        self.0.iter_mut().for_each(|o| o.on_phases(t, robot, activations));
+        self.0
+            .iter_mut()
+            .for_each(|o| o.on_phases(t, robot, activations));
     }
 }

@@ -15,7 +15,11 @@ const FORMAT: u32 = 1;
 /// The crate's version and a fingerprint of the planning code (build.rs): a plan made by any
 /// other build is planned again.
 fn version() -> String {
-    format!("{} {}", env!("CARGO_PKG_VERSION"), env!("TRAP_PLANNER_FINGERPRINT"))
+    format!(
+        "{} {}",
+        env!("CARGO_PKG_VERSION"),
+        env!("TRAP_PLANNER_FINGERPRINT")
+    )
 }
 
 /// Largest plan file read (bytes): a few tens of kB are written.
@@ -33,7 +37,11 @@ struct Entry {
 
 /// The folder plans live in, if there is one.
 pub fn folder() -> Option<PathBuf> {
-    let env = |k: &str| std::env::var_os(k).filter(|v| !v.is_empty()).map(PathBuf::from);
+    let env = |k: &str| {
+        std::env::var_os(k)
+            .filter(|v| !v.is_empty())
+            .map(PathBuf::from)
+    };
     env("ACOUSTOBOTS_CACHE")
         .or_else(|| env("XDG_CACHE_HOME").map(|d| d.join("acoustobots/traps")))
         .or_else(|| env("HOME").map(|d| d.join(".cache/acoustobots/traps")))
@@ -60,7 +68,9 @@ fn exact(v: &mut serde_json::Value, to_bits: bool) {
             *v = Value::String(format!("{FLOAT_TAG}{bits:016x}"));
         }
         Value::String(s) if !to_bits => {
-            let bits = s.strip_prefix(FLOAT_TAG).and_then(|h| u64::from_str_radix(h, 16).ok());
+            let bits = s
+                .strip_prefix(FLOAT_TAG)
+                .and_then(|h| u64::from_str_radix(h, 16).ok());
             if let Some(n) = bits.and_then(|b| serde_json::Number::from_f64(f64::from_bits(b))) {
                 *v = Value::Number(n);
             }
@@ -95,7 +105,9 @@ pub fn store(key: &str, table: &LevelTable, controller: &ControllerPlan) {
         table: table.clone(),
         controller: controller.clone(),
     };
-    let Ok(mut v) = serde_json::to_value(&entry) else { return };
+    let Ok(mut v) = serde_json::to_value(&entry) else {
+        return;
+    };
     exact(&mut v, true);
     let json = v.to_string();
     let tmp = path.with_extension(format!("tmp{}", std::process::id()));

@@ -246,14 +246,25 @@ fn planned(
         Some(hit) => hit,
         None => {
             let table = LevelTable::build(spec, map, field)?;
-            let c = AcousticController::new(spec.board.clone(), spec.model, spec.particle, spec.controller)
-                .map_err(|e| e.to_string())?;
+            let c = AcousticController::new(
+                spec.board.clone(),
+                spec.model,
+                spec.particle,
+                spec.controller,
+            )
+            .map_err(|e| e.to_string())?;
             crate::trap_cache::store(&key_text, &table, &c.plan());
             (table, c.plan())
         }
     };
-    let controller = AcousticController::from_plan(spec.board.clone(), spec.model, spec.particle, spec.controller, plan)
-        .map_err(|e| e.to_string())?;
+    let controller = AcousticController::from_plan(
+        spec.board.clone(),
+        spec.model,
+        spec.particle,
+        spec.controller,
+        plan,
+    )
+    .map_err(|e| e.to_string())?;
     Ok((table, controller))
 }
 
@@ -293,7 +304,8 @@ impl LevitationSetup {
         let built = match hit {
             Some(b) => b,
             None => {
-                let b: Built = std::sync::Arc::new(planned(&spec, map, &scenario.field, &key).map_err(err)?);
+                let b: Built =
+                    std::sync::Arc::new(planned(&spec, map, &scenario.field, &key).map_err(err)?);
                 if let Ok(mut m) = plans().lock() {
                     m.push((key, b.clone()));
                 }
@@ -304,7 +316,9 @@ impl LevitationSetup {
         let mut table = built.0.clone();
         table.thresholds =
             crate::levitation::thresholds(&spec, map, &scenario.field).map_err(err)?;
-        table.notes.extend(cap_note(&spec, &table, &built.1, &scenario.supervisor));
+        table
+            .notes
+            .extend(cap_note(&spec, &table, &built.1, &scenario.supervisor));
         Ok(Some(Self {
             spec,
             table,
@@ -326,8 +340,12 @@ fn cap_note(
     let c = spec.board.centre();
     let mut over: Vec<(usize, f64)> = Vec::new();
     for (k, level) in table.levels.iter().enumerate() {
-        let Some(z) = level.report.focus_z else { continue };
-        let Ok(trap) = planner.trap([c[0], c[1], z]) else { continue };
+        let Some(z) = level.report.focus_z else {
+            continue;
+        };
+        let Ok(trap) = planner.trap([c[0], c[1], z]) else {
+            continue;
+        };
         let p = cap.pressure(&trap.activations);
         if p > cfg.pressure_limit {
             over.push((k + 1, p));

@@ -55,7 +55,10 @@ impl Bump {
     /// ([`Bump::slow_crossing_response`]): the integration would take as long as the crossing,
     /// without end for a near-zero speed.
     pub fn shock_response(&self, v: f64, omega: f64, gamma: f64) -> f64 {
-        if !(v.is_finite() && omega.is_finite() && gamma.is_finite()) || v.abs() < 1e-9 || omega <= 0.0 {
+        if !(v.is_finite() && omega.is_finite() && gamma.is_finite())
+            || v.abs() < 1e-9
+            || omega <= 0.0
+        {
             return 0.0;
         }
         let v = v.abs();
@@ -142,18 +145,34 @@ mod tests {
     /// the closed form and end at once.
     #[test]
     fn a_slow_crossing_is_the_step_response_and_a_crawl_ends() {
-        let bump = Bump { at: [0.0, 0.0], height: 0.002, radius: 0.03 };
+        let bump = Bump {
+            at: [0.0, 0.0],
+            height: 0.002,
+            radius: 0.03,
+        };
         let omega = std::f64::consts::TAU * 10.0;
         for gamma in [omega / 10.0, omega, 2.0 * omega] {
             let cross = 0.99 * QUASI_STATIC_PERIODS * std::f64::consts::TAU / omega;
             let v = 2.0 * bump.radius / cross;
             let integrated = bump.shock_response(v, omega, gamma);
             let closed = bump.slow_crossing_response(v, omega, gamma);
-            assert!((integrated / closed - 1.0).abs() < 0.03, "{integrated} vs {closed}");
+            assert!(
+                (integrated / closed - 1.0).abs() < 0.03,
+                "{integrated} vs {closed}"
+            );
         }
-        let huge = Bump { radius: 1e6, ..bump };
+        let huge = Bump {
+            radius: 1e6,
+            ..bump
+        };
         let g = omega / 10.0;
-        assert_eq!(huge.shock_response(0.22, omega, g), huge.slow_crossing_response(0.22, omega, g));
-        assert_eq!(bump.shock_response(2e-9, omega, g), bump.slow_crossing_response(2e-9, omega, g));
+        assert_eq!(
+            huge.shock_response(0.22, omega, g),
+            huge.slow_crossing_response(0.22, omega, g)
+        );
+        assert_eq!(
+            bump.shock_response(2e-9, omega, g),
+            bump.slow_crossing_response(2e-9, omega, g)
+        );
     }
 }

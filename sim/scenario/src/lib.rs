@@ -367,7 +367,10 @@ impl Source {
         Self {
             file: file.into(),
             text: text.into(),
-            overrides: overrides.iter().map(|o| (o.key.clone(), o.flag.clone())).collect(),
+            overrides: overrides
+                .iter()
+                .map(|o| (o.key.clone(), o.flag.clone()))
+                .collect(),
         }
     }
 }
@@ -478,4 +481,3 @@ pub fn syntax_error(e: &toml::de::Error, text: &str, file: &str) -> ScenarioErro
         },
     }
 }
-

@@ -29,13 +29,22 @@ impl std::str::FromStr for Override {
             .ok_or_else(|| format!("`{s}`: expected KEY=VALUE, e.g. levitation.enabled=false"))?;
         let key = key.trim();
         if key.is_empty() || key.split('.').any(str::is_empty) {
-            return Err(format!("`{s}`: `{key}` is not a dotted key path such as robots.0.profile"));
+            return Err(format!(
+                "`{s}`: `{key}` is not a dotted key path such as robots.0.profile"
+            ));
         }
         let raw = raw.trim();
         let value = match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
-            Ok(mut t) => t.remove("v").unwrap_or_else(|| toml::Value::String(raw.into())),
+            Ok(mut t) => t
+                .remove("v")
+                .unwrap_or_else(|| toml::Value::String(raw.into())),
             Err(_) if is_bare_word(raw) => toml::Value::String(raw.into()),
-            Err(e) => return Err(format!("`{s}`: the value is not TOML: {}", e.message().trim())),
+            Err(e) => {
+                return Err(format!(
+                    "`{s}`: the value is not TOML: {}",
+                    e.message().trim()
+                ))
+            }
         };
         Ok(Self {
             key: key.into(),
@@ -93,8 +102,8 @@ impl Scenario {
             return Self::from_str(text, file, base);
         }
         let merged = apply(text, file, overrides)?;
-        let (mut scenario, map) = Self::from_str(&merged, file, base)
-            .map_err(|e| relocate(e, text, file, overrides))?;
+        let (mut scenario, map) =
+            Self::from_str(&merged, file, base).map_err(|e| relocate(e, text, file, overrides))?;
         scenario.source = Source::new(file, text, overrides);
         Ok((scenario, map))
     }
@@ -129,10 +138,12 @@ impl Override {
 fn relocate(e: ScenarioError, text: &str, file: &str, overrides: &[Override]) -> ScenarioError {
     let (field, message) = match e {
         ScenarioError::Invalid { field, message, .. } => (field, message),
-        ScenarioError::Syntax { message, .. } => match message.strip_prefix('`').and_then(|m| m.split_once("`: ")) {
-            Some((k, m)) => (k.to_string(), m.to_string()),
-            None => (String::new(), message),
-        },
+        ScenarioError::Syntax { message, .. } => {
+            match message.strip_prefix('`').and_then(|m| m.split_once("`: ")) {
+                Some((k, m)) => (k.to_string(), m.to_string()),
+                None => (String::new(), message),
+            }
+        }
         other => return other,
     };
     let path = dotted(&field);
@@ -146,7 +157,11 @@ fn relocate(e: ScenarioError, text: &str, file: &str, overrides: &[Override]) ->
         None => covers(&o.key, &path),
     };
     if let Some(o) = overrides.iter().find(named) {
-        let field = if unknown.is_some() { crate::display_path(&o.key) } else { field };
+        let field = if unknown.is_some() {
+            crate::display_path(&o.key)
+        } else {
+            field
+        };
         return ScenarioError::Override {
             flag: o.flag.clone(),
             field,

@@ -125,9 +125,8 @@ impl Scenario {
 
 /// Every number of the file against its key's range, named by its own line.
 fn check_ranges(cx: &Ctx) -> Result<(), ScenarioError> {
-    let table: toml::Table = toml::from_str(cx.text).map_err(|e| {
-        crate::syntax_error(&e, cx.text, cx.file)
-    })?;
+    let table: toml::Table =
+        toml::from_str(cx.text).map_err(|e| crate::syntax_error(&e, cx.text, cx.file))?;
     keys::check_table(&table).map_err(|e| cx.at(&e.path, e.message))
 }
 
@@ -200,10 +199,20 @@ fn resolve_robots(
         }
         let spec = resolve_robot(sf, cx, map, i, id, notes)?;
         if let Some(other) = robots.iter().find(|o| {
-            o.start.xy().iter().zip(spec.start.xy()).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt()
+            o.start
+                .xy()
+                .iter()
+                .zip(spec.start.xy())
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                .sqrt()
                 < o.profile.footprint_radius + spec.profile.footprint_radius
         }) {
-            let path = if r.start.is_some() { "start" } else { "start_pose" };
+            let path = if r.start.is_some() {
+                "start"
+            } else {
+                "start_pose"
+            };
             return Err(cx.at(
                 &format!("robots.{i}.{path}"),
                 format!("robot `{}` would start overlapping robot `{}`: their bodies ({} m and {} m radius) need more room between the starts", spec.id, other.id, spec.profile.footprint_radius, other.profile.footprint_radius),
@@ -261,8 +270,13 @@ fn resolve_robot(
         ));
     }
     let missing = match *sf.task.kind.get_ref() {
-        TaskKind::Route if route.is_empty() => Some(("route", "the route task needs a `route` of cities for every robot")),
-        TaskKind::Script if script.is_empty() => Some(("script", "the script task needs a `script` for every robot")),
+        TaskKind::Route if route.is_empty() => Some((
+            "route",
+            "the route task needs a `route` of cities for every robot",
+        )),
+        TaskKind::Script if script.is_empty() => {
+            Some(("script", "the script task needs a `script` for every robot"))
+        }
         _ => None,
     };
     if let Some((key, why)) = missing {
@@ -322,15 +336,26 @@ fn resolve_start(
             let p = [v[0], v[1]];
             let [w, h] = map.grid.extent();
             match map.grid.cell_at(p) {
-                None => return Err(bad(format!("({}, {}) is off the {w:.1} m × {h:.1} m floor", p[0], p[1]))),
+                None => {
+                    return Err(bad(format!(
+                        "({}, {}) is off the {w:.1} m × {h:.1} m floor",
+                        p[0], p[1]
+                    )))
+                }
                 Some(c) if !map.grid.is_free(c) => {
-                    return Err(bad(format!("({}, {}) is in the sea (cell {c:?}); robots drive on land", p[0], p[1])))
+                    return Err(bad(format!(
+                        "({}, {}) is in the sea (cell {c:?}); robots drive on land",
+                        p[0], p[1]
+                    )))
                 }
                 Some(_) => {}
             }
             let room = point_clearance(&map.grid, p);
             if room < profile.footprint_radius {
-                return Err(bad(format!("a {} of radius {} m does not fit at ({}, {}): the coast is {room:.3} m away", profile.name, profile.footprint_radius, p[0], p[1])));
+                return Err(bad(format!(
+                    "a {} of radius {} m does not fit at ({}, {}): the coast is {room:.3} m away",
+                    profile.name, profile.footprint_radius, p[0], p[1]
+                )));
             }
             let theta = v.get(2).copied().unwrap_or(0.0).to_radians();
             Ok((Pose2::new(p[0], p[1], theta), None))
@@ -518,7 +543,11 @@ impl Source {
     /// `file:line` of the key at dotted `path` (indices as numbers), or of the nearest enclosing
     /// key that the file spells out.
     pub fn at(&self, path: &str) -> String {
-        if let Some((_, flag)) = self.overrides.iter().find(|(k, _)| crate::overrides::covers(k, path)) {
+        if let Some((_, flag)) = self
+            .overrides
+            .iter()
+            .find(|(k, _)| crate::overrides::covers(k, path))
+        {
             return flag.clone();
         }
         format!(

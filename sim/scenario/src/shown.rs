@@ -163,7 +163,10 @@ fn shown_robot(r: &RobotSpec) -> ShownRobot {
         id: r.id.clone(),
         profile: r.profile.name.clone(),
         start: r.start_name.clone(),
-        start_pose: r.start_name.is_none().then_some([r.start.x, r.start.y, deg]),
+        start_pose: r
+            .start_name
+            .is_none()
+            .then_some([r.start.x, r.start.y, deg]),
         heading_deg: if r.start_name.is_some() { deg } else { 0.0 },
         route: r.route.iter().map(|w| w.name.clone()).collect(),
         script: r.script.clone(),

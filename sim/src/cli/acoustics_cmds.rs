@@ -69,7 +69,9 @@ impl ModelArgs {
             Board::preset(&self.board)?
         };
         if self.grid.is_some() || self.pitch.is_some() {
-            let n = self.grid.map_or(((b.len() as f64).sqrt()) as usize, usize::from);
+            let n = self
+                .grid
+                .map_or(((b.len() as f64).sqrt()) as usize, usize::from);
             let g = Board::grid(&format!("{n}x{n}"), n, n, self.pitch.unwrap_or(0.0105))?;
             b.transducers = g.transducers;
             b.name = format!("{}-{}x{}", b.name, n, n);
@@ -431,7 +433,12 @@ pub struct SolveArgs {
     #[command(flatten)]
     pub model: ModelArgs,
     /// Target point x,y,z (m); repeat for several (at most 1024)
-    #[arg(long = "point", required = true, allow_hyphen_values = true, num_args = 1)]
+    #[arg(
+        long = "point",
+        required = true,
+        allow_hyphen_values = true,
+        num_args = 1
+    )]
     pub points: Vec<String>,
     /// Target |p| in Pa (0 to 100000): one for all points, or one per point
     #[arg(long = "amplitude", default_value = "1000", value_parser = number_in(0.0, 1e5, "Pa"))]

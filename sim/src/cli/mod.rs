@@ -11,7 +11,10 @@ pub mod stress_cmd;
 /// that a flag and the scenario file share bounds and message.
 pub fn key_range(key: &'static str) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync {
     move |s: &str| {
-        let x: f64 = s.trim().parse().map_err(|_| format!("expected a number, got `{s}`"))?;
+        let x: f64 = s
+            .trim()
+            .parse()
+            .map_err(|_| format!("expected a number, got `{s}`"))?;
         match scenario::keys::range_of(key) {
             Some(r) => r.check(x),
             None => Ok(x),
@@ -26,11 +29,16 @@ pub fn number_in(
     unit: &'static str,
 ) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync {
     move |s: &str| {
-        let x: f64 = s.trim().parse().map_err(|_| format!("expected a number, got `{s}`"))?;
+        let x: f64 = s
+            .trim()
+            .parse()
+            .map_err(|_| format!("expected a number, got `{s}`"))?;
         if x.is_finite() && (lo..=hi).contains(&x) {
             Ok(x)
         } else {
-            Err(format!("expected a number from {lo} to {hi} {unit}, got {x}"))
+            Err(format!(
+                "expected a number from {lo} to {hi} {unit}, got {x}"
+            ))
         }
     }
 }

@@ -1,8 +1,8 @@
 //! `acoustobots run`: a scenario headless at full speed, with a summary and optional files.
 
 use crate::mapper::FloorMap;
-use crate::scenario::Scenario;
 use crate::mcap_log::McapLog;
+use crate::scenario::Scenario;
 use crate::telemetry_logger::{All, RunFiles};
 use crate::twin::{RunObserver, RunOptions, RunOutput, RunSummary, Twin};
 use anyhow::{Context, Result};
@@ -167,7 +167,13 @@ pub fn check_out(dir: &Path, flag: &str) -> Result<()> {
     let probe = nearest.join(format!(".acoustobots-write-check-{}", std::process::id()));
     std::fs::write(&probe, b"")
         .and_then(|()| std::fs::remove_file(&probe))
-        .with_context(|| format!("{flag} {}: cannot write in {}", dir.display(), nearest.display()))
+        .with_context(|| {
+            format!(
+                "{flag} {}: cannot write in {}",
+                dir.display(),
+                nearest.display()
+            )
+        })
 }
 
 /// Makes `dir` (an output folder) and checks that it can be written, before any run.
@@ -235,7 +241,11 @@ fn without_negative_zero(json: &str) -> String {
             chars.next();
         }
         let token = &json[i..end];
-        out.push_str(if token.parse::<f64>() == Ok(0.0) { "0.0" } else { token });
+        out.push_str(if token.parse::<f64>() == Ok(0.0) {
+            "0.0"
+        } else {
+            token
+        });
     }
     out
 }
@@ -267,7 +277,11 @@ impl Tally {
     fn add(&mut self, s: &RunSummary) {
         self.trials += 1;
         self.successes += usize::from(s.success);
-        self.collisions += s.robots.iter().map(|r| f64::from(r.collisions)).sum::<f64>();
+        self.collisions += s
+            .robots
+            .iter()
+            .map(|r| f64::from(r.collisions))
+            .sum::<f64>();
         self.sim_time += s.sim_time;
         self.real_time_factor += s.real_time_factor;
     }
@@ -307,8 +321,8 @@ impl TrialSpool {
                 (std::env::temp_dir().join(name), true)
             }
         };
-        let file = std::fs::File::create(&path)
-            .with_context(|| format!("creating {}", path.display()))?;
+        let file =
+            std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?;
         Ok(Self {
             path,
             temporary,
@@ -438,7 +452,11 @@ fn print_robot(r: &crate::twin::RobotSummary) {
         }
     }
     match r.planned_length {
-        Some(p) => println!("    planned {} m, driven {} m", num(p, 2), num(r.distance, 2)),
+        Some(p) => println!(
+            "    planned {} m, driven {} m",
+            num(p, 2),
+            num(r.distance, 2)
+        ),
         None => println!("    driven {} m", num(r.distance, 2)),
     }
     println!(
@@ -454,7 +472,12 @@ fn print_robot(r: &crate::twin::RobotSummary) {
 }
 
 fn print_levitation(l: &crate::twin::LevitationSummary) {
-    let bead = format!("{} on {}, step {} ms", l.bead, l.board, num(l.bead_dt * 1e3, 3));
+    let bead = format!(
+        "{} on {}, step {} ms",
+        l.bead,
+        l.board,
+        num(l.bead_dt * 1e3, 3)
+    );
     match &l.dropped {
         None => println!("    bead ({bead}): held the whole run"),
         Some(d) => println!(
@@ -479,7 +502,11 @@ fn print_levitation(l: &crate::twin::LevitationSummary) {
         .filter(|(_, t)| **t > 0.0)
         .map(|(k, t)| format!("L{} {} s", k + 1, num(*t, 1)))
         .collect();
-    let levels = if levels.is_empty() { "n/a".to_string() } else { levels.join(", ") };
+    let levels = if levels.is_empty() {
+        "n/a".to_string()
+    } else {
+        levels.join(", ")
+    };
     println!("    time at level: {levels}");
     println!(
         "    peak probe pressure {} Pa over every frame (limit {} Pa), min trap margin {}, safety interventions {}",
@@ -602,21 +629,28 @@ fn run_single(twin: &Twin, map: &FloorMap, args: &RunArgs, seed: u64) -> Result<
 fn run_trials(twin: &Twin, map: &FloorMap, args: &RunArgs, seed: u64) -> Result<()> {
     let spool = std::sync::Mutex::new(TrialSpool::create(args.out.as_deref())?);
     let pb = bar(args.trials, args.quiet || args.json, "trials");
-    (0..args.trials).into_par_iter().try_for_each(|k| -> Result<()> {
-        let dir = args.out.as_ref().map(|d| d.join(format!("seed-{}", seed + k)));
-        let summary = trial(twin, map, args, seed + k, dir.as_deref(), |_, _| {})?;
-        spool
-            .lock()
-            .map_err(|_| anyhow::anyhow!("a trial failed while writing its summary"))?
-            .push(seed + k, &summary)?;
-        pb.inc(1);
-        Ok(())
-    })?;
+    (0..args.trials)
+        .into_par_iter()
+        .try_for_each(|k| -> Result<()> {
+            let dir = args
+                .out
+                .as_ref()
+                .map(|d| d.join(format!("seed-{}", seed + k)));
+            let summary = trial(twin, map, args, seed + k, dir.as_deref(), |_, _| {})?;
+            spool
+                .lock()
+                .map_err(|_| anyhow::anyhow!("a trial failed while writing its summary"))?
+                .push(seed + k, &summary)?;
+            pb.inc(1);
+            Ok(())
+        })?;
     pb.finish_and_clear();
     let mut spool = spool
         .into_inner()
         .map_err(|_| anyhow::anyhow!("a trial failed while writing its summary"))?;
-    let set = spool.tally.set(&twin.scenario().name, [seed, seed + args.trials - 1]);
+    let set = spool
+        .tally
+        .set(&twin.scenario().name, [seed, seed + args.trials - 1]);
     if let Some(dir) = &args.out {
         let path = dir.join("trials.json");
         let mut f = std::io::BufWriter::new(
@@ -632,10 +666,16 @@ fn run_trials(twin: &Twin, map: &FloorMap, args: &RunArgs, seed: u64) -> Result<
         "{} — {} trials, seeds {}..={}",
         set.scenario, set.trials, set.seeds[0], set.seeds[1]
     );
-    println!("  success rate        {} %", num(100.0 * set.success_rate, 1));
+    println!(
+        "  success rate        {} %",
+        num(100.0 * set.success_rate, 1)
+    );
     println!("  collisions / trial  {}", num(set.collisions_per_trial, 2));
     println!("  mean sim time       {} s", num(set.mean_sim_time, 1));
-    println!("  mean real-time      {}×", num(set.mean_real_time_factor, 0));
+    println!(
+        "  mean real-time      {}×",
+        num(set.mean_real_time_factor, 0)
+    );
     Ok(())
 }
 
@@ -661,6 +701,9 @@ mod tests {
         assert_eq!(back["a"].to_string(), "0.0");
         assert_eq!(back["b"].to_string(), "[0.0,-0.05,0.0,-0.001]");
         assert_eq!(back["s"], "-0.0 stays");
-        assert_eq!(without_negative_zero("[-0e0,\"\\\"-0\",-0]"), "[0.0,\"\\\"-0\",0.0]");
+        assert_eq!(
+            without_negative_zero("[-0e0,\"\\\"-0\",-0]"),
+            "[0.0,\"\\\"-0\",0.0]"
+        );
     }
 }

@@ -106,7 +106,9 @@ pub fn run(args: &StressArgs) -> Result<()> {
         pb.inc(1)
     })?;
     if let Some(p) = partial {
-        let p = p.into_inner().map_err(|_| anyhow::anyhow!("a cell failed while writing"))?;
+        let p = p
+            .into_inner()
+            .map_err(|_| anyhow::anyhow!("a cell failed while writing"))?;
         p.finish()?;
     }
     let wall = started.elapsed().as_secs_f64();
@@ -178,7 +180,10 @@ fn print_outcome(sweep: &Sweep, results: &[CellResult], wall: f64, out: Option<&
         sweep.seeds.len()
     );
     let nh = results.iter().filter(|r| r.not_holdable).count();
-    let dropped = results.iter().filter(|r| !r.survived && !r.not_holdable).count();
+    let dropped = results
+        .iter()
+        .filter(|r| !r.survived && !r.not_holdable)
+        .count();
     let held = results.len() - dropped - nh;
     println!("  held {held}, dropped {dropped}, not holdable {nh}");
     if let Some(w) = sweep.worst(results) {
@@ -209,7 +214,9 @@ fn describe_outcome(r: &CellResult) -> String {
             num(r.max_dev_trap * 1e3, 2),
             num(r.max_dev_target * 1e3, 2)
         ),
-        (false, Some(t)) if !r.not_holdable => format!("dropped at {} s: {}", num(t, 3), r.drop_cause),
+        (false, Some(t)) if !r.not_holdable => {
+            format!("dropped at {} s: {}", num(t, 3), r.drop_cause)
+        }
         _ => r.drop_cause.clone(),
     }
 }

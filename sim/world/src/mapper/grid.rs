@@ -147,7 +147,8 @@ impl OccupancyGrid {
                 break;
             }
             for (c, r) in ring(pc, pr, k) {
-                let inside = (0..self.cols as i64).contains(&c) && (0..self.rows as i64).contains(&r);
+                let inside =
+                    (0..self.cols as i64).contains(&c) && (0..self.rows as i64).contains(&r);
                 if inside && !self.is_free((c as usize, r as usize)) {
                     best = best.min(self.box_distance(p, (c as usize, r as usize)));
                 }
@@ -183,7 +184,9 @@ impl OccupancyGrid {
 fn ring(c: i64, r: i64, k: i64) -> impl Iterator<Item = (i64, i64)> {
     let side = (-k..=k).flat_map(move |d| [(c + d, r - k), (c + d, r + k)]);
     let ends = (1 - k..k).flat_map(move |d| [(c - k, r + d), (c + k, r + d)]);
-    side.chain(ends).filter(move |_| k > 0).chain((k == 0).then_some((c, r)))
+    side.chain(ends)
+        .filter(move |_| k > 0)
+        .chain((k == 0).then_some((c, r)))
 }
 
 #[cfg(test)]
@@ -201,7 +204,8 @@ mod tests {
         let brute = |p: [f64; 2]| {
             let [w, h] = g.extent();
             let edge = p[0].min(w - p[0]).min(p[1]).min(h - p[1]);
-            g.blocked_cells().fold(edge, |best, cell| best.min(g.box_distance(p, cell)))
+            g.blocked_cells()
+                .fold(edge, |best, cell| best.min(g.box_distance(p, cell)))
         };
         for i in 0..=200 {
             for j in 0..=160 {
