@@ -3,30 +3,12 @@
 //! by scripts/setup-test-venv.sh): topics, ROS 2 types, times and values against the same
 //! run's telemetry.csv and events.csv.
 
+#[path = "common/mod.rs"]
+mod common;
+use common::{reader_venv, workspace};
+
 use sim::telemetry_logger::{read_csv, EventRecord, TelemetryRow};
-use std::path::{Path, PathBuf};
 use std::process::Command;
-
-fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-/// The venv with the readers: set up now if missing (needs network to PyPI the first time).
-fn reader_venv() -> PathBuf {
-    let script = workspace().join("scripts/setup-test-venv.sh");
-    let o = Command::new("bash")
-        .arg(&script)
-        .output()
-        .expect("bash runs");
-    assert!(
-        o.status.success(),
-        "{} failed, so the recording cannot be read back with the independent reader \
-         (python3 with venv and pip, and network to PyPI, are needed once): {}",
-        script.display(),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    PathBuf::from(String::from_utf8_lossy(&o.stdout).trim())
-}
 
 fn ns(t: f64) -> u64 {
     (t * 1e9).round() as u64

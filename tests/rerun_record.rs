@@ -4,39 +4,20 @@
 //! paths, the sim_time time line and values against the run's telemetry and summary.
 #![cfg(feature = "rerun")]
 
-use std::path::{Path, PathBuf};
+#[path = "common/mod.rs"]
+mod common;
+use common::{reader_venv, workspace};
+
 use std::process::Command;
 
-fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-/// The venv with the reader: set up now if missing (needs network to PyPI the first time).
-fn reader_venv() -> PathBuf {
-    let script = workspace().join("scripts/setup-test-venv.sh");
-    let o = Command::new("bash")
-        .arg(&script)
-        .output()
-        .unwrap_or_else(|e| panic!("cannot run {}: {e}", script.display()));
-    assert!(
-        o.status.success(),
-        "{} failed, so the recording cannot be read back with the official reader \
-         (python3 with venv and pip, and network to PyPI, are needed once): {}",
-        script.display(),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let venv = PathBuf::from(String::from_utf8_lossy(&o.stdout).trim());
+#[test]
+fn recording_of_the_main_job_reads_back() {
+    let venv = reader_venv();
     assert!(
         venv.join("bin/rerun").is_file(),
         "no rerun in {}",
         venv.display()
     );
-    venv
-}
-
-#[test]
-fn recording_of_the_main_job_reads_back() {
-    let venv = reader_venv();
     let dir = std::env::temp_dir().join(format!("acoustobots-test-rerun-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();

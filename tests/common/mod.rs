@@ -33,3 +33,26 @@ impl Drop for TempDir {
         let _ = std::fs::remove_dir_all(&self.0);
     }
 }
+
+/// The repository's root.
+pub fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// The venv with the independent readers (Rerun, MCAP): set up now if missing, by
+/// scripts/setup-test-venv.sh (needs python3 with venv and pip, and PyPI, the first time).
+pub fn reader_venv() -> PathBuf {
+    let script = workspace().join("scripts/setup-test-venv.sh");
+    let o = std::process::Command::new("bash")
+        .arg(&script)
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run {}: {e}", script.display()));
+    assert!(
+        o.status.success(),
+        "{} failed, so the recording cannot be read back with the independent readers \
+         (python3 with venv and pip, and network to PyPI, are needed once): {}",
+        script.display(),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    PathBuf::from(String::from_utf8_lossy(&o.stdout).trim())
+}
