@@ -188,6 +188,14 @@ fn a_device_given_as_any_input_file_is_refused_before_it_is_read() {
         let e = refused(&files, &args);
         assert!(e.contains("not a regular file"), "{args:?}: {e}");
     }
+    // A named pipe: refused without waiting for a writer that never comes.
+    let dir = TempDir::new("hostile-fifo");
+    let fifo = dir.0.join("pipe.toml");
+    let made = Command::new("mkfifo").arg(&fifo).status().expect("mkfifo");
+    assert!(made.success());
+    let fifo = fifo.display().to_string();
+    let e = refused(&[], &["run", fifo.as_str()]);
+    assert!(e.contains("not a regular file"), "{e}");
 }
 
 // ---- what hung ----
@@ -230,6 +238,25 @@ fn settings_that_would_never_end_are_refused_with_their_bound() {
         "robots",
         &["101 [[robots]] entries: expected 1 to 100"],
     );
+    let layers: String = (0..17).map(|k| format!("l{k} = \"x.csv\", ")).collect();
+    let t = with(&format!(
+        "[map]\nlayers = {{ {} }}",
+        layers.trim_end_matches(", ")
+    ));
+    scenario_refused(
+        &t,
+        "layers",
+        "map.layers",
+        &["17 layers: expected at most 16"],
+    );
+    let keys: Vec<String> = (0..33)
+        .map(|_| "\"levitation.fixed_height\"".to_string())
+        .collect();
+    let axis = format!("keys = [{}]\nvalues = [0.02]", keys.join(", "));
+    let s = sweep("levitation.fixed_height", &axis);
+    let files = [("base.toml", STRESS_BASE), ("sweep.toml", s.as_str())];
+    let e = refused(&files, &["stress", "sweep.toml", "-q"]);
+    assert!(e.contains("34 keys: expected at most 32 per axis"), "{e}");
     let long = vec!["\"Leeds\""; 1001].join(", ");
     let t = BASE.replace("route = [\"Liverpool\"]", &format!("route = [{long}]"));
     scenario_refused(

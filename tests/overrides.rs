@@ -54,15 +54,21 @@ fn an_override_changes_the_run_exactly_as_editing_the_file_would() {
         ("rates.telemetry_hz", toml::Value::Float(50.0)),
         ("task.tolerance", toml::Value::Float(0.25)),
     ];
-    let mut edited: toml::Table = toml::from_str(&text).expect("toml");
-    for (k, v) in &sets {
-        sim::stress::set_path(&mut edited, k, v).expect("set");
-    }
-    std::fs::write(
-        dir.path().join("edited.toml"),
-        toml::to_string(&edited).expect("toml"),
-    )
-    .expect("write");
+    // The same changes made by hand to the text, as a user would edit the file.
+    let edit = |text: &str, from: &str, to: &str| {
+        assert!(text.contains(from), "no `{from}` in the scenario");
+        text.replacen(from, to, 1)
+    };
+    let mut edited = edit(&text, "tolerance = 0.15", "tolerance = 0.25");
+    edited = edit(
+        &edited,
+        "id = \"tb3_1\"\n",
+        "id = \"tb3_1\"\noverrides = { v_max = 0.15 }\n",
+    );
+    edited = edit(&edited, "heading_deg = 135.0", "heading_deg = 45.0");
+    edited = edit(&edited, "telemetry_hz = 100.0", "telemetry_hz = 50.0");
+    edited.push_str("\n[levitation]\nenabled = false\n");
+    std::fs::write(dir.path().join("edited.toml"), edited).expect("write");
     let flags: Vec<String> = sets.iter().map(|(k, v)| format!("{k}={v}")).collect();
     let mut args = Vec::new();
     for f in &flags {
@@ -113,6 +119,8 @@ fn a_bad_override_is_refused_naming_its_flag() {
             "robots.7.profile=burger",
             "index 7 past the array's 1 items",
         ),
+        // An error about the table the key sits in names the flag too.
+        ("levitation.bead_density=25000.0", "`levitation`"),
     ] {
         let o = acoustobots(dir.path(), &["run", "s.toml", "-q", "--set", set]);
         let e = String::from_utf8_lossy(&o.stderr);
@@ -161,9 +169,34 @@ fn a_bad_override_is_refused_naming_its_flag() {
         e.starts_with("error: s.toml:18: `robots[0].route`: a waffle_pi"),
         "{e}"
     );
-    let o = acoustobots(dir.path(), &["run", "s.toml", "--set", "no-equals-sign"]);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("expected KEY=VALUE"));
+    // The last --set of a key is the one that counts, and the one named.
+    let twice = [
+        "run",
+        "s.toml",
+        "-q",
+        "--set",
+        "levitation.bead_dt=1e-300",
+        "--set",
+        "levitation.bead_dt=3.0",
+    ];
+    let e = String::from_utf8_lossy(&acoustobots(dir.path(), &twice).stderr).into_owned();
+    assert!(
+        e.starts_with("error: --set levitation.bead_dt=3.0: "),
+        "{e}"
+    );
+    // Refused as the flag is read: no KEY=VALUE, or a path deeper than any key.
+    for (set, says) in [
+        ("no-equals-sign", "expected KEY=VALUE"),
+        (
+            "a.b.c.d.e.f.g.h.i.j.k.l.m.n.o.p.q=1",
+            "a key path has at most 16 parts",
+        ),
+    ] {
+        let o = acoustobots(dir.path(), &["run", "s.toml", "--set", set]);
+        assert_eq!(o.status.code(), Some(2));
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(e.contains("'--set <KEY=VALUE>'") && e.contains(says), "{e}");
+    }
 }
 
 #[test]

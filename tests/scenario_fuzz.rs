@@ -93,18 +93,30 @@ proptest! {
 /// refused naming that key: the table is what the loader checks.
 #[test]
 fn each_key_out_of_range_is_refused_naming_it() {
+    // Keys that TOML must give as integers (as the file's types say): past the top by one.
+    let integral = [
+        "levitation.levels",
+        "levitation.phase_levels",
+        "floor.vibration.tones",
+    ];
     for r in sim::scenario::keys::SCENARIO_KEYS {
         if r.key == "seed" {
-            continue; // every u64 is a seed
+            continue; // its top is the largest integer TOML can write
         }
-        let text = set_key(&every_key(), r.key, "1e300");
+        let value = if integral.contains(&r.key) {
+            format!("{}", r.hi as i64 + 1)
+        } else {
+            format!("{:e}", r.hi * 2.0 + 1.0)
+        };
+        let text = set_key(&every_key(), r.key, &value);
         let err = sim::scenario::Scenario::from_str(&text, "k.toml", std::path::Path::new("."))
             .err()
-            .unwrap_or_else(|| panic!("{} = 1e300 was accepted", r.key));
+            .unwrap_or_else(|| panic!("{} = {value} was accepted", r.key));
         let shown = sim::scenario::display_path(&r.key.replace('*', "0"));
+        let e = err.to_string();
         assert!(
-            err.to_string().contains(&format!("`{shown}`")),
-            "{}: {err}",
+            e.contains(&format!("`{shown}`: expected a number in")),
+            "{} = {value}: {e}",
             r.key
         );
     }

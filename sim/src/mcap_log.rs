@@ -172,7 +172,7 @@ impl McapLog {
             return;
         }
         let r = self.channel(topic, schema).and_then(|channel_id| {
-            self.sequence += 1;
+            self.sequence = self.sequence.wrapping_add(1);
             let ns = (t.max(0.0) * 1e9).round() as u64;
             let header = mcap::records::MessageHeader {
                 channel_id,
@@ -218,9 +218,28 @@ impl McapLog {
     }
 }
 
+/// A robot id as a ROS 2 name: letters, digits and underscores, not starting with a digit
+/// (`tb3_1` stays as it is; `robot 2` becomes `robot_2`).
+pub fn namespace(id: &str) -> String {
+    let mut s: String = id
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    if !s.starts_with(|c: char| c.is_ascii_alphabetic()) {
+        s.insert(0, 'r');
+    }
+    s
+}
+
 impl RunObserver for McapLog {
     fn on_telemetry(&mut self, r: &TelemetryRow) {
-        let ns = &r.robot;
+        let ns = &namespace(&r.robot);
         let mut pose = Cdr::new();
         pose.header(r.t, "map");
         pose.pose(r.x, r.y, 0.0, r.theta);
@@ -290,7 +309,7 @@ impl RunObserver for McapLog {
         let mut log = Cdr::new();
         log.time(e.t);
         log.u8(level);
-        log.string(&record.robot);
+        log.string(&namespace(&record.robot));
         log.string(&format!("{}: {}", record.kind, record.detail));
         log.string("");
         log.string("");

@@ -321,6 +321,13 @@ fn resolve_axis(
         }
     };
     let keys: Vec<String> = a.key.iter().chain(&a.keys).cloned().collect();
+    if keys.len() > MAX_AXIS_KEYS {
+        let msg = format!(
+            "{} keys: expected at most {MAX_AXIS_KEYS} per axis",
+            keys.len()
+        );
+        return Err(cx.err(at, &format!("{field}.keys"), msg));
+    }
     for key in &keys {
         let mut probe = base.clone();
         set_path(&mut probe, key, &values[0])
@@ -457,6 +464,8 @@ fn script_value(v: &Value, params: &[(String, f64)]) -> Result<f64, String> {
 /// Most values one axis may have, and most cells a sweep may have.
 pub const MAX_AXIS_STEPS: usize = 100_000;
 pub const MAX_CELLS: usize = 100_000;
+/// Most scenario keys one axis sets.
+pub const MAX_AXIS_KEYS: usize = 32;
 
 /// Errors at `file`'s lines, for a sweep file being read.
 struct SweepCtx<'a> {
@@ -705,6 +714,11 @@ impl Sweep {
                 res.drop_cause = format!("not holdable: {why}");
                 res.time_to_drop = Some(0.0);
                 return Ok((res, Vec::new()));
+            }
+            // A generated cell's lines would mislead: its plan error names the robot only.
+            Err(TwinError::Plan { robot, source, .. }) => {
+                let why = format!("robot `{robot}`: cannot plan its route: {source}");
+                return Err(cell_err(why.into()));
             }
             Err(e) => return Err(cell_err(e.into())),
         };

@@ -8,8 +8,8 @@ use std::path::Path;
 /// Opens `path` for reading if it is a regular file of at most `limit` bytes; the reader stops
 /// at `limit + 1` bytes so a file that grows while read is caught too.
 pub fn open(path: &Path, limit: u64) -> io::Result<io::Take<File>> {
-    let file = File::open(path)?;
-    let meta = file.metadata()?;
+    // Asked before opening: opening a pipe waits for a writer, which may never come.
+    let meta = std::fs::metadata(path)?;
     if !meta.is_file() {
         return Err(io::Error::new(
             io::ErrorKind::InvalidInput,
@@ -19,7 +19,7 @@ pub fn open(path: &Path, limit: u64) -> io::Result<io::Take<File>> {
     if meta.len() > limit {
         return Err(too_large(meta.len(), limit));
     }
-    Ok(file.take(limit + 1))
+    Ok(File::open(path)?.take(limit + 1))
 }
 
 /// The whole of `path` as UTF-8 text, if it is a regular file of at most `limit` bytes.
@@ -56,6 +56,21 @@ fn bytes(n: u64) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_pipe_is_refused_without_waiting_for_a_writer() {
+        let dir = std::env::temp_dir().join(format!("userfile-fifo-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("pipe");
+        let made = std::process::Command::new("mkfifo")
+            .arg(&p)
+            .status()
+            .unwrap();
+        assert!(made.success());
+        let e = read_text(&p, 1 << 20).unwrap_err();
+        assert!(e.to_string().contains("not a regular file"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn a_device_is_refused_before_it_is_read() {

@@ -147,6 +147,8 @@ pub struct CsvStream {
     pending: usize,
     file: std::fs::File,
     flushed: std::time::Instant,
+    /// Longest a row waits ([`FLUSH_EVERY`] unless a test says otherwise).
+    every: std::time::Duration,
 }
 
 /// Most rows held before they go to the file (a few hundred kB).
@@ -158,6 +160,11 @@ pub const FLUSH_EVERY: std::time::Duration = std::time::Duration::from_secs(1);
 impl CsvStream {
     /// Creates (or truncates) `path`.
     pub fn create(path: &Path) -> Result<Self, TelemetryError> {
+        Self::create_every(path, FLUSH_EVERY)
+    }
+
+    /// [`CsvStream::create`] with rows reaching the file at least every `every`.
+    pub fn create_every(path: &Path, every: std::time::Duration) -> Result<Self, TelemetryError> {
         let file = std::fs::File::create(path).map_err(|e| TelemetryError::Csv {
             path: path.display().to_string(),
             source: e.into(),
@@ -168,6 +175,7 @@ impl CsvStream {
             pending: 0,
             file,
             flushed: std::time::Instant::now(),
+            every,
         })
     }
 
@@ -188,7 +196,7 @@ impl CsvStream {
 
     /// Moves the rows written so far to the file if some have waited [`FLUSH_EVERY`].
     pub fn flush_if_due(&mut self) -> Result<(), TelemetryError> {
-        if self.pending > 0 && self.flushed.elapsed() >= FLUSH_EVERY {
+        if self.pending > 0 && self.flushed.elapsed() >= self.every {
             self.flush()?;
         }
         Ok(())
@@ -236,9 +244,14 @@ pub const KEPT_ROWS: usize = 50_000;
 impl RunFiles {
     /// Creates `dir/telemetry.csv` and `dir/events.csv`.
     pub fn create(dir: &Path) -> Result<Self, TelemetryError> {
+        Self::create_every(dir, FLUSH_EVERY)
+    }
+
+    /// [`RunFiles::create`] with rows reaching the files at least every `every`.
+    pub fn create_every(dir: &Path, every: std::time::Duration) -> Result<Self, TelemetryError> {
         Ok(Self {
-            telemetry: CsvStream::create(&dir.join("telemetry.csv"))?,
-            events: CsvStream::create(&dir.join("events.csv"))?,
+            telemetry: CsvStream::create_every(&dir.join("telemetry.csv"), every)?,
+            events: CsvStream::create_every(&dir.join("events.csv"), every)?,
             kept: Thinned::default(),
             error: None,
         })
@@ -322,5 +335,74 @@ impl crate::run_loop::RunObserver for All<'_> {
         self.0
             .iter_mut()
             .for_each(|o| o.on_phases(t, robot, activations));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::run_loop::RunObserver;
+    use std::time::Duration;
+
+    fn temp(tag: &str) -> std::path::PathBuf {
+        let d = std::env::temp_dir().join(format!("telemetry-{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    fn lines(p: &Path) -> usize {
+        std::fs::read_to_string(p).unwrap().lines().count()
+    }
+
+    /// A row waits in memory at most the flush interval, whether or not another row follows;
+    /// rows reach the file whole, the header once.
+    #[test]
+    fn a_row_reaches_the_file_within_the_interval_even_when_no_other_follows() {
+        let dir = temp("stream");
+        let p = dir.join("t.csv");
+        let every = Duration::from_millis(50);
+        let mut s = CsvStream::create_every(&p, every).unwrap();
+        s.write(&TelemetryRow::default()).unwrap();
+        assert_eq!(lines(&p), 0, "held until the interval has passed");
+        std::thread::sleep(2 * every);
+        s.flush_if_due().unwrap();
+        assert_eq!(lines(&p), 2, "header and the row");
+        s.write(&TelemetryRow {
+            t: 1.0,
+            ..Default::default()
+        })
+        .unwrap();
+        std::thread::sleep(2 * every);
+        s.write(&TelemetryRow {
+            t: 2.0,
+            ..Default::default()
+        })
+        .unwrap();
+        assert_eq!(
+            lines(&p),
+            4,
+            "the due write took both rows out, no second header"
+        );
+        let rows: Vec<TelemetryRow> = read_csv(&p).unwrap();
+        assert_eq!(
+            rows.iter().map(|r| r.t).collect::<Vec<_>>(),
+            [0.0, 1.0, 2.0]
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// An event written once reaches events.csv within the interval, carried out by the
+    /// telemetry rows that follow it.
+    #[test]
+    fn a_lone_event_reaches_events_csv_with_the_next_rows() {
+        let dir = temp("files");
+        let every = Duration::from_millis(50);
+        let mut files = RunFiles::create_every(&dir, every).unwrap();
+        let e = Event::new(0.5, "tb3_1", crate::events::EventKind::Done);
+        files.on_event(&e);
+        std::thread::sleep(2 * every);
+        files.on_telemetry(&TelemetryRow::default());
+        assert_eq!(lines(&dir.join("events.csv")), 2, "header and the event");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

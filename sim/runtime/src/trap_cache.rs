@@ -110,7 +110,10 @@ pub fn store(key: &str, table: &LevelTable, controller: &ControllerPlan) {
     };
     exact(&mut v, true);
     let json = v.to_string();
-    let tmp = path.with_extension(format!("tmp{}", std::process::id()));
+    // Unique to the writer, so two threads storing the same plan never share a file.
+    static WRITES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = WRITES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let tmp = path.with_extension(format!("tmp{}-{n}", std::process::id()));
     let written = path
         .parent()
         .map_or(Ok(()), std::fs::create_dir_all)

@@ -219,6 +219,9 @@ struct PlanKey {
     fixed_height: Option<f64>,
     bead_dt: Option<f64>,
     field: String,
+    /// The board's and bead's names as the scenario gives them: the table's notes quote them.
+    board_name: String,
+    bead_name: String,
 }
 
 type Built = std::sync::Arc<(LevelTable, AcousticController)>;
@@ -296,6 +299,8 @@ impl LevitationSetup {
             fixed_height: spec.fixed_height,
             bead_dt: spec.bead_dt,
             field: scenario.field.clone(),
+            board_name: spec.board_name.clone(),
+            bead_name: spec.bead_name.clone(),
         };
         let hit = plans()
             .lock()

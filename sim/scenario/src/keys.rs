@@ -27,12 +27,16 @@ const fn k(key: &'static str, lo: f64, hi: f64, unit: &'static str, why: &'stati
     }
 }
 
+/// Most parts of a dotted key path: the deepest scenario key has 5 (`robots.0.script.3.1`).
+pub const MAX_KEY_PARTS: usize = 16;
+
 /// Largest simulated duration (s): 11.6 days; telemetry is streamed, so only time limits it.
 pub const MAX_DURATION: f64 = 1e6;
 
 /// Every numeric key of a scenario file.
 pub const SCENARIO_KEYS: &[KeyRange] = &[
-    k("seed", 0.0, u64::MAX as f64, "", "a 64-bit seed"),
+    // TOML integers are 64-bit signed.
+    k("seed", 0.0, i64::MAX as f64, "", "a 64-bit seed"),
     k(
         "duration",
         0.01,
@@ -487,6 +491,12 @@ pub fn check_table(table: &toml::Table) -> Result<(), KeyError> {
 /// Sets a dotted path in a TOML table (creating tables on the way; `*` runs over an array).
 pub fn set_path(table: &mut toml::Table, path: &str, v: &Value) -> Result<(), String> {
     let parts: Vec<&str> = path.split('.').collect();
+    if parts.len() > MAX_KEY_PARTS {
+        return Err(format!(
+            "a key path has at most {MAX_KEY_PARTS} parts, this one {}",
+            parts.len()
+        ));
+    }
     if parts.iter().any(|p| p.is_empty()) {
         return Err(format!("`{path}` is not a dotted key path"));
     }

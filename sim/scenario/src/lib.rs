@@ -341,6 +341,8 @@ pub struct RobotSpec {
     pub id: String,
     pub profile: RobotProfile,
     pub start: Pose2,
+    /// The start heading as written (degrees), so the file can be written back exactly.
+    pub heading_deg: f64,
     /// Named start (city), if any.
     pub start_name: Option<String>,
     /// Route task: the cities to visit in order.

@@ -28,6 +28,12 @@ impl std::str::FromStr for Override {
             .split_once('=')
             .ok_or_else(|| format!("`{s}`: expected KEY=VALUE, e.g. levitation.enabled=false"))?;
         let key = key.trim();
+        if key.split('.').count() > keys::MAX_KEY_PARTS {
+            return Err(format!(
+                "`{s}`: a key path has at most {} parts",
+                keys::MAX_KEY_PARTS
+            ));
+        }
         if key.is_empty() || key.split('.').any(str::is_empty) {
             return Err(format!(
                 "`{s}`: `{key}` is not a dotted key path such as robots.0.profile"
@@ -117,8 +123,11 @@ pub fn apply(text: &str, file: &str, overrides: &[Override]) -> Result<String, S
         keys::check_value(&o.key, &o.value).map_err(|e| o.error(&e.path, e.message))?;
     }
     toml::to_string(&table).map_err(|e| ScenarioError::Override {
-        flag: overrides[0].flag.clone(),
-        field: overrides[0].key.clone(),
+        flag: overrides
+            .first()
+            .map(|o| o.flag.clone())
+            .unwrap_or_default(),
+        field: overrides.first().map(|o| o.key.clone()).unwrap_or_default(),
         message: e.to_string(),
     })
 }
@@ -152,11 +161,13 @@ fn relocate(e: ScenarioError, text: &str, file: &str, overrides: &[Override]) ->
         .split_once("unknown field `")
         .and_then(|(_, rest)| rest.split_once('`'))
         .map(|(x, _)| x.to_string());
+    // An error at the key, inside it, or about the table holding it; the last --set of a key
+    // is the one that counts.
     let named = |o: &&Override| match &unknown {
         Some(x) => o.key.split('.').any(|k| k == x),
-        None => covers(&o.key, &path),
+        None => covers(&o.key, &path) || (!path.is_empty() && covers(&path, &o.key)),
     };
-    if let Some(o) = overrides.iter().find(named) {
+    if let Some(o) = overrides.iter().rev().find(named) {
         let field = if unknown.is_some() {
             crate::display_path(&o.key)
         } else {

@@ -20,6 +20,8 @@ pub const MAX_FILE_BYTES: u64 = 4 << 20;
 pub const MAX_ROBOTS: usize = 100;
 pub const MAX_ROUTE: usize = 1000;
 pub const MAX_SCRIPT: usize = 100_000;
+/// Most extra φ layers a scenario may load.
+pub const MAX_LAYERS: usize = 16;
 
 impl Scenario {
     /// Reads, parses and resolves a scenario file against its map.
@@ -142,6 +144,13 @@ fn load_map(sf: &ScenarioFile, cx: &Ctx) -> Result<FloorMap, ScenarioError> {
         file: cx.file.into(),
         source,
     })?;
+    if sf.map.layers.len() > MAX_LAYERS {
+        let n = sf.map.layers.len();
+        return Err(cx.at(
+            "map.layers",
+            format!("{n} layers: expected at most {MAX_LAYERS}"),
+        ));
+    }
     for (name, path) in &sf.map.layers {
         let p = cx.base.join(path.get_ref());
         map.load_layer_csv(name, &p)
@@ -282,10 +291,15 @@ fn resolve_robot(
     if let Some((key, why)) = missing {
         return Err(cx.err(r.id.span(), f(key), why));
     }
+    let heading_deg = match &r.start_pose {
+        Some(pose) => pose.get_ref().get(2).copied().unwrap_or(0.0),
+        None => r.heading_deg,
+    };
     Ok(RobotSpec {
         id,
         profile,
         start,
+        heading_deg,
         start_name,
         route,
         script,
@@ -543,11 +557,11 @@ impl Source {
     /// `file:line` of the key at dotted `path` (indices as numbers), or of the nearest enclosing
     /// key that the file spells out.
     pub fn at(&self, path: &str) -> String {
-        if let Some((_, flag)) = self
-            .overrides
-            .iter()
-            .find(|(k, _)| crate::overrides::covers(k, path))
-        {
+        // The last --set at the key, inside it or about the table that holds it.
+        let set = |(k, _): &&(String, String)| {
+            crate::overrides::covers(k, path) || crate::overrides::covers(path, k)
+        };
+        if let Some((_, flag)) = self.overrides.iter().rev().find(set) {
             return flag.clone();
         }
         format!(

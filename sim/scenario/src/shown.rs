@@ -158,7 +158,7 @@ impl Scenario {
 }
 
 fn shown_robot(r: &RobotSpec) -> ShownRobot {
-    let deg = r.start.theta.to_degrees();
+    let deg = r.heading_deg;
     ShownRobot {
         id: r.id.clone(),
         profile: r.profile.name.clone(),

@@ -317,12 +317,23 @@ impl TrialSpool {
         let (path, temporary) = match out {
             Some(dir) => (dir.join("trials.jsonl"), false),
             None => {
-                let name = format!("acoustobots-trials-{}.jsonl", std::process::id());
+                let nanos = std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map_or(0, |d| d.as_nanos());
+                let name = format!("acoustobots-trials-{}-{nanos}.jsonl", std::process::id());
                 (std::env::temp_dir().join(name), true)
             }
         };
-        let file =
-            std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?;
+        // A temporary spool is a new file, never one that was there (or a link planted there).
+        let file = if temporary {
+            std::fs::File::options()
+                .write(true)
+                .create_new(true)
+                .open(&path)
+        } else {
+            std::fs::File::create(&path)
+        }
+        .with_context(|| format!("creating {}", path.display()))?;
         Ok(Self {
             path,
             temporary,
