@@ -120,7 +120,12 @@ pub fn apply(text: &str, file: &str, overrides: &[Override]) -> Result<String, S
     let mut table: toml::Table = toml::from_str(text).map_err(|e| syntax_error(&e, text, file))?;
     for o in overrides {
         set_path(&mut table, &o.key, &o.value).map_err(|m| o.error(&o.key, m))?;
-        keys::check_value(&o.key, &o.value).map_err(|e| o.error(&e.path, e.message))?;
+    }
+    // Checked once all are set: the last --set of a key is the one that counts.
+    for (k, o) in overrides.iter().enumerate().rev() {
+        if overrides[k + 1..].iter().all(|later| later.key != o.key) {
+            keys::check_value(&o.key, &o.value).map_err(|e| o.error(&e.path, e.message))?;
+        }
     }
     toml::to_string(&table).map_err(|e| ScenarioError::Override {
         flag: overrides
