@@ -30,7 +30,7 @@ def values(schema, m):
     if schema == "geometry_msgs/msg/PointStamped":
         return stamp(m.header), [m.point.x, m.point.y, m.point.z]
     if schema == "acoustobots_msgs/msg/BoardState":
-        return stamp(m.header), [m.target_h, m.cmd_h, m.level, m.focus_z, m.pressure, m.flags]
+        return stamp(m.header), [m.target_h, m.cmd_h, m.level, m.focus_z, m.pressure, m.flags, m.trap_h, m.margin]
     if schema == "rcl_interfaces/msg/Log":
         return m.stamp.sec * 1_000_000_000 + m.stamp.nanosec, [m.level, m.name, m.msg]
     raise SystemExit(f"unexpected schema {schema}")
@@ -45,4 +45,15 @@ with open(sys.argv[1], "rb") as f:
                                               "encoding": channel.message_encoding, "messages": []})
         st, v = values(schema.name, decoded)
         t["messages"].append([message.log_time, st, v])
+def finite(v):
+    """NaN (a value the row did not have) as null: JSON has no NaN."""
+    if isinstance(v, float) and math.isnan(v):
+        return None
+    if isinstance(v, list):
+        return [finite(x) for x in v]
+    return v
+
+
+for t in topics.values():
+    t["messages"] = [finite(m) for m in t["messages"]]
 print(json.dumps({"profile": profile, "topics": topics}))

@@ -118,14 +118,26 @@ fn mcap_of_the_main_job_reads_back_with_ros2_types_times_and_values() {
         }
     }
     let board = topic("/tb3_1/board", "acoustobots_msgs/msg/BoardState");
+    let same = |v: &serde_json::Value, want: Option<f64>| match want {
+        Some(w) => close(num(v), w),
+        None => v.is_null(),
+    };
     for (m, r) in board.iter().zip(&rows) {
         assert_eq!(m[2][5].as_str(), r.flags.as_deref());
+        assert!(same(&m[2][6], r.trap_h), "trap_h at {}", r.t);
+        assert!(same(&m[2][7], r.margin), "margin at {}", r.t);
     }
     // Every event on /rosout, in order, named by its robot, with its kind and sentence.
     let log = topic("/rosout", "rcl_interfaces/msg/Log");
     assert_eq!(log.len(), events.len());
     for (m, e) in log.iter().zip(&events) {
         assert_eq!(m[0].as_u64(), Some(ns(e.t)));
+        let level = match e.kind.as_str() {
+            "drop" | "link_down" => 40,
+            "contact" | "safety" | "divergence" => 30,
+            _ => 20,
+        };
+        assert_eq!(m[2][0].as_u64(), Some(level), "{e:?}");
         assert_eq!(m[2][1].as_str(), Some(e.robot.as_str()));
         assert_eq!(
             m[2][2].as_str(),

@@ -219,8 +219,11 @@ impl McapLog {
 }
 
 /// A robot id as a ROS 2 name: letters, digits and underscores, not starting with a digit
-/// (`tb3_1` stays as it is; `robot 2` becomes `robot_2`).
+/// (`tb3_1` stays as it is; `robot 2` becomes `robot_2`); none for the team's own events.
 pub fn namespace(id: &str) -> String {
+    if id.is_empty() {
+        return String::new();
+    }
     let mut s: String = id
         .chars()
         .map(|c| {

@@ -54,7 +54,15 @@ pub fn run(args: &MapArgs) -> Result<()> {
         }
     }
     if let Some(csv) = &args.telemetry {
-        for_each_row(csv, |r: TelemetryRow| marks.push(([r.x, r.y], 'o')))?;
+        // One mark per centimetre moved, not per row: a long run's file need not fit in memory.
+        let mut last = None;
+        for_each_row(csv, |r: TelemetryRow| {
+            let at = ((r.x * 100.0).round() as i64, (r.y * 100.0).round() as i64);
+            if last != Some(at) {
+                marks.push(([r.x, r.y], 'o'));
+                last = Some(at);
+            }
+        })?;
     }
     let grid = &map.grid;
     let z = args.zoom as usize;
