@@ -30,11 +30,8 @@ pub struct EvaluateArgs {
     /// Write evaluation.json and evaluation.png here (created if missing)
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
-    /// Change one setting of every scenario as editing the file would: KEY is a dotted path as
-    /// sweep axes use it (levitation.enabled, robots.0.profile, floor.bumps.*.height), VALUE
-    /// is TOML (a bare word is a string); checked like the file. Repeatable
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<crate::scenario::Override>,
+    #[command(flatten)]
+    pub set: super::SetArgs,
     /// Print one JSON object instead of the table
     #[arg(long)]
     pub json: bool,
@@ -129,7 +126,7 @@ pub fn row(file: &Path, runs: &[RunSummary], robots: usize, seeds: [u64; 2]) -> 
 
 /// Runs every seed of one scenario (in parallel) and makes its row.
 fn evaluate_file(file: &Path, args: &EvaluateArgs) -> Result<EvalRow> {
-    let (scenario, map) = Scenario::load_with(file, &args.set)?;
+    let (scenario, map) = Scenario::load_with(file, &args.set.set)?;
     let robots = scenario.robots.len();
     let twin = Twin::new(scenario, &map)?;
     let last = args

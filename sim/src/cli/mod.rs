@@ -42,3 +42,15 @@ pub fn number_in(
         }
     }
 }
+
+/// `--set KEY=VALUE`, shared by every command that reads a scenario or a sweep.
+#[derive(Debug, Clone, clap::Args)]
+pub struct SetArgs {
+    /// Change one setting as editing the scenario would (for a sweep, its base scenario,
+    /// before the axes; for evaluate, every scenario): KEY is a dotted path as sweep axes use
+    /// it (levitation.enabled, robots.0.profile, floor.bumps.*.height), VALUE is TOML (a bare
+    /// word is a string); checked like the file, errors naming the flag. Repeatable; the last
+    /// of a key counts
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<crate::scenario::Override>,
+}

@@ -28,11 +28,8 @@ pub struct RunArgs {
     /// rates; Rerun (--rrd, --rerun…) records the first trial only
     #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=100_000))]
     pub trials: u64,
-    /// Change one setting as editing the file would: KEY is a dotted path as sweep axes use
-    /// it (levitation.enabled, robots.0.profile, floor.bumps.*.height), VALUE is TOML (a bare
-    /// word is a string); checked like the file. Repeatable
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<crate::scenario::Override>,
+    #[command(flatten)]
+    pub set: super::SetArgs,
     /// Record the run (the first trial with --trials) as MCAP with ROS 2 messages: pose, odom,
     /// cmd_vel, bead and board state under each robot's namespace, events on /rosout. Opens in
     /// Foxglove, PlotJuggler, `ros2 bag` and Rerun
@@ -581,7 +578,7 @@ fn trial(
 }
 
 pub fn run(args: &RunArgs) -> Result<()> {
-    let (scenario, map): (Scenario, FloorMap) = Scenario::load_with(&args.file, &args.set)?;
+    let (scenario, map): (Scenario, FloorMap) = Scenario::load_with(&args.file, &args.set.set)?;
     let seed = args.seed.unwrap_or(scenario.seed);
     // Trial k runs seed + k: refuse a set of seeds that would run past u64::MAX.
     if seed.checked_add(args.trials - 1).is_none() {

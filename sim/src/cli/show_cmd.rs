@@ -1,6 +1,6 @@
 //! `acoustobots show`: the scenario a run would use, every default filled in.
 
-use crate::scenario::{Override, Scenario};
+use crate::scenario::Scenario;
 use anyhow::Result;
 use std::path::PathBuf;
 
@@ -8,13 +8,12 @@ use std::path::PathBuf;
 pub struct ShowArgs {
     /// Scenario file (TOML)
     pub file: PathBuf,
-    /// Change one setting first, as `run --set` does (repeatable)
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<Override>,
+    #[command(flatten)]
+    pub set: super::SetArgs,
 }
 
 pub fn run(args: &ShowArgs) -> Result<()> {
-    let (scenario, _) = Scenario::load_with(&args.file, &args.set)?;
+    let (scenario, _) = Scenario::load_with(&args.file, &args.set.set)?;
     print!("{}", scenario.to_toml()?);
     Ok(())
 }

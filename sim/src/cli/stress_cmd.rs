@@ -15,11 +15,8 @@ pub struct StressArgs {
     /// Write cells.csv, survival.png and worst.png here (created if missing)
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
-    /// Change one setting of the base scenario as editing it would, before the axes: KEY is a
-    /// dotted path as sweep axes use it (levitation.enabled, robots.0.profile), VALUE is TOML
-    /// (a bare word is a string); checked like the file. Repeatable
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<crate::scenario::Override>,
+    #[command(flatten)]
+    pub set: super::SetArgs,
     /// Print one JSON object instead of the human summary
     #[arg(long)]
     pub json: bool,
@@ -82,7 +79,7 @@ struct StressJson<'a> {
 }
 
 pub fn run(args: &StressArgs) -> Result<()> {
-    let sweep = Sweep::load_with(&args.file, &args.set)?;
+    let sweep = Sweep::load_with(&args.file, &args.set.set)?;
     if let Some(dir) = &args.out {
         crate::cli::run_cmd::prepare_out(dir, "--out")?;
     }
