@@ -253,7 +253,11 @@ fn completions_and_the_man_page_cover_every_subcommand() {
         for s in subcommands {
             assert!(text.contains(s), "{shell}: no {s}");
         }
-        assert!(text.contains("--set"), "{shell}: no --set");
+        // bash and zsh spell the flag out, fish names it `-l set`.
+        assert!(
+            text.contains("--set") || text.contains("-l set "),
+            "{shell}: no --set"
+        );
     }
     let o = acoustobots(dir.path(), &["man"]);
     assert!(o.status.success());
