@@ -92,6 +92,9 @@ fn watchdog(currents: &[Current], done: &std::sync::atomic::AtomicBool) {
 }
 
 fn main() {
+    // Trap plans of the mutated boards go to a folder of the run's own, not the user's cache.
+    let cache = std::env::temp_dir().join(format!("acoustobots-fuzz-cache-{}", std::process::id()));
+    std::env::set_var("ACOUSTOBOTS_CACHE", &cache);
     let total: usize = std::env::var("FUZZ_CASES")
         .ok()
         .and_then(|v| v.parse().ok())
@@ -140,6 +143,7 @@ fn main() {
         all_panics += panics;
     }
     println!("panics: {all_panics}");
+    let _ = std::fs::remove_dir_all(&cache);
     if all_panics > 0 {
         std::process::exit(1);
     }
