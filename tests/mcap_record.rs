@@ -5,7 +5,7 @@
 
 #[path = "common/mod.rs"]
 mod common;
-use common::{reader_venv, workspace};
+use common::{reader_venv, record_main_job, workspace};
 
 use sim::telemetry_logger::{read_csv, EventRecord, TelemetryRow};
 use std::process::Command;
@@ -21,25 +21,7 @@ fn close(a: f64, b: f64) -> bool {
 #[test]
 fn mcap_of_the_main_job_reads_back_with_ros2_types_times_and_values() {
     let venv = reader_venv();
-    let dir = std::env::temp_dir().join(format!("acoustobots-test-mcap-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("temp dir");
-    let mcap = dir.join("run.mcap");
-    let out = dir.join("out");
-    let o = Command::new(env!("CARGO_BIN_EXE_acoustobots"))
-        .current_dir(workspace())
-        .args([
-            "run",
-            "scenarios/london-liverpool-edinburgh.toml",
-            "-q",
-            "--mcap",
-        ])
-        .arg(&mcap)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .expect("the acoustobots binary runs");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (_dir, mcap, out) = record_main_job("--mcap", "run.mcap");
     let o = Command::new(venv.join("bin/python"))
         .arg(workspace().join("tests/mcap_record.py"))
         .arg(&mcap)
@@ -144,5 +126,4 @@ fn mcap_of_the_main_job_reads_back_with_ros2_types_times_and_values() {
             Some(format!("{}: {}", e.kind, e.detail).as_str())
         );
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }

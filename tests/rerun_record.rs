@@ -6,7 +6,7 @@
 
 #[path = "common/mod.rs"]
 mod common;
-use common::{reader_venv, workspace};
+use common::{reader_venv, record_main_job, workspace};
 
 use std::process::Command;
 
@@ -18,30 +18,7 @@ fn recording_of_the_main_job_reads_back() {
         "no rerun in {}",
         venv.display()
     );
-    let dir = std::env::temp_dir().join(format!("acoustobots-test-rerun-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    let rrd = dir.join("run.rrd");
-    let out = dir.join("out");
-    let o = Command::new(env!("CARGO_BIN_EXE_acoustobots"))
-        .current_dir(workspace())
-        .args([
-            "run",
-            "scenarios/london-liverpool-edinburgh.toml",
-            "-q",
-            "--rrd",
-        ])
-        .arg(&rrd)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .expect("the acoustobots binary runs");
-    assert!(
-        o.status.success(),
-        "run --rrd failed: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    assert!(rrd.is_file(), "no recording at {}", rrd.display());
+    let (_dir, rrd, out) = record_main_job("--rrd", "run.rrd");
 
     let verify = Command::new(venv.join("bin/rerun"))
         .args(["rrd", "verify"])
@@ -68,7 +45,6 @@ fn recording_of_the_main_job_reads_back() {
         String::from_utf8_lossy(&check.stderr)
     );
     println!("{}", String::from_utf8_lossy(&check.stdout));
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// `stress --rrd` records its worst cell: here a trap moved too fast, so the bead drops and the

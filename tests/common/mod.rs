@@ -56,3 +56,31 @@ pub fn reader_venv() -> PathBuf {
     );
     PathBuf::from(String::from_utf8_lossy(&o.stdout).trim())
 }
+
+/// Runs the README's main job with `flag FILE` (a recording: `--rrd`, `--mcap`) and `--out`
+/// in a fresh folder; returns the folder (removed when dropped), the recording's path and the
+/// output folder, after checking the run succeeded and wrote the recording.
+pub fn record_main_job(flag: &str, name: &str) -> (TempDir, PathBuf, PathBuf) {
+    let dir = TempDir::new(&format!("record{}", flag.trim_start_matches('-')));
+    let (rec, out) = (dir.path().join(name), dir.path().join("out"));
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_acoustobots"))
+        .current_dir(workspace())
+        .args([
+            "run",
+            "scenarios/london-liverpool-edinburgh.toml",
+            "-q",
+            flag,
+        ])
+        .arg(&rec)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("the acoustobots binary runs");
+    assert!(
+        o.status.success(),
+        "run {flag} failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(rec.is_file(), "no recording at {}", rec.display());
+    (dir, rec, out)
+}
