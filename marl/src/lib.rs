@@ -6,9 +6,11 @@
 pub mod actor;
 pub mod floor;
 pub mod grid;
+pub mod metrics;
 pub mod gridworld;
 pub mod observation;
 pub mod replay;
+pub mod waypoints;
 
 pub use grid::{Cell, GridMap};
 pub use gridworld::{Batch, EnvConfig, EpisodeMetrics, GridWorld, RewardWeights, Step};
