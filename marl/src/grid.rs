@@ -88,6 +88,13 @@ impl GridMap {
             .expect("the shipped paper map is valid")
     }
 
+    /// The same obstacles with other spawn candidates.
+    pub fn with_candidates(&self, candidates: Vec<Cell>) -> Result<Self, MarlError> {
+        let mut map = self.clone();
+        map.set_candidates(candidates)?;
+        Ok(map)
+    }
+
     fn set_candidates(&mut self, candidates: Vec<Cell>) -> Result<(), MarlError> {
         for (k, &c) in candidates.iter().enumerate() {
             if !self.is_free(c) {

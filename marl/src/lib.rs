@@ -4,10 +4,11 @@
 //! plain Rust (actor), and grid paths turned into robot waypoints (waypoints).
 
 pub mod actor;
+pub mod evaluate;
 pub mod floor;
 pub mod grid;
-pub mod metrics;
 pub mod gridworld;
+pub mod metrics;
 pub mod observation;
 pub mod replay;
 pub mod waypoints;

@@ -36,11 +36,13 @@ impl EpisodeRow {
 
 /// Reads a metrics.csv back.
 pub fn read_rows(path: &Path) -> Result<Vec<EpisodeRow>, MarlError> {
-    let file = userfile::open(path, 1 << 30).map_err(|e| MarlError::Io(format!("{}: {e}", path.display())))?;
+    let file = userfile::open(path, 1 << 30)
+        .map_err(|e| MarlError::Io(format!("{}: {e}", path.display())))?;
     csv::Reader::from_reader(file)
         .deserialize()
         .enumerate()
-        .map(|(k, r)| r.map_err(|e| MarlError::Io(format!("{}: row {}: {e}", path.display(), k + 2))))
+        .map(|(k, r)| {
+            r.map_err(|e| MarlError::Io(format!("{}: row {}: {e}", path.display(), k + 2)))
+        })
         .collect()
 }
-

@@ -78,7 +78,11 @@ pub fn resample(poly: &[[f64; 2]], n: usize) -> Vec<[f64; 2]> {
             let s = total * i as f64 / (n - 1) as f64;
             let k = cum.partition_point(|&c| c < s).clamp(1, poly.len() - 1);
             let len = cum[k] - cum[k - 1];
-            let u = if len > 0.0 { (s - cum[k - 1]) / len } else { 0.0 };
+            let u = if len > 0.0 {
+                (s - cum[k - 1]) / len
+            } else {
+                0.0
+            };
             let (a, b) = (poly[k - 1], poly[k]);
             [a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1])]
         })
@@ -103,7 +107,10 @@ mod tests {
         assert_eq!(cells([0, 0], [3, 0]), vec![[0, 0], [1, 0], [2, 0], [3, 0]]);
         assert_eq!(cells([0, 0], [2, 2]), vec![[0, 0], [1, 1], [2, 2]]);
         // The classic octant-one example: (0,0) → (5,2).
-        assert_eq!(cells([0, 0], [5, 2]), vec![[0, 0], [1, 0], [2, 1], [3, 1], [4, 2], [5, 2]]);
+        assert_eq!(
+            cells([0, 0], [5, 2]),
+            vec![[0, 0], [1, 0], [2, 1], [3, 1], [4, 2], [5, 2]]
+        );
         // Reversed and steep lines visit one cell per step of the long axis.
         let steep = cells([2, 5], [0, 0]);
         assert_eq!(steep.len(), 6);
@@ -116,7 +123,10 @@ mod tests {
         let map = GridMap::from_text(text, vec![]).unwrap();
         // Along the top row and down the right side: (0,0) → (4,4) passes through the obstacle
         // at (2,2), so one corner must stay.
-        let path: Vec<Cell> = (0..5).map(|x| [x, 0]).chain((1..5).map(|y| [4, y])).collect();
+        let path: Vec<Cell> = (0..5)
+            .map(|x| [x, 0])
+            .chain((1..5).map(|y| [4, y]))
+            .collect();
         let s = smooth(&map, &path);
         assert_eq!(s.first(), Some(&[0, 0]));
         assert_eq!(s.last(), Some(&[4, 4]));
@@ -139,7 +149,10 @@ mod tests {
         assert_eq!(r[4], [3.0, 1.0]);
         // Total 4: points every 1.0 of arc: (1,0), (2,0), (3,0).
         for (p, q) in r[1..4].iter().zip([[1.0, 0.0], [2.0, 0.0], [3.0, 0.0]]) {
-            assert!((p[0] - q[0]).abs() < 1e-12 && (p[1] - q[1]).abs() < 1e-12, "{p:?}");
+            assert!(
+                (p[0] - q[0]).abs() < 1e-12 && (p[1] - q[1]).abs() < 1e-12,
+                "{p:?}"
+            );
         }
         assert!(resample(&[], 4).is_empty());
         assert_eq!(resample(&[[1.0, 2.0]], 3), vec![[1.0, 2.0]]);

@@ -24,14 +24,14 @@ type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
 /// Draws a legend symbol centred at a point.
 type Symbol<'s> = &'s dyn Fn(&Area, (i32, i32)) -> Result<(), String>;
 
-fn fail(path: &Path) -> impl Fn(String) -> FigureError + '_ {
+pub(crate) fn fail(path: &Path) -> impl Fn(String) -> FigureError + '_ {
     move |why| FigureError {
         path: path.display().to_string(),
         why,
     }
 }
 
-fn register_font() {
+pub(crate) fn register_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
         for style in [FontStyle::Normal, FontStyle::Bold] {
@@ -101,7 +101,7 @@ pub fn survival(x: f64) -> RGBColor {
 const SEA: RGBColor = RGBColor(198, 224, 242);
 const NOT_HOLDABLE: RGBColor = RGBColor(170, 170, 170);
 
-fn font(size: f64) -> TextStyle<'static> {
+pub(crate) fn font(size: f64) -> TextStyle<'static> {
     ("sans-serif", size).into_font().into()
 }
 

@@ -5,6 +5,7 @@
 pub mod cli;
 pub mod figure;
 pub mod mcap_log;
+pub mod policy_figures;
 #[cfg(feature = "rerun")]
 pub mod rerun_log;
 pub mod stress;

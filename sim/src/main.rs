@@ -69,6 +69,19 @@ evaluation.png.\n\n\
 Examples:\n  acoustobots evaluate\n  acoustobots evaluate scenarios/coverage-two-robots.toml --seeds 20 --out out/eval"
     )]
     Evaluate(cli::evaluate_cmd::EvaluateArgs),
+    /// The grid world the learned policy trains in: `gridworld replay FILE --json`
+    #[command(subcommand)]
+    Gridworld(cli::policy_cmds::GridworldCmd),
+    /// Train the MADDPG policy on the grid world over seeds: metrics, curves, checkpoints
+    #[command(
+        long_about = "Train the paper's MADDPG navigation policy on the grid world, seeds side by side (one libtorch thread each) with a progress bar. Writes, under --out, seed-<s>/metrics.csv (one row an episode), seed-<s>/actors.safetensors (the actors, for `eval` and for robots), seed-<s>/checkpoint.* (every network, optimiser moment and the replay: --resume goes on from them exactly), curves.png (total reward, success, episode length, collisions, distance to goal: each seed, mean ± 1 s.d.) and summary.json. Needs libtorch: build with --features train after scripts/setup-libtorch.sh.\n\nExamples:\n  acoustobots train configs/paper-40x40.toml --out out/train\n  acoustobots train configs/uk.toml --seeds 1 --episodes 5000 --out out/uk --rrd out/uk/curves.rrd"
+    )]
+    Train(cli::policy_cmds::TrainArgs),
+    /// The greedy policy over fixed seeds: success, reward, steps, collisions; trajectory figure
+    #[command(
+        long_about = "Evaluate trained actors greedily (argmax) over N episodes with fixed seeds, as the paper's table does: success rate, mean total reward, steps and collisions. --out writes eval.json (every episode's cells) and trajectories.png (raw grid trajectories beside the line-of-sight smoothed, resampled ones, over the map). Needs no libtorch.\n\nExamples:\n  acoustobots eval out/train/seed-0/actors.safetensors --episodes 1000\n  acoustobots eval assets/policy/uk-maddpg.safetensors --map uk --out out/eval"
+    )]
+    Eval(cli::policy_cmds::EvalArgs),
     /// Print shell completions (bash, zsh, fish, elvish, powershell) to standard output
     #[command(
         long_about = "Print a completion script for a shell to standard output.\n\n\
@@ -106,6 +119,9 @@ fn main() -> std::process::ExitCode {
         Command::Map(a) => cli::map_cmd::run(&a),
         Command::Stress(a) => cli::stress_cmd::run(&a),
         Command::Evaluate(a) => cli::evaluate_cmd::run(&a),
+        Command::Gridworld(c) => cli::policy_cmds::run_gridworld(&c),
+        Command::Train(a) => cli::policy_cmds::run_train(&a),
+        Command::Eval(a) => cli::policy_cmds::run_eval(&a),
         Command::Completions { shell } => {
             let mut cmd = Cli::command();
             clap_complete::generate(shell, &mut cmd, "acoustobots", &mut std::io::stdout());

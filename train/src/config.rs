@@ -68,27 +68,50 @@ impl TrainFile {
             let at = line.map_or(String::new(), |l| format!(":{l}"));
             TrainError::Config(format!("{name}{at}: {}", e.message()))
         })?;
-        file.check().map_err(|m| TrainError::Config(format!("{name}: {m}")))?;
+        file.check()
+            .map_err(|m| TrainError::Config(format!("{name}: {m}")))?;
         Ok(file)
     }
 
     fn check(&self) -> Result<(), String> {
         let m = &self.maddpg;
         let checks: [(bool, &str); 12] = [
-            ((1..=10_000_000).contains(&self.episodes), "episodes: expected 1..=10000000"),
+            (
+                (1..=10_000_000).contains(&self.episodes),
+                "episodes: expected 1..=10000000",
+            ),
             ((1..=1000).contains(&self.seeds), "seeds: expected 1..=1000"),
             (self.checkpoint_every >= 1, "checkpoint_every: expected ≥ 1"),
-            ((1..=65_536).contains(&m.batch), "maddpg.batch: expected 1..=65536"),
-            ((1..=10_000_000).contains(&m.buffer), "maddpg.buffer: expected 1..=10000000"),
+            (
+                (1..=65_536).contains(&m.batch),
+                "maddpg.batch: expected 1..=65536",
+            ),
+            (
+                (1..=10_000_000).contains(&m.buffer),
+                "maddpg.buffer: expected 1..=10000000",
+            ),
             (m.update_every >= 1, "maddpg.update_every: expected ≥ 1"),
-            ((0.0..=1.0).contains(&m.gamma), "maddpg.gamma: expected [0, 1]"),
+            (
+                (0.0..=1.0).contains(&m.gamma),
+                "maddpg.gamma: expected [0, 1]",
+            ),
             ((0.0..=1.0).contains(&m.tau), "maddpg.tau: expected [0, 1]"),
-            (m.actor_lr > 0.0 && m.actor_lr < 1.0 && m.critic_lr > 0.0 && m.critic_lr < 1.0,
-                "maddpg.actor_lr and critic_lr: expected (0, 1)"),
-            ((1..=4096).contains(&m.hidden), "maddpg.hidden: expected 1..=4096"),
-            (m.grad_clip > 0.0 && m.logit_penalty >= 0.0 && m.logit_penalty.is_finite(),
-                "maddpg.grad_clip > 0 and logit_penalty ≥ 0"),
-            (m.temperature > 0.0 && m.temperature.is_finite(), "maddpg.temperature: expected > 0"),
+            (
+                m.actor_lr > 0.0 && m.actor_lr < 1.0 && m.critic_lr > 0.0 && m.critic_lr < 1.0,
+                "maddpg.actor_lr and critic_lr: expected (0, 1)",
+            ),
+            (
+                (1..=4096).contains(&m.hidden),
+                "maddpg.hidden: expected 1..=4096",
+            ),
+            (
+                m.grad_clip > 0.0 && m.logit_penalty >= 0.0 && m.logit_penalty.is_finite(),
+                "maddpg.grad_clip > 0 and logit_penalty ≥ 0",
+            ),
+            (
+                m.temperature > 0.0 && m.temperature.is_finite(),
+                "maddpg.temperature: expected > 0",
+            ),
         ];
         match checks.iter().find(|(ok, _)| !ok) {
             Some((_, msg)) => Err((*msg).to_string()),
@@ -100,12 +123,7 @@ impl TrainFile {
     pub fn grid_map(&self) -> Result<GridMap, TrainError> {
         let map = self.map.load(&self.base).map_err(TrainError::Marl)?;
         match self.map {
-            MapSpec::Text(_) => {
-                let rows = (0..map.height() as i32)
-                    .map(|y| (0..map.width() as i32).map(|x| map.is_obstacle([x, y])).collect())
-                    .collect();
-                GridMap::new(rows, self.candidates.clone()).map_err(TrainError::Marl)
-            }
+            MapSpec::Text(_) => Ok(map.with_candidates(self.candidates.clone())?),
             _ => Ok(map),
         }
     }

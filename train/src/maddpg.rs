@@ -262,7 +262,14 @@ impl ReplayBuffer {
         }
     }
 
-    pub fn push(&mut self, obs: &[f32], actions: &[u8], rewards: &[f32], next: &[f32], done: &[bool]) {
+    pub fn push(
+        &mut self,
+        obs: &[f32],
+        actions: &[u8],
+        rewards: &[f32],
+        next: &[f32],
+        done: &[bool],
+    ) {
         let (n, w) = (self.agents, self.agents * self.dim);
         let k = self.pos;
         self.obs[k * w..(k + 1) * w].copy_from_slice(obs);
@@ -350,7 +357,9 @@ impl Maddpg {
         let target_actions = tch::no_grad(|| {
             let per_agent: Vec<Tensor> = (0..self.n)
                 .map(|j| {
-                    let logits = self.agents[j].target_actor.forward(&self.agent_obs(&b.next_obs, j));
+                    let logits = self.agents[j]
+                        .target_actor
+                        .forward(&self.agent_obs(&b.next_obs, j));
                     hard_gumbel(&logits, rng, self.cfg.temperature)
                 })
                 .collect();
@@ -394,7 +403,11 @@ impl Maddpg {
     /// −Q_i(x, a_1..a_N with a_i from the actor) + penalty · mean(logits²); the others' actions
     /// are the replayed ones.
     fn update_actor(&mut self, i: usize, b: &Batch, rng: &mut ChaCha8Rng) {
-        let (clip, penalty, temp) = (self.cfg.grad_clip, self.cfg.logit_penalty, self.cfg.temperature);
+        let (clip, penalty, temp) = (
+            self.cfg.grad_clip,
+            self.cfg.logit_penalty,
+            self.cfg.temperature,
+        );
         let obs_i = self.agent_obs(&b.obs, i);
         let net = &mut self.agents[i];
         let logits = net.actor.forward(&obs_i);
@@ -404,7 +417,9 @@ impl Maddpg {
             .map(|j| b.actions.narrow(1, j * k, k))
             .collect();
         parts[i] = a_i;
-        let q = net.critic.forward(&Tensor::cat(&[&b.obs, &Tensor::cat(&parts, 1)], 1));
+        let q = net
+            .critic
+            .forward(&Tensor::cat(&[&b.obs, &Tensor::cat(&parts, 1)], 1));
         let loss = -q.mean(Kind::Float) + logits.square().mean(Kind::Float) * penalty;
         net.actor.zero_grad();
         loss.backward();
@@ -462,7 +477,10 @@ fn gumbel_tensor(shape: &[i64], rng: &mut ChaCha8Rng) -> Tensor {
 fn straight_through_gumbel(logits: &Tensor, rng: &mut ChaCha8Rng, temperature: f64) -> Tensor {
     let g = gumbel_tensor(&logits.size(), rng);
     let soft = ((logits + g) / temperature).softmax(-1, Kind::Float);
-    let hard = soft.argmax(-1, false).one_hot(N_ACTIONS as i64).to_kind(Kind::Float);
+    let hard = soft
+        .argmax(-1, false)
+        .one_hot(N_ACTIONS as i64)
+        .to_kind(Kind::Float);
     hard - soft.detach() + soft
 }
 

@@ -9,8 +9,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::config::TrainFile;
 use crate::trainer::SeedRun;
-use marl::metrics::EpisodeRow;
 use crate::TrainError;
+use marl::metrics::EpisodeRow;
 
 /// Options of a multi-seed run.
 #[derive(Debug, Clone)]
@@ -49,7 +49,9 @@ pub fn train_seeds(
         for _ in 0..opts.jobs.clamp(1, opts.seeds.len().max(1)) {
             s.spawn(|| loop {
                 let k = next.fetch_add(1, Ordering::SeqCst) as usize;
-                let Some(&seed) = opts.seeds.get(k) else { break };
+                let Some(&seed) = opts.seeds.get(k) else {
+                    break;
+                };
                 let r = train_one(file, map.clone(), seed, out, opts, &bar);
                 if let Ok(mut v) = results.lock() {
                     v[k] = Some(r);
@@ -58,7 +60,9 @@ pub fn train_seeds(
         }
     });
     bar.finish_and_clear();
-    let results = results.into_inner().map_err(|_| TrainError::Io("a seed's thread panicked".into()))?;
+    let results = results
+        .into_inner()
+        .map_err(|_| TrainError::Io("a seed's thread panicked".into()))?;
     results
         .into_iter()
         .map(|r| r.unwrap_or_else(|| Err(TrainError::Io("a seed did not run".into()))))

@@ -90,9 +90,13 @@ impl SeedRun {
             self.learner.explore(&obs, &mut rng, &mut actions);
             let step = self.env.step(&actions).map_err(TrainError::Marl)?;
             let finished = step.finished();
-            self.learner
-                .replay
-                .push(&obs, &actions, step.rewards, step.observations, step.terminated);
+            self.learner.replay.push(
+                &obs,
+                &actions,
+                step.rewards,
+                step.observations,
+                step.terminated,
+            );
             self.env_steps += 1;
             if self.learner.replay.len >= cfg.learning_starts
                 && self.env_steps % cfg.update_every as u64 == 0
@@ -132,7 +136,8 @@ impl SeedRun {
         write_atomic(&self.dir.join("actors.safetensors"), &actors)?;
         let named = self.named_tensors();
         let tmp = self.dir.join("checkpoint.safetensors.tmp");
-        Tensor::write_safetensors(&named, &tmp).map_err(|e| TrainError::Io(format!("{}: {e}", tmp.display())))?;
+        Tensor::write_safetensors(&named, &tmp)
+            .map_err(|e| TrainError::Io(format!("{}: {e}", tmp.display())))?;
         fs::rename(&tmp, self.checkpoint_path()).map_err(|e| io(&tmp, e))?;
         let state = serde_json::to_vec_pretty(&self.state()).expect("state serialises");
         write_atomic(&self.dir.join("checkpoint.json"), &state)
@@ -202,7 +207,8 @@ impl SeedRun {
             )));
         }
         let path = self.checkpoint_path();
-        let named = Tensor::read_safetensors(&path).map_err(|e| TrainError::Io(format!("{}: {e}", path.display())))?;
+        let named = Tensor::read_safetensors(&path)
+            .map_err(|e| TrainError::Io(format!("{}: {e}", path.display())))?;
         let find = |name: &str| find(&named, &path, name);
         for (i, a) in self.learner.agents.iter_mut().enumerate() {
             let nets: [(String, &mut Vec<Tensor>); 8] = [
@@ -219,7 +225,10 @@ impl SeedRun {
                 load_net(params, &prefix, &named, &path)?;
             }
             let [sa, sc] = *state.adam_steps.get(i).ok_or_else(|| {
-                TrainError::Resume(format!("{}: no optimiser step for agent {i}", json_path.display()))
+                TrainError::Resume(format!(
+                    "{}: no optimiser step for agent {i}",
+                    json_path.display()
+                ))
             })?;
             a.actor_opt.step = sa;
             a.critic_opt.step = sc;
@@ -231,7 +240,9 @@ impl SeedRun {
         copy_f32(find("replay.dones")?, &mut r.dones)?;
         let acts = find("replay.actions")?;
         if acts.numel() != r.actions.len() {
-            return Err(TrainError::Resume("replay.actions has the wrong size".into()));
+            return Err(TrainError::Resume(
+                "replay.actions has the wrong size".into(),
+            ));
         }
         let n = r.actions.len();
         acts.copy_data(&mut r.actions, n);
@@ -299,7 +310,9 @@ fn load_net(
 
 fn copy_f32(src: &Tensor, dst: &mut [f32]) -> Result<(), TrainError> {
     if src.numel() != dst.len() || src.kind() != Kind::Float {
-        return Err(TrainError::Resume("a replay tensor has the wrong size or type".into()));
+        return Err(TrainError::Resume(
+            "a replay tensor has the wrong size or type".into(),
+        ));
     }
     src.copy_data(dst, dst.len());
     Ok(())

@@ -5,6 +5,7 @@
 
 pub mod board;
 pub mod events;
+pub mod learned_policy;
 pub mod levitation;
 pub mod policy_node;
 pub mod recovery;

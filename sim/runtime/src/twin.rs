@@ -2,6 +2,7 @@
 //! the one loop ([`crate::run_loop`]); the summary of what the referee saw.
 
 use crate::board::{Board, BoardReport};
+use crate::learned_policy::LearnedPolicy;
 use crate::levitation::{DropRecord, Fidelity, LevelTable, LevitationSpec};
 use crate::policy_node::{FollowerConfig, GiveWay, Policy, ScriptPlayer, WaypointFollower};
 use crate::recovery::{Recovering, RecoveryConfig, Replanner};
@@ -45,6 +46,9 @@ pub enum TwinError {
         #[source]
         source: world::planner::PlanError,
     },
+    /// `[policy]` cannot be served (`at`: the key's `file:line`).
+    #[error("{at}: {why}")]
+    Policy { at: String, why: String },
     #[error("{file}: {source}")]
     World {
         file: String,
@@ -196,6 +200,49 @@ pub struct Twin<'m> {
     stranded: Vec<bool>,
     /// The map's grid, shared by the policies that replan.
     grid: Arc<OccupancyGrid>,
+    /// `policy.kind = "maddpg"`: the grid world and the actors.
+    learned: Option<LearnedSetup>,
+}
+
+/// What the learned policy needs, loaded once per twin.
+struct LearnedSetup {
+    map: Arc<marl::GridMap>,
+    frame: marl::floor::FloorFrame,
+    actors: Vec<marl::actor::Actor>,
+}
+
+impl LearnedSetup {
+    /// The UK grid world and the actors of `[policy]`'s weights (the shipped ones by default).
+    fn new(scenario: &Scenario) -> Result<Option<Self>, TwinError> {
+        if scenario.policy.kind != scenario::PolicyKind::Maddpg {
+            return Ok(None);
+        }
+        let err = |key: &str, why: String| TwinError::Policy {
+            at: scenario.source.at(key),
+            why,
+        };
+        let (map, frame) = marl::floor::uk().map_err(|e| err("policy.kind", e.to_string()))?;
+        let actors = (0..2)
+            .map(|i| match &scenario.policy.weights {
+                Some(w) => {
+                    let base = std::path::Path::new(&scenario.file)
+                        .parent()
+                        .unwrap_or(std::path::Path::new("."));
+                    marl::actor::Actor::load(&base.join(w), i)
+                }
+                None => marl::actor::Actor::from_safetensors(crate::learned_policy::UK_WEIGHTS, i),
+            })
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| err("policy.weights", e.to_string()))?;
+        for a in &actors {
+            crate::learned_policy::check_actor(a).map_err(|e| err("policy.weights", e))?;
+        }
+        Ok(Some(Self {
+            map: Arc::new(map),
+            frame,
+            actors,
+        }))
+    }
 }
 
 /// The levitation set-up shared by every run of a twin: levels and a prototype controller
@@ -474,7 +521,9 @@ impl<'m> Twin<'m> {
         }
         let routes = scenario.robots.iter().map(|r| r.route.clone()).collect();
         let levitation = LevitationSetup::new(&scenario, map)?;
+        let learned = LearnedSetup::new(&scenario)?;
         Ok(Self {
+            learned,
             stranded: vec![false; scenario.robots.len()],
             scenario,
             map,
@@ -557,6 +606,7 @@ impl<'m> Twin<'m> {
             levitation,
             stranded,
             grid: Arc::new(map.grid.clone()),
+            learned: None,
         })
     }
 
@@ -741,6 +791,19 @@ impl<'m> Twin<'m> {
                     .map(|w| (sc.tolerance - dist(w.approach, w.pos)).max(FOLLOWER_MIN_TOLERANCE))
                     .collect();
                 let cfg = FollowerConfig::for_limits(r.profile.v_max, r.profile.w_max);
+                if let Some(l) = &self.learned {
+                    let goals = route.iter().map(|w| w.approach).collect();
+                    let actor = l.actors[index % l.actors.len()].clone();
+                    return Box::new(LearnedPolicy::new(
+                        actor,
+                        l.map.clone(),
+                        l.frame,
+                        cfg,
+                        index,
+                        goals,
+                        tolerances,
+                    ));
+                }
                 let follower = WaypointFollower::new(
                     cfg,
                     p.polyline(),

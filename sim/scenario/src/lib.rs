@@ -88,6 +88,30 @@ pub struct ScenarioFile {
     pub floor: crate::floor::Floor,
     #[serde(default)]
     pub supervisor: crate::supervisor::SupervisorConfig,
+    #[serde(default)]
+    pub policy: PolicySection,
+}
+
+/// Which policy drives the robots of a route task.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PolicySection {
+    #[serde(default)]
+    pub kind: PolicyKind,
+    /// `maddpg`: the actors' weights (safetensors as `acoustobots train` writes them), relative
+    /// to the scenario file; the shipped UK weights when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weights: Option<PathBuf>,
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PolicyKind {
+    /// A* on the occupancy grid, followed by the waypoint follower (with recovery, give-way).
+    #[default]
+    Planner,
+    /// The trained MADDPG actor on each robot's own observation (docs/policy.md).
+    Maddpg,
 }
 
 /// Every robot's board and bead.
@@ -415,6 +439,7 @@ pub struct Scenario {
     pub layers: BTreeMap<String, PathBuf>,
     /// Things the run should tell the user (moved cities, moved starts).
     pub notes: Vec<String>,
+    pub policy: PolicySection,
 }
 
 /// 1-based line of a byte offset.

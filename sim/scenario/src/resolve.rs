@@ -4,6 +4,7 @@
 
 use crate::keys;
 use crate::levitation::LevitationSpec;
+use crate::PolicyKind;
 use crate::{
     line_of, Ctx, LevitationSection, RobotSection, RobotSpec, Scenario, ScenarioError,
     ScenarioFile, Source, TaskKind, Waypoint, FOLLOWER_MIN_TOLERANCE,
@@ -59,6 +60,12 @@ impl Scenario {
             return Err(cx.at(
                 "rates.policy_hz",
                 "expected at most rates.base_hz: the policy cannot outpace base_ctrl",
+            ));
+        }
+        if sf.policy.kind == PolicyKind::Maddpg && *sf.task.kind.get_ref() != TaskKind::Route {
+            return Err(cx.at(
+                "policy.kind",
+                "the maddpg policy drives route tasks (task.kind = \"route\"); coverage and scripts use the planner",
             ));
         }
         let field = sf.map.field.get_ref().clone();
@@ -121,6 +128,7 @@ impl Scenario {
                 .map(|(k, v)| (k.clone(), v.get_ref().clone()))
                 .collect(),
             notes,
+            policy: sf.policy.clone(),
         })
     }
 }

@@ -26,6 +26,7 @@ struct Shown<'a> {
     levitation: ShownLevitation,
     floor: &'a Floor,
     supervisor: &'a SupervisorConfig,
+    policy: &'a crate::PolicySection,
 }
 
 #[derive(Serialize)]
@@ -146,6 +147,7 @@ impl Scenario {
                 contact_debounce: self.world.contact_debounce,
             },
             outputs: &self.outputs,
+            policy: &self.policy,
             levitation: ShownLevitation {
                 enabled: self.levitation.is_some(),
                 on: self.levitation.as_ref().map(shown_board),

@@ -3,6 +3,7 @@
 pub mod acoustics_cmds;
 pub mod evaluate_cmd;
 pub mod map_cmd;
+pub mod policy_cmds;
 pub mod run_cmd;
 pub mod show_cmd;
 pub mod stress_cmd;

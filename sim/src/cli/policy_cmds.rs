@@ -1,0 +1,361 @@
+//! The learned policy's commands: `gridworld replay` (an episode replayed for checking against
+//! another implementation), `train` (MADDPG over seeds; needs the `train` feature and
+//! libtorch), and `eval` (the greedy policy over fixed seeds, with the trajectory figure).
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::{Context, Result};
+
+use marl::actor::Actor;
+use marl::evaluate::{greedy_episodes, summarise, EvalSummary};
+use marl::gridworld::EnvConfig;
+use marl::metrics::EpisodeRow;
+use marl::replay::{MapSpec, Replay};
+
+use crate::policy_figures;
+
+#[derive(Debug, clap::Subcommand)]
+pub enum GridworldCmd {
+    /// Replay an episode from a JSON file of cells and actions; print every step's rewards,
+    /// terminations, truncations and observations
+    #[command(
+        long_about = "Replay an episode of the grid world so that it can be checked against any other \
+implementation. FILE is JSON: {\"map\": \"paper-40x40\" | \"uk\" | a path to a text map, \"goal\": [x, y], \
+\"starts\": [[x, y], …], \"actions\": [[a_1, …, a_N], …]} with cells (x: column, y: row from the top) and \
+actions 0–8 as docs/policy.md gives them. The episode runs with the paper's rewards and 100-step limit and \
+must not end before the last joint action.\n\nExample:\n  acoustobots gridworld replay episode.json --json"
+    )]
+    Replay(ReplayArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct ReplayArgs {
+    pub file: PathBuf,
+    /// Print {"steps": [{"rewards", "terminated", "truncated", "observations"}, …]} instead of a table
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run_gridworld(cmd: &GridworldCmd) -> Result<()> {
+    let GridworldCmd::Replay(a) = cmd;
+    let (replay, map) = Replay::load(&a.file)?;
+    let out = replay
+        .run(map)
+        .with_context(|| a.file.display().to_string())?;
+    if a.json {
+        println!("{}", serde_json::to_string(&out)?);
+        return Ok(());
+    }
+    println!("step  rewards                      terminated     truncated");
+    for (t, s) in out.steps.iter().enumerate() {
+        let r: Vec<String> = s.rewards.iter().map(|r| format!("{r:8.3}")).collect();
+        println!(
+            "{:>4}  {:<28} {:<14} {:?}",
+            t + 1,
+            r.join(" "),
+            format!("{:?}", s.terminated),
+            s.truncated
+        );
+    }
+    Ok(())
+}
+
+/// `acoustobots train`.
+#[derive(Debug, clap::Args)]
+pub struct TrainArgs {
+    /// The training file (TOML): map, environment, MADDPG settings; docs/policy.md lists the keys
+    pub file: PathBuf,
+    /// Train seeds 0..N (default: the file's `seeds`)
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=1000))]
+    pub seeds: Option<u64>,
+    /// Episodes per seed (default: the file's `episodes`)
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
+    pub episodes: Option<u64>,
+    /// Output folder: seed-<s>/{metrics.csv, actors.safetensors, checkpoint.*}, curves.png, summary.json
+    #[arg(long, default_value = "out/train")]
+    pub out: PathBuf,
+    /// Go on from the checkpoints in --out (the same training file; --episodes may grow)
+    #[arg(long)]
+    pub resume: bool,
+    /// Seeds trained at once (default: the cores)
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=256))]
+    pub jobs: Option<u64>,
+    /// Episodes in the curves' moving average
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..=100_000))]
+    pub window: u64,
+    /// Stream the curves to a Rerun viewer on this machine (port 9876)
+    #[arg(long)]
+    pub rerun: bool,
+    /// Save the curves as a Rerun recording (.rrd)
+    #[arg(long)]
+    pub rrd: Option<PathBuf>,
+    /// No progress bar
+    #[arg(short, long)]
+    pub quiet: bool,
+}
+
+/// Per seed, the mean over its last episodes (a tenth of the run, at most 1000), then the mean
+/// and standard deviation of those across seeds: how the paper reports its 112.6 ± 8.3.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TrainSummary {
+    pub seeds: usize,
+    pub episodes: usize,
+    pub last_episodes: usize,
+    pub reward_mean: f64,
+    pub reward_std: f64,
+    pub success_mean: f64,
+    pub success_std: f64,
+    pub steps_mean: f64,
+    pub collisions_mean: f64,
+    pub per_seed: Vec<[f64; 3]>,
+}
+
+pub fn summarise_training(seeds: &[Vec<EpisodeRow>]) -> TrainSummary {
+    let episodes = seeds.iter().map(Vec::len).min().unwrap_or(0);
+    let last = (episodes / 10).clamp(1, 1000).min(episodes.max(1));
+    let tail = |rows: &[EpisodeRow], f: fn(&EpisodeRow) -> f64| {
+        let t = &rows[rows.len().saturating_sub(last)..];
+        t.iter().map(f).sum::<f64>() / t.len().max(1) as f64
+    };
+    let per_seed: Vec<[f64; 4]> = seeds
+        .iter()
+        .map(|r| {
+            [
+                tail(r, |x| x.total_reward as f64),
+                tail(r, |x| x.success as f64),
+                tail(r, |x| x.steps as f64),
+                tail(r, |x| x.collisions as f64),
+            ]
+        })
+        .collect();
+    // Across seeds: each seed's figure is one "curve" of one point.
+    let stat = |k: usize| {
+        let points: Vec<Vec<f64>> = per_seed.iter().map(|s| vec![s[k]]).collect();
+        policy_figures::mean_std(&points)
+            .first()
+            .copied()
+            .unwrap_or((0.0, 0.0))
+    };
+    TrainSummary {
+        seeds: seeds.len(),
+        episodes,
+        last_episodes: last,
+        reward_mean: stat(0).0,
+        reward_std: stat(0).1,
+        success_mean: stat(1).0,
+        success_std: stat(1).1,
+        steps_mean: stat(2).0,
+        collisions_mean: stat(3).0,
+        per_seed: per_seed.iter().map(|s| [s[0], s[1], s[2]]).collect(),
+    }
+}
+
+#[cfg(feature = "train")]
+pub fn run_train(a: &TrainArgs) -> Result<()> {
+    use train::config::TrainFile;
+    use train::seeds::{train_seeds, SeedsOptions};
+    let file = TrainFile::load(&a.file)?;
+    let seeds = a.seeds.unwrap_or(file.seeds);
+    let episodes = a.episodes.unwrap_or(file.episodes);
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let jobs = a
+        .jobs
+        .map(|j| j as usize)
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let opts = SeedsOptions {
+        seeds: (0..seeds).collect(),
+        episodes,
+        resume: a.resume,
+        jobs,
+        progress: !a.quiet,
+    };
+    let start = std::time::Instant::now();
+    let rows = train_seeds(&file, &a.out, &opts)?;
+    let wall = start.elapsed().as_secs_f64();
+    finish_training(a, &rows, wall)
+}
+
+#[cfg(not(feature = "train"))]
+pub fn run_train(_: &TrainArgs) -> Result<()> {
+    anyhow::bail!(
+        "this acoustobots was built without training, which needs libtorch: run \
+         scripts/setup-libtorch.sh, then `cargo run --release -p sim --features train -- train FILE` \
+         (README, \"The learned policy\")"
+    )
+}
+
+/// Curves, summary and Rerun after training (or from metrics already on disk).
+pub fn finish_training(a: &TrainArgs, rows: &[Vec<EpisodeRow>], wall_s: f64) -> Result<()> {
+    let window = a.window as usize;
+    let png = a.out.join("curves.png");
+    policy_figures::learning_curves(&png, rows, window)?;
+    let s = summarise_training(rows);
+    let json = serde_json::json!({"summary": &s, "wall_seconds": wall_s});
+    std::fs::write(
+        a.out.join("summary.json"),
+        serde_json::to_string_pretty(&json)?,
+    )
+    .with_context(|| format!("writing {}", a.out.join("summary.json").display()))?;
+    log_curves_to_rerun(a, rows, window)?;
+    println!(
+        "{} seeds × {} episodes in {wall_s:.0} s; over each seed's last {} episodes: total reward {:.1} ± {:.1}, \
+         success {:.0} % ± {:.0} %, {:.1} steps, {:.3} collisions",
+        s.seeds,
+        s.episodes,
+        s.last_episodes,
+        s.reward_mean,
+        s.reward_std,
+        100.0 * s.success_mean,
+        100.0 * s.success_std,
+        s.steps_mean,
+        s.collisions_mean
+    );
+    println!(
+        "wrote {} and {}",
+        png.display(),
+        a.out.join("summary.json").display()
+    );
+    Ok(())
+}
+
+#[cfg(feature = "rerun")]
+fn log_curves_to_rerun(a: &TrainArgs, rows: &[Vec<EpisodeRow>], window: usize) -> Result<()> {
+    use crate::rerun_log::{local_url, RerunLogger, RerunSinks, DEFAULT_PORT};
+    if !a.rerun && a.rrd.is_none() {
+        return Ok(());
+    }
+    let sinks = RerunSinks {
+        connect: a.rerun.then(|| local_url(DEFAULT_PORT)),
+        spawn: false,
+        rrd: a.rrd.clone(),
+    };
+    let logger = RerunLogger::open(&sinks, "training curves")?;
+    let rec = logger.recording();
+    let names = ["total_reward", "success", "steps", "collisions", "distance"];
+    let getters: [fn(&EpisodeRow) -> f64; 5] = [
+        |r| r.total_reward as f64,
+        |r| r.success as f64,
+        |r| r.steps as f64,
+        |r| r.collisions as f64,
+        |r| r.mean_distance as f64,
+    ];
+    for (name, get) in names.iter().zip(getters) {
+        let curves: Vec<Vec<f64>> = rows
+            .iter()
+            .map(|r| policy_figures::moving_average(&r.iter().map(get).collect::<Vec<_>>(), window))
+            .collect();
+        for (s, c) in curves.iter().enumerate() {
+            for (i, &v) in c.iter().enumerate() {
+                rec.set_time_sequence("episode", i as i64);
+                rec.log(
+                    format!("curves/{name}/seed-{s}"),
+                    &rerun::Scalars::single(v),
+                )?;
+            }
+        }
+        for (i, (m, _)) in policy_figures::mean_std(&curves).iter().enumerate() {
+            rec.set_time_sequence("episode", i as i64);
+            rec.log(format!("curves/{name}/mean"), &rerun::Scalars::single(*m))?;
+        }
+    }
+    rec.flush_blocking()
+        .context("flushing the Rerun recording")?;
+    Ok(())
+}
+
+#[cfg(not(feature = "rerun"))]
+fn log_curves_to_rerun(a: &TrainArgs, _: &[Vec<EpisodeRow>], _: usize) -> Result<()> {
+    anyhow::ensure!(
+        !a.rerun && a.rrd.is_none(),
+        "built without Rerun (the `rerun` feature)"
+    );
+    Ok(())
+}
+
+/// `acoustobots eval`.
+#[derive(Debug, clap::Args)]
+pub struct EvalArgs {
+    /// The actors: an actors.safetensors (or checkpoint.safetensors) that `train` wrote
+    pub weights: PathBuf,
+    /// The map: paper-40x40, uk, or a text map (then --candidates names its spawn cells)
+    #[arg(long, default_value = "paper-40x40")]
+    pub map: String,
+    /// Spawn candidates of a text map, as x,y;x,y;…
+    #[arg(long)]
+    pub candidates: Option<String>,
+    /// Greedy episodes
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+    pub episodes: u64,
+    /// Episode k is reset with seed first-seed + k (training seeds its episodes otherwise)
+    #[arg(long, default_value_t = 1_000_000)]
+    pub first_seed: u64,
+    /// Output folder: eval.json and trajectories.png
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Episodes drawn in the trajectory figure
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(1..=20))]
+    pub figure_episodes: u64,
+    /// Print the summary as JSON
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run_eval(a: &EvalArgs) -> Result<()> {
+    let spec = MapSpec::from(a.map.clone());
+    let mut map = spec.load(Path::new("."))?;
+    if let Some(c) = &a.candidates {
+        map = map.with_candidates(parse_cells(c)?)?;
+    }
+    let cfg = EnvConfig::default();
+    let mut actors = (0..cfg.agents)
+        .map(|i| Actor::load(&a.weights, i))
+        .collect::<Result<Vec<_>, _>>()?;
+    let map = Arc::new(map);
+    let eps = greedy_episodes(
+        map.clone(),
+        cfg,
+        &mut actors,
+        a.first_seed,
+        a.episodes as usize,
+    )?;
+    let s = summarise(&eps);
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&s)?);
+    } else {
+        print_eval(&s);
+    }
+    if let Some(out) = &a.out {
+        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+        let json = serde_json::json!({"summary": s, "episodes": eps});
+        std::fs::write(out.join("eval.json"), serde_json::to_string(&json)?)?;
+        let shown = &eps[..eps.len().min(a.figure_episodes as usize)];
+        policy_figures::trajectories(&out.join("trajectories.png"), &map, shown, 20)?;
+        println!("wrote {}/eval.json and trajectories.png", out.display());
+    }
+    Ok(())
+}
+
+fn print_eval(s: &EvalSummary) {
+    println!(
+        "{} greedy episodes: success {:.1} %, total reward {:.1} ± {:.1}, {:.1} steps, {:.3} collisions an episode",
+        s.episodes,
+        100.0 * s.success_rate,
+        s.mean_reward,
+        s.std_reward,
+        s.mean_steps,
+        s.mean_collisions
+    );
+}
+
+fn parse_cells(s: &str) -> Result<Vec<[i32; 2]>> {
+    s.split(';')
+        .filter(|p| !p.trim().is_empty())
+        .map(|p| {
+            let (x, y) = p
+                .split_once(',')
+                .with_context(|| format!("--candidates: `{p}` is not x,y"))?;
+            Ok([x.trim().parse()?, y.trim().parse()?])
+        })
+        .collect()
+}
