@@ -231,3 +231,22 @@ fn evaluate_writes_the_table_as_json_and_png() {
     assert_eq!(&png[1..4], b"PNG");
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// The learned policy with the shipped weights drives the paper's route to both cities, over
+/// seeds, without touching the coast (`acoustobots run … --trials 20`: 100 %, docs/policy.md).
+#[test]
+fn the_learned_policy_reaches_both_cities_of_the_route() {
+    let file = "scenarios/london-liverpool-edinburgh-maddpg.toml";
+    let (sc, map) = Scenario::load(&root().join(file)).expect("loads");
+    assert_eq!(sc.policy.kind, sim::scenario::PolicyKind::Maddpg);
+    let twin = Twin::new(sc, &map).expect("loads the shipped actors");
+    let runs: Vec<_> = (1..=5u64)
+        .into_par_iter()
+        .map(|seed| twin.run(seed, RunOptions { telemetry: false }, |_, _| {}))
+        .collect();
+    for run in runs {
+        let s = run.expect("runs").summary;
+        assert!(s.success, "{file} seed {}: {:#?}", s.seed, s.robots);
+        assert_eq!(s.robots[0].collisions, 0, "{file} seed {}", s.seed);
+    }
+}

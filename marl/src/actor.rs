@@ -121,6 +121,20 @@ impl Actor {
         argmax(self.logits(obs))
     }
 
+    /// A sample of the policy as trained: argmax(logits + Gumbel noise), the hard
+    /// Gumbel-softmax draw.
+    pub fn sample(&mut self, obs: &[f32], rng: &mut impl rand::Rng) -> usize {
+        let mut best = (f32::NEG_INFINITY, 0);
+        for (k, &l) in self.logits(obs).iter().enumerate() {
+            let u: f32 = rng.random_range(f32::MIN_POSITIVE..1.0);
+            let v = l - (-u.ln()).ln();
+            if v > best.0 {
+                best = (v, k);
+            }
+        }
+        best.1
+    }
+
     /// Reads actor `agent` from a safetensors file: tensors `actor.{agent}.{k}.weight` and
     /// `actor.{agent}.{k}.bias`, f32, for k = 0, 1, …
     pub fn load(path: &Path, agent: usize) -> Result<Self, MarlError> {

@@ -6,6 +6,8 @@
 
 use std::sync::Arc;
 
+use rand::SeedableRng;
+
 use marl::actor::Actor;
 use marl::floor::{nearest_free, FloorFrame};
 use marl::gridworld::{distance, MOVES};
@@ -22,6 +24,8 @@ pub const UK_WEIGHTS: &[u8] = include_bytes!("../../../assets/policy/uk-maddpg.s
 const WAYPOINT_SPACING: f64 = 0.1;
 /// Grid steps a rollout may take (the grid world's episode limit).
 const ROLLOUT_STEPS: usize = 100;
+/// Sampled rollouts tried when the greedy one does not arrive.
+const SAMPLED_ROLLOUTS: usize = 16;
 /// Within this distance (cells) of the goal the grid world counts an agent done.
 const GOAL_RADIUS: f32 = 1.5;
 
@@ -98,9 +102,26 @@ impl LearnedPolicy {
             .unwrap_or(goal)
     }
 
-    /// The greedy actor from `start` towards `goal`, the teammate held where it is now;
-    /// returns whether the rollout reached the goal.
+    /// The greedy actor from `start` towards `goal`; where the greedy policy falls into a loop
+    /// (it does, a third of the time even on its training map), samples of the policy as
+    /// trained (Gumbel noise, a fixed stream per cell so runs repeat) until one arrives.
     fn roll_out(&mut self, start: Cell, mate: Cell, goal: Cell) -> bool {
+        if self.roll_out_once(start, mate, goal, None) {
+            return true;
+        }
+        let seed = (start[0] as u64) << 32 | start[1] as u64;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        (0..SAMPLED_ROLLOUTS).any(|_| self.roll_out_once(start, mate, goal, Some(&mut rng)))
+    }
+
+    /// One rollout, greedy or sampled; the teammate is held where it is now.
+    fn roll_out_once(
+        &mut self,
+        start: Cell,
+        mate: Cell,
+        goal: Cell,
+        mut noise: Option<&mut rand_chacha::ChaCha8Rng>,
+    ) -> bool {
         self.cells.clear();
         self.cells.push(start);
         let mut here = start;
@@ -116,7 +137,11 @@ impl LearnedPolicy {
                 3,
                 &mut self.obs,
             );
-            let m = MOVES[self.actor.act(&self.obs)];
+            let a = match noise.as_deref_mut() {
+                Some(rng) => self.actor.sample(&self.obs, rng),
+                None => self.actor.act(&self.obs),
+            };
+            let m = MOVES[a];
             let next = self.map.clip([here[0] + m[0], here[1] + m[1]]);
             if !self.map.is_obstacle(next) {
                 here = next;
