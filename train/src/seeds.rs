@@ -28,8 +28,12 @@ pub fn train_seeds(
     out: &Path,
     opts: &SeedsOptions,
 ) -> Result<Vec<Vec<EpisodeRow>>, TrainError> {
-    tch::set_num_threads(1);
-    tch::set_num_interop_threads(1);
+    // libtorch takes its inter-op setting once per process.
+    static THREADS: std::sync::Once = std::sync::Once::new();
+    THREADS.call_once(|| {
+        tch::set_num_threads(1);
+        tch::set_num_interop_threads(1);
+    });
     let map = Arc::new(file.grid_map()?);
     let total = opts.seeds.len() as u64 * opts.episodes;
     let bar = if opts.progress {
