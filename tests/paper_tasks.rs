@@ -20,18 +20,24 @@ fn root() -> &'static Path {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
 }
 
+/// Seeds of a scenario run in parallel; their summaries in seed order.
+fn run_seeds(file: &str, seeds: std::ops::RangeInclusive<u64>) -> Vec<sim::twin::RunSummary> {
+    let (sc, map) = Scenario::load(&root().join(file)).expect("loads");
+    let twin = Twin::new(sc, &map).expect("plans (and loads a policy's weights)");
+    seeds
+        .into_par_iter()
+        .map(|seed| {
+            let run = twin.run(seed, RunOptions { telemetry: false }, |_, _| {});
+            run.expect("runs").summary
+        })
+        .collect()
+}
+
 /// A few seeds of each shipped scenario (`acoustobots evaluate` runs 20; docs/scenarios.md gives them).
 #[test]
 fn every_shipped_scenario_succeeds_over_several_seeds() {
     for file in sim::cli::evaluate_cmd::SHIPPED {
-        let (sc, map) = Scenario::load(&root().join(file)).expect("loads");
-        let twin = Twin::new(sc, &map).expect("plans");
-        let runs: Vec<_> = (1..=3u64)
-            .into_par_iter()
-            .map(|seed| twin.run(seed, RunOptions { telemetry: false }, |_, _| {}))
-            .collect();
-        for run in runs {
-            let s = run.expect("runs").summary;
+        for s in run_seeds(file, 1..=3) {
             assert!(s.success, "{file} seed {}: {:#?}", s.seed, s.robots);
             for r in &s.robots {
                 assert_eq!(r.collisions, 0, "{file} seed {} robot {}", s.seed, r.id);
@@ -237,15 +243,9 @@ fn evaluate_writes_the_table_as_json_and_png() {
 #[test]
 fn the_learned_policy_reaches_both_cities_of_the_route() {
     let file = "scenarios/london-liverpool-edinburgh-maddpg.toml";
-    let (sc, map) = Scenario::load(&root().join(file)).expect("loads");
+    let (sc, _) = Scenario::load(&root().join(file)).expect("loads");
     assert_eq!(sc.policy.kind, sim::scenario::PolicyKind::Maddpg);
-    let twin = Twin::new(sc, &map).expect("loads the shipped actors");
-    let runs: Vec<_> = (1..=5u64)
-        .into_par_iter()
-        .map(|seed| twin.run(seed, RunOptions { telemetry: false }, |_, _| {}))
-        .collect();
-    for run in runs {
-        let s = run.expect("runs").summary;
+    for s in run_seeds(file, 1..=5) {
         assert!(s.success, "{file} seed {}: {:#?}", s.seed, s.robots);
         assert_eq!(s.robots[0].collisions, 0, "{file} seed {}", s.seed);
     }

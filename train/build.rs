@@ -1,6 +1,6 @@
-//! With libtorch linked (the trainer), the binaries find its libraries through an rpath to
-//! $LIBTORCH/lib, so they run without LD_LIBRARY_PATH. DT_RPATH (not RUNPATH) so that
-//! libtorch_cpu.so's own dependencies are found there too.
+// With libtorch linked (the trainer), the binaries find its libraries through an rpath to
+// $LIBTORCH/lib, so they run without LD_LIBRARY_PATH. DT_RPATH (not RUNPATH) so that
+// libtorch_cpu.so's own dependencies are found there too.
 fn main() {
     println!("cargo:rerun-if-env-changed=LIBTORCH");
     let linked = std::env::var_os("CARGO_FEATURE_TRAIN").is_some()

@@ -126,8 +126,7 @@ impl Actor {
     pub fn sample(&mut self, obs: &[f32], rng: &mut impl rand::Rng) -> usize {
         let mut best = (f32::NEG_INFINITY, 0);
         for (k, &l) in self.logits(obs).iter().enumerate() {
-            let u: f32 = rng.random_range(f32::MIN_POSITIVE..1.0);
-            let v = l - (-u.ln()).ln();
+            let v = l + gumbel(rng);
             if v > best.0 {
                 best = (v, k);
             }
@@ -184,6 +183,12 @@ impl Actor {
         }
         Self::new(layers)
     }
+}
+
+/// A standard Gumbel draw, −ln(−ln U) with U in (0, 1).
+pub fn gumbel(rng: &mut impl rand::Rng) -> f32 {
+    let u: f32 = rng.random_range(f32::MIN_POSITIVE..1.0);
+    -(-u.ln()).ln()
 }
 
 /// Little-endian f32s from bytes (safetensors' byte order).

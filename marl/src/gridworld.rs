@@ -348,11 +348,7 @@ impl GridWorld {
         }
         let before = self.pos[i];
         let prev = distance(before, self.goal);
-        let mv = MOVES[action];
-        let next = self.map.clip([before[0] + mv[0], before[1] + mv[1]]);
-        if !self.map.is_obstacle(next) {
-            self.pos[i] = next;
-        }
+        self.pos[i] = apply_move(&self.map, before, action);
         let mut r = 0.0;
         let d = self.map.obstacle_distance(self.pos[i]);
         if d < w.obstacle_radius {
@@ -411,6 +407,18 @@ impl GridWorld {
                 &mut self.obs[i * dim..(i + 1) * dim],
             );
         }
+    }
+}
+
+/// The move rule: `from` plus the action's step, clipped onto the grid; into an obstacle the
+/// agent stays.
+pub fn apply_move(map: &GridMap, from: Cell, action: usize) -> Cell {
+    let m = MOVES[action];
+    let next = map.clip([from[0] + m[0], from[1] + m[1]]);
+    if map.is_obstacle(next) {
+        from
+    } else {
+        next
     }
 }
 

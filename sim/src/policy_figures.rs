@@ -38,16 +38,19 @@ pub fn moving_average(v: &[f64], w: usize) -> Vec<f64> {
         .collect()
 }
 
+/// Mean and population standard deviation of `values` (0, 0 for none).
+pub fn mean_sd(values: &[f64]) -> (f64, f64) {
+    let n = values.len().max(1) as f64;
+    let m = values.iter().sum::<f64>() / n;
+    let var = values.iter().map(|v| (v - m).powi(2)).sum::<f64>() / n;
+    (m, var.sqrt())
+}
+
 /// Mean and population standard deviation across seeds at each episode (up to the shortest).
 pub fn mean_std(curves: &[Vec<f64>]) -> Vec<(f64, f64)> {
     let len = curves.iter().map(Vec::len).min().unwrap_or(0);
-    let n = curves.len().max(1) as f64;
     (0..len)
-        .map(|i| {
-            let m = curves.iter().map(|c| c[i]).sum::<f64>() / n;
-            let var = curves.iter().map(|c| (c[i] - m).powi(2)).sum::<f64>() / n;
-            (m, var.sqrt())
-        })
+        .map(|i| mean_sd(&curves.iter().map(|c| c[i]).collect::<Vec<_>>()))
         .collect()
 }
 

@@ -13,7 +13,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tch::{Kind, Tensor};
 
-use marl::actor::{Actor, Dense};
+use marl::actor::{gumbel, Actor, Dense};
 use marl::gridworld::N_ACTIONS;
 
 /// The settings, the authors' values by default (their 5-seed configuration).
@@ -338,15 +338,7 @@ impl Maddpg {
     /// sample for any temperature.
     pub fn explore(&mut self, obs: &[f32], rng: &mut ChaCha8Rng, out: &mut [u8]) {
         for (i, a) in out.iter_mut().enumerate() {
-            let logits = self.actors[i].logits(&obs[i * self.dim..(i + 1) * self.dim]);
-            let mut best = (f32::NEG_INFINITY, 0);
-            for (k, &l) in logits.iter().enumerate() {
-                let v = l + gumbel(rng);
-                if v > best.0 {
-                    best = (v, k);
-                }
-            }
-            *a = best.1 as u8;
+            *a = self.actors[i].sample(&obs[i * self.dim..(i + 1) * self.dim], rng) as u8;
         }
     }
 
@@ -459,12 +451,6 @@ impl Maddpg {
             dones: t(&dones, n),
         }
     }
-}
-
-/// A standard Gumbel draw, −ln(−ln U) with U in (0, 1).
-fn gumbel(rng: &mut ChaCha8Rng) -> f32 {
-    let u: f32 = rng.random_range(f32::MIN_POSITIVE..1.0);
-    -(-u.ln()).ln()
 }
 
 fn gumbel_tensor(shape: &[i64], rng: &mut ChaCha8Rng) -> Tensor {

@@ -10,9 +10,9 @@ use rand::SeedableRng;
 
 use marl::actor::Actor;
 use marl::floor::{nearest_free, FloorFrame};
-use marl::gridworld::{distance, MOVES};
+use marl::gridworld::{apply_move, distance, MOVES};
 use marl::observation::{observation_dim, observe};
-use marl::waypoints::{resample, smooth};
+use marl::waypoints::{resample_spacing, smooth};
 use marl::{Cell, GridMap};
 use robots::{RobotView, Twist};
 
@@ -57,6 +57,8 @@ pub struct LearnedPolicy {
     obs: Vec<f32>,
     /// The rollout's cells (scratch, kept for telemetry and tests).
     cells: Vec<Cell>,
+    /// The last rollout, smoothed.
+    planned: Rollout,
 }
 
 impl LearnedPolicy {
@@ -82,6 +84,11 @@ impl LearnedPolicy {
             leg: 0,
             obs: vec![0.0; dim],
             cells: Vec::with_capacity(ROLLOUT_STEPS + 1),
+            planned: Rollout {
+                at: None,
+                cells: Vec::new(),
+                reached: false,
+            },
         }
     }
 
@@ -141,56 +148,79 @@ impl LearnedPolicy {
                 Some(rng) => self.actor.sample(&self.obs, rng),
                 None => self.actor.act(&self.obs),
             };
-            let m = MOVES[a];
-            let next = self.map.clip([here[0] + m[0], here[1] + m[1]]);
-            if !self.map.is_obstacle(next) {
-                here = next;
-            }
+            here = apply_move(&self.map, here, a);
             self.cells.push(here);
         }
         distance(here, goal) < GOAL_RADIUS
     }
 
-    /// The waypoint follower for the current leg from the robot's position `p`.
-    fn plan(&mut self, p: [f64; 2], team: &TeamView<'_>) -> WaypointFollower {
-        let goal_xy = self.goals[self.leg];
-        // A coastal city's cell may be inflated away: its goal is then the nearest free cell,
-        // as the training's candidates were.
-        let (me, goal) = (self.frame.to_cell(p), self.frame.to_cell(goal_xy));
-        let goal = nearest_free(&self.map, goal).unwrap_or(goal);
-        // Cutting a corner can take the robot onto an inflated cell, where the actor never
-        // was: it decides from the nearest free cell instead.
-        let me = if self.map.is_free(me) {
-            me
-        } else {
-            nearest_free(&self.map, me).unwrap_or(me)
+    /// What the actor decides from: the robot's cell, its teammate's and the goal's. A coastal
+    /// city's cell may be inflated away: its goal is then the nearest free cell, as the
+    /// training's candidates were; and cutting a corner can take the robot onto an inflated
+    /// cell, where the actor never was: it decides from the nearest free cell instead.
+    fn situation(&self, p: [f64; 2], team: &TeamView<'_>) -> Situation {
+        let free = |c: Cell| {
+            if self.map.is_free(c) {
+                c
+            } else {
+                nearest_free(&self.map, c).unwrap_or(c)
+            }
         };
-        let mate = self.teammate(me, goal, team);
-        let reached = self.roll_out(me, mate, goal);
-        let mut poly: Vec<[f64; 2]> = vec![p];
-        poly.extend(
-            smooth(&self.map, &self.cells)
-                .iter()
-                .skip(1)
-                .map(|&c| self.frame.to_floor(c)),
-        );
-        if reached {
-            poly.push(goal_xy);
+        let me = free(self.frame.to_cell(p));
+        let goal = free(self.frame.to_cell(self.goals[self.leg]));
+        Situation {
+            leg: self.leg,
+            me,
+            mate: self.teammate(me, goal, team),
+            goal,
         }
-        let length: f64 = poly
-            .windows(2)
-            .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
-            .sum();
-        let n = ((length / WAYPOINT_SPACING).ceil() as usize + 1).max(2);
-        let path = resample(&poly, n);
+    }
+
+    /// The waypoint follower for the current leg from the robot's position `p`: the smoothed
+    /// rollout, re-anchored at `p` every tick; the rollout itself is made again only when its
+    /// inputs change (the actor is deterministic, so it would come out the same).
+    fn plan(&mut self, p: [f64; 2], at: Situation) -> WaypointFollower {
+        if self.planned.at != Some(at) {
+            let reached = self.roll_out(at.me, at.mate, at.goal);
+            let cells = smooth(&self.map, &self.cells);
+            self.planned = Rollout {
+                at: Some(at),
+                cells,
+                reached,
+            };
+        }
+        let r = &self.planned;
+        let mut poly: Vec<[f64; 2]> = vec![p];
+        poly.extend(r.cells.iter().skip(1).map(|&c| self.frame.to_floor(c)));
+        if r.reached {
+            poly.push(self.goals[self.leg]);
+        }
+        let path = resample_spacing(&poly, WAYPOINT_SPACING);
         let last = path.len() - 1;
-        let tol = if reached {
+        let tol = if r.reached {
             self.tolerances[self.leg]
         } else {
             0.5 * self.frame.cell_size()
         };
         WaypointFollower::new(self.cfg, path, &[last], vec![tol])
     }
+}
+
+/// A smoothed rollout and what it was made from.
+struct Rollout {
+    /// None before the first.
+    at: Option<Situation>,
+    cells: Vec<Cell>,
+    reached: bool,
+}
+
+/// The inputs of a rollout: while they stay the same, so does the rollout.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Situation {
+    leg: usize,
+    me: Cell,
+    mate: Cell,
+    goal: Cell,
 }
 
 impl Policy for LearnedPolicy {
@@ -204,7 +234,8 @@ impl Policy for LearnedPolicy {
             self.leg += 1;
             return self.decide(me, team);
         }
-        self.plan(p, team).command(me.estimate)
+        let at = self.situation(p, team);
+        self.plan(p, at).command(me.estimate)
     }
     fn done(&self, _t: f64) -> bool {
         self.leg >= self.goals.len()

@@ -137,14 +137,15 @@ pub fn summarise_training(seeds: &[Vec<EpisodeRow>]) -> TrainSummary {
             .copied()
             .unwrap_or((0.0, 0.0))
     };
+    let ((reward_mean, reward_std), (success_mean, success_std)) = (stat(0), stat(1));
     TrainSummary {
         seeds: seeds.len(),
         episodes,
         last_episodes: last,
-        reward_mean: stat(0).0,
-        reward_std: stat(0).1,
-        success_mean: stat(1).0,
-        success_std: stat(1).1,
+        reward_mean,
+        reward_std,
+        success_mean,
+        success_std,
         steps_mean: stat(2).0,
         collisions_mean: stat(3).0,
         per_seed: per_seed.iter().map(|s| [s[0], s[1], s[2]]).collect(),
