@@ -93,6 +93,10 @@ pub struct TrainArgs {
     /// No progress bar
     #[arg(short, long)]
     pub quiet: bool,
+    /// Train nothing: draw the curves and the summary again from the seed-*/metrics.csv in
+    /// --out (another --window, say); needs no libtorch
+    #[arg(long)]
+    pub plot_only: bool,
 }
 
 /// Per seed, the mean over its last episodes (a tenth of the run, at most 1000), then the mean
@@ -152,8 +156,41 @@ pub fn summarise_training(seeds: &[Vec<EpisodeRow>]) -> TrainSummary {
     }
 }
 
-#[cfg(feature = "train")]
+/// `train`: the curves again from disk with --plot-only, else training.
 pub fn run_train(a: &TrainArgs) -> Result<()> {
+    if a.plot_only {
+        let rows = read_seed_rows(&a.out)?;
+        return finish_training(a, &rows, None);
+    }
+    train_and_plot(a)
+}
+
+/// Every seed-<s>/metrics.csv under `out`, in seed order.
+fn read_seed_rows(out: &Path) -> Result<Vec<Vec<EpisodeRow>>> {
+    let mut seeds: Vec<(u64, PathBuf)> = std::fs::read_dir(out)
+        .with_context(|| format!("reading {}", out.display()))?
+        .filter_map(|e| e.ok())
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            let s = name.strip_prefix("seed-")?.parse().ok()?;
+            Some((s, e.path().join("metrics.csv")))
+        })
+        .filter(|(_, p)| p.is_file())
+        .collect();
+    seeds.sort();
+    anyhow::ensure!(
+        !seeds.is_empty(),
+        "{}: no seed-<s>/metrics.csv to plot",
+        out.display()
+    );
+    seeds
+        .iter()
+        .map(|(_, p)| Ok(marl::metrics::read_rows(p)?))
+        .collect()
+}
+
+#[cfg(feature = "train")]
+fn train_and_plot(a: &TrainArgs) -> Result<()> {
     use train::config::TrainFile;
     use train::seeds::{train_seeds, SeedsOptions};
     let file = TrainFile::load(&a.file)?;
@@ -174,11 +211,11 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
     let start = std::time::Instant::now();
     let rows = train_seeds(&file, &a.out, &opts)?;
     let wall = start.elapsed().as_secs_f64();
-    finish_training(a, &rows, wall)
+    finish_training(a, &rows, Some(wall))
 }
 
 #[cfg(not(feature = "train"))]
-pub fn run_train(_: &TrainArgs) -> Result<()> {
+fn train_and_plot(_: &TrainArgs) -> Result<()> {
     anyhow::bail!(
         "this acoustobots was built without training, which needs libtorch: run \
          scripts/setup-libtorch.sh, then `cargo run --release -p sim --features train -- train FILE` \
@@ -186,9 +223,11 @@ pub fn run_train(_: &TrainArgs) -> Result<()> {
     )
 }
 
-/// Curves, summary and Rerun after training (or from metrics already on disk).
-pub fn finish_training(a: &TrainArgs, rows: &[Vec<EpisodeRow>], wall_s: f64) -> Result<()> {
+/// Curves, summary and Rerun after training (`wall_s`), or from metrics already on disk.
+pub fn finish_training(a: &TrainArgs, rows: &[Vec<EpisodeRow>], wall_s: Option<f64>) -> Result<()> {
     let window = a.window as usize;
+    // Redrawn from disk, the summary keeps the training's own time.
+    let wall_s = wall_s.or_else(|| recorded_wall(&a.out));
     let png = a.out.join("curves.png");
     policy_figures::learning_curves(&png, rows, window)?;
     let s = summarise_training(rows);
@@ -199,8 +238,9 @@ pub fn finish_training(a: &TrainArgs, rows: &[Vec<EpisodeRow>], wall_s: f64) -> 
     )
     .with_context(|| format!("writing {}", a.out.join("summary.json").display()))?;
     log_curves_to_rerun(a, rows, window)?;
+    let took = wall_s.map_or(String::new(), |w| format!(" in {w:.0} s"));
     println!(
-        "{} seeds × {} episodes in {wall_s:.0} s; over each seed's last {} episodes: total reward {:.1} ± {:.1}, \
+        "{} seeds × {} episodes{took}; over each seed's last {} episodes: total reward {:.1} ± {:.1}, \
          success {:.0} % ± {:.0} %, {:.1} steps, {:.3} collisions",
         s.seeds,
         s.episodes,
@@ -218,6 +258,12 @@ pub fn finish_training(a: &TrainArgs, rows: &[Vec<EpisodeRow>], wall_s: f64) -> 
         a.out.join("summary.json").display()
     );
     Ok(())
+}
+
+/// `wall_seconds` of an earlier summary.json in `out`.
+fn recorded_wall(out: &Path) -> Option<f64> {
+    let text = userfile::read_text(&out.join("summary.json"), 1 << 20).ok()?;
+    serde_json::from_str::<serde_json::Value>(&text).ok()?["wall_seconds"].as_f64()
 }
 
 #[cfg(feature = "rerun")]
