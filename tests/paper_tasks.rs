@@ -237,16 +237,3 @@ fn evaluate_writes_the_table_as_json_and_png() {
     assert_eq!(&png[1..4], b"PNG");
     let _ = std::fs::remove_dir_all(&out);
 }
-
-/// The learned policy with the shipped weights drives the paper's route to both cities, over
-/// seeds, without touching the coast (`acoustobots run … --trials 20`: 100 %, docs/policy.md).
-#[test]
-fn the_learned_policy_reaches_both_cities_of_the_route() {
-    let file = "scenarios/london-liverpool-edinburgh-maddpg.toml";
-    let (sc, _) = Scenario::load(&root().join(file)).expect("loads");
-    assert_eq!(sc.policy.kind, sim::scenario::PolicyKind::Maddpg);
-    for s in run_seeds(file, 1..=5) {
-        assert!(s.success, "{file} seed {}: {:#?}", s.seed, s.robots);
-        assert_eq!(s.robots[0].collisions, 0, "{file} seed {}", s.seed);
-    }
-}

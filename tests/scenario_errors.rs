@@ -406,3 +406,23 @@ fn bad_levitation_keys_name_their_field() {
         assert!(e.contains(msg), "{with}: {e}");
     }
 }
+
+#[test]
+fn the_learned_policy_is_refused_where_it_cannot_serve_naming_the_key() {
+    // Only route tasks: a scripted robot with policy = "maddpg" is refused at `policy.kind`.
+    let script = BASE.replace("kind = \"route\"", "kind = \"script\"").replace(
+        "route = [\"Liverpool\", \"Edinburgh\"]",
+        "script = [[0.0, 0.1, 0.0]]",
+    ) + "[policy]\nkind = \"maddpg\"\n";
+    let line = script.lines().count();
+    let (file, err) = refused(&script);
+    says(&err, &file, line, "policy.kind", &["route tasks"]);
+    // A weights file that is not there is refused at `policy.weights`, before anything runs.
+    let missing = format!("{BASE}[policy]\nkind = \"maddpg\"\nweights = \"nowhere.safetensors\"\n");
+    let line = missing.lines().count();
+    let (file, err) = refused(&missing);
+    says(&err, &file, line, "nowhere.safetensors", &[]);
+    // A kind that does not exist names the two that do.
+    let (file, err) = refused(&format!("{BASE}[policy]\nkind = \"dqn\"\n"));
+    says(&err, &file, BASE.lines().count() + 2, "dqn", &["planner", "maddpg"]);
+}

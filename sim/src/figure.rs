@@ -767,7 +767,7 @@ pub fn evaluation_figure(
     let trials = rows.iter().map(|r| r.trials).max().unwrap_or(0);
     let root = root
         .titled(
-            &format!("Evaluation: {trials} trials per scenario, planner policy"),
+            &format!("Evaluation: {trials} trials per scenario"),
             font(18.0),
         )
         .map_err(|e| f(e.to_string()))?;

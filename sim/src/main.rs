@@ -60,8 +60,9 @@ Example:\n  acoustobots stress scenarios/stress/turn-rate-height.toml --out out/
     /// collisions, path length, time, coverage and budget; text, JSON and a PNG
     #[command(
         long_about = "The paper's evaluation (its Table 1) as a command: every scenario given (by default the \
-three shipped ones) runs over seeds first-seed … first-seed + N − 1, in parallel, with its policy (the A* \
-planner and path follower for now; the learned policy will be a column when it lands). One row per \
+four shipped ones) runs over seeds first-seed … first-seed + N − 1, in parallel, with its policy (the A* \
+planner and path follower, or the learned MADDPG actor where the scenario's [policy] asks for it; the \
+policy is a column). One row per \
 scenario: success rate (and the seeds that failed), collisions per trial, the team's path length, the time \
 until every robot finished, the longest any robot sat against an obstacle and, for coverage, the \
 informative coverage (share of the achievable) and the budget used. --out writes evaluation.json and \

@@ -111,6 +111,9 @@ pub struct RunSummary {
     pub file: String,
     pub seed: u64,
     pub task: TaskKind,
+    /// The policy that drove the robots.
+    #[serde(default)]
+    pub policy: scenario::PolicyKind,
     pub success: bool,
     pub sim_time: f64,
     pub wall_time: f64,
@@ -854,6 +857,7 @@ impl<'m> Twin<'m> {
             file: sc.file.clone(),
             seed,
             task: sc.task,
+            policy: sc.policy.kind,
             success: coverage
                 .as_ref()
                 .map_or(robots.iter().all(|r| r.success), |c| c.success),

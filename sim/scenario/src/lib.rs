@@ -114,6 +114,16 @@ pub enum PolicyKind {
     Maddpg,
 }
 
+impl std::fmt::Display for PolicyKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        // pad, so that table columns ({:<8}) line up.
+        f.pad(match self {
+            Self::Planner => "planner",
+            Self::Maddpg => "maddpg",
+        })
+    }
+}
+
 /// Every robot's board and bead.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]

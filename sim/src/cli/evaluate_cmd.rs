@@ -11,15 +11,16 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// The scenarios the paper evaluates, as shipped.
-pub const SHIPPED: [&str; 3] = [
+pub const SHIPPED: [&str; 4] = [
     "scenarios/london-liverpool-edinburgh.toml",
+    "scenarios/london-liverpool-edinburgh-maddpg.toml",
     "scenarios/coverage-two-robots.toml",
     "scenarios/crossing-routes.toml",
 ];
 
 #[derive(Debug, clap::Args)]
 pub struct EvaluateArgs {
-    /// Scenario files (default: the three shipped ones)
+    /// Scenario files (default: the four shipped ones)
     pub files: Vec<PathBuf>,
     /// Trials per scenario: seeds first-seed … first-seed + N − 1
     #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(1..=10_000))]
@@ -47,8 +48,8 @@ pub struct EvalRow {
     pub file: String,
     pub task: TaskKind,
     /// The policy that drove the robots: "planner" (A* routes or the coverage plan, a
-    /// pure-pursuit follower with recovery).
-    pub policy: String,
+    /// pure-pursuit follower with recovery) or "maddpg" (the learned actor, docs/policy.md).
+    pub policy: crate::scenario::PolicyKind,
     pub robots: usize,
     pub trials: usize,
     pub seeds: [u64; 2],
@@ -95,7 +96,7 @@ pub fn row(file: &Path, runs: &[RunSummary], robots: usize, seeds: [u64; 2]) -> 
         scenario: first.scenario.clone(),
         file: file.display().to_string(),
         task: first.task,
-        policy: "planner".into(),
+        policy: first.policy,
         robots,
         trials: runs.len(),
         seeds,
