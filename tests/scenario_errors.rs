@@ -410,10 +410,13 @@ fn bad_levitation_keys_name_their_field() {
 #[test]
 fn the_learned_policy_is_refused_where_it_cannot_serve_naming_the_key() {
     // Only route tasks: a scripted robot with policy = "maddpg" is refused at `policy.kind`.
-    let script = BASE.replace("kind = \"route\"", "kind = \"script\"").replace(
-        "route = [\"Liverpool\", \"Edinburgh\"]",
-        "script = [[0.0, 0.1, 0.0]]",
-    ) + "[policy]\nkind = \"maddpg\"\n";
+    let script = BASE
+        .replace("kind = \"route\"", "kind = \"script\"")
+        .replace(
+            "route = [\"Liverpool\", \"Edinburgh\"]",
+            "script = [[0.0, 0.1, 0.0]]",
+        )
+        + "[policy]\nkind = \"maddpg\"\n";
     let line = script.lines().count();
     let (file, err) = refused(&script);
     says(&err, &file, line, "policy.kind", &["route tasks"]);
@@ -424,5 +427,11 @@ fn the_learned_policy_is_refused_where_it_cannot_serve_naming_the_key() {
     says(&err, &file, line, "nowhere.safetensors", &[]);
     // A kind that does not exist names the two that do.
     let (file, err) = refused(&format!("{BASE}[policy]\nkind = \"dqn\"\n"));
-    says(&err, &file, BASE.lines().count() + 2, "dqn", &["planner", "maddpg"]);
+    says(
+        &err,
+        &file,
+        BASE.lines().count() + 2,
+        "dqn",
+        &["planner", "maddpg"],
+    );
 }

@@ -378,7 +378,10 @@ pub fn run_eval(a: &EvalArgs) -> Result<()> {
         std::fs::write(out.join("eval.json"), serde_json::to_string(&json)?)?;
         let shown = &eps[..eps.len().min(a.figure_episodes as usize)];
         policy_figures::trajectories(&out.join("trajectories.png"), &map, shown, 20)?;
-        println!("wrote {}/eval.json and trajectories.png", out.display());
+        // With --json, standard output holds the JSON alone.
+        if !a.json {
+            println!("wrote {}/eval.json and trajectories.png", out.display());
+        }
     }
     Ok(())
 }
