@@ -62,9 +62,7 @@ impl TrainFile {
     /// Parses a training file's text; `name` is used in errors.
     pub fn from_str(text: &str, name: &str) -> Result<Self, TrainError> {
         let file: Self = toml::from_str(text).map_err(|e| {
-            let line = e
-                .span()
-                .map(|s| text[..s.start.min(text.len())].lines().count().max(1));
+            let line = e.span().map(|s| userfile::line_of(text, s.start));
             let at = line.map_or(String::new(), |l| format!(":{l}"));
             TrainError::Config(format!("{name}{at}: {}", e.message()))
         })?;
@@ -139,5 +137,34 @@ impl TrainFile {
             ..self.clone()
         };
         toml::to_string(&core).unwrap_or_default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_training_files_hold_the_defaults_they_say() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let paper = TrainFile::load(&root.join("training/paper-40x40.toml")).unwrap();
+        assert_eq!(paper.fingerprint(), TrainFile::default().fingerprint());
+        assert_eq!((paper.episodes, paper.seeds), (20_000, 5));
+        let uk = TrainFile::load(&root.join("training/uk.toml")).unwrap();
+        assert_eq!(uk.map, MapSpec::Uk);
+        assert_eq!(uk.maddpg, MaddpgConfig::default());
+    }
+
+    #[test]
+    fn unknown_keys_and_bad_values_name_their_line() {
+        let e = TrainFile::from_str("episodes = 10\n[maddpg]\nbatsh = 64\n", "t.toml").unwrap_err();
+        assert!(
+            e.to_string().starts_with("t.toml:3:") && e.to_string().contains("batsh"),
+            "{e}"
+        );
+        let e = TrainFile::from_str("[maddpg]\ngamma = 1.5\n", "t.toml").unwrap_err();
+        assert!(e.to_string().contains("maddpg.gamma"), "{e}");
+        let e = TrainFile::from_str("map = 3\n", "t.toml").unwrap_err();
+        assert!(e.to_string().starts_with("t.toml:1:"), "{e}");
     }
 }

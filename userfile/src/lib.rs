@@ -53,6 +53,15 @@ fn bytes(n: u64) -> String {
     }
 }
 
+/// 1-based line of a byte offset into a file a user wrote (for errors that name the line).
+pub fn line_of(text: &str, at: usize) -> usize {
+    text.as_bytes()[..at.min(text.len())]
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+        + 1
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -452,14 +452,7 @@ pub struct Scenario {
     pub policy: PolicySection,
 }
 
-/// 1-based line of a byte offset.
-pub fn line_of(text: &str, at: usize) -> usize {
-    text.as_bytes()[..at.min(text.len())]
-        .iter()
-        .filter(|&&b| b == b'\n')
-        .count()
-        + 1
-}
+pub use userfile::line_of;
 
 pub(crate) struct Ctx<'a> {
     file: &'a str,
