@@ -194,3 +194,23 @@ fn replay_files_with_errors_are_refused_naming_the_place() {
     .into_owned();
     assert!(err.contains("goal [0, 0] is not a free cell"), "{err}");
 }
+
+#[test]
+fn trials_of_the_learned_policy_report_the_planner_beside_it() {
+    let json = |file: &str| -> serde_json::Value {
+        let args = ["run", file, "--trials", "3", "--json", "-q"];
+        serde_json::from_str(&ok(&acoustobots(&args))).unwrap()
+    };
+    let learned = json("scenarios/london-liverpool-edinburgh-maddpg.toml");
+    assert_eq!(learned["success_rate"], 1.0);
+    assert_eq!(
+        learned["planner"]["success_rate"], 1.0,
+        "{}",
+        learned["planner"]
+    );
+    assert_eq!(learned["runs"][0]["policy"], "maddpg");
+    // The planner's own scenario has no second column.
+    let planner = json("scenarios/london-liverpool-edinburgh.toml");
+    assert!(planner.get("planner").is_none());
+    assert_eq!(planner["runs"][0]["policy"], "planner");
+}

@@ -2,7 +2,7 @@
 
 use crate::mapper::FloorMap;
 use crate::mcap_log::McapLog;
-use crate::scenario::Scenario;
+use crate::scenario::{PolicyKind, Scenario};
 use crate::telemetry_logger::{All, RunFiles};
 use crate::twin::{RunObserver, RunOptions, RunOutput, RunSummary, Twin};
 use anyhow::{Context, Result};
@@ -258,6 +258,43 @@ pub struct TrialSet {
     pub collisions_per_trial: f64,
     pub mean_sim_time: f64,
     pub mean_real_time_factor: f64,
+    /// A scenario driven by the learned policy: the planner's figures on the same seeds.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub planner: Option<Baseline>,
+}
+
+/// The planner on the same scenario and seeds, beside another policy.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Baseline {
+    pub success_rate: f64,
+    pub collisions_per_trial: f64,
+    pub mean_sim_time: f64,
+}
+
+/// The planner's figures for `twin`'s scenario over `seeds`, when its robots run another
+/// policy (so that `--trials` reports the learned policy beside the planner); None otherwise.
+fn planner_baseline(twin: &Twin, map: &FloorMap, seeds: [u64; 2]) -> Result<Option<Baseline>> {
+    let mut sc = twin.scenario().clone();
+    if sc.policy.kind == PolicyKind::Planner {
+        return Ok(None);
+    }
+    sc.policy.kind = PolicyKind::Planner;
+    let planner = Twin::new(sc, map)?;
+    let tally = (seeds[0]..=seeds[1])
+        .into_par_iter()
+        .map(|s| planner.run(s, RunOptions { telemetry: false }, |_, _| {}))
+        .collect::<Result<Vec<_>, _>>()?
+        .iter()
+        .fold(Tally::default(), |mut t, r| {
+            t.add(&r.summary);
+            t
+        });
+    let set = tally.set("", seeds);
+    Ok(Some(Baseline {
+        success_rate: set.success_rate,
+        collisions_per_trial: set.collisions_per_trial,
+        mean_sim_time: set.mean_sim_time,
+    }))
 }
 
 /// Sums over the trials so far: nothing per trial is held but its spool offset.
@@ -293,6 +330,7 @@ impl Tally {
             collisions_per_trial: self.collisions / n,
             mean_sim_time: self.sim_time / n,
             mean_real_time_factor: self.real_time_factor / n,
+            planner: None,
         }
     }
 }
@@ -656,9 +694,9 @@ fn run_trials(twin: &Twin, map: &FloorMap, args: &RunArgs, seed: u64) -> Result<
     let mut spool = spool
         .into_inner()
         .map_err(|_| anyhow::anyhow!("a trial failed while writing its summary"))?;
-    let set = spool
-        .tally
-        .set(&twin.scenario().name, [seed, seed + args.trials - 1]);
+    let seeds = [seed, seed + args.trials - 1];
+    let mut set = spool.tally.set(&twin.scenario().name, seeds);
+    set.planner = planner_baseline(twin, map, seeds)?;
     if let Some(dir) = &args.out {
         let path = dir.join("trials.json");
         let mut f = std::io::BufWriter::new(
@@ -684,6 +722,14 @@ fn run_trials(twin: &Twin, map: &FloorMap, args: &RunArgs, seed: u64) -> Result<
         "  mean real-time      {}×",
         num(set.mean_real_time_factor, 0)
     );
+    if let Some(b) = set.planner {
+        println!(
+            "  the planner, same seeds: success rate {} %, collisions / trial {}, mean sim time {} s",
+            num(100.0 * b.success_rate, 1),
+            num(b.collisions_per_trial, 2),
+            num(b.mean_sim_time, 1)
+        );
+    }
     Ok(())
 }
 
