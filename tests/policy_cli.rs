@@ -214,3 +214,58 @@ fn trials_of_the_learned_policy_report_the_planner_beside_it() {
     assert!(planner.get("planner").is_none());
     assert_eq!(planner["runs"][0]["policy"], "planner");
 }
+
+/// Curves streamed while training (as `train --rrd` does) hold each seed's moving averages and,
+/// at the end, the mean; the official reader finds them on the episode timeline.
+#[test]
+fn curves_streamed_episode_by_episode_are_in_the_recording() {
+    let dir = TempDir::new("policy-live");
+    let rrd = dir.path().join("live.rrd");
+    let log = sim::policy_rerun::CurveLog::open(false, Some(rrd.clone()), 5)
+        .unwrap()
+        .unwrap();
+    let rows: Vec<Vec<marl::metrics::EpisodeRow>> = (0..2u64)
+        .map(|seed| {
+            (0..30u64)
+                .map(|episode| marl::metrics::EpisodeRow {
+                    seed,
+                    episode,
+                    total_reward: episode as f32,
+                    success: (episode % 2) as u8,
+                    steps: 100,
+                    collisions: 0,
+                    mean_distance: 1.0,
+                })
+                .collect()
+        })
+        .collect();
+    for k in 0..30 {
+        for seed in &rows {
+            log.episode(&seed[k]);
+        }
+    }
+    log.finish(&rows, false).unwrap();
+    let script = r#"
+import sys
+import rerun as rr
+chunks = list(rr.experimental.RrdReader(sys.argv[1]).stream().to_chunks())
+paths = {str(c.entity_path) for c in chunks}
+need = [f"/curves/{c}/{s}" for c in ["total_reward", "success", "steps", "collisions", "distance"] for s in ["seed-0", "seed-1", "mean"]]
+missing = [p for p in need if p not in paths]
+assert not missing, f"missing {missing}; have {sorted(paths)}"
+print("ok")
+"#;
+    let venv = reader_venv();
+    let check = Command::new(venv.join("bin/python"))
+        .arg("-c")
+        .arg(script)
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    assert!(
+        check.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&check.stdout),
+        String::from_utf8_lossy(&check.stderr)
+    );
+}

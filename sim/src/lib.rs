@@ -7,6 +7,8 @@ pub mod figure;
 pub mod mcap_log;
 pub mod policy_figures;
 #[cfg(feature = "rerun")]
+pub mod policy_rerun;
+#[cfg(feature = "rerun")]
 pub mod rerun_log;
 pub mod stress;
 

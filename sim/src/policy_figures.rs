@@ -13,14 +13,49 @@ use marl::GridMap;
 
 use crate::figure::{fail, font, register_font, FigureError};
 
-/// The curves drawn, with how each is read off a row.
-const CURVES: [(&str, fn(&EpisodeRow) -> f64); 5] = [
-    ("total reward", |r| r.total_reward as f64),
-    ("success rate", |r| r.success as f64),
-    ("episode length (steps)", |r| r.steps as f64),
-    ("collisions", |r| r.collisions as f64),
-    ("distance to goal (cells)", |r| r.mean_distance as f64),
+/// A training curve: its title in the figure, its entity in Rerun, how it is read off a row.
+pub struct Curve {
+    pub title: &'static str,
+    pub entity: &'static str,
+    pub get: fn(&EpisodeRow) -> f64,
+}
+
+/// The curves of the paper's figure.
+pub const CURVES: [Curve; 5] = [
+    Curve {
+        title: "total reward",
+        entity: "total_reward",
+        get: |r| r.total_reward as f64,
+    },
+    Curve {
+        title: "success rate",
+        entity: "success",
+        get: |r| r.success as f64,
+    },
+    Curve {
+        title: "episode length (steps)",
+        entity: "steps",
+        get: |r| r.steps as f64,
+    },
+    Curve {
+        title: "collisions",
+        entity: "collisions",
+        get: |r| r.collisions as f64,
+    },
+    Curve {
+        title: "distance to goal (cells)",
+        entity: "distance",
+        get: |r| r.mean_distance as f64,
+    },
 ];
+
+/// Each seed's curve `c`, smoothed over `window` episodes.
+pub fn smoothed(seeds: &[Vec<EpisodeRow>], c: &Curve, window: usize) -> Vec<Vec<f64>> {
+    seeds
+        .iter()
+        .map(|rows| moving_average(&rows.iter().map(c.get).collect::<Vec<_>>(), window))
+        .collect()
+}
 
 /// Trailing moving average over `w` episodes.
 pub fn moving_average(v: &[f64], w: usize) -> Vec<f64> {
@@ -65,12 +100,8 @@ pub fn learning_curves(
     let root = BitMapBackend::new(path, (1500, 900)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
     let panels = root.split_evenly((2, 3));
-    for ((title, get), area) in CURVES.iter().zip(&panels) {
-        let curves: Vec<Vec<f64>> = seeds
-            .iter()
-            .map(|rows| moving_average(&rows.iter().map(get).collect::<Vec<_>>(), window))
-            .collect();
-        curve_panel(area, title, &curves).map_err(&err)?;
+    for (c, area) in CURVES.iter().zip(&panels) {
+        curve_panel(area, c.title, &smoothed(seeds, c, window)).map_err(&err)?;
     }
     let note = format!(
         "{} seeds, moving average over {window} episodes;\nthin lines: each seed; thick: mean; band: ± 1 s.d.",

@@ -22,11 +22,16 @@ pub struct SeedsOptions {
     pub progress: bool,
 }
 
-/// Trains every seed into `out/seed-<s>/` and returns each seed's rows, in seed order.
+/// What to do with each episode's row as it ends (from the seeds' threads).
+pub type OnEpisode<'a> = &'a (dyn Fn(&EpisodeRow) + Sync);
+
+/// Trains every seed into `out/seed-<s>/` and returns each seed's rows, in seed order;
+/// `on_episode` sees every new row as it comes (live curves).
 pub fn train_seeds(
     file: &TrainFile,
     out: &Path,
     opts: &SeedsOptions,
+    on_episode: OnEpisode<'_>,
 ) -> Result<Vec<Vec<EpisodeRow>>, TrainError> {
     // libtorch takes its inter-op setting once per process.
     static THREADS: std::sync::Once = std::sync::Once::new();
@@ -56,7 +61,7 @@ pub fn train_seeds(
                 let Some(&seed) = opts.seeds.get(k) else {
                     break;
                 };
-                let r = train_one(file, map.clone(), seed, out, opts, &bar);
+                let r = train_one(file, map.clone(), seed, out, opts, &bar, on_episode);
                 if let Ok(mut v) = results.lock() {
                     v[k] = Some(r);
                 }
@@ -80,12 +85,14 @@ fn train_one(
     out: &Path,
     opts: &SeedsOptions,
     bar: &ProgressBar,
+    on_episode: OnEpisode<'_>,
 ) -> Result<Vec<EpisodeRow>, TrainError> {
     let dir = out.join(format!("seed-{seed}"));
     let mut run = SeedRun::start(file, map, seed, dir, opts.resume)?;
     bar.inc(run.episodes_done().min(opts.episodes));
     while run.episodes_done() < opts.episodes {
         let row = run.episode()?;
+        on_episode(&row);
         bar.inc(1);
         if run.episodes_done() % file.checkpoint_every == 0 {
             run.save()?;

@@ -8,9 +8,19 @@ use rand_chacha::ChaCha8Rng;
 use tch::Tensor;
 
 use marl::metrics::read_rows;
+use marl::metrics::EpisodeRow;
 use train::config::TrainFile;
 use train::maddpg::Mlp;
-use train::seeds::{train_seeds, SeedsOptions};
+use train::seeds::SeedsOptions;
+
+/// Training with nothing watching the episodes.
+fn train_seeds(
+    file: &TrainFile,
+    out: &std::path::Path,
+    opts: &SeedsOptions,
+) -> Result<Vec<Vec<EpisodeRow>>, train::TrainError> {
+    train::seeds::train_seeds(file, out, opts, &|_| {})
+}
 
 fn temp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("acoustobots-train-{name}-{}", std::process::id()));
@@ -95,8 +105,21 @@ fn seeds_are_deterministic_whatever_runs_beside_them() {
         },
     )
     .unwrap();
-    let together = train_seeds(&file, &two, &opts(vec![0, 1], 15, false)).unwrap();
+    // Watched as they come, every row of every seed, in order within a seed.
+    let seen = std::sync::Mutex::new(Vec::<EpisodeRow>::new());
+    let watch = |r: &EpisodeRow| seen.lock().unwrap().push(*r);
+    let together =
+        train::seeds::train_seeds(&file, &two, &opts(vec![0, 1], 15, false), &watch).unwrap();
     assert_eq!(alone[0], together[1]);
+    let seen = seen.into_inner().unwrap();
+    for (s, rows) in together.iter().enumerate() {
+        let of_seed: Vec<EpisodeRow> = seen
+            .iter()
+            .filter(|r| r.seed == s as u64)
+            .copied()
+            .collect();
+        assert_eq!(&of_seed, rows);
+    }
     let _ = std::fs::remove_dir_all(&one);
     let _ = std::fs::remove_dir_all(&two);
 }

@@ -160,7 +160,9 @@ pub fn summarise_training(seeds: &[Vec<EpisodeRow>]) -> TrainSummary {
 pub fn run_train(a: &TrainArgs) -> Result<()> {
     if a.plot_only {
         let rows = read_seed_rows(&a.out)?;
-        return finish_training(a, &rows, None);
+        let curves = open_curves(a)?;
+        finish_training(a, &rows, None)?;
+        return finish_curves(curves, &rows, false);
     }
     train_and_plot(a)
 }
@@ -208,10 +210,17 @@ fn train_and_plot(a: &TrainArgs) -> Result<()> {
         jobs,
         progress: !a.quiet,
     };
+    let curves = open_curves(a)?;
+    let live = |row: &EpisodeRow| {
+        if let Some(c) = &curves {
+            c.episode(row);
+        }
+    };
     let start = std::time::Instant::now();
-    let rows = train_seeds(&file, &a.out, &opts)?;
+    let rows = train_seeds(&file, &a.out, &opts, &live)?;
     let wall = start.elapsed().as_secs_f64();
-    finish_training(a, &rows, Some(wall))
+    finish_training(a, &rows, Some(wall))?;
+    finish_curves(curves, &rows, true)
 }
 
 #[cfg(not(feature = "train"))]
@@ -237,7 +246,6 @@ pub fn finish_training(a: &TrainArgs, rows: &[Vec<EpisodeRow>], wall_s: Option<f
         serde_json::to_string_pretty(&json)?,
     )
     .with_context(|| format!("writing {}", a.out.join("summary.json").display()))?;
-    log_curves_to_rerun(a, rows, window)?;
     let took = wall_s.map_or(String::new(), |w| format!(" in {w:.0} s"));
     println!(
         "{} seeds × {} episodes{took}; over each seed's last {} episodes: total reward {:.1} ± {:.1}, \
@@ -266,57 +274,38 @@ fn recorded_wall(out: &Path) -> Option<f64> {
     serde_json::from_str::<serde_json::Value>(&text).ok()?["wall_seconds"].as_f64()
 }
 
+/// The Rerun recording of the curves, when --rerun or --rrd asks for one.
 #[cfg(feature = "rerun")]
-fn log_curves_to_rerun(a: &TrainArgs, rows: &[Vec<EpisodeRow>], window: usize) -> Result<()> {
-    use crate::rerun_log::{local_url, RerunLogger, RerunSinks, DEFAULT_PORT};
-    if !a.rerun && a.rrd.is_none() {
-        return Ok(());
-    }
-    let sinks = RerunSinks {
-        connect: a.rerun.then(|| local_url(DEFAULT_PORT)),
-        spawn: false,
-        rrd: a.rrd.clone(),
-    };
-    let logger = RerunLogger::open(&sinks, "training curves")?;
-    let rec = logger.recording();
-    let names = ["total_reward", "success", "steps", "collisions", "distance"];
-    let getters: [fn(&EpisodeRow) -> f64; 5] = [
-        |r| r.total_reward as f64,
-        |r| r.success as f64,
-        |r| r.steps as f64,
-        |r| r.collisions as f64,
-        |r| r.mean_distance as f64,
-    ];
-    for (name, get) in names.iter().zip(getters) {
-        let curves: Vec<Vec<f64>> = rows
-            .iter()
-            .map(|r| policy_figures::moving_average(&r.iter().map(get).collect::<Vec<_>>(), window))
-            .collect();
-        for (s, c) in curves.iter().enumerate() {
-            for (i, &v) in c.iter().enumerate() {
-                rec.set_time_sequence("episode", i as i64);
-                rec.log(
-                    format!("curves/{name}/seed-{s}"),
-                    &rerun::Scalars::single(v),
-                )?;
-            }
-        }
-        for (i, (m, _)) in policy_figures::mean_std(&curves).iter().enumerate() {
-            rec.set_time_sequence("episode", i as i64);
-            rec.log(format!("curves/{name}/mean"), &rerun::Scalars::single(*m))?;
-        }
-    }
-    rec.flush_blocking()
-        .context("flushing the Rerun recording")?;
-    Ok(())
+type Curves = crate::policy_rerun::CurveLog;
+#[cfg(feature = "rerun")]
+fn open_curves(a: &TrainArgs) -> Result<Option<Curves>> {
+    Curves::open(a.rerun, a.rrd.clone(), a.window as usize)
+}
+#[cfg(feature = "rerun")]
+fn finish_curves(c: Option<Curves>, rows: &[Vec<EpisodeRow>], streamed: bool) -> Result<()> {
+    c.map_or(Ok(()), |c| c.finish(rows, !streamed))
 }
 
+/// Without Rerun: asking for it is an error, and there is nothing to log.
 #[cfg(not(feature = "rerun"))]
-fn log_curves_to_rerun(a: &TrainArgs, _: &[Vec<EpisodeRow>], _: usize) -> Result<()> {
+enum Curves {}
+#[cfg(not(feature = "rerun"))]
+impl Curves {
+    #[allow(dead_code)] // called only with the trainer
+    fn episode(&self, _: &EpisodeRow) {
+        match *self {}
+    }
+}
+#[cfg(not(feature = "rerun"))]
+fn open_curves(a: &TrainArgs) -> Result<Option<Curves>> {
     anyhow::ensure!(
         !a.rerun && a.rrd.is_none(),
         "built without Rerun (the `rerun` feature)"
     );
+    Ok(None)
+}
+#[cfg(not(feature = "rerun"))]
+fn finish_curves(_: Option<Curves>, _: &[Vec<EpisodeRow>], _: bool) -> Result<()> {
     Ok(())
 }
 
