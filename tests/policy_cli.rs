@@ -22,6 +22,35 @@ fn ok(o: &Output) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
+/// The official reader finds `curves/<each of need>` in the recording, on the episode timeline.
+fn curves_in_recording(rrd: &Path, need: &[&str]) {
+    let script = r#"
+import sys
+import rerun as rr
+chunks = list(rr.experimental.RrdReader(sys.argv[1]).stream().to_chunks())
+paths = {str(c.entity_path) for c in chunks}
+missing = [p for p in sys.argv[2:] if "/curves/" + p not in paths]
+assert not missing, f"missing {missing}; have {sorted(paths)}"
+curves = [c for c in chunks if str(c.entity_path).startswith("/curves")]
+assert all("episode" in [str(t) for t in c.timeline_names] for c in curves), "not on the episode timeline"
+print("ok")
+"#;
+    let check = Command::new(reader_venv().join("bin/python"))
+        .arg("-c")
+        .arg(script)
+        .arg(rrd)
+        .args(need)
+        .output()
+        .expect("python runs");
+    assert!(
+        check.status.success(),
+        "reading {}: {}{}",
+        rrd.display(),
+        String::from_utf8_lossy(&check.stdout),
+        String::from_utf8_lossy(&check.stderr)
+    );
+}
+
 /// Two seeds of made-up metrics: seed s, episode e has total reward 10·s + e.
 fn write_metrics(out: &Path, episodes: u64) {
     for s in 0..2u64 {
@@ -75,29 +104,14 @@ fn plot_only_draws_the_curves_summary_and_recording_from_the_metrics_on_disk() {
         (sum["success_mean"].as_f64().unwrap() - 0.5).abs() < 1e-9,
         "{sum}"
     );
-    let script = r#"
-import sys
-import rerun as rr
-chunks = list(rr.experimental.RrdReader(sys.argv[1]).stream().to_chunks())
-paths = {str(c.entity_path) for c in chunks}
-need = ["/curves/total_reward/seed-0", "/curves/total_reward/seed-1", "/curves/total_reward/mean", "/curves/success/mean"]
-missing = [p for p in need if p not in paths]
-assert not missing, f"missing {missing}; have {sorted(paths)}"
-assert all("episode" in [str(t) for t in c.timeline_names] for c in chunks if str(c.entity_path).startswith("/curves")), "not on the episode timeline"
-print("ok")
-"#;
-    let venv = reader_venv();
-    let check = Command::new(venv.join("bin/python"))
-        .arg("-c")
-        .arg(script)
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    assert!(
-        check.status.success(),
-        "reading the training recording: {}{}",
-        String::from_utf8_lossy(&check.stdout),
-        String::from_utf8_lossy(&check.stderr)
+    curves_in_recording(
+        &rrd,
+        &[
+            "total_reward/seed-0",
+            "total_reward/seed-1",
+            "total_reward/mean",
+            "success/mean",
+        ],
     );
     // Nothing to plot is an error that says where it looked.
     let empty = dir.path().join("empty");
@@ -245,27 +259,9 @@ fn curves_streamed_episode_by_episode_are_in_the_recording() {
         }
     }
     log.finish(&rows, false).unwrap();
-    let script = r#"
-import sys
-import rerun as rr
-chunks = list(rr.experimental.RrdReader(sys.argv[1]).stream().to_chunks())
-paths = {str(c.entity_path) for c in chunks}
-need = [f"/curves/{c}/{s}" for c in ["total_reward", "success", "steps", "collisions", "distance"] for s in ["seed-0", "seed-1", "mean"]]
-missing = [p for p in need if p not in paths]
-assert not missing, f"missing {missing}; have {sorted(paths)}"
-print("ok")
-"#;
-    let venv = reader_venv();
-    let check = Command::new(venv.join("bin/python"))
-        .arg("-c")
-        .arg(script)
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    assert!(
-        check.status.success(),
-        "{}{}",
-        String::from_utf8_lossy(&check.stdout),
-        String::from_utf8_lossy(&check.stderr)
-    );
+    let need: Vec<String> = ["total_reward", "success", "steps", "collisions", "distance"]
+        .iter()
+        .flat_map(|c| ["seed-0", "seed-1", "mean"].map(|s| format!("{c}/{s}")))
+        .collect();
+    curves_in_recording(&rrd, &need.iter().map(String::as_str).collect::<Vec<_>>());
 }
