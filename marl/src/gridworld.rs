@@ -135,8 +135,6 @@ pub struct GridWorld {
     rng: ChaCha8Rng,
     goal: Cell,
     pos: Vec<Cell>,
-    /// Done before the step being computed (the reward's "already done").
-    done: Vec<bool>,
     /// Took the "not at the goal" branch this step (collisions are among these).
     under_way: Vec<bool>,
     t: u32,
@@ -173,7 +171,6 @@ impl GridWorld {
             rng: ChaCha8Rng::seed_from_u64(0),
             goal: [0, 0],
             pos: vec![[0, 0]; n],
-            done: vec![false; n],
             under_way: vec![false; n],
             t: 0,
             obs: vec![0.0; n * dim],
@@ -269,7 +266,6 @@ impl GridWorld {
 
     fn start(&mut self, goal: Cell) {
         self.goal = goal;
-        self.done.fill(false);
         self.terminated.fill(false);
         self.truncated.fill(false);
         self.rewards.fill(0.0);
@@ -292,7 +288,6 @@ impl GridWorld {
             self.rewards.iter_mut().for_each(|r| *r += w.team_bonus);
             self.metrics.success = true;
         }
-        self.done.copy_from_slice(&self.terminated);
         self.t += 1;
         if self.t >= self.cfg.max_steps && !self.metrics.success {
             for (tr, &d) in self.truncated.iter_mut().zip(&self.terminated) {
@@ -343,7 +338,8 @@ impl GridWorld {
     /// Moves agent `i` and returns its reward for the step, terms 1–3 of marl.md in order.
     fn agent_reward(&mut self, i: usize, action: usize, w: &RewardWeights) -> f32 {
         self.under_way[i] = false;
-        if self.done[i] {
+        // Agent i's own flag is only set below, so here it still says "done before this step".
+        if self.terminated[i] {
             return 0.0; // term 2: an agent already done neither moves nor scores
         }
         let before = self.pos[i];
