@@ -2,10 +2,11 @@
 # Installs the independent readers the recording tests check against into .venv at the
 # repository root: the official Rerun reader and viewer (PyPI rerun-sdk, the version the
 # `rerun` crate is pinned to) and the MCAP reader with its ROS 2 decoder (PyPI mcap,
-# mcap-ros2-support). Idempotent: does nothing when the venv already has these versions.
+# mcap-ros2-support) and Cyclone DDS (PyPI cyclonedds: the robot emulator the real-robot
+# tests drive over ROS 2 topics). Idempotent: does nothing when the venv already has these versions.
 # Prints the venv's path.
 set -euo pipefail
-PACKAGES=("rerun-sdk==0.36.3" "mcap==1.6.0" "mcap-ros2-support==0.6.0")
+PACKAGES=("rerun-sdk==0.36.3" "mcap==1.6.0" "mcap-ros2-support==0.6.0" "cyclonedds==11.0.1")
 root="$(cd "$(dirname "$0")/.." && pwd)"
 venv="${TEST_VENV:-${RERUN_VENV:-$root/.venv}}"
 py="$venv/bin/python"

@@ -142,6 +142,15 @@ pub fn wire_frame(board: &Board, q: &Quantised) -> Result<Vec<u8>> {
     }
 }
 
+/// The frame that switches `board` off: every amplitude 0 (phases 0).
+pub fn off_frame(board: &Board) -> Result<Vec<u8>> {
+    let zero = Quantised {
+        phase: vec![0; board.len()],
+        amplitude: vec![0; board.len()],
+    };
+    wire_frame(board, &zero)
+}
+
 /// Lower-case hex of a frame.
 pub fn to_hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()

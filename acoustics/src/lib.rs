@@ -26,6 +26,7 @@ pub mod medium;
 pub mod sensor;
 pub mod signature;
 pub mod trap;
+pub mod udp_link;
 
 pub use bead::{
     ArrayMotion, BeadConfig, BeadSim, BeadState, DropCause, Dropped, ForceEval, Integrator,
@@ -36,7 +37,7 @@ pub use controller::{AcousticController, ControllerConfig, ControllerPlan, Phase
 pub use error::{AcousticsError, Result};
 pub use field::{Activation, ArrayField, FieldDerivs, C64};
 pub use force_cache::{ForceCache, ForceCacheConfig, ForceCacheStats};
-pub use frame::{dequantise, quantise, wire_frame, QuantiseOptions, Quantised};
+pub use frame::{dequantise, off_frame, quantise, wire_frame, QuantiseOptions, Quantised};
 pub use gorkov::{Gorkov, Particle};
 pub use gspat::{AmplitudeMode, GsPat, GsPatOptions};
 pub use link::{BoardLink, LinkError, NullLink, Recorded, RecordingLink};
@@ -44,3 +45,4 @@ pub use medium::{Acoustic, Medium, TransducerModel};
 pub use sensor::HeightSensor;
 pub use signature::Signature;
 pub use trap::{HeightReport, Trap, TrapModel};
+pub use udp_link::UdpLink;

@@ -19,6 +19,10 @@ pub trait BoardLink: Send {
     fn switch_off(&mut self) -> Result<(), LinkError> {
         Ok(())
     }
+    /// The end of a base step: a link that paces frames sends the newest one now.
+    fn flush(&mut self) -> Result<(), LinkError> {
+        Ok(())
+    }
 }
 
 /// A link that drops every frame: a simulated board with nothing attached.

@@ -59,6 +59,21 @@ pub enum FleetEvent {
         robot: String,
         why: String,
     },
+    /// The watchdog stopped a robot (zero velocity sent at once).
+    Stopped {
+        robot: String,
+        reason: crate::watchdog::StopReason,
+    },
+    /// What tripped the watchdog is well again: the robot takes commands again.
+    Released {
+        robot: String,
+    },
+    /// A shadow twin and reality parted by more than the threshold.
+    Diverged {
+        robot: String,
+        error: f64,
+        threshold: f64,
+    },
 }
 
 /// Every robot of a run.
@@ -79,6 +94,12 @@ pub trait Fleet {
     fn advance_to(&mut self, t: f64) -> Result<Vec<FleetEvent>, BackendError>;
     /// Robot `i`'s ground truth, where the fleet has one (None for real robots).
     fn truth(&self, i: usize) -> Option<Truth>;
+    /// Stops every robot now (zero velocity): every exit from a run calls it.
+    fn stop(&mut self) {}
+    /// How far a shadow twin's robot `i` is from where reality put it (m), in shadow runs.
+    fn shadow_error(&self, _i: usize) -> Option<f64> {
+        None
+    }
 }
 
 impl Fleet for SimWorld {

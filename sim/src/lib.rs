@@ -4,6 +4,7 @@
 
 pub mod cli;
 pub mod figure;
+pub mod lab_links;
 pub mod mcap_log;
 pub mod policy_figures;
 #[cfg(feature = "rerun")]

@@ -39,6 +39,19 @@ Examples:\n  acoustobots show scenarios/london-liverpool-edinburgh.toml\n  \
 acoustobots show scenarios/london-liverpool-edinburgh.toml --set robots.0.profile=waffle_pi --set levitation.enabled=false"
     )]
     Show(cli::show_cmd::ShowArgs),
+    /// Check a real scenario's links without driving: topics and types, poses and odometry
+    /// arriving, tracker bodies seen, boards reachable
+    #[command(
+        long_about = "Check the links of a scenario's real robots without driving them: that something \
+subscribes to each robot's cmd_vel with the type the scenario sends (a mismatched Twist/TwistStamped is \
+dropped without a word), that poses and odometry arrive and are fresh enough for the watchdog, that the \
+PhaseSpace bridge sends the robots' rigid bodies with good confidence, and that each board's address \
+does not refuse frames (an off frame is sent). Says what is wrong and what to change; exits 2 if \
+anything is.\n\n\
+Examples:\n  acoustobots check scenarios/lab/london-liverpool-edinburgh-ros2.toml\n  \
+ROS_DOMAIN_ID=30 acoustobots check scenarios/lab/london-liverpool-edinburgh-ros2.toml --wait 5"
+    )]
+    Check(cli::check_cmd::CheckArgs),
     /// Pressure, Gor'kov potential and radiation force at points, for a board, a trap and a bead
     Field(cli::acoustics_cmds::FieldArgs),
     /// Trap planner: focus, equilibrium, stiffness and holding accelerations for a height (or 1–10 cm)
@@ -114,6 +127,7 @@ fn main() -> std::process::ExitCode {
     let result = match cli.command {
         Command::Run(a) => cli::run_cmd::run(&a),
         Command::Show(a) => cli::show_cmd::run(&a),
+        Command::Check(a) => cli::check_cmd::run(&a),
         Command::Field(a) => cli::acoustics_cmds::run_field(&a),
         Command::Trap(a) => cli::acoustics_cmds::run_trap(&a),
         Command::Solve(a) => cli::acoustics_cmds::run_solve(&a),
@@ -132,6 +146,10 @@ fn main() -> std::process::ExitCode {
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) if e.downcast_ref::<sim::lab_links::Interrupted>().is_some() => {
+            eprintln!("{e}");
+            std::process::ExitCode::from(130)
+        }
         Err(e) => {
             // The chain of causes on one line, without a backtrace; a cause that an error's
             // own message already quotes (`… : {source}`) is not printed a second time.

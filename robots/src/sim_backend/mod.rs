@@ -423,6 +423,19 @@ impl SimWorld {
             })
     }
 
+    /// Puts robot `i` at `pose` (a shadow twin re-anchored on the tracker), keeping its drive's
+    /// speeds: the next step goes on from there.
+    pub fn reanchor(&mut self, i: usize, pose: Pose2) {
+        let t = self.t;
+        let dt = self.cfg.dt;
+        let r = &mut self.robots[i];
+        r.pose = pose;
+        r.motion = StepMotion::at_rest(t - dt, dt, pose);
+        if let Some(b) = self.physics.bodies.get_mut(r.body) {
+            b.set_position(rapier_pose(pose), true);
+        }
+    }
+
     /// Advances the world by one step of `dt`: base_ctrl, motion, contacts, odometry, mocap.
     pub fn step(&mut self) {
         let dt = self.cfg.dt;

@@ -168,6 +168,13 @@ impl BoardNode {
         self.last = Some((u.activations, capped));
     }
 
+    /// The end of a base step: a pacing link sends its newest frame.
+    pub fn flush(&mut self) {
+        if let Err(e) = self.link.flush() {
+            self.link_error.get_or_insert(e.to_string());
+        }
+    }
+
     /// The link's first error, the first time it is asked for.
     pub fn new_link_error(&mut self) -> Option<String> {
         if self.link_error_reported {

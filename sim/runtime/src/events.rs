@@ -120,6 +120,17 @@ pub enum EventKind {
         error: f64,
         threshold: f64,
     },
+    /// The watchdog stopped the robot (zero velocity at once).
+    WatchdogStop {
+        #[serde(flatten)]
+        reason: robots::StopReason,
+    },
+    /// What stopped it is well again: it takes commands again.
+    WatchdogRelease,
+    /// The run was stopped before its end (Ctrl-C): every robot stopped, every board off.
+    Halt {
+        why: String,
+    },
 }
 
 impl EventKind {
@@ -135,6 +146,9 @@ impl EventKind {
             EventKind::Recovery { .. } => "recovery",
             EventKind::LinkDown { .. } => "link_down",
             EventKind::Divergence { .. } => "divergence",
+            EventKind::WatchdogStop { .. } => "watchdog_stop",
+            EventKind::WatchdogRelease => "watchdog_release",
+            EventKind::Halt { .. } => "halt",
         }
     }
 }
@@ -167,6 +181,9 @@ impl fmt::Display for EventKind {
                 error * 1e3,
                 threshold * 1e3
             ),
+            EventKind::WatchdogStop { reason } => write!(f, "watchdog stopped the robot: {reason}"),
+            EventKind::WatchdogRelease => f.write_str("watchdog released the robot"),
+            EventKind::Halt { why } => f.write_str(why),
         }
     }
 }

@@ -62,6 +62,9 @@ pub struct RunSpec<'a> {
     pub carrier_hz: f64,
     /// Keep the telemetry rows in the output.
     pub keep_telemetry: bool,
+    /// Set from outside (Ctrl-C): the run ends after the step under way, robots stopped,
+    /// boards off, everything so far kept.
+    pub interrupt: Option<&'a std::sync::atomic::AtomicBool>,
 }
 
 /// The parts that differ between simulation and reality.
@@ -107,7 +110,8 @@ pub fn run_loop(
 ) -> Result<LoopOutput, LoopError> {
     let mut run = Run::new(spec, team, observer);
     let out = run.steps(&mut progress);
-    // Every exit switches the boards off, a failed run's too.
+    // Every exit stops the robots and switches the boards off, a failed run's too.
+    run.team.fleet.stop();
     run.switch_off();
     out?;
     run.out.steps = run.step;
@@ -140,7 +144,7 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
                 })?;
             self.step += 1;
             let t = self.team.fleet.now();
-            self.contacts(happened);
+            self.fleet_events(happened);
             let views: Vec<RobotView> = (0..self.len()).map(|i| self.team.fleet.view(i)).collect();
             let truths: Vec<Option<Truth>> =
                 (0..self.len()).map(|i| self.team.fleet.truth(i)).collect();
@@ -153,7 +157,7 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
             if self.step.is_multiple_of(1000) {
                 progress(t, sc.duration);
             }
-            if self.out.records.iter().all(|r| r.finish.is_some()) {
+            if self.interrupted() || self.out.records.iter().all(|r| r.finish.is_some()) {
                 break;
             }
         }
@@ -284,30 +288,64 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
         Some(safety.gate_command(cmd, &input))
     }
 
-    /// Contacts the fleet reported: counted by the referee, logged as events.
-    fn contacts(&mut self, happened: Vec<FleetEvent>) {
+    /// Whether the run was interrupted; the first time, says so in a halt event.
+    fn interrupted(&mut self) -> bool {
+        let stop = self
+            .spec
+            .interrupt
+            .is_some_and(|i| i.load(std::sync::atomic::Ordering::Relaxed));
+        if stop
+            && !self
+                .out
+                .events
+                .iter()
+                .any(|e| matches!(e.kind, EventKind::Halt { .. }))
+        {
+            let why = "interrupted (Ctrl-C): every robot stopped, every board switched off".into();
+            let t = self.team.fleet.now();
+            self.out
+                .events
+                .push(Event::new(t, "", EventKind::Halt { why }));
+            self.show_events();
+        }
+        stop
+    }
+
+    /// What the fleet reported: contacts (counted by the referee), links, the watchdog,
+    /// divergences; all logged as events.
+    fn fleet_events(&mut self, happened: Vec<FleetEvent>) {
+        let t = self.team.fleet.now();
         for e in happened {
-            match e {
+            let (at, robot, kind) = match e {
                 FleetEvent::Contact(c) => {
-                    let i = (0..self.len())
-                        .find(|&i| self.out.records[i].id == c.robot)
-                        .unwrap_or(0);
+                    let i = self.index_of(&c.robot);
                     self.out.records[i].count_contact(&c.other, c.counted);
                     let kind = EventKind::Contact {
                         other: c.other,
                         speed: c.speed,
                         counted: c.counted,
                     };
-                    self.out.events.push(Event::new(c.t, &c.robot, kind));
+                    (c.t, c.robot, kind)
                 }
-                FleetEvent::LinkDown { robot, why } => {
-                    let t = self.team.fleet.now();
-                    self.out
-                        .events
-                        .push(Event::new(t, &robot, EventKind::LinkDown { why }));
+                FleetEvent::LinkDown { robot, why } => (t, robot, EventKind::LinkDown { why }),
+                FleetEvent::Stopped { robot, reason } => {
+                    (t, robot, EventKind::WatchdogStop { reason })
                 }
-            }
+                FleetEvent::Released { robot } => (t, robot, EventKind::WatchdogRelease),
+                FleetEvent::Diverged {
+                    robot,
+                    error,
+                    threshold,
+                } => (t, robot, EventKind::Divergence { error, threshold }),
+            };
+            self.out.events.push(Event::new(at, &robot, kind));
         }
+    }
+
+    fn index_of(&self, robot: &str) -> usize {
+        (0..self.len())
+            .find(|&i| self.out.records[i].id == robot)
+            .unwrap_or(0)
     }
 
     /// What each board's bead feels of the other boards over the step (simulated fields only:
@@ -402,6 +440,7 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
                 self.out.events.push(Event::new(t_drop, &record.id, kind));
             }
             let node = board.node_mut();
+            node.flush();
             if let Some(why) = node.new_link_error() {
                 let kind = EventKind::LinkDown { why };
                 self.out.events.push(Event::new(t, &record.id, kind));
@@ -491,6 +530,7 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
             waypoint: self.team.policies[i].next_waypoint(),
             blocked: view.health.blocked,
             contacts: view.health.contacts,
+            shadow_error: self.team.fleet.shadow_error(i),
             ..Default::default()
         };
         self.levitation_columns(i, pose, &mut row);

@@ -57,6 +57,8 @@ pub struct TelemetryRow {
     pub margin: Option<f64>,
     pub pressure: Option<f64>,
     pub flags: Option<String>,
+    /// Shadow runs: how far the twin's robot is from where reality put it (m).
+    pub shadow_error: Option<f64>,
 }
 
 /// An event as events.csv writes it: the kind's name and a sentence.
@@ -64,7 +66,8 @@ pub struct TelemetryRow {
 pub struct EventRecord {
     pub t: f64,
     pub robot: String,
-    /// note, contact, waypoint, done, drop, safety, link_down, divergence.
+    /// note, contact, waypoint, done, drop, safety, link_down, divergence, watchdog_stop,
+    /// watchdog_release, halt.
     pub kind: String,
     pub detail: String,
 }

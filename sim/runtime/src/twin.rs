@@ -1,7 +1,7 @@
 //! The twin: a scenario on its map, planned, then run on the simulated fleet and boards through
 //! the one loop ([`crate::run_loop`]); the summary of what the referee saw.
 
-use crate::board::{Board, BoardReport};
+use crate::board::{Board, BoardReport, LinkedBoard};
 use crate::learned_policy::LearnedPolicy;
 use crate::levitation::{DropRecord, Fidelity, LevelTable, LevitationSpec};
 use crate::policy_node::{FollowerConfig, GiveWay, Policy, ScriptPlayer, WaypointFollower};
@@ -12,7 +12,7 @@ use crate::safety_supervisor::PressureCap;
 use crate::sim_board::SimBoard;
 use crate::telemetry_logger::TelemetryRow;
 use acoustics::{AcousticController, NullLink};
-use robots::{SimRobotConfig, SimWorld};
+use robots::{Fleet, SimRobotConfig, SimWorld};
 use scenario::{Scenario, TaskKind, Waypoint, FOLLOWER_MIN_TOLERANCE};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -55,6 +55,9 @@ pub enum TwinError {
         #[source]
         source: robots::WorldError,
     },
+    /// Real robots cannot be reached or run.
+    #[error("{file}: {why}")]
+    Lab { file: String, why: String },
     #[error("{file}: robot `{robot}`: {source}")]
     Backend {
         file: String,
@@ -124,6 +127,41 @@ pub struct RunSummary {
     /// The coverage task's figures (coverage task only).
     pub coverage: Option<CoverageSummary>,
     pub notes: Vec<String>,
+    /// Real robots: how the run kept time, the watchdog, the shadow twin (absent in simulation).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lab: Option<LabSummary>,
+}
+
+/// What a run on real robots adds to its summary.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct LabSummary {
+    /// The DDS domain the robots were reached on.
+    pub domain: u16,
+    /// Why the run stopped before its end (Ctrl-C), if it did.
+    pub halted: Option<String>,
+    /// Base steps that began more than one period late, and the worst delay (s).
+    pub late_steps: u64,
+    pub worst_lateness: f64,
+    /// Times the watchdog stopped a robot.
+    pub watchdog_stops: usize,
+    /// Shadow mode: per robot, how far the twin and reality parted.
+    pub shadow: Vec<ShadowSummary>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ShadowSummary {
+    pub robot: String,
+    #[serde(flatten)]
+    pub stats: robots::shadow::ShadowStats,
+}
+
+/// A board link that could not be opened: every frame reports why.
+struct DownLink(String);
+
+impl acoustics::BoardLink for DownLink {
+    fn send(&mut self, _t: f64, _frame: &[u8]) -> Result<(), acoustics::LinkError> {
+        Err(acoustics::LinkError::Down(self.0.clone()))
+    }
 }
 
 pub struct RunOutput {
@@ -205,6 +243,10 @@ pub struct Twin<'m> {
     grid: Arc<OccupancyGrid>,
     /// `policy.kind = "maddpg"`: the grid world and the actors.
     learned: Option<LearnedSetup>,
+    /// How real robots are reached, where this build can ([`crate::lab_run`]).
+    pub(crate) lab: Option<Arc<dyn crate::lab_run::LabConnector>>,
+    /// Set from outside (Ctrl-C): runs end cleanly after the step under way.
+    interrupt: Option<Arc<std::sync::atomic::AtomicBool>>,
 }
 
 /// What the learned policy needs, loaded once per twin.
@@ -536,6 +578,8 @@ impl<'m> Twin<'m> {
             weights,
             levitation,
             grid: Arc::new(map.grid.clone()),
+            lab: None,
+            interrupt: None,
         })
     }
 
@@ -609,6 +653,8 @@ impl<'m> Twin<'m> {
             levitation,
             stranded,
             grid: Arc::new(map.grid.clone()),
+            lab: None,
+            interrupt: None,
             learned: None,
         })
     }
@@ -652,17 +698,84 @@ impl<'m> Twin<'m> {
         observer: Option<&mut dyn RunObserver>,
         progress: impl FnMut(f64, f64),
     ) -> Result<RunOutput, TwinError> {
-        let sc = &self.scenario;
+        if self.scenario.is_real() {
+            return self.run_lab(seed, opts, observer, progress);
+        }
         let mut world = self.sim_world(seed)?;
-        let mut boards = self.sim_boards(&world, seed, |_| Box::new(NullLink))?;
+        let mut boards = self.sim_boards(&world, seed, |i| self.board_link(i))?;
+        let boards = boards
+            .iter_mut()
+            .map(|b| b.as_mut().map(|b| b as &mut dyn Board))
+            .collect();
+        self.run_team(seed, &mut world, boards, opts, observer, progress)
+    }
+
+    /// Where robot `i`'s board frames go: its board's UDP address, if the scenario names one
+    /// (a link that cannot open is reported once as a link-down event), else nowhere.
+    pub fn board_link(&self, i: usize) -> Box<dyn acoustics::BoardLink> {
+        let (Some(addr), Some(ls)) = (self.scenario.robots[i].link.board, self.levitation.as_ref())
+        else {
+            return Box::new(NullLink);
+        };
+        let board = &ls.spec.board;
+        // No faster than the board takes frames.
+        let rate = board.max_update_rate_hz.unwrap_or(1300.0);
+        match acoustics::off_frame(board)
+            .map_err(|e| acoustics::LinkError::Down(e.to_string()))
+            .and_then(|off| acoustics::UdpLink::new(addr, rate, off))
+        {
+            Ok(link) => Box::new(link),
+            Err(e) => Box::new(DownLink(e.to_string())),
+        }
+    }
+
+    /// Real boards (one per robot that names a board address, with levitation on): the
+    /// acoustic controller and the pressure cap, frames out over UDP.
+    pub fn linked_boards(&self) -> Result<Vec<Option<LinkedBoard>>, TwinError> {
+        let sc = &self.scenario;
+        let Some(ls) = self.levitation.as_ref() else {
+            return Ok(sc.robots.iter().map(|_| None).collect());
+        };
+        let field = self.field();
+        (0..sc.robots.len())
+            .map(|i| {
+                if sc.robots[i].link.board.is_none() {
+                    return Ok(None);
+                }
+                let level = ls.table.level_of(field.at(sc.robots[i].start.xy()));
+                let err = |why: String| TwinError::Levitation {
+                    file: sc.file.clone(),
+                    robot: sc.robots[i].id.clone(),
+                    why,
+                };
+                let cap = PressureCap::new(&sc.supervisor, &ls.spec.board, &ls.spec.model)
+                    .map_err(err)?;
+                let mount = ls.spec.mount_height;
+                let start = (level, ls.table.levels[level].commanded);
+                LinkedBoard::new(ls.controller.clone(), self.board_link(i), cap, start, mount)
+                    .map(Some)
+                    .map_err(err)
+            })
+            .collect()
+    }
+
+    /// Runs the scenario's policies on `fleet` with `boards`, through the one loop: the
+    /// simulator's fleet or real robots, simulated boards or real ones.
+    pub fn run_team<'a>(
+        &self,
+        seed: u64,
+        fleet: &'a mut dyn Fleet,
+        boards: Vec<Option<&'a mut dyn Board>>,
+        opts: RunOptions,
+        observer: Option<&mut dyn RunObserver>,
+        progress: impl FnMut(f64, f64),
+    ) -> Result<RunOutput, TwinError> {
+        let sc = &self.scenario;
         let started = Instant::now();
         let spec = self.run_spec(opts);
         let mut team = Team {
-            boards: boards
-                .iter_mut()
-                .map(|b| b.as_mut().map(|b| b as &mut dyn Board))
-                .collect(),
-            fleet: &mut world,
+            boards,
+            fleet,
             policies: self.policies(),
         };
         let out = run_loop(&spec, &mut team, observer, progress).map_err(|e| match e {
@@ -686,6 +799,16 @@ impl<'m> Twin<'m> {
         Ok(self.output(seed, wall, out, &reports))
     }
 
+    /// Runs of this twin end cleanly once `flag` is set (Ctrl-C).
+    pub fn with_interrupt(mut self, flag: Arc<std::sync::atomic::AtomicBool>) -> Self {
+        self.interrupt = Some(flag);
+        self
+    }
+
+    pub(crate) fn interrupt_flag(&self) -> Arc<std::sync::atomic::AtomicBool> {
+        self.interrupt.clone().unwrap_or_default()
+    }
+
     /// What the loop needs of this twin's scenario.
     pub fn run_spec(&self, opts: RunOptions) -> RunSpec<'_> {
         let lev = self.levitation.as_ref();
@@ -698,6 +821,7 @@ impl<'m> Twin<'m> {
             neighbour_range: lev.map_or(0.0, |l| l.spec.neighbour_range),
             carrier_hz: lev.map_or(0.0, |l| l.spec.model.transducer.frequency),
             keep_telemetry: opts.telemetry,
+            interrupt: self.interrupt.as_deref(),
         }
     }
 
@@ -877,6 +1001,7 @@ impl<'m> Twin<'m> {
                 .chain(self.levitation.iter().flat_map(|ls| ls.table.notes.iter()))
                 .cloned()
                 .collect(),
+            lab: None,
         };
         RunOutput {
             summary,

@@ -5,6 +5,7 @@
 
 pub mod floor;
 pub mod keys;
+pub mod lab;
 pub mod levitation;
 pub mod overrides;
 mod resolve;
@@ -90,6 +91,17 @@ pub struct ScenarioFile {
     pub supervisor: crate::supervisor::SupervisorConfig,
     #[serde(default)]
     pub policy: PolicySection,
+    /// Real robots over ROS 2 (robots with `backend = "ros2"`).
+    #[serde(default)]
+    pub ros2: robots::ros2_config::Ros2Config,
+    /// PhaseSpace poses (robots with `pose_source = "phasespace"`).
+    #[serde(default)]
+    pub phasespace: robots::phasespace::PhaseSpaceConfig,
+    #[serde(default)]
+    pub watchdog: robots::WatchdogConfig,
+    /// The twin beside real robots.
+    #[serde(default)]
+    pub shadow: robots::ShadowConfig,
 }
 
 /// Which policy drives the robots of a route task.
@@ -307,6 +319,23 @@ pub struct RobotSection {
     /// a bead beat at the difference.
     #[serde(default = "zero_ppm")]
     pub board_clock_ppm: Spanned<f64>,
+    /// `sim` (default) or `ros2`: a real TurtleBot3.
+    #[serde(default)]
+    pub backend: Option<Spanned<lab::Backend>>,
+    /// Real robots: the ROS namespace of its topics (default: the id).
+    #[serde(default)]
+    pub namespace: Option<Spanned<String>>,
+    /// Real robots: `topic` (/<ns>/pose, default), `phasespace` or `odometry`.
+    #[serde(default)]
+    pub pose_source: Option<Spanned<lab::PoseSourceKind>>,
+    /// PhaseSpace: the robot's rigid body id, and what to add to its heading (degrees).
+    #[serde(default)]
+    pub rigid_id: Option<u32>,
+    #[serde(default)]
+    pub heading_offset_deg: f64,
+    /// Its board's UDP address ("192.168.1.23" or "127.0.0.1:54007"): frames go only here.
+    #[serde(default)]
+    pub board_address: Option<Spanned<String>>,
 }
 
 fn zero_ppm() -> Spanned<f64> {
@@ -386,6 +415,8 @@ pub struct RobotSpec {
     pub mocap: MocapConfig,
     /// Its board's clock offset from the nominal carrier (ppm).
     pub board_clock_ppm: f64,
+    /// How it is reached: the simulator, or a real robot's topics and board.
+    pub link: lab::RobotLinkSpec,
 }
 
 /// Where a scenario's keys are written, so that errors found after loading (planning, the trap
@@ -450,6 +481,17 @@ pub struct Scenario {
     /// Things the run should tell the user (moved cities, moved starts).
     pub notes: Vec<String>,
     pub policy: PolicySection,
+    /// Settings for real robots (defaults when every robot is simulated).
+    pub lab: lab::LabSpec,
+}
+
+impl Scenario {
+    /// Whether the robots are real (every one: a run does not mix).
+    pub fn is_real(&self) -> bool {
+        self.robots
+            .iter()
+            .any(|r| r.link.backend == lab::Backend::Ros2)
+    }
 }
 
 pub use userfile::line_of;

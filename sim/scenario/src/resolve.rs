@@ -100,6 +100,8 @@ impl Scenario {
             ));
         }
         notes.extend(moved_city_notes(map, &robots, &targets));
+        let links: Vec<_> = robots.iter().map(|r| r.link.clone()).collect();
+        let lab = crate::lab::check_team(sf, cx, &links)?;
         Ok(Scenario {
             file: cx.file.into(),
             source: Source::new(cx.file, cx.text, &[]),
@@ -129,6 +131,7 @@ impl Scenario {
                 .collect(),
             notes,
             policy: sf.policy.clone(),
+            lab,
         })
     }
 }
@@ -303,6 +306,7 @@ fn resolve_robot(
         Some(pose) => pose.get_ref().get(2).copied().unwrap_or(0.0),
         None => r.heading_deg,
     };
+    let link = crate::lab::resolve_link(cx, r, i, &id, sf.levitation.get_ref().enabled)?;
     Ok(RobotSpec {
         id,
         profile,
@@ -314,6 +318,7 @@ fn resolve_robot(
         odometry: r.odometry,
         mocap: r.mocap,
         board_clock_ppm: *r.board_clock_ppm.get_ref(),
+        link,
     })
 }
 

@@ -3,6 +3,7 @@
 //! that what a run will use can be read, and the file runs to the same result.
 
 use crate::floor::Floor;
+use crate::lab::{Backend, PoseSourceKind, PoseSpec, RobotLinkSpec};
 use crate::levitation::{HeightMapping, LevelHeights, LevitationSpec};
 use crate::supervisor::SupervisorConfig;
 use crate::{Outputs, Rates, RobotSpec, Scenario, TaskKind};
@@ -27,6 +28,27 @@ struct Shown<'a> {
     floor: &'a Floor,
     supervisor: &'a SupervisorConfig,
     policy: &'a crate::PolicySection,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    ros2: Option<&'a robots::ros2_config::Ros2Config>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    phasespace: Option<&'a robots::phasespace::PhaseSpaceConfig>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    watchdog: Option<&'a robots::WatchdogConfig>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    shadow: Option<&'a robots::ShadowConfig>,
+}
+
+/// A real robot's keys (or a simulated one's board address).
+#[derive(Serialize)]
+struct ShownLink {
+    backend: Backend,
+    namespace: String,
+    pose_source: PoseSourceKind,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    rigid_id: Option<u32>,
+    heading_offset_deg: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    board_address: Option<String>,
 }
 
 #[derive(Serialize)]
@@ -65,6 +87,8 @@ struct ShownRobot {
     overrides: ShownProfile,
     odometry: OdometryNoise,
     mocap: MocapConfig,
+    #[serde(flatten, skip_serializing_if = "Option::is_none")]
+    link: Option<ShownLink>,
 }
 
 /// Every figure of the profile, as overrides, so the defaults show.
@@ -154,6 +178,10 @@ impl Scenario {
             },
             floor: &self.floor,
             supervisor: &self.supervisor,
+            ros2: self.is_real().then_some(&self.lab.ros2),
+            phasespace: self.is_real().then_some(&self.lab.phasespace),
+            watchdog: self.is_real().then_some(&self.lab.watchdog),
+            shadow: self.is_real().then_some(&self.lab.shadow),
         };
         toml::to_string(&shown)
     }
@@ -176,7 +204,30 @@ fn shown_robot(r: &RobotSpec) -> ShownRobot {
         overrides: shown_profile(&r.profile),
         odometry: r.odometry,
         mocap: r.mocap,
+        link: shown_link(&r.link),
     }
+}
+
+fn shown_link(l: &RobotLinkSpec) -> Option<ShownLink> {
+    if l.backend == Backend::Sim && l.board.is_none() {
+        return None;
+    }
+    let (pose_source, rigid_id, heading) = match l.poses {
+        PoseSpec::Topic => (PoseSourceKind::Topic, None, 0.0),
+        PoseSpec::Odometry => (PoseSourceKind::Odometry, None, 0.0),
+        PoseSpec::PhaseSpace {
+            rigid_id,
+            heading_offset,
+        } => (PoseSourceKind::Phasespace, Some(rigid_id), heading_offset.to_degrees()),
+    };
+    Some(ShownLink {
+        backend: l.backend,
+        namespace: l.namespace.clone(),
+        pose_source,
+        rigid_id,
+        heading_offset_deg: heading,
+        board_address: l.board.map(|a| a.to_string()),
+    })
 }
 
 fn shown_profile(p: &RobotProfile) -> ShownProfile {

@@ -1,6 +1,7 @@
 //! The `acoustobots` subcommands (the binary in main.rs only parses and dispatches).
 
 pub mod acoustics_cmds;
+pub mod check_cmd;
 pub mod evaluate_cmd;
 pub mod map_cmd;
 pub mod policy_cmds;

@@ -638,7 +638,13 @@ pub fn run(args: &RunArgs) -> Result<()> {
     if let Some(parent) = args.mcap.as_deref().and_then(Path::parent) {
         check_out(parent, "--mcap")?;
     }
-    let twin = Twin::new(scenario, &map)?;
+    if scenario.is_real() && args.trials > 1 {
+        anyhow::bail!(
+            "{}: the robots are real (`backend = \"ros2\"`): --trials runs many at once and cannot; run once",
+            args.file.display()
+        );
+    }
+    let twin = crate::lab_links::prepare(Twin::new(scenario, &map)?);
     if let Some(dir) = &args.out {
         prepare_out(dir, "--out")?;
     }
@@ -668,6 +674,9 @@ fn run_single(twin: &Twin, map: &FloorMap, args: &RunArgs, seed: u64) -> Result<
         if let Some(dir) = &args.out {
             println!("  wrote {}", dir.display());
         }
+    }
+    if crate::lab_links::interrupted() {
+        return Err(crate::lab_links::Interrupted.into());
     }
     Ok(())
 }

@@ -1,0 +1,331 @@
+//! `acoustobots check`: the links of a scenario's real robots, checked without driving them —
+//! topics matched with the right types, poses and odometry arriving and fresh, the tracker's
+//! rigid bodies seen, the boards reachable — told in words a lab user can act on.
+
+use crate::scenario::lab::PoseSpec;
+use crate::scenario::Scenario;
+use anyhow::Result;
+use robots::phasespace::PhaseSpaceFeed;
+use std::path::PathBuf;
+use std::time::Duration;
+
+#[derive(Debug, clap::Args)]
+pub struct CheckArgs {
+    /// Scenario file (TOML) with real robots (`backend = "ros2"`) or board addresses
+    pub file: PathBuf,
+    #[command(flatten)]
+    pub set: super::SetArgs,
+    /// Listen this long (s) before judging (DDS discovery takes a moment)
+    #[arg(long, default_value_t = 3.0, value_parser = super::number_in(0.5, 600.0, "s"))]
+    pub wait: f64,
+}
+
+/// One thing checked.
+pub struct Finding {
+    pub robot: String,
+    pub what: &'static str,
+    pub ok: bool,
+    pub text: String,
+}
+
+impl Finding {
+    fn new(robot: &str, what: &'static str, ok: bool, text: String) -> Self {
+        Self {
+            robot: robot.into(),
+            what,
+            ok,
+            text,
+        }
+    }
+}
+
+pub fn run(args: &CheckArgs) -> Result<()> {
+    let (sc, _) = Scenario::load_with(&args.file, &args.set.set)?;
+    let boards = sc.robots.iter().any(|r| r.link.board.is_some());
+    if !sc.is_real() && !boards {
+        println!(
+            "{}: every robot is simulated and no board address is named: nothing to check",
+            sc.file
+        );
+        return Ok(());
+    }
+    let wait = Duration::from_secs_f64(args.wait);
+    let feed = phasespace_feed(&sc)?;
+    let mut findings = ros_findings(&sc, wait)?;
+    if let Some(feed) = &feed {
+        if !sc.is_real() {
+            std::thread::sleep(wait);
+        }
+        findings.extend(phasespace_findings(&sc, feed, args.wait));
+    }
+    findings.extend(board_findings(&sc));
+    print_findings(&sc, &findings);
+    let bad = findings.iter().filter(|f| !f.ok).count();
+    anyhow::ensure!(
+        bad == 0,
+        "{bad} problem(s) found: fix them before `acoustobots run {}`",
+        sc.file
+    );
+    Ok(())
+}
+
+fn print_findings(sc: &Scenario, findings: &[Finding]) {
+    println!("{}: {} robot(s)", sc.file, sc.robots.len());
+    let mut robot = None;
+    for f in findings {
+        if robot != Some(&f.robot) {
+            println!(
+                "{}",
+                if f.robot.is_empty() {
+                    "the run"
+                } else {
+                    &f.robot
+                }
+            );
+            robot = Some(&f.robot);
+        }
+        let mark = if f.ok { "ok " } else { "BAD" };
+        println!("  {mark} {:<8} {}", f.what, f.text);
+    }
+}
+
+fn phasespace_feed(sc: &Scenario) -> Result<Option<PhaseSpaceFeed>> {
+    let tracked = sc
+        .robots
+        .iter()
+        .any(|r| matches!(r.link.poses, PoseSpec::PhaseSpace { .. }));
+    if !tracked {
+        return Ok(None);
+    }
+    Ok(Some(PhaseSpaceFeed::start(
+        &sc.lab.phasespace,
+        std::path::Path::new(""),
+    )?))
+}
+
+fn phasespace_findings(sc: &Scenario, feed: &PhaseSpaceFeed, wait: f64) -> Vec<Finding> {
+    let (records, junk) = feed.counts();
+    let seen = feed.seen();
+    let ps = &sc.lab.phasespace;
+    let source = ps
+        .file
+        .as_ref()
+        .map_or_else(|| format!("UDP {}", ps.listen), |f| f.display().to_string());
+    let mut out = Vec::new();
+    if junk > 0 {
+        out.push(Finding::new(
+            "",
+            "tracker",
+            false,
+            format!("{junk} datagram(s) on {source} were not PhaseSpace JSON records"),
+        ));
+    }
+    for r in &sc.robots {
+        let PoseSpec::PhaseSpace { rigid_id, .. } = r.link.poses else {
+            continue;
+        };
+        let f = match seen.iter().find(|(id, _)| *id == rigid_id) {
+            Some((_, cond)) if *cond > ps.min_cond => Finding::new(&r.id, "tracker", true, format!("rigid body {rigid_id} tracked ({records} records in {wait} s from {source}), confidence {cond:.2}")),
+            Some((_, cond)) => Finding::new(&r.id, "tracker", false, format!("rigid body {rigid_id} is seen with confidence {cond:.2}, at or below {} : its poses are dropped; check the markers are visible to the cameras", ps.min_cond)),
+            None if records == 0 => Finding::new(&r.id, "tracker", false, format!("no PhaseSpace record arrived on {source} in {wait} s: is the bridge running and sending to this address?")),
+            None => Finding::new(&r.id, "tracker", false, format!("records arrive, but none has rigid body {rigid_id} (seen: {:?}): check `rigid_id`", seen.iter().map(|(id, _)| id).collect::<Vec<_>>())),
+        };
+        out.push(f);
+    }
+    out
+}
+
+fn board_findings(sc: &Scenario) -> Vec<Finding> {
+    let Some(lev) = sc.levitation.as_ref() else {
+        return Vec::new();
+    };
+    let rate = lev.board.max_update_rate_hz.unwrap_or(1300.0);
+    sc.robots
+        .iter()
+        .filter_map(|r| Some((r, r.link.board?)))
+        .map(|(r, addr)| {
+            let probe = acoustics::off_frame(&lev.board)
+                .map_err(|e| e.to_string())
+                .and_then(|off| acoustics::UdpLink::new(addr, rate, off).map_err(|e| e.to_string()))
+                .and_then(|mut l| l.probe(Duration::from_millis(300)).map_err(|e| e.to_string()));
+            match probe {
+                Ok(true) => Finding::new(&r.id, "board", true, format!("{addr}: reachable (an off frame was sent and not refused)")),
+                Ok(false) => Finding::new(&r.id, "board", false, format!("{addr}: the port refused the frame: is the board powered and its firmware listening on this port?")),
+                Err(e) => Finding::new(&r.id, "board", false, format!("{addr}: {e}")),
+            }
+        })
+        .collect()
+}
+
+#[cfg(not(feature = "ros2"))]
+fn ros_findings(sc: &Scenario, _wait: Duration) -> Result<Vec<Finding>> {
+    Ok(if sc.is_real() {
+        vec![Finding::new("", "ros2", false, "this acoustobots was built without ROS 2: build it with `cargo build --release -p sim --features ros2`".into())]
+    } else {
+        Vec::new()
+    })
+}
+
+#[cfg(feature = "ros2")]
+fn ros_findings(sc: &Scenario, wait: Duration) -> Result<Vec<Finding>> {
+    ros::findings(sc, wait)
+}
+
+#[cfg(feature = "ros2")]
+mod ros {
+    use super::Finding;
+    use crate::scenario::lab::PoseSpec;
+    use crate::scenario::Scenario;
+    use anyhow::Result;
+    use robots::ros2_config::Reliability;
+    use robots::RobotLink;
+    use ros2_backend::{topic_name, Endpoint, Ros2Link, Session};
+    use std::time::{Duration, Instant};
+
+    /// When each robot's pose and odometry last arrived, listening for `wait`.
+    struct Heard {
+        pose: Option<Instant>,
+        odom: Option<Instant>,
+    }
+
+    pub fn findings(sc: &Scenario, wait: Duration) -> Result<Vec<Finding>> {
+        if !sc.is_real() {
+            return Ok(Vec::new());
+        }
+        let cfg = &sc.lab.ros2;
+        let mut session = Session::open(cfg)?;
+        let mut links: Vec<Ros2Link> = sc
+            .robots
+            .iter()
+            .map(|r| session.link(&r.link.namespace, r.link.poses == PoseSpec::Topic))
+            .collect::<Result<_, _>>()?;
+        let mut heard: Vec<Heard> = links
+            .iter()
+            .map(|_| Heard {
+                pose: None,
+                odom: None,
+            })
+            .collect();
+        let start = Instant::now();
+        while start.elapsed() < wait {
+            for (l, h) in links.iter_mut().zip(&mut heard) {
+                let got = l.take();
+                let now = Instant::now();
+                h.pose = got.pose.map(|_| now).or(h.pose);
+                h.odom = got.odometry.map(|_| now).or(h.odom);
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let graph = session.graph();
+        let networks: Vec<String> = cfg.networks.iter().map(|n| n.to_string()).collect();
+        let mut out = vec![Finding::new(
+            "",
+            "ros2",
+            !graph.is_empty(),
+            if graph.is_empty() {
+                format!("no other DDS participant answered on domain {} over {} in {:.0} s: is the robot on this domain (ROS_DOMAIN_ID) and network ([ros2] networks)?", session.domain(), networks.join(", "), wait.as_secs_f64())
+            } else {
+                format!(
+                    "domain {}, {} endpoint(s) discovered over {}",
+                    session.domain(),
+                    graph.len(),
+                    networks.join(", ")
+                )
+            },
+        )];
+        let secs = wait.as_secs_f64();
+        for ((r, l), h) in sc.robots.iter().zip(&links).zip(&heard) {
+            let ns = &r.link.namespace;
+            out.push(cmd_vel(&r.id, &graph, &topic_name(ns, "cmd_vel"), cfg));
+            if r.link.poses == PoseSpec::Topic {
+                let age = h.pose.map(|t| t.elapsed().as_secs_f64());
+                let topic = topic_name(ns, "pose");
+                out.push(arriving(
+                    &r.id,
+                    "pose",
+                    &graph,
+                    &topic,
+                    "geometry_msgs/msg/PoseStamped",
+                    cfg.qos.pose.reliability,
+                    (l.received.0, secs, age),
+                    sc.lab.watchdog.pose_timeout,
+                ));
+            }
+            let age = h.odom.map(|t| t.elapsed().as_secs_f64());
+            let topic = topic_name(ns, "odom");
+            out.push(arriving(
+                &r.id,
+                "odom",
+                &graph,
+                &topic,
+                "nav_msgs/msg/Odometry",
+                cfg.qos.odom.reliability,
+                (l.received.1, secs, age),
+                sc.lab.watchdog.link_timeout,
+            ));
+        }
+        Ok(out)
+    }
+
+    fn on<'g>(graph: &'g [Endpoint], topic: &str, writer: bool) -> Vec<&'g Endpoint> {
+        graph
+            .iter()
+            .filter(|e| e.topic == topic && e.writer == writer)
+            .collect()
+    }
+
+    fn cmd_vel(
+        robot: &str,
+        graph: &[Endpoint],
+        topic: &str,
+        cfg: &robots::ros2_config::Ros2Config,
+    ) -> Finding {
+        let want = cfg.cmd_vel_type().ros_name();
+        let readers = on(graph, topic, false);
+        let (ok, text) = if readers.is_empty() {
+            (false, format!("nothing subscribes to {topic}: is the robot's bringup running, in namespace `{}`?", topic.trim_start_matches('/').trim_end_matches("/cmd_vel")))
+        } else if let Some(other) = readers.iter().find(|e| e.type_name != want) {
+            let fix = if other.type_name.ends_with("TwistStamped") {
+                "[ros2] distro = \"jazzy\" (or cmd_vel = \"twist_stamped\")"
+            } else {
+                "[ros2] cmd_vel = \"twist\""
+            };
+            (false, format!("the robot takes {topic} as {}, this scenario would send {want}: it would drop every command without a word; set {fix}", other.type_name))
+        } else if cfg.qos.cmd_vel.reliability == Reliability::BestEffort
+            && readers.iter().any(|e| e.reliable)
+        {
+            (false, format!("the robot subscribes to {topic} reliably; a best-effort publisher does not match it: set [ros2.qos.cmd_vel] reliability = \"reliable\""))
+        } else {
+            (
+                true,
+                format!("{topic}: {} subscriber(s), {want}", readers.len()),
+            )
+        };
+        Finding::new(robot, "cmd_vel", ok, text)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn arriving(
+        robot: &str,
+        what: &'static str,
+        graph: &[Endpoint],
+        topic: &str,
+        want: &str,
+        ours: Reliability,
+        (count, secs, age): (u64, f64, Option<f64>),
+        fresh: f64,
+    ) -> Finding {
+        let writers = on(graph, topic, true);
+        let (ok, text) = match age {
+            Some(a) if a <= fresh => (true, format!("{topic}: {count} in {secs:.0} s ({:.0} Hz), newest {:.0} ms old", count as f64 / secs, a * 1e3)),
+            Some(a) => (false, format!("{topic}: the newest arrived {:.0} ms ago, older than the watchdog's {:.0} ms: the robot would be stopped", a * 1e3, fresh * 1e3)),
+            None if writers.is_empty() => (false, format!("nothing publishes {topic}")),
+            None => match writers.iter().find(|e| e.type_name != want) {
+                Some(w) => (false, format!("{topic} is published as {}, this scenario reads {want}", w.type_name)),
+                None if ours == Reliability::Reliable && writers.iter().all(|e| !e.reliable) => (false, format!("{topic} is published best-effort and read reliably: they do not match; set [ros2.qos.{what}] reliability = \"best_effort\"")),
+                None => (false, format!("a publisher of {topic} is there, but nothing arrived in {secs:.0} s")),
+            },
+        };
+        Finding::new(robot, what, ok, text)
+    }
+}
