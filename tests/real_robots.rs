@@ -3,7 +3,7 @@
 //! repository's .venv) on the ROS 2 topic and type names, a UDP listener standing in for the
 //! board, and a recorded PhaseSpace stream. The shipped lab scenario drives the emulated robot
 //! over both cities; the watchdog, Ctrl-C and shadow mode are checked at the robot's end.
-//! Needs the `ros2` feature: `cargo test -p sim --features ros2 --test real_robots`.
+//! Needs the `ros2` feature: `cargo test --features sim/ros2 --test real_robots`.
 
 mod common;
 
@@ -500,4 +500,52 @@ fn a_recorded_phasespace_stream_drives_the_poses() {
         moved > 0.3,
         "the poses moved {moved} m over the run, as recorded"
     );
+}
+
+/// `check` against the emulator: a robot that takes TwistStamped while the scenario would send
+/// Twist is named with the setting to change; set right, every link passes, without driving.
+#[test]
+fn check_names_a_cmd_vel_type_mismatch_and_passes_when_the_links_are_right() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = TempDir::new("realcheck");
+    let emu = Emulator::start(dir.path(), 37, london(), &["--stamped"]);
+    let board = BoardListener::start();
+    let check = |extra: &[&str]| {
+        acoustobots(
+            37,
+            &["check", LAB, "--wait", "2", "--set", &board.address_flag()],
+        )
+        .args(extra)
+        .output()
+        .unwrap()
+    };
+    let wrong = check(&[]);
+    let text = String::from_utf8_lossy(&wrong.stdout);
+    assert_eq!(wrong.status.code(), Some(2), "{text}");
+    assert!(
+        text.contains("BAD cmd_vel") && text.contains("geometry_msgs/msg/TwistStamped"),
+        "{text}"
+    );
+    assert!(
+        text.contains("distro = \"jazzy\""),
+        "the fix is named: {text}"
+    );
+    assert!(
+        text.contains("ok  pose") && text.contains("ok  odom") && text.contains("ok  board"),
+        "{text}"
+    );
+    let right = check(&["--set", "ros2.distro=\"jazzy\""]);
+    let text = String::from_utf8_lossy(&right.stdout);
+    assert!(
+        right.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&right.stderr)
+    );
+    assert!(!text.contains("BAD"), "{text}");
+    // Checking drives nothing; the board got only off frames.
+    assert!(emu.commands().0.is_empty(), "check sent commands");
+    assert!(board
+        .frames()
+        .iter()
+        .all(|(_, f)| decode(f).1.iter().all(|&a| a == 0)));
 }

@@ -435,3 +435,75 @@ fn the_learned_policy_is_refused_where_it_cannot_serve_naming_the_key() {
         &["planner", "maddpg"],
     );
 }
+
+#[test]
+fn real_robot_keys_are_checked_naming_their_line() {
+    let second = "[[robots]]\nid = \"tb3_2\"\nstart = \"Leeds\"\nroute = [\"Edinburgh\"]\nbackend = \"ros2\"\n";
+    // A run is all simulated or all real: the second robot's backend is refused.
+    let mixed = format!("{BASE}{second}");
+    let line = mixed
+        .lines()
+        .position(|l| l.starts_with("backend"))
+        .unwrap()
+        + 1;
+    let e = invalid_at(&mixed, line, "robots[1].backend");
+    assert!(e.contains("mixing"), "{e}");
+    let real = BASE.replace("route = [", "backend = \"ros2\"\nroute = [");
+    let with = |extra: &str| {
+        real.replace(
+            "backend = \"ros2\"\n",
+            &format!("backend = \"ros2\"\n{extra}\n"),
+        )
+    };
+    let line_of =
+        |text: &str, key: &str| text.lines().position(|l| l.starts_with(key)).unwrap() + 1;
+    // PhaseSpace poses need the rigid body.
+    let t = with("pose_source = \"phasespace\"");
+    let e = invalid_at(&t, line_of(&t, "pose_source"), "robots[0].pose_source");
+    assert!(e.contains("rigid_id"), "{e}");
+    // A board address is an IP (a port optional), and needs levitation on.
+    let t = with("board_address = \"the-board\"");
+    let e = invalid_at(&t, line_of(&t, "board_address"), "robots[0].board_address");
+    assert!(e.contains("expected an IP address"), "{e}");
+    // With levitation off, nothing goes to the board, and the run says so.
+    let (sc, _) =
+        from_str(&(with("board_address = \"10.0.0.7\"") + "[levitation]\nenabled = false\n"))
+            .unwrap();
+    assert_eq!(sc.robots[0].link.board, None);
+    assert!(
+        sc.notes
+            .iter()
+            .any(|n| n.contains("nothing is sent to its board at 10.0.0.7:54007")),
+        "{:?}",
+        sc.notes
+    );
+    let (sc, _) = from_str(&with("board_address = \"10.0.0.7\"")).unwrap();
+    assert_eq!(
+        sc.robots[0].link.board,
+        Some("10.0.0.7:54007".parse().unwrap()),
+        "port 54007 by default"
+    );
+    assert_eq!(
+        sc.robots[0].link.namespace, "tb3_1",
+        "the id is the namespace by default"
+    );
+    // A namespace ROS cannot take.
+    let t = with("namespace = \"1st robot\"");
+    invalid_at(&t, line_of(&t, "namespace"), "robots[0].namespace");
+    // Shadow mode shadows real robots only; the watchdog's timeouts must be positive.
+    let t = format!("{BASE}[shadow]\nenabled = true\n");
+    let e = invalid_at(&t, line_of(&t, "enabled"), "shadow.enabled");
+    assert!(e.contains("real robots"), "{e}");
+    let t = format!("{real}[watchdog]\npose_timeout = -1.0\n");
+    let e = invalid_at(&t, line_of(&t, "[watchdog]"), "watchdog");
+    assert!(e.contains("pose_timeout"), "{e}");
+    // An unknown ROS distribution names the known ones.
+    let (file, err) = refused(&format!("{real}[ros2]\ndistro = \"rolling\"\n"));
+    says(
+        &err,
+        &file,
+        real.lines().count() + 2,
+        "distro",
+        &["humble", "jazzy"],
+    );
+}

@@ -163,3 +163,59 @@ impl<F: Fleet> Fleet for ShadowFleet<F> {
         Some(self.error[i])
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backend::Pose2;
+    use crate::profile::{ProfileOverrides, RobotProfile};
+    use crate::sim_backend::{SimRobotConfig, SimWorldConfig};
+
+    fn world(v_max: Option<f64>) -> SimWorld {
+        let profile = RobotProfile::burger()
+            .with(&ProfileOverrides {
+                v_max,
+                ..Default::default()
+            })
+            .unwrap();
+        let robot = SimRobotConfig {
+            id: "tb3_1".into(),
+            profile,
+            start: Pose2::new(1.0, 1.0, 0.0),
+            odometry: Default::default(),
+            mocap: Default::default(),
+        };
+        SimWorld::new(SimWorldConfig::default(), &[], vec![robot], 1).unwrap()
+    }
+
+    #[test]
+    fn a_slower_reality_parts_from_the_twin_and_reanchoring_brings_it_back() {
+        // "Reality" is a world whose robot cannot go faster than 0.1 m/s; the twin's can do 0.22.
+        let cfg = ShadowConfig {
+            enabled: true,
+            threshold: 0.05,
+            reanchor_every: 2.0,
+        };
+        let mut f = ShadowFleet::new(world(Some(0.1)), world(None), cfg);
+        let dt = f.step_period();
+        let mut diverged_at = None;
+        for k in 1..=300 {
+            f.send(0, Twist { v: 0.2, w: 0.0 }).unwrap();
+            let ev = f.advance_to(k as f64 * dt).unwrap();
+            if ev.iter().any(|e| matches!(e, FleetEvent::Diverged { .. })) {
+                diverged_at.get_or_insert(k as f64 * dt);
+            }
+        }
+        // Apart at 0.1 m/s once the ramps are done: 5 cm well before the first re-anchor at 2 s.
+        let at = diverged_at.expect("a divergence");
+        assert!(at > 0.5 && at < 2.0, "diverged at {at} s");
+        let s = f.stats()[0];
+        assert_eq!(s.first_divergence, Some(at));
+        // Re-anchored at 2 s, the two part again at 0.1 m/s: a second excursion, counted once,
+        // reaching only 0.1 m by 3 s (the first reached 0.1 m/s × 2 s less the ramps).
+        assert_eq!(s.divergences, 2, "{s:?}");
+        assert!(s.max_error < 0.2 && s.max_error > 0.15, "{s:?}");
+        let now = f.shadow_error(0).unwrap();
+        assert!((now - 0.1).abs() < 0.01, "{now}");
+    }
+}

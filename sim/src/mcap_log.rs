@@ -305,7 +305,7 @@ impl RunObserver for McapLog {
     fn on_event(&mut self, e: &Event) {
         let record = crate::telemetry_logger::EventRecord::from(e);
         let level = match record.kind.as_str() {
-            "drop" | "link_down" => 40,
+            "drop" | "link_down" | "watchdog_stop" | "halt" => 40,
             "contact" | "safety" | "divergence" => 30,
             _ => 20,
         };

@@ -31,6 +31,7 @@
 //! | `boards/<id>/phases`, `boards/<id>/amplitude` | Image (RGB, L8) | the board's phases (cyclic hue, 0…2π) and amplitudes (0…1), one pixel per transducer (8×8), x right, +y up |
 //! | `series/height/<id>/cmd`, `…/target`, `…/actual` | Scalars | the controller's command, what φ at the true pose asks for, the bead's height above the board (m; actual ends at a drop) |
 //! | `series/trap_margin/<id>`, `series/pressure/<id>`, `series/level/<id>` | Scalars | 1 − demand/hold, peak probe pressure (Pa), level 1–n |
+//! | `series/shadow_error/<id>` | Scalars | shadow runs: distance between the twin and reality (m) |
 
 use crate::events::{Event, EventKind};
 use crate::levitation::LevitationSpec;
@@ -59,6 +60,8 @@ pub const DEFAULT_PORT: u16 = 9876;
 pub const TRAP_MARGIN: &str = "trap_margin";
 pub const PRESSURE: &str = "pressure";
 pub const LEVEL: &str = "level";
+/// Shadow runs: how far the twin is from reality (m).
+pub const SHADOW_ERROR: &str = "shadow_error";
 
 /// Where a recording goes: any of a running viewer, a spawned one and a file.
 #[derive(Debug, Clone, Default)]
@@ -717,7 +720,7 @@ impl RerunLogger {
             self.tracks[k].next_trail += 1.0 / self.rates.trail_hz;
         }
         if row.t + eps >= self.tracks[k].next_series {
-            let id = &self.tracks[k].id;
+            let id = self.tracks[k].id.clone();
             self.rec.log(
                 format!("series/speed/{id}"),
                 &rerun::Scalars::new([row.cmd_v, row.v]),
@@ -728,8 +731,10 @@ impl RerunLogger {
             )?;
             self.rec
                 .log(format!("series/phi/{id}"), &rerun::Scalars::single(row.phi))?;
+            if let Some(e) = row.shadow_error {
+                self.log_series(row.t, SHADOW_ERROR, &id, e)?;
+            }
             if let (Some(cmd), Some(target)) = (row.cmd_h, row.target_h) {
-                let id = id.clone();
                 self.log_heights(row.t, &id, cmd, target, row.bead_h)?;
                 if let Some(m) = row.margin {
                     self.log_series(row.t, TRAP_MARGIN, &id, m)?;
@@ -755,7 +760,11 @@ impl RerunLogger {
             EventKind::Contact { .. } | EventKind::Safety { .. } | EventKind::Recovery { .. } => {
                 rerun::TextLogLevel::WARN
             }
-            EventKind::Drop { .. } | EventKind::LinkDown { .. } => rerun::TextLogLevel::ERROR,
+            EventKind::Drop { .. }
+            | EventKind::LinkDown { .. }
+            | EventKind::WatchdogStop { .. }
+            | EventKind::Divergence { .. }
+            | EventKind::Halt { .. } => rerun::TextLogLevel::ERROR,
             _ => rerun::TextLogLevel::INFO,
         };
         let who = if e.robot.is_empty() {

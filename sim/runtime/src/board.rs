@@ -49,6 +49,8 @@ pub struct BoardReport {
     pub fidelity: Fidelity,
     pub bead_dt: f64,
     pub max_trap_offset: f64,
+    /// False for a real board (no simulated bead).
+    pub bead_simulated: bool,
 }
 
 /// Everything the run loop may do to one robot's board.
@@ -254,6 +256,7 @@ impl Board for LinkedBoard {
             fidelity: Fidelity::default(),
             bead_dt: 0.0,
             max_trap_offset: 0.0,
+            bead_simulated: false,
         }
     }
     fn node(&self) -> &BoardNode {

@@ -329,6 +329,7 @@ impl Board for SimBoard {
             },
             bead_dt: self.bead.config.dt,
             max_trap_offset: s.max_trap_offset,
+            bead_simulated: true,
         }
     }
 

@@ -480,6 +480,14 @@ pub struct LevitationSummary {
     /// Largest distance of the bead from its trap's equilibrium (the board's axis laterally,
     /// the current focus's equilibrium vertically), m, at every bead step while it was held.
     pub max_trap_offset: f64,
+    /// Whether the bead was simulated (false on a real board: its bead is not observed, and
+    /// `survived` and `fidelity` say nothing).
+    #[serde(default = "yes")]
+    pub bead_simulated: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 /// Coverage task: whether each robot given no targets can reach none of them at all (as the
@@ -1045,6 +1053,7 @@ impl<'m> Twin<'m> {
                 interventions: safety.interventions,
                 bead_dt: rep.bead_dt,
                 max_trap_offset: rep.max_trap_offset,
+                bead_simulated: rep.bead_simulated,
             });
         RobotSummary {
             id: r.id.clone(),

@@ -80,6 +80,7 @@ pub(crate) fn resolve_link(
     i: usize,
     id: &str,
     levitation: bool,
+    notes: &mut Vec<String>,
 ) -> Result<RobotLinkSpec, ScenarioError> {
     let at = |key: &str, msg: String| cx.at(&format!("robots.{i}.{key}"), msg);
     let backend = r.backend.as_ref().map_or(Backend::Sim, |b| *b.get_ref());
@@ -116,18 +117,18 @@ pub(crate) fn resolve_link(
         (PoseSourceKind::Odometry, _) => PoseSpec::Odometry,
     };
     let board = match &r.board_address {
-        Some(a) if !levitation => {
-            return Err(at(
-                "board_address",
-                format!(
-                    "`{}`: a board address needs levitation on ([levitation] enabled = true)",
-                    a.get_ref()
-                ),
-            ))
-        }
         Some(a) => Some(parse_board_address(a.get_ref()).map_err(|m| at("board_address", m))?),
         None => None,
     };
+    // With levitation off nothing goes to the board, not even an off frame.
+    let board = board.filter(|a| {
+        if !levitation {
+            notes.push(format!(
+                "robot `{id}`: levitation is off: nothing is sent to its board at {a}"
+            ));
+        }
+        levitation
+    });
     Ok(RobotLinkSpec {
         backend,
         namespace,

@@ -306,7 +306,7 @@ fn resolve_robot(
         Some(pose) => pose.get_ref().get(2).copied().unwrap_or(0.0),
         None => r.heading_deg,
     };
-    let link = crate::lab::resolve_link(cx, r, i, &id, sf.levitation.get_ref().enabled)?;
+    let link = crate::lab::resolve_link(cx, r, i, &id, sf.levitation.get_ref().enabled, notes)?;
     Ok(RobotSpec {
         id,
         profile,

@@ -218,7 +218,11 @@ fn shown_link(l: &RobotLinkSpec) -> Option<ShownLink> {
         PoseSpec::PhaseSpace {
             rigid_id,
             heading_offset,
-        } => (PoseSourceKind::Phasespace, Some(rigid_id), heading_offset.to_degrees()),
+        } => (
+            PoseSourceKind::Phasespace,
+            Some(rigid_id),
+            heading_offset.to_degrees(),
+        ),
     };
     Some(ShownLink {
         backend: l.backend,

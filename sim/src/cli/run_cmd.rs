@@ -479,13 +479,44 @@ pub fn print_summary(s: &RunSummary) {
             num(c.planned_length, 2)
         );
     }
+    match &s.lab {
+        Some(lab) => print_lab(s, lab),
+        None => println!(
+            "  simulated {} s in {} s wall: {}× real time ({} steps)",
+            num(s.sim_time, 1),
+            num(s.wall_time, 3),
+            num(s.real_time_factor, 0),
+            s.steps
+        ),
+    }
+}
+
+fn print_lab(s: &RunSummary, lab: &crate::twin::LabSummary) {
     println!(
-        "  simulated {} s in {} s wall: {}× real time ({} steps)",
+        "  ran {} s on real robots (ROS 2 domain {}, {} steps; {} began late, worst by {} ms); watchdog stops: {}",
         num(s.sim_time, 1),
-        num(s.wall_time, 3),
-        num(s.real_time_factor, 0),
-        s.steps
+        lab.domain,
+        s.steps,
+        lab.late_steps,
+        num(lab.worst_lateness * 1e3, 0),
+        lab.watchdog_stops
     );
+    for sh in &lab.shadow {
+        let first = sh
+            .stats
+            .first_divergence
+            .map_or(String::new(), |t| format!(", first at {} s", num(t, 2)));
+        println!(
+            "  shadow {}: twin and reality apart by {} mm at most, {} mm on average; {} divergence(s){first}",
+            sh.robot,
+            num(sh.stats.max_error * 1e3, 0),
+            num(sh.stats.mean_error * 1e3, 0),
+            sh.stats.divergences
+        );
+    }
+    if let Some(why) = &lab.halted {
+        println!("  halted: {why}");
+    }
 }
 
 fn print_robot(r: &crate::twin::RobotSummary) {
@@ -518,6 +549,14 @@ fn print_robot(r: &crate::twin::RobotSummary) {
 }
 
 fn print_levitation(l: &crate::twin::LevitationSummary) {
+    if !l.bead_simulated {
+        println!(
+            "    board {}: frames out over its link (the bead on a real board is not observed)",
+            l.board
+        );
+        print_pressure(l);
+        return;
+    }
     let bead = format!(
         "{} on {}, step {} ms",
         l.bead,
@@ -554,6 +593,10 @@ fn print_levitation(l: &crate::twin::LevitationSummary) {
         levels.join(", ")
     };
     println!("    time at level: {levels}");
+    print_pressure(l);
+}
+
+fn print_pressure(l: &crate::twin::LevitationSummary) {
     println!(
         "    peak probe pressure {} Pa over every frame (limit {} Pa), min trap margin {}, safety interventions {}",
         num(l.peak_pressure, 0),
