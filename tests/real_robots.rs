@@ -153,6 +153,13 @@ fn acoustobots(domain: u16, args: &[&str]) -> Command {
     c
 }
 
+/// `acoustobots run` of the lab scenario with a JSON summary and its files in `out`.
+fn run_json(domain: u16, out: &Path) -> Command {
+    let mut c = acoustobots(domain, &["run", LAB, "--json", "-q", "--out"]);
+    c.arg(out);
+    c
+}
+
 fn summary(out: &Output) -> serde_json::Value {
     assert!(
         out.status.success(),
@@ -179,27 +186,17 @@ fn route_against_emulator(domain: u16, stamped: bool) {
         "ros2.distro=\"humble\""
     };
     let began = Instant::now();
-    let o = acoustobots(
-        domain,
-        &[
-            "run",
-            LAB,
-            "--json",
-            "-q",
-            "--out",
-            out_dir.to_str().unwrap(),
-        ],
-    )
-    .args([
-        "--set",
-        &board.address_flag(),
-        "--set",
-        distro,
-        "--set",
-        "shadow.enabled=true",
-    ])
-    .output()
-    .unwrap();
+    let o = run_json(domain, &out_dir)
+        .args([
+            "--set",
+            &board.address_flag(),
+            "--set",
+            distro,
+            "--set",
+            "shadow.enabled=true",
+        ])
+        .output()
+        .unwrap();
     let took = began.elapsed().as_secs_f64();
     let s = summary(&o);
     let robot = &s["robots"][0];
@@ -311,6 +308,10 @@ fn the_watchdog_stops_the_robot_within_a_control_period_of_stale_poses() {
         .expect("a zero command after the poses stopped")
         .0;
     let late = first_zero - stopped;
+    eprintln!(
+        "watchdog: zero velocity at the robot {:.0} ms after its last pose",
+        late * 1e3
+    );
     assert!(
         late <= 0.2 + 0.01 + 0.04,
         "zero velocity {late:.3} s after the last pose"
@@ -353,6 +354,10 @@ fn ctrl_c_stops_the_robot_and_switches_the_board_off() {
         .unwrap();
     assert!(kill.success());
     let status = child.wait().unwrap();
+    eprintln!(
+        "Ctrl-C: the process exited {:.0} ms after SIGINT",
+        (wall() - sent) * 1e3
+    );
     assert_eq!(status.code(), Some(130), "exit status after Ctrl-C");
     std::thread::sleep(Duration::from_millis(300));
     let (cmds, _) = emu.commands();
@@ -385,25 +390,15 @@ fn shadow_mode_reports_where_a_biased_robot_parts_from_the_twin() {
     let dir = TempDir::new("realshadow");
     let _emu = Emulator::start(dir.path(), 36, london(), &["--bias", "1.3"]);
     let out_dir = dir.path().join("out");
-    let o = acoustobots(
-        36,
-        &[
-            "run",
-            LAB,
-            "--json",
-            "-q",
-            "--out",
-            out_dir.to_str().unwrap(),
-        ],
-    )
-    .args([
-        "--set",
-        "shadow.enabled=true",
-        "--set",
-        "levitation.enabled=false",
-    ])
-    .output()
-    .unwrap();
+    let o = run_json(36, &out_dir)
+        .args([
+            "--set",
+            "shadow.enabled=true",
+            "--set",
+            "levitation.enabled=false",
+        ])
+        .output()
+        .unwrap();
     let s = summary(&o);
     let shadow = &s["lab"]["shadow"][0];
     assert!(shadow["divergences"].as_u64().unwrap() >= 1, "{shadow}");
@@ -445,28 +440,18 @@ fn a_recorded_phasespace_stream_drives_the_poses() {
     let file = dir.path().join("phasespace.jsonl");
     std::fs::write(&file, rec).unwrap();
     let out_dir = dir.path().join("out");
-    let o = acoustobots(
-        33,
-        &[
-            "run",
-            LAB,
-            "--json",
-            "-q",
-            "--out",
-            out_dir.to_str().unwrap(),
-        ],
-    )
-    .args([
-        "--set",
-        "robots.0.pose_source=\"phasespace\"",
-        "--set",
-        "robots.0.rigid_id=7",
-    ])
-    .args(["--set", &format!("robots.0.heading_offset_deg={offset}")])
-    .args(["--set", &format!("phasespace.file=\"{}\"", file.display())])
-    .args(["--set", "duration=4", "--set", "levitation.enabled=false"])
-    .output()
-    .unwrap();
+    let o = run_json(33, &out_dir)
+        .args([
+            "--set",
+            "robots.0.pose_source=\"phasespace\"",
+            "--set",
+            "robots.0.rigid_id=7",
+        ])
+        .args(["--set", &format!("robots.0.heading_offset_deg={offset}")])
+        .args(["--set", &format!("phasespace.file=\"{}\"", file.display())])
+        .args(["--set", "duration=4", "--set", "levitation.enabled=false"])
+        .output()
+        .unwrap();
     summary(&o);
     let rows = std::fs::read_to_string(out_dir.join("telemetry.csv")).unwrap();
     let mut lines = rows.lines();

@@ -11,6 +11,21 @@ pub struct Twist {
     pub w: f64,
 }
 
+impl Twist {
+    /// The command, if both components are finite (a command is refused whole otherwise).
+    pub fn checked(self, robot: &str) -> Result<Twist, BackendError> {
+        if self.v.is_finite() && self.w.is_finite() {
+            Ok(self)
+        } else {
+            Err(BackendError::NonFiniteCommand {
+                robot: robot.to_string(),
+                v: self.v,
+                w: self.w,
+            })
+        }
+    }
+}
+
 /// Planar pose in the floor frame: x east, y north (m), heading theta from +x, CCW (rad).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Pose2 {

@@ -275,8 +275,9 @@ impl Fleet for LabFleet {
             estimate: estimate(self.t, r.tracked, &r.odometry),
             tracked: r.tracked,
             odometry: r.odometry,
+            // The watchdog's hold is not a bumper stop: the policies need not recover from it.
             health: Health {
-                blocked: r.stopped.is_some(),
+                blocked: false,
                 pose_age: r.tracked.map_or(f64::INFINITY, |s| self.t - s.t),
                 contacts: 0,
             },
@@ -289,14 +290,7 @@ impl Fleet for LabFleet {
     }
     fn send(&mut self, i: usize, cmd: Twist) -> Result<(), BackendError> {
         let r = &mut self.robots[i];
-        if !(cmd.v.is_finite() && cmd.w.is_finite()) {
-            return Err(BackendError::NonFiniteCommand {
-                robot: r.cfg.id.clone(),
-                v: cmd.v,
-                w: cmd.w,
-            });
-        }
-        r.base.set_command(cmd);
+        r.base.set_command(cmd.checked(&r.cfg.id)?);
         Ok(())
     }
     /// Publishes each robot's limited velocity for the step (zero where the watchdog holds
@@ -432,7 +426,6 @@ mod tests {
             "tripped {age} s after the last pose"
         );
         assert_eq!(*link.0.lock().unwrap().0.last().unwrap(), Twist::default());
-        assert!(f.view(0).health.blocked);
         // Poses come back: the robot is released, with its ramp starting from rest.
         deliver(&link, true);
         k += 1;

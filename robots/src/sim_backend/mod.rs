@@ -554,14 +554,7 @@ impl RobotBackend for SimRobotHandle<'_> {
     }
     fn send_cmd(&mut self, cmd: Twist) -> Result<(), BackendError> {
         let r = &mut self.world.robots[self.index];
-        if !(cmd.v.is_finite() && cmd.w.is_finite()) {
-            return Err(BackendError::NonFiniteCommand {
-                robot: r.cfg.id.clone(),
-                v: cmd.v,
-                w: cmd.w,
-            });
-        }
-        r.base.set_command(cmd);
+        r.base.set_command(cmd.checked(&r.cfg.id)?);
         Ok(())
     }
     fn tracked_pose(&self) -> Option<PoseSample> {

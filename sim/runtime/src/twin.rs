@@ -744,25 +744,17 @@ impl<'m> Twin<'m> {
         let Some(ls) = self.levitation.as_ref() else {
             return Ok(sc.robots.iter().map(|_| None).collect());
         };
-        let field = self.field();
         (0..sc.robots.len())
             .map(|i| {
                 if sc.robots[i].link.board.is_none() {
                     return Ok(None);
                 }
-                let level = ls.table.level_of(field.at(sc.robots[i].start.xy()));
-                let err = |why: String| TwinError::Levitation {
-                    file: sc.file.clone(),
-                    robot: sc.robots[i].id.clone(),
-                    why,
-                };
-                let cap = PressureCap::new(&sc.supervisor, &ls.spec.board, &ls.spec.model)
-                    .map_err(err)?;
+                let (level, cap) = self.board_start(ls, i)?;
                 let mount = ls.spec.mount_height;
                 let start = (level, ls.table.levels[level].commanded);
                 LinkedBoard::new(ls.controller.clone(), self.board_link(i), cap, start, mount)
                     .map(Some)
-                    .map_err(err)
+                    .map_err(|why| self.board_error(i, why))
             })
             .collect()
     }
@@ -874,17 +866,9 @@ impl<'m> Twin<'m> {
         let Some(ls) = self.levitation.as_ref() else {
             return Ok(sc.robots.iter().map(|_| None).collect());
         };
-        let field = self.field();
         (0..sc.robots.len())
             .map(|i| {
-                let level = ls.table.level_of(field.at(sc.robots[i].start.xy()));
-                let err = |why: String| TwinError::Levitation {
-                    file: sc.file.clone(),
-                    robot: sc.robots[i].id.clone(),
-                    why,
-                };
-                let cap = PressureCap::new(&sc.supervisor, &ls.spec.board, &ls.spec.model)
-                    .map_err(err)?;
+                let (level, cap) = self.board_start(ls, i)?;
                 SimBoard::new(
                     &ls.spec,
                     &ls.table,
@@ -897,9 +881,30 @@ impl<'m> Twin<'m> {
                     Some(cap),
                 )
                 .map(Some)
-                .map_err(err)
+                .map_err(|why| self.board_error(i, why))
             })
             .collect()
+    }
+
+    /// Robot `i`'s board at the start: the level φ gives its start, and its pressure cap.
+    fn board_start(
+        &self,
+        ls: &LevitationSetup,
+        i: usize,
+    ) -> Result<(usize, PressureCap), TwinError> {
+        let sc = &self.scenario;
+        let level = ls.table.level_of(self.field().at(sc.robots[i].start.xy()));
+        let cap = PressureCap::new(&sc.supervisor, &ls.spec.board, &ls.spec.model)
+            .map_err(|why| self.board_error(i, why))?;
+        Ok((level, cap))
+    }
+
+    fn board_error(&self, i: usize, why: String) -> TwinError {
+        TwinError::Levitation {
+            file: self.scenario.file.clone(),
+            robot: self.scenario.robots[i].id.clone(),
+            why,
+        }
     }
 
     /// Each robot's policy: the waypoint follower along its plan, recovering from bumper

@@ -237,32 +237,31 @@ mod ros {
         for ((r, l), h) in sc.robots.iter().zip(&links).zip(&heard) {
             let ns = &r.link.namespace;
             out.push(cmd_vel(&r.id, &graph, &topic_name(ns, "cmd_vel"), cfg));
+            let wd = &sc.lab.watchdog;
+            let mut streams = vec![Stream {
+                what: "odom",
+                topic: topic_name(ns, "odom"),
+                want: "nav_msgs/msg/Odometry",
+                ours: cfg.qos.odom.reliability,
+                count: l.received.1,
+                age: h.odom.map(|t| t.elapsed().as_secs_f64()),
+                fresh: wd.link_timeout,
+            }];
             if r.link.poses == PoseSpec::Topic {
-                let age = h.pose.map(|t| t.elapsed().as_secs_f64());
-                let topic = topic_name(ns, "pose");
-                out.push(arriving(
-                    &r.id,
-                    "pose",
-                    &graph,
-                    &topic,
-                    "geometry_msgs/msg/PoseStamped",
-                    cfg.qos.pose.reliability,
-                    (l.received.0, secs, age),
-                    sc.lab.watchdog.pose_timeout,
-                ));
+                streams.insert(
+                    0,
+                    Stream {
+                        what: "pose",
+                        topic: topic_name(ns, "pose"),
+                        want: "geometry_msgs/msg/PoseStamped",
+                        ours: cfg.qos.pose.reliability,
+                        count: l.received.0,
+                        age: h.pose.map(|t| t.elapsed().as_secs_f64()),
+                        fresh: wd.pose_timeout,
+                    },
+                );
             }
-            let age = h.odom.map(|t| t.elapsed().as_secs_f64());
-            let topic = topic_name(ns, "odom");
-            out.push(arriving(
-                &r.id,
-                "odom",
-                &graph,
-                &topic,
-                "nav_msgs/msg/Odometry",
-                cfg.qos.odom.reliability,
-                (l.received.1, secs, age),
-                sc.lab.watchdog.link_timeout,
-            ));
+            out.extend(streams.iter().map(|st| arriving(&r.id, &graph, st, secs)));
         }
         Ok(out)
     }
@@ -304,25 +303,29 @@ mod ros {
         Finding::new(robot, "cmd_vel", ok, text)
     }
 
-    #[allow(clippy::too_many_arguments)]
-    fn arriving(
-        robot: &str,
+    /// A topic a robot should be publishing, and what was heard of it.
+    struct Stream {
         what: &'static str,
-        graph: &[Endpoint],
-        topic: &str,
-        want: &str,
+        topic: String,
+        want: &'static str,
         ours: Reliability,
-        (count, secs, age): (u64, f64, Option<f64>),
+        count: u64,
+        /// How old the newest message is (s), if one came.
+        age: Option<f64>,
+        /// The watchdog's limit on that age (s).
         fresh: f64,
-    ) -> Finding {
+    }
+
+    fn arriving(robot: &str, graph: &[Endpoint], st: &Stream, secs: f64) -> Finding {
+        let (topic, want, what) = (&st.topic, st.want, st.what);
         let writers = on(graph, topic, true);
-        let (ok, text) = match age {
-            Some(a) if a <= fresh => (true, format!("{topic}: {count} in {secs:.0} s ({:.0} Hz), newest {:.0} ms old", count as f64 / secs, a * 1e3)),
-            Some(a) => (false, format!("{topic}: the newest arrived {:.0} ms ago, older than the watchdog's {:.0} ms: the robot would be stopped", a * 1e3, fresh * 1e3)),
+        let (ok, text) = match st.age {
+            Some(a) if a <= st.fresh => (true, format!("{topic}: {} in {secs:.0} s ({:.0} Hz), newest {:.0} ms old", st.count, st.count as f64 / secs, a * 1e3)),
+            Some(a) => (false, format!("{topic}: the newest arrived {:.0} ms ago, older than the watchdog's {:.0} ms: the robot would be stopped", a * 1e3, st.fresh * 1e3)),
             None if writers.is_empty() => (false, format!("nothing publishes {topic}")),
             None => match writers.iter().find(|e| e.type_name != want) {
                 Some(w) => (false, format!("{topic} is published as {}, this scenario reads {want}", w.type_name)),
-                None if ours == Reliability::Reliable && writers.iter().all(|e| !e.reliable) => (false, format!("{topic} is published best-effort and read reliably: they do not match; set [ros2.qos.{what}] reliability = \"best_effort\"")),
+                None if st.ours == Reliability::Reliable && writers.iter().all(|e| !e.reliable) => (false, format!("{topic} is published best-effort and read reliably: they do not match; set [ros2.qos.{what}] reliability = \"best_effort\"")),
                 None => (false, format!("a publisher of {topic} is there, but nothing arrived in {secs:.0} s")),
             },
         };
