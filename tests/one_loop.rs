@@ -200,3 +200,45 @@ fn the_loop_runs_a_route_on_a_fleet_without_ground_truth_and_a_board_on_a_record
         .collect::<std::collections::HashSet<_>>();
     assert!(distinct.len() > 10, "{} distinct frames", distinct.len());
 }
+
+/// Ctrl-C reaches the loop as a flag: the run ends after the step under way with a halt event,
+/// what ran so far kept, the fleet stopped.
+#[test]
+fn an_interrupt_ends_the_run_after_its_step_with_a_halt_event() {
+    let (sc, map) = Scenario::from_str(ROUTE, "fake.toml", Path::new(".")).expect("loads");
+    let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));
+    let twin = Twin::new(sc, &map).expect("plans").with_interrupt(flag);
+    let out = twin
+        .run(1, RunOptions { telemetry: true }, |_, _| {})
+        .expect("runs");
+    assert_eq!(out.summary.steps, 1, "one step, then the interrupt is seen");
+    assert!(!out.summary.success);
+    let halts: Vec<_> = out
+        .events
+        .iter()
+        .filter(|e| matches!(e.kind, EventKind::Halt { .. }))
+        .collect();
+    assert_eq!(halts.len(), 1, "{:?}", out.events);
+    assert!(halts[0].kind.to_string().contains("Ctrl-C"));
+    assert_eq!(out.telemetry.len(), 1, "the step that ran is kept");
+}
+
+/// A scenario of real robots on a twin that was given no way to reach them (a build without
+/// ROS 2) is refused with the command that builds one that can.
+#[test]
+fn real_robots_without_a_connector_say_how_to_build_one() {
+    let real = ROUTE.replace("[[robots]]\n", "[[robots]]\nbackend = \"ros2\"\n");
+    assert_ne!(real, ROUTE);
+    let (sc, map) = Scenario::from_str(&real, "lab.toml", Path::new(".")).expect("loads");
+    assert!(sc.is_real());
+    let twin = Twin::new(sc, &map).expect("plans");
+    let err = twin
+        .run(1, RunOptions::default(), |_, _| {})
+        .err()
+        .expect("refused");
+    let msg = err.to_string();
+    assert!(
+        msg.starts_with("lab.toml:") && msg.contains("--features ros2"),
+        "{msg}"
+    );
+}

@@ -10,10 +10,11 @@ use std::sync::{Arc, OnceLock};
 #[error("interrupted (Ctrl-C): every robot stopped and every board switched off; what ran so far was written")]
 pub struct Interrupted;
 
+static FLAG: OnceLock<Arc<AtomicBool>> = OnceLock::new();
+
 /// The process's Ctrl-C flag: the first Ctrl-C asks every run to end cleanly after its step,
 /// a second one exits at once.
 pub fn interrupt_flag() -> Arc<AtomicBool> {
-    static FLAG: OnceLock<Arc<AtomicBool>> = OnceLock::new();
     FLAG.get_or_init(|| {
         let flag = Arc::new(AtomicBool::new(false));
         let f = flag.clone();
@@ -33,18 +34,24 @@ pub fn interrupt_flag() -> Arc<AtomicBool> {
     .clone()
 }
 
-/// Whether Ctrl-C was pressed.
-pub fn interrupted() -> bool {
-    interrupt_flag().load(Ordering::SeqCst)
-}
-
-/// The twin as the command line runs it: Ctrl-C ends runs cleanly, and real robots are reached
-/// over ROS 2 where this build has it.
-pub fn prepare(twin: Twin<'_>) -> Twin<'_> {
-    let twin = twin.with_interrupt(interrupt_flag());
+/// The twin as the command line runs it: real robots are reached over ROS 2 where this build
+/// has it, and a single run (`interruptible`) ends cleanly on Ctrl-C. Trials keep the default
+/// Ctrl-C, which ends the process: their finished trials are on disk already, and an
+/// interrupted one must not count as a failure.
+pub fn prepare(twin: Twin<'_>, interruptible: bool) -> Twin<'_> {
+    let twin = if interruptible {
+        twin.with_interrupt(interrupt_flag())
+    } else {
+        twin
+    };
     #[cfg(feature = "ros2")]
     let twin = twin.with_lab(Arc::new(ros2::Ros2Connector));
     twin
+}
+
+/// Whether Ctrl-C was pressed (false where the handler was never installed).
+pub fn interrupted() -> bool {
+    FLAG.get().is_some_and(|f| f.load(Ordering::SeqCst))
 }
 
 #[cfg(feature = "ros2")]

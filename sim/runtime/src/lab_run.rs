@@ -91,8 +91,17 @@ impl<'m> Twin<'m> {
             .collect();
         let min_cond = sc.lab.phasespace.min_cond;
         let interrupt = self.interrupt_flag();
-        let mut fleet = LabFleet::new(robots, sc.world.dt, sc.lab.watchdog, min_cond, interrupt);
+        let mut fleet = LabFleet::new(
+            robots,
+            sc.world.dt,
+            sc.lab.watchdog,
+            min_cond,
+            interrupt.clone(),
+        );
         fleet.wait_ready(READY_TIMEOUT).map_err(|missing| {
+            if interrupt.load(std::sync::atomic::Ordering::Relaxed) {
+                return self.lab_error("interrupted (Ctrl-C) while waiting for the robots: nothing was driven");
+            }
             self.lab_error(format!(
                 "the robots did not answer within {} s ({}); `acoustobots check {}` says what is wrong with each link",
                 READY_TIMEOUT.as_secs(),

@@ -687,7 +687,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
             args.file.display()
         );
     }
-    let twin = crate::lab_links::prepare(Twin::new(scenario, &map)?);
+    let twin = crate::lab_links::prepare(Twin::new(scenario, &map)?, args.trials == 1);
     if let Some(dir) = &args.out {
         prepare_out(dir, "--out")?;
     }
