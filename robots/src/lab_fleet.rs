@@ -198,12 +198,13 @@ impl LabFleet {
                     r.fault = Some(format!("odometry not finite: {odom:?} {twist:?}"));
                 }
             }
+            // A pose topic carries no confidence: only a tracker feed's is judged.
             let pose = match &mut r.cfg.poses {
                 PoseSource::Link => got.pose.map(|p| (p, 1.0)),
-                PoseSource::Feed(feed) => feed.take(),
+                PoseSource::Feed(feed) => feed.take().filter(|(_, c)| *c > min_cond),
                 PoseSource::Odometry => None,
             };
-            if let Some((pose, cond)) = pose.filter(|(p, c)| finite(p) && *c > min_cond) {
+            if let Some((pose, cond)) = pose.filter(|(p, _)| finite(p)) {
                 r.tracked = Some(PoseSample { t: now, pose, cond });
             }
         }
