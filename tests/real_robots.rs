@@ -390,7 +390,9 @@ fn shadow_mode_reports_where_a_biased_robot_parts_from_the_twin() {
     let dir = TempDir::new("realshadow");
     let _emu = Emulator::start(dir.path(), 36, london(), &["--bias", "1.3"]);
     let out_dir = dir.path().join("out");
+    let rrd = out_dir.join("run.rrd");
     let o = run_json(36, &out_dir)
+        .args(["--rrd", rrd.to_str().unwrap()])
         .args([
             "--set",
             "shadow.enabled=true",
@@ -405,7 +407,30 @@ fn shadow_mode_reports_where_a_biased_robot_parts_from_the_twin() {
     assert!(shadow["max_error"].as_f64().unwrap() > 0.05, "{shadow}");
     let events = std::fs::read_to_string(out_dir.join("events.csv")).unwrap();
     assert!(events.contains("divergence"), "{events}");
+    // Rerun has the error as a series, read back by the official reader.
+    let read = Command::new(reader_venv().join("bin/python"))
+        .args(["-c", SHADOW_SERIES])
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&read.stdout);
+    assert!(
+        read.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&read.stderr)
+    );
+    let rows: usize = text.trim().parse().unwrap();
+    assert!(rows > 10, "{rows} shadow_error samples in the recording");
 }
+
+/// Counts the rows of series/shadow_error/tb3_1 in a recording.
+const SHADOW_SERIES: &str = r#"
+import sys
+import rerun.experimental as rrx
+n = sum(c.num_rows for c in rrx.RrdReader(sys.argv[1]).stream().to_chunks()
+        if c.entity_path == "/series/shadow_error/tb3_1" and not c.is_static)
+print(n)
+"#;
 
 /// A recorded PhaseSpace stream (millimetres, Y up, a −70° heading offset) drives the run's
 /// poses; the emulator sends odometry only. Low-confidence samples, placed far away, must never
