@@ -32,11 +32,14 @@ impl UdpLink {
     /// frame ([`crate::frame::off_frame`]). Binds an ephemeral port on the matching side
     /// (loopback for a loopback board).
     pub fn new(addr: SocketAddr, max_rate_hz: f64, off: Vec<u8>) -> Result<Self, LinkError> {
-        if !(max_rate_hz.is_finite() && max_rate_hz > 0.0) {
-            return Err(LinkError::Down(format!(
-                "board rate must be positive, got {max_rate_hz}"
-            )));
-        }
+        let period = Duration::try_from_secs_f64(1.0 / max_rate_hz)
+            .ok()
+            .filter(|_| max_rate_hz.is_finite() && max_rate_hz > 0.0)
+            .ok_or_else(|| {
+                LinkError::Down(format!(
+                    "board rate must be positive and finite, got {max_rate_hz} Hz"
+                ))
+            })?;
         let local: SocketAddr = if addr.ip().is_loopback() {
             ([127, 0, 0, 1], 0).into()
         } else if addr.is_ipv4() {
@@ -50,7 +53,7 @@ impl UdpLink {
         Ok(Self {
             socket,
             addr,
-            period: Duration::from_secs_f64(1.0 / max_rate_hz),
+            period,
             last: None,
             off,
             switched_off: false,
@@ -180,6 +183,14 @@ mod tests {
             Some(&off),
             "dropping the link switched the board off"
         );
+    }
+
+    #[test]
+    fn a_rate_that_makes_no_period_is_refused() {
+        let addr: SocketAddr = "127.0.0.1:9".parse().unwrap();
+        for rate in [0.0, -1.0, f64::NAN, 1e-300] {
+            assert!(UdpLink::new(addr, rate, vec![128]).is_err(), "{rate}");
+        }
     }
 
     #[test]

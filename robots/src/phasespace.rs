@@ -242,8 +242,12 @@ fn play(records: &[Record], rate_hz: f64, latest: &Mutex<Latest>, stop: &AtomicB
     for (k, rec) in records.iter().enumerate() {
         let at = rec.t.unwrap_or(k as f64 / rate_hz);
         let wait = at - start.elapsed().as_secs_f64();
-        if wait > 0.0 && wait.is_finite() {
-            std::thread::sleep(Duration::from_secs_f64(wait));
+        if wait > 0.0 {
+            // A time past any sleep (a `t` of 1e300) ends the playback.
+            let Ok(d) = Duration::try_from_secs_f64(wait) else {
+                return;
+            };
+            std::thread::sleep(d);
         }
         if stop.load(Ordering::Relaxed) {
             return;

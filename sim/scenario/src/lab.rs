@@ -203,13 +203,12 @@ pub(crate) fn check_team(
     }
     let ps = &sf.phasespace;
     if !(ps.min_cond.is_finite()
-        && ps.rate_hz.is_finite()
-        && ps.rate_hz > 0.0
+        && (1.0..=10_000.0).contains(&ps.rate_hz)
         && ps.origin.iter().all(|x| x.is_finite()))
     {
         return Err(cx.at(
             "phasespace",
-            "min_cond, rate_hz (> 0) and origin must be finite numbers".to_string(),
+            "rate_hz must be from 1 to 10000 Hz (PhaseSpace tracks at 240), min_cond and origin finite numbers".to_string(),
         ));
     }
     if ps.file.is_none()
