@@ -465,16 +465,34 @@ fn a_recorded_phasespace_stream_drives_the_poses() {
     let file = dir.path().join("phasespace.jsonl");
     std::fs::write(&file, rec).unwrap();
     let out_dir = dir.path().join("out");
+    let tracked = [
+        "--set".to_string(),
+        "robots.0.pose_source=\"phasespace\"".into(),
+        "--set".into(),
+        "robots.0.rigid_id=7".into(),
+        "--set".into(),
+        format!("robots.0.heading_offset_deg={offset}"),
+        "--set".into(),
+        format!("phasespace.file=\"{}\"", file.display()),
+        "--set".into(),
+        "levitation.enabled=false".into(),
+    ];
+    // `check` sees the rigid body in the stream, with its confidence.
+    let checked = acoustobots(33, &["check", LAB, "--wait", "1"])
+        .args(&tracked)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&checked.stdout);
+    assert!(
+        checked.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&checked.stderr)
+    );
+    assert!(text.contains("ok  tracker  rigid body 7 tracked"), "{text}");
+    assert!(text.contains("above confidence 0.8"), "{text}");
     let o = run_json(33, &out_dir)
-        .args([
-            "--set",
-            "robots.0.pose_source=\"phasespace\"",
-            "--set",
-            "robots.0.rigid_id=7",
-        ])
-        .args(["--set", &format!("robots.0.heading_offset_deg={offset}")])
-        .args(["--set", &format!("phasespace.file=\"{}\"", file.display())])
-        .args(["--set", "duration=4", "--set", "levitation.enabled=false"])
+        .args(&tracked)
+        .args(["--set", "duration=4"])
         .output()
         .unwrap();
     summary(&o);

@@ -126,6 +126,19 @@ impl Rigid {
 struct Latest {
     rigids: HashMap<u32, (Rigid, u64)>,
     records: u64,
+    /// Per rigid body: samples taken, and those above the confidence threshold.
+    counts: HashMap<u32, (u64, u64)>,
+    min_cond: f64,
+}
+
+/// What the feed has seen of one rigid body.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Seen {
+    pub id: u32,
+    pub samples: u64,
+    /// Samples above the confidence threshold (the ones a robot uses).
+    pub confident: u64,
+    pub last_cond: f64,
 }
 
 /// The records arriving, shared by every robot's [`RigidFeed`]. A thread reads them until the
@@ -142,7 +155,10 @@ impl PhaseSpaceFeed {
     /// file.
     pub fn start(cfg: &PhaseSpaceConfig, base: &Path) -> Result<Self, PhaseSpaceError> {
         let feed = Self {
-            latest: Default::default(),
+            latest: Arc::new(Mutex::new(Latest {
+                min_cond: cfg.min_cond,
+                ..Default::default()
+            })),
             rejected: Default::default(),
             stop: Default::default(),
             origin: cfg.origin,
@@ -190,13 +206,25 @@ impl PhaseSpaceFeed {
         (records, self.rejected.load(Ordering::Relaxed))
     }
 
-    /// The rigid ids seen so far with their newest confidence.
-    pub fn seen(&self) -> Vec<(u32, f64)> {
-        let mut v: Vec<(u32, f64)> = self.latest.lock().map_or_else(
-            |_| Vec::new(),
-            |l| l.rigids.iter().map(|(id, (r, _))| (*id, r.cond)).collect(),
-        );
-        v.sort_by_key(|(id, _)| *id);
+    /// The rigid bodies seen so far, by id.
+    pub fn seen(&self) -> Vec<Seen> {
+        let Ok(l) = self.latest.lock() else {
+            return Vec::new();
+        };
+        let mut v: Vec<Seen> = l
+            .rigids
+            .iter()
+            .map(|(id, (r, _))| {
+                let (samples, confident) = l.counts.get(id).copied().unwrap_or_default();
+                Seen {
+                    id: *id,
+                    samples,
+                    confident,
+                    last_cond: r.cond,
+                }
+            })
+            .collect();
+        v.sort_by_key(|s| s.id);
         v
     }
 }
@@ -211,8 +239,12 @@ fn take_record(latest: &Mutex<Latest>, rec: &Record) {
     if let Ok(mut l) = latest.lock() {
         l.records += 1;
         let n = l.records;
+        let min_cond = l.min_cond;
         for r in &rec.rigids {
             l.rigids.insert(r.id, (*r, n));
+            let c = l.counts.entry(r.id).or_default();
+            c.0 += 1;
+            c.1 += u64::from(r.cond > min_cond);
         }
     }
 }
@@ -402,5 +434,11 @@ mod tests {
         assert!((p.x - 1.0).abs() < 1e-12 && (p.y - 2.0).abs() < 1e-12);
         std::thread::sleep(Duration::from_millis(30));
         assert!(feed.counts().1 >= 1, "the junk datagram is counted");
+        let seen = feed.seen();
+        assert_eq!(seen.len(), 1);
+        assert!(
+            seen[0].id == 3 && seen[0].confident == seen[0].samples && seen[0].samples >= 1,
+            "{seen:?}"
+        );
     }
 }

@@ -50,12 +50,12 @@ pub fn run(args: &CheckArgs) -> Result<()> {
         return Ok(());
     }
     let wait = Duration::from_secs_f64(args.wait);
+    let began = std::time::Instant::now();
     let feed = phasespace_feed(&sc)?;
     let mut findings = ros_findings(&sc, wait)?;
     if let Some(feed) = &feed {
-        if !sc.is_real() {
-            std::thread::sleep(wait);
-        }
+        // The tracker gets the whole wait, whether or not ROS 2 listened meanwhile.
+        std::thread::sleep(wait.saturating_sub(began.elapsed()));
         findings.extend(phasespace_findings(&sc, feed, args.wait));
     }
     findings.extend(board_findings(&sc));
@@ -124,11 +124,11 @@ fn phasespace_findings(sc: &Scenario, feed: &PhaseSpaceFeed, wait: f64) -> Vec<F
         let PoseSpec::PhaseSpace { rigid_id, .. } = r.link.poses else {
             continue;
         };
-        let f = match seen.iter().find(|(id, _)| *id == rigid_id) {
-            Some((_, cond)) if *cond > ps.min_cond => Finding::new(&r.id, "tracker", true, format!("rigid body {rigid_id} tracked ({records} records in {wait} s from {source}), confidence {cond:.2}")),
-            Some((_, cond)) => Finding::new(&r.id, "tracker", false, format!("rigid body {rigid_id} is seen with confidence {cond:.2}, at or below {} : its poses are dropped; check the markers are visible to the cameras", ps.min_cond)),
+        let f = match seen.iter().find(|s| s.id == rigid_id) {
+            Some(s) if s.confident > 0 => Finding::new(&r.id, "tracker", true, format!("rigid body {rigid_id} tracked: {} of {} samples in {wait} s from {source} above confidence {}", s.confident, s.samples, ps.min_cond)),
+            Some(s) => Finding::new(&r.id, "tracker", false, format!("rigid body {rigid_id} is seen ({} samples), never with confidence above {} (last {:.2}): its poses are dropped; check its markers are in the cameras' view", s.samples, ps.min_cond, s.last_cond)),
             None if records == 0 => Finding::new(&r.id, "tracker", false, format!("no PhaseSpace record arrived on {source} in {wait} s: is the bridge running and sending to this address?")),
-            None => Finding::new(&r.id, "tracker", false, format!("records arrive, but none has rigid body {rigid_id} (seen: {:?}): check `rigid_id`", seen.iter().map(|(id, _)| id).collect::<Vec<_>>())),
+            None => Finding::new(&r.id, "tracker", false, format!("records arrive, but none has rigid body {rigid_id} (seen: {:?}): check `rigid_id`", seen.iter().map(|s| s.id).collect::<Vec<_>>())),
         };
         out.push(f);
     }
