@@ -257,7 +257,7 @@ impl RobotLink for Ros2Link {
                 z: cmd.w,
             },
         };
-        let sent = match &self.cmd {
+        match &self.cmd {
             CmdVel::Twist(p) => p.publish(twist).map_err(|e| format!("{e:?}")),
             CmdVel::Stamped(p) => p
                 .publish(msgs::TwistStamped {
@@ -268,8 +268,7 @@ impl RobotLink for Ros2Link {
                     twist,
                 })
                 .map_err(|e| format!("{e:?}")),
-        };
-        sent
+        }
     }
 
     fn take(&mut self) -> Received {
