@@ -57,7 +57,7 @@ pub fn interrupted() -> bool {
 #[cfg(feature = "ros2")]
 pub mod ros2 {
     use robots::RobotLink;
-    use runtime::lab_run::{Connected, LabConnector};
+    use runtime::lab_connector::{Connected, LabConnector};
     use scenario::lab::PoseSpec;
     use scenario::Scenario;
 

@@ -4,31 +4,17 @@
 
 use crate::board::Board;
 use crate::events::EventKind;
+use crate::lab_connector::{Connected, LabConnector};
 use crate::run_loop::RunObserver;
 use crate::twin::{LabSummary, RunOptions, RunOutput, ShadowSummary, Twin, TwinError};
 use robots::phasespace::PhaseSpaceFeed;
-use robots::{Fleet, LabFleet, LabRobot, PoseSource, RobotLink, ShadowFleet};
+use robots::{Fleet, LabFleet, LabRobot, PoseSource, ShadowFleet};
 use scenario::lab::PoseSpec;
-use scenario::Scenario;
 use std::sync::Arc;
 use std::time::Duration;
 
 /// How long a run waits for every robot's first odometry and pose.
 pub const READY_TIMEOUT: Duration = Duration::from_secs(10);
-
-/// The robots' links, opened.
-pub struct Connected {
-    /// One per robot, in the scenario's order.
-    pub links: Vec<Box<dyn RobotLink>>,
-    pub domain: u16,
-    /// Whatever must outlive the links (the DDS node).
-    pub keep: Box<dyn Send>,
-}
-
-/// Opens the links of a scenario's real robots.
-pub trait LabConnector: Send + Sync {
-    fn connect(&self, scenario: &Scenario) -> Result<Connected, String>;
-}
 
 impl<'m> Twin<'m> {
     /// This twin can run real robots, their links opened by `connector`.

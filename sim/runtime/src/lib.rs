@@ -5,6 +5,7 @@
 
 pub mod board;
 pub mod events;
+pub mod lab_connector;
 pub mod lab_run;
 pub mod learned_policy;
 pub mod levitation;

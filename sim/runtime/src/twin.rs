@@ -244,7 +244,7 @@ pub struct Twin<'m> {
     /// `policy.kind = "maddpg"`: the grid world and the actors.
     learned: Option<LearnedSetup>,
     /// How real robots are reached, where this build can ([`crate::lab_run`]).
-    pub(crate) lab: Option<Arc<dyn crate::lab_run::LabConnector>>,
+    pub(crate) lab: Option<Arc<dyn crate::lab_connector::LabConnector>>,
     /// Set from outside (Ctrl-C): runs end cleanly after the step under way.
     interrupt: Option<Arc<std::sync::atomic::AtomicBool>>,
 }
