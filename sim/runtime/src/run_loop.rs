@@ -23,18 +23,7 @@ use robots::{BackendError, Fleet, FleetEvent, Pose2, RobotView, Truth};
 use scenario::{Scenario, TaskKind};
 use world::mapper::{Coverage, FieldLayer, FloorMap};
 
-/// Watches a run as it goes (the Rerun logger is one): the loop calls it with every telemetry
-/// row (each robot at each telemetry step, whether or not telemetry is kept) and with every
-/// event, in order.
-pub trait RunObserver {
-    /// One robot at one telemetry step.
-    fn on_telemetry(&mut self, row: &TelemetryRow);
-    /// An event, soon after it happened (at the end of its base step; notes first).
-    fn on_event(&mut self, event: &Event);
-    /// The board's latest activations (one per transducer, the board's order) of robot `robot`
-    /// at `t`, with levitation on: at each telemetry step, right after its row.
-    fn on_phases(&mut self, _t: f64, _robot: &str, _activations: &[acoustics::Activation]) {}
-}
+pub use crate::telemetry_logger::RunObserver;
 
 #[derive(Debug, thiserror::Error)]
 pub enum LoopError {

@@ -61,6 +61,19 @@ pub struct TelemetryRow {
     pub shadow_error: Option<f64>,
 }
 
+/// Watches a run as it goes (the Rerun logger is one): the loop calls it with every telemetry
+/// row (each robot at each telemetry step, whether or not telemetry is kept) and with every
+/// event, in order.
+pub trait RunObserver {
+    /// One robot at one telemetry step.
+    fn on_telemetry(&mut self, row: &TelemetryRow);
+    /// An event, soon after it happened (at the end of its base step; notes first).
+    fn on_event(&mut self, event: &Event);
+    /// The board's latest activations (one per transducer, the board's order) of robot `robot`
+    /// at `t`, with levitation on: at each telemetry step, right after its row.
+    fn on_phases(&mut self, _t: f64, _robot: &str, _activations: &[acoustics::Activation]) {}
+}
+
 /// An event as events.csv writes it: the kind's name and a sentence.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EventRecord {
@@ -277,7 +290,7 @@ impl RunFiles {
     }
 }
 
-impl crate::run_loop::RunObserver for RunFiles {
+impl RunObserver for RunFiles {
     fn on_telemetry(&mut self, row: &TelemetryRow) {
         let r = self.telemetry.write(row);
         self.keep_error(r);
@@ -325,9 +338,9 @@ impl Thinned {
 }
 
 /// Observers fed alike (the run's files, an MCAP file, a Rerun recording).
-pub struct All<'a>(pub Vec<&'a mut dyn crate::run_loop::RunObserver>);
+pub struct All<'a>(pub Vec<&'a mut dyn RunObserver>);
 
-impl crate::run_loop::RunObserver for All<'_> {
+impl RunObserver for All<'_> {
     fn on_telemetry(&mut self, row: &TelemetryRow) {
         self.0.iter_mut().for_each(|o| o.on_telemetry(row));
     }
@@ -344,7 +357,6 @@ impl crate::run_loop::RunObserver for All<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::run_loop::RunObserver;
     use std::time::Duration;
 
     fn temp(tag: &str) -> std::path::PathBuf {
