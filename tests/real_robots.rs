@@ -441,13 +441,14 @@ fn a_recorded_phasespace_stream_drives_the_poses() {
     let dir = TempDir::new("realphasespace");
     let start = london();
     let _emu = Emulator::start(dir.path(), 33, start, &["--no-pose"]);
-    // The robot "seen" moving north from London at 0.1 m/s, for 6 s at 100 Hz; the tracker's
+    // The robot "seen" at London, then moving north, for 6 s at 100 Hz; the tracker's
     // x is east (mm), z is south (mm), yaw about Y is heading − offset.
     let offset = -70f64;
     let mut rec = String::new();
     for k in 0..600 {
         let t = k as f64 * 0.01;
-        let (x, y) = (start[0], start[1] + 0.1 * t);
+        // Still at its start for 2 s (where `check` sees it), then north at 0.2 m/s.
+        let (x, y) = (start[0], start[1] + 0.2 * (t - 2.0).max(0.0));
         let yaw = (90.0 - offset).to_radians() / 2.0;
         let (cond, x) = if k % 10 == 5 {
             (0.4, x + 1.0)
@@ -561,6 +562,10 @@ fn check_names_a_cmd_vel_type_mismatch_and_passes_when_the_links_are_right() {
     assert!(
         text.contains("ok  pose") && text.contains("ok  odom") && text.contains("ok  board"),
         "{text}"
+    );
+    assert!(
+        text.contains("ok  start") && text.contains("at London"),
+        "the robot stands at its start: {text}"
     );
     let right = check(&["--set", "ros2.distro=\"jazzy\""]);
     let text = String::from_utf8_lossy(&right.stdout);

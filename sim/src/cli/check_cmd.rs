@@ -3,9 +3,11 @@
 //! rigid bodies seen, the boards reachable — told in words a lab user can act on.
 
 use crate::scenario::lab::PoseSpec;
-use crate::scenario::Scenario;
+use crate::scenario::{RobotSpec, Scenario};
 use anyhow::Result;
+use robots::backend::wrap_angle;
 use robots::phasespace::PhaseSpaceFeed;
+use robots::{Pose2, PoseFeed};
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -52,12 +54,27 @@ pub fn run(args: &CheckArgs) -> Result<()> {
     let wait = Duration::from_secs_f64(args.wait);
     let began = std::time::Instant::now();
     let feed = phasespace_feed(&sc)?;
-    let mut findings = ros_findings(&sc, wait)?;
+    let (mut findings, mut poses) = ros_findings(&sc, wait)?;
     if let Some(feed) = &feed {
         // The tracker gets the whole wait, whether or not ROS 2 listened meanwhile.
         std::thread::sleep(wait.saturating_sub(began.elapsed()));
         findings.extend(phasespace_findings(&sc, feed, args.wait));
+        for (r, pose) in sc.robots.iter().zip(poses.iter_mut()) {
+            if let PoseSpec::PhaseSpace {
+                rigid_id,
+                heading_offset,
+            } = r.link.poses
+            {
+                *pose = feed.rigid(rigid_id, heading_offset).take().map(|(p, _)| p);
+            }
+        }
     }
+    findings.extend(
+        sc.robots
+            .iter()
+            .zip(&poses)
+            .filter_map(|(r, p)| Some(placement(r, (*p)?))),
+    );
     findings.extend(board_findings(&sc));
     print_findings(&sc, &findings);
     let bad = findings.iter().filter(|f| !f.ok).count();
@@ -88,6 +105,46 @@ fn print_findings(sc: &Scenario, findings: &[Finding]) {
         println!("  {mark} {:<8} {}", f.what, f.text);
     }
 }
+
+/// Whether a robot stands where the scenario starts it: its odometry is anchored there.
+pub fn placement(r: &RobotSpec, pose: Pose2) -> Finding {
+    let s = r.start;
+    let d = pose.distance_to(s.xy());
+    let turn = wrap_angle(pose.theta - s.theta).to_degrees();
+    let name = r.start_name.as_deref().unwrap_or("its start_pose");
+    let here = format!(
+        "at ({:.2}, {:.2}) facing {:.0}°",
+        pose.x,
+        pose.y,
+        pose.theta.to_degrees()
+    );
+    if d <= PLACED_WITHIN && turn.abs() <= PLACED_TURN {
+        let text = format!("{here}: at {name}, {:.0} mm and {turn:.0}° off", d * 1e3);
+        return Finding::new(&r.id, "start", true, text);
+    }
+    let off_floor = !((0.0..=FLOOR[0]).contains(&pose.x) && (0.0..=FLOOR[1]).contains(&pose.y));
+    let frame = if off_floor {
+        " (that is off the 4 m × 3 m floor: is the tracker's frame the floor's? see [phasespace] origin)"
+    } else {
+        ""
+    };
+    let text = format!(
+        "{here}, {d:.2} m and {turn:.0}° from {name} ({:.2}, {:.2}) facing {:.0}°{frame}: its odometry is anchored at the start, so put it there, or set start_pose = [{:.2}, {:.2}, {:.0}]",
+        s.x,
+        s.y,
+        s.theta.to_degrees(),
+        pose.x,
+        pose.y,
+        pose.theta.to_degrees()
+    );
+    Finding::new(&r.id, "start", false, text)
+}
+
+/// A robot within this of its start (m, degrees) stands there.
+const PLACED_WITHIN: f64 = 0.05;
+const PLACED_TURN: f64 = 10.0;
+/// The floor (m).
+const FLOOR: [f64; 2] = [4.0, 3.0];
 
 fn phasespace_feed(sc: &Scenario) -> Result<Option<PhaseSpaceFeed>> {
     let tracked = sc
@@ -157,23 +214,28 @@ fn board_findings(sc: &Scenario) -> Vec<Finding> {
         .collect()
 }
 
+/// What ROS 2 says of each robot, and each robot's newest pose from its pose topic.
+type RosHeard = (Vec<Finding>, Vec<Option<Pose2>>);
+
 #[cfg(not(feature = "ros2"))]
-fn ros_findings(sc: &Scenario, _wait: Duration) -> Result<Vec<Finding>> {
-    Ok(if sc.is_real() {
+fn ros_findings(sc: &Scenario, _wait: Duration) -> Result<RosHeard> {
+    let poses = vec![None; sc.robots.len()];
+    let findings = if sc.is_real() {
         vec![Finding::new("", "ros2", false, "this acoustobots was built without ROS 2: build it with `cargo build --release -p sim --features ros2`".into())]
     } else {
         Vec::new()
-    })
+    };
+    Ok((findings, poses))
 }
 
 #[cfg(feature = "ros2")]
-fn ros_findings(sc: &Scenario, wait: Duration) -> Result<Vec<Finding>> {
+fn ros_findings(sc: &Scenario, wait: Duration) -> Result<RosHeard> {
     ros::findings(sc, wait)
 }
 
 #[cfg(feature = "ros2")]
 mod ros {
-    use super::Finding;
+    use super::{Finding, RosHeard};
     use crate::scenario::lab::PoseSpec;
     use crate::scenario::Scenario;
     use anyhow::Result;
@@ -186,11 +248,12 @@ mod ros {
     struct Heard {
         pose: Option<Instant>,
         odom: Option<Instant>,
+        last: Option<robots::Pose2>,
     }
 
-    pub fn findings(sc: &Scenario, wait: Duration) -> Result<Vec<Finding>> {
+    pub fn findings(sc: &Scenario, wait: Duration) -> Result<RosHeard> {
         if !sc.is_real() {
-            return Ok(Vec::new());
+            return Ok((Vec::new(), vec![None; sc.robots.len()]));
         }
         let cfg = &sc.lab.ros2;
         let mut session = Session::open(cfg)?;
@@ -204,6 +267,7 @@ mod ros {
             .map(|_| Heard {
                 pose: None,
                 odom: None,
+                last: None,
             })
             .collect();
         let start = Instant::now();
@@ -212,6 +276,7 @@ mod ros {
                 let got = l.take();
                 let now = Instant::now();
                 h.pose = got.pose.map(|_| now).or(h.pose);
+                h.last = got.pose.or(h.last);
                 h.odom = got.odometry.map(|_| now).or(h.odom);
             }
             std::thread::sleep(Duration::from_millis(10));
@@ -263,7 +328,7 @@ mod ros {
             }
             out.extend(streams.iter().map(|st| arriving(&r.id, &graph, st, secs)));
         }
-        Ok(out)
+        Ok((out, heard.iter().map(|h| h.last).collect()))
     }
 
     fn on<'g>(graph: &'g [Endpoint], topic: &str, writer: bool) -> Vec<&'g Endpoint> {
@@ -330,5 +395,32 @@ mod ros {
             },
         };
         Finding::new(robot, what, ok, text)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_robot_away_from_its_start_is_told_where_to_go() {
+        let lab = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../scenarios/lab/london-liverpool-edinburgh-ros2.toml");
+        let (sc, _) = Scenario::load(&lab).unwrap();
+        let r = &sc.robots[0];
+        let s = r.start;
+        let near = placement(r, Pose2::new(s.x + 0.02, s.y, s.theta + 0.05));
+        assert!(near.ok && near.text.contains("at London"), "{}", near.text);
+        let turned = placement(r, Pose2::new(s.x, s.y, s.theta + 1.0));
+        assert!(!turned.ok && turned.text.contains("57°"), "{}", turned.text);
+        let away = placement(r, Pose2::new(1.0, 1.0, 0.0));
+        assert!(
+            !away.ok && away.text.contains("start_pose = [1.00, 1.00, 0]"),
+            "{}",
+            away.text
+        );
+        assert!(!away.text.contains("off the"), "{}", away.text);
+        let off = placement(r, Pose2::new(-2.0, 5.0, 0.0));
+        assert!(off.text.contains("off the 4 m × 3 m floor"), "{}", off.text);
     }
 }
