@@ -45,8 +45,8 @@ acoustobots show scenarios/london-liverpool-edinburgh.toml --set robots.0.profil
         long_about = "Check the links of a scenario's real robots without driving them: that something \
 subscribes to each robot's cmd_vel with the type the scenario sends (a mismatched Twist/TwistStamped is \
 dropped without a word), that poses and odometry arrive and are fresh enough for the watchdog, that the \
-PhaseSpace bridge sends the robots' rigid bodies with good confidence, and that each board's address \
-does not refuse frames (an off frame is sent). Says what is wrong and what to change; exits 2 if \
+PhaseSpace bridge sends the robots' rigid bodies with good confidence, that each robot stands at its \
+start (its odometry is anchored there), and that each board's address does not refuse frames (an off frame is sent). Says what is wrong and what to change; exits 2 if \
 anything is.\n\n\
 Examples:\n  acoustobots check scenarios/lab/london-liverpool-edinburgh-ros2.toml\n  \
 ROS_DOMAIN_ID=30 acoustobots check scenarios/lab/london-liverpool-edinburgh-ros2.toml --wait 5"
