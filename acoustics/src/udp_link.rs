@@ -62,10 +62,6 @@ impl UdpLink {
         })
     }
 
-    pub fn addr(&self) -> SocketAddr {
-        self.addr
-    }
-
     fn transmit(&mut self, frame: &[u8]) -> Result<(), LinkError> {
         self.last = Some(Instant::now());
         self.socket

@@ -74,11 +74,6 @@ impl<F: Fleet> ShadowFleet<F> {
         &self.stats
     }
 
-    /// The twin's idea of robot `i` (for drawing it beside reality).
-    pub fn twin_pose(&self, i: usize) -> crate::backend::Pose2 {
-        self.twin.true_pose(i)
-    }
-
     fn compare(&mut self, t: f64) -> Vec<FleetEvent> {
         let mut events = Vec::new();
         for i in 0..self.real.len() {

@@ -7,7 +7,7 @@
 pub mod msgs;
 
 use robots::ros2_config::{CmdVelType, Durability, Reliability, Ros2Config, TopicQos};
-use robots::{Pose2, Received, RobotLink, Twist};
+use robots::{Received, RobotLink, Twist};
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::qos::{self, History, WhenFull};
 use ros2_client::{
@@ -289,27 +289,6 @@ impl RobotLink for Ros2Link {
             )
         });
         Received { pose, odometry }
-    }
-}
-
-/// The types a robot's topics carry, for checking what the network has.
-pub fn expected_types(config: &Ros2Config) -> [(&'static str, &'static str); 3] {
-    [
-        ("cmd_vel", config.cmd_vel_type().ros_name()),
-        ("pose", "geometry_msgs/msg/PoseStamped"),
-        ("odom", "nav_msgs/msg/Odometry"),
-    ]
-}
-
-/// A pose the ROS way, for tests and tools that publish one.
-pub fn pose_msg(p: Pose2) -> msgs::Pose {
-    msgs::Pose {
-        position: msgs::Vector3 {
-            x: p.x,
-            y: p.y,
-            z: 0.0,
-        },
-        orientation: msgs::from_yaw(p.theta),
     }
 }
 
