@@ -160,13 +160,19 @@ fn run_json(domain: u16, out: &Path) -> Command {
     c
 }
 
-fn summary(out: &Output) -> serde_json::Value {
+/// The standard output of a command that must have succeeded (its output in the message if not).
+fn succeeded(o: &Output) -> String {
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
     assert!(
-        out.status.success(),
-        "run failed: {}",
-        String::from_utf8_lossy(&out.stderr)
+        o.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&o.stderr)
     );
-    serde_json::from_slice(&out.stdout).expect("summary JSON")
+    text
+}
+
+fn summary(out: &Output) -> serde_json::Value {
+    serde_json::from_str(&succeeded(out)).expect("summary JSON")
 }
 
 /// The shipped lab scenario against the emulator: both cities in wall-clock time, the board fed
@@ -247,9 +253,16 @@ fn route_against_emulator(domain: u16, stamped: bool) {
         .map(|(t, _)| *t)
         .collect();
     assert!(on.len() > 100, "frames with the trap on");
+    // Paced: the newest frame of each base step (100 Hz, under the board's 1300/s), no more.
+    let steps = s["steps"].as_u64().unwrap() as usize;
     let span = on.last().unwrap() - on.first().unwrap();
     assert!(
-        (on.len() - 1) as f64 <= span * 1300.0 * 1.05 + 1.0,
+        on.len() <= steps + 1 && on.len() as f64 >= 0.95 * steps as f64,
+        "{} frames with the trap on for {steps} steps",
+        on.len()
+    );
+    assert!(
+        (on.len() - 1) as f64 <= span * 1300.0 + 1.0,
         "{} frames in {span} s",
         on.len()
     );
@@ -413,12 +426,7 @@ fn shadow_mode_reports_where_a_biased_robot_parts_from_the_twin() {
         .arg(&rrd)
         .output()
         .unwrap();
-    let text = String::from_utf8_lossy(&read.stdout);
-    assert!(
-        read.status.success(),
-        "{text}{}",
-        String::from_utf8_lossy(&read.stderr)
-    );
+    let text = succeeded(&read);
     let rows: usize = text.trim().parse().unwrap();
     assert!(rows > 10, "{rows} shadow_error samples in the recording");
 }
@@ -483,12 +491,7 @@ fn a_recorded_phasespace_stream_drives_the_poses() {
         .args(&tracked)
         .output()
         .unwrap();
-    let text = String::from_utf8_lossy(&checked.stdout);
-    assert!(
-        checked.status.success(),
-        "{text}{}",
-        String::from_utf8_lossy(&checked.stderr)
-    );
+    let text = succeeded(&checked);
     assert!(text.contains("ok  tracker  rigid body 7 tracked"), "{text}");
     assert!(text.contains("above confidence 0.8"), "{text}");
     let o = run_json(33, &out_dir)
@@ -568,12 +571,7 @@ fn check_names_a_cmd_vel_type_mismatch_and_passes_when_the_links_are_right() {
         "the robot stands at its start: {text}"
     );
     let right = check(&["--set", "ros2.distro=\"jazzy\""]);
-    let text = String::from_utf8_lossy(&right.stdout);
-    assert!(
-        right.status.success(),
-        "{text}{}",
-        String::from_utf8_lossy(&right.stderr)
-    );
+    let text = succeeded(&right);
     assert!(!text.contains("BAD"), "{text}");
     // Checking drives nothing; the board got only off frames.
     assert!(emu.commands().0.is_empty(), "check sent commands");

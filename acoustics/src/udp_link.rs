@@ -21,10 +21,8 @@ pub struct UdpLink {
     last: Option<Instant>,
     off: Vec<u8>,
     switched_off: bool,
-    /// The newest frame not yet sent.
+    /// The newest frame not yet sent (a newer one replaces it).
     pending: Option<Vec<u8>>,
-    /// Frames replaced by newer ones before they could go out.
-    pub held_back: u64,
 }
 
 impl UdpLink {
@@ -58,7 +56,6 @@ impl UdpLink {
             off,
             switched_off: false,
             pending: None,
-            held_back: 0,
         })
     }
 
@@ -88,9 +85,7 @@ impl UdpLink {
 
 impl BoardLink for UdpLink {
     fn send(&mut self, _t: f64, frame: &[u8]) -> Result<(), LinkError> {
-        if self.pending.replace(frame.to_vec()).is_some() {
-            self.held_back += 1;
-        }
+        self.pending = Some(frame.to_vec());
         Ok(())
     }
 
