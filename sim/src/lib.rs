@@ -11,6 +11,7 @@ pub mod policy_figures;
 pub mod policy_rerun;
 #[cfg(feature = "rerun")]
 pub mod rerun_log;
+pub mod shard;
 pub mod stress;
 
 pub use ::scenario;

@@ -69,6 +69,23 @@ Prints the worst cell and a one-line safe envelope; --out writes cells.csv, surv
 Example:\n  acoustobots stress scenarios/stress/turn-rate-height.toml --out out/stress/turn"
     )]
     Stress(cli::stress_cmd::StressArgs),
+    /// Join the shards of a sweep, a set of trials or a training (run with --shard, or as Slurm
+    /// or Kubernetes array jobs) into what one machine would have written
+    #[command(
+        long_about = "Join the shards of a batch into exactly what one machine would have written. `stress`, \
+`run --trials` and `train` run with --shard I/N (or as a Slurm array task, or a pod of a Kubernetes \
+Indexed Job with --shards N) each write a partial result into --out/shard-I-of-N; merge checks that the \
+shards belong together (the same command, inputs and acoustobots version; every shard once) and writes, \
+into the folder holding them (or --out): for a sweep cells.csv, survival.png, worst.png and the safe \
+envelope; for trials the seed folders, trials.jsonl and trials.json; for a training the seed folders, \
+curves.png and summary.json. A shard that did not finish has no shard.json: merge names it and how to \
+run it again. The shards' files are left as they are (seed folders are hard-linked where they can be).\n\n\
+Examples:\n  for i in 0 1 2 3; do acoustobots stress scenarios/stress/collision-speed.toml --shard $i/4 --out out/col -q; done\n  \
+acoustobots merge out/col\n  \
+acoustobots merge /scratch/a/out /scratch/b/out --out out/merged --input scenarios/stress/collision-speed.toml\n\n\
+deploy/ has a Slurm batch script and a Kubernetes Indexed Job that do this (README, \"On a cluster\")."
+    )]
+    Merge(cli::merge_cmd::MergeArgs),
     /// The paper's evaluation (its Table 1): each scenario over fixed seeds; success rate,
     /// collisions, path length, time, coverage and budget; text, JSON and a PNG
     #[command(
@@ -133,6 +150,7 @@ fn main() -> std::process::ExitCode {
         Command::Solve(a) => cli::acoustics_cmds::run_solve(&a),
         Command::Map(a) => cli::map_cmd::run(&a),
         Command::Stress(a) => cli::stress_cmd::run(&a),
+        Command::Merge(a) => cli::merge_cmd::run(&a),
         Command::Evaluate(a) => cli::evaluate_cmd::run(&a),
         Command::Gridworld(c) => cli::policy_cmds::run_gridworld(&c),
         Command::Train(a) => cli::policy_cmds::run_train(&a),

@@ -4,6 +4,7 @@ pub mod acoustics_cmds;
 pub mod check_cmd;
 pub mod evaluate_cmd;
 pub mod map_cmd;
+pub mod merge_cmd;
 pub mod policy_cmds;
 pub mod run_cmd;
 pub mod show_cmd;

@@ -97,6 +97,8 @@ pub struct TrainArgs {
     /// --out (another --window, say); needs no libtorch
     #[arg(long)]
     pub plot_only: bool,
+    #[command(flatten)]
+    pub shard: crate::shard::ShardArgs,
 }
 
 /// Per seed, the mean over its last episodes (a tenth of the run, at most 1000), then the mean
@@ -161,10 +163,49 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
     if a.plot_only {
         let rows = read_seed_rows(&a.out)?;
         let curves = open_curves(a)?;
-        finish_training(a, &rows, None)?;
+        finish_training(&a.out, a.window, &rows, None)?;
         return finish_curves(curves, &rows, false);
     }
     train_and_plot(a)
+}
+
+/// SHA-256 of what decides a training: the training file's bytes, the seeds and the episodes.
+pub fn training_fingerprint(file: &Path, seeds: u64, episodes: u64) -> Result<String> {
+    let text = userfile::read_text(file, 16 << 20)?;
+    let counts = format!("{seeds}|{episodes}");
+    Ok(crate::shard::fingerprint([
+        text.as_bytes(),
+        counts.as_bytes(),
+    ]))
+}
+
+/// `merge` of `train` shards (their inputs already checked alike): every seed's folder in
+/// `out`, then the curves and summary as one machine would have drawn them.
+pub fn merge_training(found: &[crate::shard::Found], out: &Path, window: u64) -> Result<()> {
+    let m = &found[0].manifest;
+    let mut seeds: Vec<u64> = found
+        .iter()
+        .flat_map(|f| f.manifest.done.iter().copied())
+        .collect();
+    seeds.sort_unstable();
+    anyhow::ensure!(
+        seeds.len() == m.items && seeds.iter().enumerate().all(|(k, &s)| s == k as u64),
+        "the shards trained seeds {seeds:?} between them, not 0..{}",
+        m.items
+    );
+    super::run_cmd::prepare_out(out, "--out")?;
+    for f in found {
+        for s in &f.manifest.done {
+            let name = format!("seed-{s}");
+            crate::shard::link_tree(&f.dir.join(&name), &out.join(&name))?;
+        }
+    }
+    let rows = read_seed_rows(out)?;
+    let wall = found
+        .iter()
+        .map(|f| f.manifest.wall_seconds)
+        .fold(0.0, f64::max);
+    finish_training(out, window, &rows, Some(wall))
 }
 
 /// Every seed-<s>/metrics.csv under `out`, in seed order.
@@ -198,13 +239,23 @@ fn train_and_plot(a: &TrainArgs) -> Result<()> {
     let file = TrainFile::load(&a.file)?;
     let seeds = a.seeds.unwrap_or(file.seeds);
     let episodes = a.episodes.unwrap_or(file.episodes);
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let shard = a.shard.resolve()?;
+    if shard.is_some() && (a.rerun || a.rrd.is_some()) {
+        anyhow::bail!("a shard of training streams no curves (--rerun, --rrd): merge the shards, then `train --plot-only --rrd F`");
+    }
+    let out = match &shard {
+        Some(r) => super::stress_cmd::shard_dir(Some(&a.out), r, &a.file)?,
+        None => a.out.clone(),
+    };
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let jobs = a
         .jobs
         .map(|j| j as usize)
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let opts = SeedsOptions {
-        seeds: (0..seeds).collect(),
+        seeds: (0..seeds)
+            .filter(|&k| shard.as_ref().is_none_or(|r| r.shard.owns(k as usize)))
+            .collect(),
         episodes,
         resume: a.resume,
         jobs,
@@ -217,9 +268,32 @@ fn train_and_plot(a: &TrainArgs) -> Result<()> {
         }
     };
     let start = std::time::Instant::now();
-    let rows = train_seeds(&file, &a.out, &opts, &live)?;
+    if let Some(r) = &shard {
+        println!(
+            "shard {} ({}): seeds {:?} of 0..{seeds} into {}",
+            r.shard,
+            r.from,
+            opts.seeds,
+            out.display()
+        );
+    }
+    let rows = train_seeds(&file, &out, &opts, &live)?;
     let wall = start.elapsed().as_secs_f64();
-    finish_training(a, &rows, Some(wall))?;
+    if let Some(r) = &shard {
+        let print = training_fingerprint(&a.file, seeds, episodes)?;
+        let kind = crate::shard::Kind::Train;
+        let mut m = crate::shard::Manifest::new(kind, &a.file, Vec::new(), print, r.shard);
+        m.items = seeds as usize;
+        m.done = opts.seeds.clone();
+        m.wall_seconds = wall;
+        m.write(&out)?;
+        println!(
+            "  {wall:.0} s; when every shard is done: acoustobots merge {}",
+            a.out.display()
+        );
+        return Ok(());
+    }
+    finish_training(&a.out, a.window, &rows, Some(wall))?;
     finish_curves(curves, &rows, true)
 }
 
@@ -233,19 +307,24 @@ fn train_and_plot(_: &TrainArgs) -> Result<()> {
 }
 
 /// Curves, summary and Rerun after training (`wall_s`), or from metrics already on disk.
-pub fn finish_training(a: &TrainArgs, rows: &[Vec<EpisodeRow>], wall_s: Option<f64>) -> Result<()> {
-    let window = a.window as usize;
+pub fn finish_training(
+    out: &Path,
+    window: u64,
+    rows: &[Vec<EpisodeRow>],
+    wall_s: Option<f64>,
+) -> Result<()> {
+    let window = window as usize;
     // Redrawn from disk, the summary keeps the training's own time.
-    let wall_s = wall_s.or_else(|| recorded_wall(&a.out));
-    let png = a.out.join("curves.png");
+    let wall_s = wall_s.or_else(|| recorded_wall(out));
+    let png = out.join("curves.png");
     policy_figures::learning_curves(&png, rows, window)?;
     let s = summarise_training(rows);
     let json = serde_json::json!({"summary": &s, "wall_seconds": wall_s});
     std::fs::write(
-        a.out.join("summary.json"),
+        out.join("summary.json"),
         serde_json::to_string_pretty(&json)?,
     )
-    .with_context(|| format!("writing {}", a.out.join("summary.json").display()))?;
+    .with_context(|| format!("writing {}", out.join("summary.json").display()))?;
     let took = wall_s.map_or(String::new(), |w| format!(" in {w:.0} s"));
     println!(
         "{} seeds × {} episodes{took}; over each seed's last {} episodes: total reward {:.1} ± {:.1}, \
@@ -263,7 +342,7 @@ pub fn finish_training(a: &TrainArgs, rows: &[Vec<EpisodeRow>], wall_s: Option<f
     println!(
         "wrote {} and {}",
         png.display(),
-        a.out.join("summary.json").display()
+        out.join("summary.json").display()
     );
     Ok(())
 }

@@ -3,6 +3,7 @@
 use crate::mapper::FloorMap;
 use crate::mcap_log::McapLog;
 use crate::scenario::{PolicyKind, Scenario};
+use crate::shard;
 use crate::telemetry_logger::{All, RunFiles};
 use crate::twin::{RunObserver, RunOptions, RunOutput, RunSummary, Twin};
 use anyhow::{Context, Result};
@@ -55,6 +56,8 @@ pub struct RunArgs {
     /// Open it with `rerun FILE` (pip install rerun-sdk==0.36.3)
     #[arg(long, value_name = "FILE")]
     pub rrd: Option<PathBuf>,
+    #[command(flatten)]
+    pub shard: shard::ShardArgs,
 }
 
 impl RunArgs {
@@ -271,67 +274,98 @@ pub struct Baseline {
     pub mean_sim_time: f64,
 }
 
-/// The planner's figures for `twin`'s scenario over `seeds`, when its robots run another
-/// policy (so that `--trials` reports the learned policy beside the planner); None otherwise.
-fn planner_baseline(twin: &Twin, map: &FloorMap, seeds: [u64; 2]) -> Result<Option<Baseline>> {
+/// The planner's figures for `twin`'s scenario on `seeds`, when its robots run another policy
+/// (so that `--trials` reports the learned policy beside the planner); None otherwise.
+fn planner_figures(twin: &Twin, map: &FloorMap, seeds: &[u64]) -> Result<Option<Tally>> {
     let mut sc = twin.scenario().clone();
     if sc.policy.kind == PolicyKind::Planner {
         return Ok(None);
     }
     sc.policy.kind = PolicyKind::Planner;
     let planner = Twin::new(sc, map)?;
-    let tally = (seeds[0]..=seeds[1])
-        .into_par_iter()
-        .map(|s| planner.run(s, RunOptions { telemetry: false }, |_, _| {}))
-        .collect::<Result<Vec<_>, _>>()?
-        .iter()
-        .fold(Tally::default(), |mut t, r| {
-            t.add(&r.summary);
-            t
-        });
-    let set = tally.set("", seeds);
-    Ok(Some(Baseline {
-        success_rate: set.success_rate,
-        collisions_per_trial: set.collisions_per_trial,
-        mean_sim_time: set.mean_sim_time,
-    }))
+    let runs = seeds
+        .par_iter()
+        .map(|&s| planner.run(s, RunOptions { telemetry: false }, |_, _| {}))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut tally = Tally::default();
+    for (&seed, r) in seeds.iter().zip(&runs) {
+        tally.add(seed, &r.summary);
+    }
+    Ok(Some(tally))
 }
 
-/// Sums over the trials so far: nothing per trial is held but its spool offset.
-#[derive(Debug, Default)]
-struct Tally {
-    trials: usize,
-    successes: usize,
+/// What the set sums of one trial (the paper's columns).
+#[derive(Debug, Clone, Copy, Serialize, serde::Deserialize)]
+pub struct Figures {
+    seed: u64,
+    success: bool,
     collisions: f64,
     sim_time: f64,
     real_time_factor: f64,
 }
 
+/// Each trial's figures: nothing else per trial is held but its spool offset. Summed in seed
+/// order, so the set is the same whatever order the trials end in and whichever machines ran
+/// them.
+#[derive(Debug, Default)]
+pub struct Tally(Vec<Figures>);
+
 impl Tally {
-    fn add(&mut self, s: &RunSummary) {
-        self.trials += 1;
-        self.successes += usize::from(s.success);
-        self.collisions += s
-            .robots
-            .iter()
-            .map(|r| f64::from(r.collisions))
-            .sum::<f64>();
-        self.sim_time += s.sim_time;
-        self.real_time_factor += s.real_time_factor;
+    fn add(&mut self, seed: u64, s: &RunSummary) {
+        let collisions = s.robots.iter().map(|r| f64::from(r.collisions)).sum();
+        self.0.push(Figures {
+            seed,
+            success: s.success,
+            collisions,
+            sim_time: s.sim_time,
+            real_time_factor: s.real_time_factor,
+        });
     }
 
-    fn set(&self, scenario: &str, seeds: [u64; 2]) -> TrialSet {
-        let n = self.trials.max(1) as f64;
+    fn set(&mut self, scenario: &str, seeds: [u64; 2]) -> TrialSet {
+        self.0.sort_by_key(|f| f.seed);
+        let n = self.0.len().max(1) as f64;
+        let sum = |f: fn(&Figures) -> f64| self.0.iter().map(f).sum::<f64>();
         TrialSet {
             scenario: scenario.to_string(),
-            trials: self.trials,
+            trials: self.0.len(),
             seeds,
-            success_rate: self.successes as f64 / n,
-            collisions_per_trial: self.collisions / n,
-            mean_sim_time: self.sim_time / n,
-            mean_real_time_factor: self.real_time_factor / n,
+            success_rate: sum(|f| f64::from(u8::from(f.success))) / n,
+            collisions_per_trial: sum(|f| f.collisions) / n,
+            mean_sim_time: sum(|f| f.sim_time) / n,
+            mean_real_time_factor: sum(|f| f.real_time_factor) / n,
             planner: None,
         }
+    }
+
+    fn baseline(&mut self, seeds: [u64; 2]) -> Baseline {
+        let set = self.set("", seeds);
+        Baseline {
+            success_rate: set.success_rate,
+            collisions_per_trial: set.collisions_per_trial,
+            mean_sim_time: set.mean_sim_time,
+        }
+    }
+
+    /// Written exactly (every float reads back to the same bits), for a shard.
+    fn write(&self, path: &Path) -> Result<()> {
+        let mut w =
+            csv::Writer::from_path(path).with_context(|| format!("writing {}", path.display()))?;
+        for f in &self.0 {
+            w.serialize(f)?;
+        }
+        w.flush()?;
+        Ok(())
+    }
+
+    fn read(path: &Path) -> Result<Tally> {
+        let mut rd =
+            csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
+        let rows = rd
+            .deserialize()
+            .enumerate()
+            .map(|(k, r)| r.with_context(|| format!("{}: record {}", path.display(), k + 1)));
+        Ok(Tally(rows.collect::<Result<_>>()?))
     }
 }
 
@@ -380,14 +414,19 @@ impl TrialSpool {
     }
 
     fn push(&mut self, seed: u64, s: &RunSummary) -> Result<()> {
+        self.push_line(seed, &clean_json(s, false)?)?;
+        self.tally.add(seed, s);
+        Ok(())
+    }
+
+    /// A trial's summary line as it is (`line` without its newline).
+    fn push_line(&mut self, seed: u64, line: &str) -> Result<()> {
         use std::io::Write;
-        let line = clean_json(s, false)? + "\n";
         self.file
-            .write_all(line.as_bytes())
+            .write_all(format!("{line}\n").as_bytes())
             .with_context(|| format!("writing {}", self.path.display()))?;
-        self.index.push((seed, self.written, line.len() - 1));
-        self.written += line.len() as u64;
-        self.tally.add(s);
+        self.index.push((seed, self.written, line.len()));
+        self.written += line.len() as u64 + 1;
         Ok(())
     }
 
@@ -681,6 +720,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
     if let Some(parent) = args.mcap.as_deref().and_then(Path::parent) {
         check_out(parent, "--mcap")?;
     }
+    let shard = trials_shard(args)?;
     if scenario.is_real() && args.trials > 1 {
         anyhow::bail!(
             "{}: the robots are real (`backend = \"ros2\"`): --trials runs many at once and cannot; run once",
@@ -700,7 +740,28 @@ pub fn run(args: &RunArgs) -> Result<()> {
     if args.trials == 1 {
         return run_single(&twin, &map, args, seed);
     }
-    run_trials(&twin, &map, args, seed)
+    run_trials(&twin, &map, args, seed, shard.as_ref())
+}
+
+/// The shard of `--trials`: one from the environment is ignored by a single run (an array of
+/// single runs), one from `--shard` is an error there; a shard records nothing.
+fn trials_shard(args: &RunArgs) -> Result<Option<shard::Resolved>> {
+    let flagged = args.shard.shard.is_some() || args.shard.shards.is_some();
+    if args.trials == 1 {
+        anyhow::ensure!(
+            !flagged || args.shard.resolve()?.is_none(),
+            "--shard and --shards split the trials of --trials N, and this run has one"
+        );
+        return Ok(None);
+    }
+    let shard = args.shard.resolve()?;
+    if shard.is_some() && (args.wants_rerun() || args.mcap.is_some()) {
+        anyhow::bail!(
+            "a shard of --trials records nothing (--rrd, --mcap, --rerun…): record the first \
+             trial with a plain `acoustobots run` of its seed"
+        );
+    }
+    Ok(shard)
 }
 
 fn run_single(twin: &Twin, map: &FloorMap, args: &RunArgs, seed: u64) -> Result<()> {
@@ -724,40 +785,132 @@ fn run_single(twin: &Twin, map: &FloorMap, args: &RunArgs, seed: u64) -> Result<
     Ok(())
 }
 
-fn run_trials(twin: &Twin, map: &FloorMap, args: &RunArgs, seed: u64) -> Result<()> {
-    let spool = std::sync::Mutex::new(TrialSpool::create(args.out.as_deref())?);
-    let pb = bar(args.trials, args.quiet || args.json, "trials");
-    (0..args.trials)
-        .into_par_iter()
-        .try_for_each(|k| -> Result<()> {
-            let dir = args
-                .out
-                .as_ref()
-                .map(|d| d.join(format!("seed-{}", seed + k)));
-            let summary = trial(twin, map, args, seed + k, dir.as_deref(), |_, _| {})?;
-            spool
-                .lock()
-                .map_err(|_| anyhow::anyhow!("a trial failed while writing its summary"))?
-                .push(seed + k, &summary)?;
-            pb.inc(1);
-            Ok(())
-        })?;
-    pb.finish_and_clear();
-    let mut spool = spool
-        .into_inner()
-        .map_err(|_| anyhow::anyhow!("a trial failed while writing its summary"))?;
+/// `--trials`: the seeds in parallel, or one shard's share of them.
+fn run_trials(
+    twin: &Twin,
+    map: &FloorMap,
+    args: &RunArgs,
+    seed: u64,
+    shard: Option<&shard::Resolved>,
+) -> Result<()> {
+    let out = match shard {
+        Some(r) => Some(super::stress_cmd::shard_dir(
+            args.out.as_deref(),
+            r,
+            &args.file,
+        )?),
+        None => args.out.clone(),
+    };
+    let offsets: Vec<u64> = (0..args.trials)
+        .filter(|&k| shard.is_none_or(|r| r.shard.owns(k as usize)))
+        .collect();
+    if let (Some(r), false) = (shard, args.json) {
+        let (n, dir) = (
+            offsets.len(),
+            out.as_deref().unwrap_or(Path::new(".")).display(),
+        );
+        println!(
+            "shard {} ({}): {n} of {} trials into {dir}",
+            r.shard, r.from, args.trials
+        );
+    }
+    let started = std::time::Instant::now();
+    let mut spool = run_seeds(twin, map, args, seed, &offsets, out.as_deref())?;
     let seeds = [seed, seed + args.trials - 1];
+    let ran: Vec<u64> = offsets.iter().map(|k| seed + k).collect();
+    let mut planner = planner_figures(twin, map, &ran)?;
+    if let (Some(r), Some(dir)) = (shard, out.as_deref()) {
+        let wall = started.elapsed().as_secs_f64();
+        return finish_trials_shard(twin, args, seed, r, dir, &spool, planner.as_ref(), wall);
+    }
     let mut set = spool.tally.set(&twin.scenario().name, seeds);
-    set.planner = planner_baseline(twin, map, seeds)?;
-    if let Some(dir) = &args.out {
+    set.planner = planner.as_mut().map(|p| p.baseline(seeds));
+    report_trials(&mut spool, &set, out.as_deref(), args.json)
+}
+
+/// Runs trials seed + k for each k of `offsets`, each into `out`/seed-S, spooled.
+fn run_seeds(
+    twin: &Twin,
+    map: &FloorMap,
+    args: &RunArgs,
+    seed: u64,
+    offsets: &[u64],
+    out: Option<&Path>,
+) -> Result<TrialSpool> {
+    let spool = std::sync::Mutex::new(TrialSpool::create(out)?);
+    let pb = bar(offsets.len() as u64, args.quiet || args.json, "trials");
+    offsets.par_iter().try_for_each(|&k| -> Result<()> {
+        let dir = out.map(|d| d.join(format!("seed-{}", seed + k)));
+        let summary = trial(twin, map, args, seed + k, dir.as_deref(), |_, _| {})?;
+        spool
+            .lock()
+            .map_err(|_| anyhow::anyhow!("a trial failed while writing its summary"))?
+            .push(seed + k, &summary)?;
+        pb.inc(1);
+        Ok(())
+    })?;
+    pb.finish_and_clear();
+    spool
+        .into_inner()
+        .map_err(|_| anyhow::anyhow!("a trial failed while writing its summary"))
+}
+
+/// SHA-256 of what decides a set of trials: the scenario with every default written out, and
+/// the seeds.
+fn trials_fingerprint(twin: &Twin, seed: u64, trials: u64) -> Result<String> {
+    let text = twin.scenario().to_toml()?;
+    let seeds = format!("{seed}+{trials}");
+    Ok(shard::fingerprint([text.as_bytes(), seeds.as_bytes()]))
+}
+
+/// A shard's trials: figures.csv (and planner.csv) exactly, then shard.json.
+fn finish_trials_shard(
+    twin: &Twin,
+    args: &RunArgs,
+    seed: u64,
+    r: &shard::Resolved,
+    dir: &Path,
+    spool: &TrialSpool,
+    planner: Option<&Tally>,
+    wall: f64,
+) -> Result<()> {
+    spool.tally.write(&dir.join("figures.csv"))?;
+    if let Some(p) = planner {
+        p.write(&dir.join("planner.csv"))?;
+    }
+    let set = super::stress_cmd::set_flags(&args.set);
+    let print = trials_fingerprint(twin, seed, args.trials)?;
+    let mut m = shard::Manifest::new(shard::Kind::Trials, &args.file, set, print, r.shard);
+    m.items = args.trials as usize;
+    m.done = spool.tally.0.iter().map(|f| f.seed).collect();
+    m.done.sort_unstable();
+    m.wall_seconds = wall;
+    m.write(dir)?;
+    if !args.json {
+        let ok = spool.tally.0.iter().filter(|f| f.success).count();
+        println!("  {ok} of {} succeeded", spool.tally.0.len());
+        let parent = dir.parent().unwrap_or(dir).display();
+        println!("  when every shard is done: acoustobots merge {parent}");
+    }
+    Ok(())
+}
+
+/// trials.json in `out` (when given), and the set printed or as JSON.
+fn report_trials(
+    spool: &mut TrialSpool,
+    set: &TrialSet,
+    out: Option<&Path>,
+    json: bool,
+) -> Result<()> {
+    if let Some(dir) = out {
         let path = dir.join("trials.json");
         let mut f = std::io::BufWriter::new(
             std::fs::File::create(&path).with_context(|| format!("writing {}", path.display()))?,
         );
-        spool.write_set(&set, &mut f)?;
+        spool.write_set(set, &mut f)?;
     }
-    if args.json {
-        spool.write_set(&set, &mut std::io::stdout().lock())?;
+    if json {
+        spool.write_set(set, &mut std::io::stdout().lock())?;
         return Ok(());
     }
     println!(
@@ -782,7 +935,85 @@ fn run_trials(twin: &Twin, map: &FloorMap, args: &RunArgs, seed: u64) -> Result<
             num(b.mean_sim_time, 1)
         );
     }
+    if let Some(dir) = out {
+        println!("  wrote {}", dir.display());
+    }
     Ok(())
+}
+
+/// `merge` of `run --trials` shards: the seed folders, trials.jsonl and trials.json in `out`,
+/// as one machine would have written them. `source` is the scenario, checked against the shards.
+pub fn merge_trials(found: &[shard::Found], source: &Path, out: &Path, json: bool) -> Result<()> {
+    let m = &found[0].manifest;
+    let mut seeds: Vec<u64> = found
+        .iter()
+        .flat_map(|f| f.manifest.done.iter().copied())
+        .collect();
+    seeds.sort_unstable();
+    let (first, last) = (
+        seeds.first().copied().unwrap_or(0),
+        seeds.last().copied().unwrap_or(0),
+    );
+    let whole = seeds.len() == m.items && seeds.windows(2).all(|w| w[1] == w[0] + 1);
+    anyhow::ensure!(
+        whole,
+        "the shards ran {} trials between them, not the {} of seeds {first}.. ",
+        seeds.len(),
+        m.items
+    );
+    let set: Vec<crate::scenario::Override> = m
+        .set
+        .iter()
+        .map(|s| s.parse())
+        .collect::<Result<_, String>>()
+        .map_err(anyhow::Error::msg)?;
+    let (scenario, map) = Scenario::load_with(source, &set)?;
+    let twin = Twin::new(scenario, &map)?;
+    anyhow::ensure!(
+        trials_fingerprint(&twin, first, m.items as u64)? == m.fingerprint,
+        "{}: is not the scenario the shards ran (it changed since, or --input names another)",
+        source.display()
+    );
+    prepare_out(out, "--out")?;
+    let mut spool = TrialSpool::create(Some(out))?;
+    let mut planner = Tally::default();
+    for f in found {
+        for line in userfile::read_text(&f.dir.join("trials.jsonl"), 1 << 32)?.lines() {
+            let v: serde_json::Value = serde_json::from_str(line).with_context(|| {
+                format!(
+                    "{}: a line is not JSON",
+                    f.dir.join("trials.jsonl").display()
+                )
+            })?;
+            let s = v["seed"]
+                .as_u64()
+                .with_context(|| format!("{}: a line has no seed", f.dir.display()))?;
+            spool.push_line(s, line)?;
+        }
+        spool
+            .tally
+            .0
+            .extend(Tally::read(&f.dir.join("figures.csv"))?.0);
+        if f.dir.join("planner.csv").is_file() {
+            planner.0.extend(Tally::read(&f.dir.join("planner.csv"))?.0);
+        }
+        for s in &f.manifest.done {
+            let name = format!("seed-{s}");
+            if f.dir.join(&name).is_dir() {
+                shard::link_tree(&f.dir.join(&name), &out.join(&name))?;
+            }
+        }
+    }
+    anyhow::ensure!(
+        spool.index.len() == m.items,
+        "the shards' trials.jsonl hold {} trials, not {}",
+        spool.index.len(),
+        m.items
+    );
+    let seeds = [first, last];
+    let mut set = spool.tally.set(&twin.scenario().name, seeds);
+    set.planner = (!planner.0.is_empty()).then(|| planner.baseline(seeds));
+    report_trials(&mut spool, &set, Some(out), json)
 }
 
 #[cfg(test)]

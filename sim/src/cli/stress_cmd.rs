@@ -3,10 +3,11 @@
 
 use super::run_cmd::num;
 use crate::figure::{survival_map, time_trace, Trace};
-use crate::stress::{CellResult, Sweep};
+use crate::shard;
+use crate::stress::{exact, Cell, CellResult, Sweep};
 use anyhow::{Context, Result};
 use serde::Serialize;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 #[derive(Debug, clap::Args)]
 pub struct StressArgs {
@@ -27,6 +28,8 @@ pub struct StressArgs {
     /// `rerun FILE` (pip install rerun-sdk==0.36.3)
     #[arg(long, value_name = "FILE")]
     pub rrd: Option<PathBuf>,
+    #[command(flatten)]
+    pub shard: crate::shard::ShardArgs,
 }
 
 /// Re-runs `cell` of `sweep` with a Rerun recording written to `rrd`.
@@ -80,24 +83,70 @@ struct StressJson<'a> {
 
 pub fn run(args: &StressArgs) -> Result<()> {
     let sweep = Sweep::load_with(&args.file, &args.set.set)?;
+    if let Some(shard) = args.shard.resolve()? {
+        return run_shard(args, &sweep, &shard);
+    }
     if let Some(dir) = &args.out {
         crate::cli::run_cmd::prepare_out(dir, "--out")?;
     }
     if let Some(rrd) = &args.rrd {
         crate::cli::run_cmd::prepare_file(rrd, "--rrd")?;
     }
-    let n = sweep.cells().len() as u64;
-    let pb = super::run_cmd::bar(n, args.quiet || args.json, "cells");
+    let (results, wall) = run_cells(&sweep, &sweep.cells(), args.out.as_deref(), args)?;
+    finish(
+        &sweep,
+        &results,
+        wall,
+        args.out.as_deref(),
+        args.rrd.as_deref(),
+        args.json,
+    )
+}
+
+/// The whole sweep's outputs from its results: the worst cell's recording, cells.csv and the
+/// figures, then the summary (also what `merge` gives a sweep run as shards).
+pub fn finish(
+    sweep: &Sweep,
+    results: &[CellResult],
+    wall: f64,
+    out: Option<&Path>,
+    rrd: Option<&Path>,
+    json: bool,
+) -> Result<()> {
+    let worst = sweep.worst(results);
+    if let (Some(rrd), Some(w)) = (rrd, worst) {
+        record_cell(sweep, &w.cell, rrd)?;
+    }
+    if let Some(dir) = out {
+        write_outputs(sweep, results, dir)?;
+    }
+    if json {
+        let j = stress_json(sweep, results, wall);
+        println!("{}", super::run_cmd::clean_json(&j, false)?);
+    } else {
+        print_outcome(sweep, results, wall, out);
+    }
+    Ok(())
+}
+
+/// Runs `cells` with a progress bar, each finished cell going to `dir`/cells.partial.csv at
+/// once (a sweep cut short keeps them); the results in cell order and the wall time.
+fn run_cells(
+    sweep: &Sweep,
+    cells: &[Cell],
+    dir: Option<&Path>,
+    args: &StressArgs,
+) -> Result<(Vec<CellResult>, f64)> {
+    let pb = super::run_cmd::bar(cells.len() as u64, args.quiet || args.json, "cells");
     let started = std::time::Instant::now();
-    // Each finished cell goes to cells.partial.csv at once: a sweep cut short keeps them.
-    let partial = match &args.out {
-        Some(dir) => Some(std::sync::Mutex::new(PartialCells::create(&sweep, dir)?)),
+    let partial = match dir {
+        Some(dir) => Some(std::sync::Mutex::new(PartialCells::create(sweep, dir)?)),
         None => None,
     };
-    let results = sweep.run(|r| {
+    let results = sweep.run_cells(cells, |r| {
         if let Some(p) = &partial {
             if let Ok(mut p) = p.lock() {
-                p.push(&sweep, r);
+                p.push(sweep, r);
             }
         }
         pb.inc(1)
@@ -108,28 +157,96 @@ pub fn run(args: &StressArgs) -> Result<()> {
             .map_err(|_| anyhow::anyhow!("a cell failed while writing"))?;
         p.finish()?;
     }
-    let wall = started.elapsed().as_secs_f64();
     pb.finish_and_clear();
-    let worst = sweep.worst(&results);
-    if let (Some(rrd), Some(w)) = (&args.rrd, worst) {
-        record_cell(&sweep, &w.cell, rrd)?;
+    Ok((results, started.elapsed().as_secs_f64()))
+}
+
+/// One shard's cells into `--out`/shard-I-of-N: results.csv (exact) and shard.json, for
+/// `acoustobots merge`.
+fn run_shard(args: &StressArgs, sweep: &Sweep, r: &shard::Resolved) -> Result<()> {
+    let dir = shard_dir(args.out.as_deref(), r, &args.file)?;
+    anyhow::ensure!(
+        args.rrd.is_none(),
+        "--rrd records the sweep's worst cell, which is known only once the shards are merged: \
+         give --rrd to `acoustobots merge`"
+    );
+    let all = sweep.cells();
+    let cells: Vec<Cell> = all
+        .iter()
+        .filter(|c| r.shard.owns(c.index))
+        .cloned()
+        .collect();
+    let mut manifest = shard::Manifest::new(
+        shard::Kind::Stress,
+        &args.file,
+        set_flags(&args.set),
+        sweep.fingerprint()?,
+        r.shard,
+    );
+    if !args.json {
+        let (n, total) = (cells.len(), all.len());
+        println!(
+            "shard {} ({}): {n} of {total} cells into {}",
+            r.shard,
+            r.from,
+            dir.display()
+        );
     }
-    if let Some(dir) = &args.out {
-        write_outputs(&sweep, &results, dir)?;
-    }
+    let (results, wall) = run_cells(sweep, &cells, Some(&dir), args)?;
+    exact::write(&dir.join("results.csv"), &results)
+        .with_context(|| format!("writing {}", dir.join("results.csv").display()))?;
+    std::fs::remove_file(dir.join("cells.partial.csv"))?;
+    manifest.items = all.len();
+    manifest.done = results.iter().map(|c| c.cell.index as u64).collect();
+    manifest.wall_seconds = wall;
+    manifest.write(&dir)?;
     if args.json {
-        let j = stress_json(&sweep, &results, wall);
+        let j = stress_json(sweep, &results, wall);
         println!("{}", super::run_cmd::clean_json(&j, false)?);
     } else {
-        print_outcome(&sweep, &results, wall, args.out.as_deref());
+        print_counts(&results);
+        println!(
+            "  {} s wall; when every shard is done: acoustobots merge {}",
+            num(wall, 1),
+            dir.parent().unwrap_or(&dir).display()
+        );
     }
     Ok(())
 }
 
+/// A shard's folder, `out`/shard-I-of-N, made ready; its old manifest (a shard run again) is
+/// removed first, so the folder reads as unfinished until this run ends.
+pub fn shard_dir(out: Option<&Path>, r: &shard::Resolved, file: &Path) -> Result<PathBuf> {
+    let Some(out) = out else {
+        anyhow::bail!(
+            "{}: shard {} ({}) writes a partial result and needs --out DIR (into DIR/{}, for \
+             `acoustobots merge DIR`)",
+            file.display(),
+            r.shard,
+            r.from,
+            r.shard.dir_name()
+        );
+    };
+    let dir = out.join(r.shard.dir_name());
+    crate::cli::run_cmd::prepare_out(&dir, "--out")?;
+    match std::fs::remove_file(dir.join(shard::MANIFEST)) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e)
+            .with_context(|| format!("removing the old {}", dir.join(shard::MANIFEST).display())),
+        _ => Ok(dir),
+    }
+}
+
+/// The `--set` flags as given, KEY=VALUE.
+pub fn set_flags(set: &super::SetArgs) -> Vec<String> {
+    let flag = |o: &crate::scenario::Override| o.flag.trim_start_matches("--set ").to_string();
+    set.set.iter().map(flag).collect()
+}
+
 /// cells.csv (in cell order, replacing cells.partial.csv), survival.png and worst.png.
-fn write_outputs(sweep: &Sweep, results: &[CellResult], dir: &std::path::Path) -> Result<()> {
+fn write_outputs(sweep: &Sweep, results: &[CellResult], dir: &Path) -> Result<()> {
     sweep.write_csv(&dir.join("cells.csv"), results)?;
-    std::fs::remove_file(dir.join("cells.partial.csv"))?;
+    // A merged sweep had no partial file here.
+    let _ = std::fs::remove_file(dir.join("cells.partial.csv"));
     survival_map(&dir.join("survival.png"), &sweep.survival_grid(results))?;
     if let Some(w) = sweep.worst(results) {
         write_trace(sweep, w, &dir.join("worst.png"))?;
@@ -176,13 +293,7 @@ fn print_outcome(sweep: &Sweep, results: &[CellResult], wall: f64, out: Option<&
         sweep.axes.len(),
         sweep.seeds.len()
     );
-    let nh = results.iter().filter(|r| r.not_holdable).count();
-    let dropped = results
-        .iter()
-        .filter(|r| !r.survived && !r.not_holdable)
-        .count();
-    let held = results.len() - dropped - nh;
-    println!("  held {held}, dropped {dropped}, not holdable {nh}");
+    print_counts(results);
     if let Some(w) = sweep.worst(results) {
         println!(
             "  worst cell {} ({}, seed {}): {}",
@@ -202,6 +313,16 @@ fn print_outcome(sweep: &Sweep, results: &[CellResult], wall: f64, out: Option<&
         println!("  wrote {}", dir.display());
     }
     println!("{}", sweep.envelope(results));
+}
+
+fn print_counts(results: &[CellResult]) {
+    let nh = results.iter().filter(|r| r.not_holdable).count();
+    let dropped = results
+        .iter()
+        .filter(|r| !r.survived && !r.not_holdable)
+        .count();
+    let held = results.len() - dropped - nh;
+    println!("  held {held}, dropped {dropped}, not holdable {nh}");
 }
 
 fn describe_outcome(r: &CellResult) -> String {

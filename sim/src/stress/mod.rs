@@ -35,6 +35,8 @@
 //! twin then commands the nearest holdable level) is recorded as not holdable, and so is one
 //! where no level holds at all (not simulated).
 
+pub mod exact;
+
 pub use crate::scenario::keys::set_path;
 use crate::scenario::overrides::{self, dotted};
 use crate::scenario::{line_of, syntax_error, Override, Scenario, ScenarioError};
@@ -775,19 +777,48 @@ impl Sweep {
         Ok((res, if keep { rows } else { Vec::new() }))
     }
 
-    /// Runs every cell in parallel (rayon); results in cell order whatever the thread count.
     /// Runs every cell in parallel; `on_done` sees each result as its cell finishes.
     pub fn run(
         &self,
         on_done: impl Fn(&CellResult) + Sync,
     ) -> Result<Vec<CellResult>, StressError> {
-        let cells = self.cells();
+        self.run_cells(&self.cells(), on_done)
+    }
+
+    /// SHA-256 of what decides the results: every cell's scenario, the axes as cells.csv and the
+    /// figures show them, the judged robot and the plot. Not the paths: the same sweep checked
+    /// out elsewhere is the same sweep.
+    pub fn fingerprint(&self) -> Result<String, StressError> {
+        let mut parts: Vec<Vec<u8>> = vec![self.name.clone().into_bytes()];
+        for a in &self.axes {
+            let labels: Vec<String> = (0..a.values.len()).map(|k| a.label(k)).collect();
+            parts.push(format!("{}|{}|{}", a.name, a.unit, labels.join(",")).into_bytes());
+        }
+        parts.push(format!("{}|{:?}|{:?}", self.robot, self.plot, self.seeds).into_bytes());
+        for c in self.cells() {
+            let text = self.cell_scenario(&c).map_err(|e| StressError::Cell {
+                cell: c.index,
+                values: self.describe(&c),
+                source: e.into(),
+            })?;
+            parts.push(text.into_bytes());
+        }
+        Ok(crate::shard::fingerprint(parts.iter().map(Vec::as_slice)))
+    }
+
+    /// Runs `cells` in parallel (rayon); results in cell order whatever the thread count;
+    /// `on_done` sees each result as its cell finishes.
+    pub fn run_cells(
+        &self,
+        cells: &[Cell],
+        on_done: impl Fn(&CellResult) + Sync,
+    ) -> Result<Vec<CellResult>, StressError> {
         // Build each distinct trap planner once, before the parallel part, so threads do not
         // race to build the same one (the twin memoises them per process).
         // Distinct ones are built in parallel with each other.
         let mut warmed = std::collections::BTreeSet::new();
         let mut firsts = Vec::new();
-        for c in &cells {
+        for c in cells {
             let text = self.cell_scenario(c).unwrap_or_default();
             let lev = toml::from_str::<toml::Table>(&text)
                 .ok()
