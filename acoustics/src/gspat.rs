@@ -101,30 +101,7 @@ impl GsPat {
     ) -> Result<()> {
         let n = points.len();
         let m = self.field.len();
-        if n == 0 {
-            return Err(AcousticsError::InvalidParameter {
-                name: "points",
-                value: 0.0,
-                reason: "need at least one point",
-            });
-        }
-        if targets.len() != n {
-            return Err(AcousticsError::LengthMismatch {
-                context: "targets vs points",
-                expected: n,
-                got: targets.len(),
-            });
-        }
-        for (&p, &a) in points.iter().zip(targets) {
-            self.field.check_point(p)?;
-            if !(a.is_finite() && a > 0.0) {
-                return Err(AcousticsError::InvalidParameter {
-                    name: "target amplitude",
-                    value: a,
-                    reason: "must be > 0 (Pa)",
-                });
-            }
-        }
+        check_problem(Some(&self.field), points, targets)?;
         self.f.clear();
         self.b.clear();
         self.f.reserve(n * m);
@@ -288,6 +265,49 @@ impl GsPat {
     }
 }
 
+/// Checks a problem as both solvers take it: at least one point, one positive finite target
+/// per point, every point finite and (with `field`) not on a transducer; the f32 solver finds
+/// that as it propagates.
+pub(crate) fn check_problem(
+    field: Option<&ArrayField>,
+    points: &[[f64; 3]],
+    targets: &[f64],
+) -> Result<()> {
+    if points.is_empty() {
+        return Err(AcousticsError::InvalidParameter {
+            name: "points",
+            value: 0.0,
+            reason: "need at least one point",
+        });
+    }
+    if targets.len() != points.len() {
+        return Err(AcousticsError::LengthMismatch {
+            context: "targets vs points",
+            expected: points.len(),
+            got: targets.len(),
+        });
+    }
+    for (&p, &a) in points.iter().zip(targets) {
+        match field {
+            Some(f) => f.check_point(p)?,
+            None if !p.iter().all(|v| v.is_finite()) => {
+                return Err(AcousticsError::NonFinite {
+                    context: format!("field point {p:?}"),
+                })
+            }
+            None => {}
+        }
+        if !(a.is_finite() && a > 0.0) {
+            return Err(AcousticsError::InvalidParameter {
+                name: "target amplitude",
+                value: a,
+                reason: "must be > 0 (Pa)",
+            });
+        }
+    }
+    Ok(())
+}
+
 /// One GS-PAT problem of a batch.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Problem {
@@ -295,19 +315,41 @@ pub struct Problem {
     pub targets: Vec<f64>,
 }
 
-/// Solves independent problems on all cores (rayon), one solver per worker.
+/// A GS-PAT solver of either precision, for batches.
+pub trait Solve: Clone + Send + Sync {
+    fn solve_problem(&mut self, p: &Problem, opts: &GsPatOptions) -> Result<Vec<Activation>>;
+}
+
+impl Solve for GsPat {
+    fn solve_problem(&mut self, p: &Problem, opts: &GsPatOptions) -> Result<Vec<Activation>> {
+        self.solve(&p.points, &p.targets, opts)
+    }
+}
+
+impl Solve for crate::gspat_f32::GsPatF32 {
+    fn solve_problem(&mut self, p: &Problem, opts: &GsPatOptions) -> Result<Vec<Activation>> {
+        self.solve(&p.points, &p.targets, opts)
+    }
+}
+
+/// Solves independent problems on all cores (rayon), one clone of `proto` per worker.
+pub fn solve_batch_with<S: Solve>(
+    proto: &S,
+    problems: &[Problem],
+    opts: &GsPatOptions,
+) -> Result<Vec<Vec<Activation>>> {
+    problems
+        .par_iter()
+        .map_init(|| proto.clone(), |s, pr| s.solve_problem(pr, opts))
+        .collect()
+}
+
+/// Solves independent problems on all cores (rayon) with the f64 solver.
 pub fn solve_batch(
     board: &Board,
     model: &Acoustic,
     problems: &[Problem],
     opts: &GsPatOptions,
 ) -> Result<Vec<Vec<Activation>>> {
-    let proto = GsPat::new(board, model)?;
-    problems
-        .par_iter()
-        .map_init(
-            || proto.clone(),
-            |s, pr| s.solve(&pr.points, &pr.targets, opts),
-        )
-        .collect()
+    solve_batch_with(&GsPat::new(board, model)?, problems, opts)
 }

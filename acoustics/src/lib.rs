@@ -4,7 +4,8 @@
 //! - [`medium`]: every physical constant, with defaults and sources.
 //! - [`field`]: the piston field, its analytic gradient and Hessian.
 //! - [`gorkov`]: Gor'kov potential, radiation force, stiffness; EPS bead presets.
-//! - [`gspat`]: GS-PAT and the naive focus; [`signature`]: twin, vortex, none.
+//! - [`gspat`]: GS-PAT and the naive focus; [`gspat_f32`]: GS-PAT in f32 with SIMD chosen at
+//!   run time; [`signature`]: twin, vortex, none.
 //! - [`frame`]: quantisation and the board's wire frame.
 //! - [`trap`]: the trap planner (focus for a height, what can be held).
 //! - [`force_cache`]: the lazily filled, interpolated force lattice (the bead's fast path).
@@ -21,6 +22,7 @@ pub mod force_cache;
 pub mod frame;
 pub mod gorkov;
 pub mod gspat;
+pub mod gspat_f32;
 pub mod link;
 pub mod medium;
 pub mod sensor;
@@ -40,6 +42,7 @@ pub use force_cache::{ForceCache, ForceCacheConfig, ForceCacheStats};
 pub use frame::{dequantise, off_frame, quantise, wire_frame, QuantiseOptions, Quantised};
 pub use gorkov::{Gorkov, Particle};
 pub use gspat::{AmplitudeMode, GsPat, GsPatOptions};
+pub use gspat_f32::{GsPatF32, Isa};
 pub use link::{BoardLink, LinkError, NullLink, Recorded, RecordingLink};
 pub use medium::{Acoustic, Medium, TransducerModel};
 pub use sensor::HeightSensor;

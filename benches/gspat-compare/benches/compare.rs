@@ -59,6 +59,32 @@ fn id(lib: &str, m: usize, n: usize) -> String {
     format!("{lib}/M{m}/N{n}")
 }
 
+/// Benchmarks `f` (which solves `per` problems) as `lib/M{m}/N{n}`, recording its times.
+fn timed(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    lib: &str,
+    m: usize,
+    n: usize,
+    per: u64,
+    mut f: impl FnMut(),
+) {
+    let key = id(lib, m, n);
+    g.bench_function(
+        BenchmarkId::new(format!("{lib}/M{m}"), format!("N{n}")),
+        |b| {
+            b.iter_custom(|iters| {
+                let t0 = Instant::now();
+                for _ in 0..iters {
+                    f();
+                }
+                let d = t0.elapsed();
+                record(&key, iters * per, d);
+                d
+            })
+        },
+    );
+}
+
 fn bench(c: &mut Criterion) {
     let model = common_model();
     let env = Environment::new();
@@ -76,24 +102,21 @@ fn bench(c: &mut Criterion) {
             let pts = points(case, n, seed(ci, n));
             let t = targets_of(n);
             let opts = our_options();
-            let mut s = acoustics::GsPat::new(&case.board, &model).unwrap();
             let mut out = Vec::new();
-            let key = id("ours", m, n);
-            g.bench_function(
-                BenchmarkId::new(format!("ours/M{m}"), format!("N{n}")),
-                |b| {
-                    b.iter_custom(|iters| {
-                        let t0 = Instant::now();
-                        for _ in 0..iters {
-                            s.solve_into(black_box(&pts), &t, &opts, &mut out).unwrap();
-                            black_box(&out);
-                        }
-                        let d = t0.elapsed();
-                        record(&key, iters, d);
-                        d
-                    })
-                },
-            );
+            let mut f64_solver = acoustics::GsPat::new(&case.board, &model).unwrap();
+            let mut f32_solver = acoustics::GsPatF32::new(&case.board, &model).unwrap();
+            timed(&mut g, "ours", m, n, 1, || {
+                f64_solver
+                    .solve_into(black_box(&pts), &t, &opts, &mut out)
+                    .unwrap();
+                black_box(&out);
+            });
+            timed(&mut g, "ours_f32", m, n, 1, || {
+                f32_solver
+                    .solve_into(black_box(&pts), &t, &opts, &mut out)
+                    .unwrap();
+                black_box(&out);
+            });
             let foci = autd3_foci(&pts, TARGET_PA);
             let option = autd3_options();
             let mut drives = Vec::new();
@@ -137,31 +160,21 @@ fn bench(c: &mut Criterion) {
             };
             let probs = vec![pr; BATCH];
             let opts = our_options();
-            let key = id("ours_all", m, n);
-            g.bench_function(
-                BenchmarkId::new(format!("ours/M{m}"), format!("N{n}")),
-                |b| {
-                    b.iter_custom(|iters| {
-                        let t0 = Instant::now();
-                        for _ in 0..iters {
-                            let r =
-                                gspat::solve_batch(&case.board, &model, black_box(&probs), &opts)
-                                    .unwrap();
-                            black_box(&r);
-                        }
-                        let d = t0.elapsed();
-                        record(&key, iters * BATCH as u64, d);
-                        d
-                    })
-                },
-            );
+            let f64_solver = acoustics::GsPat::new(&case.board, &model).unwrap();
+            let f32_solver = acoustics::GsPatF32::new(&case.board, &model).unwrap();
+            timed(&mut g, "ours_all", m, n, BATCH as u64, || {
+                black_box(gspat::solve_batch_with(&f64_solver, black_box(&probs), &opts).unwrap());
+            });
+            timed(&mut g, "ours_f32_all", m, n, BATCH as u64, || {
+                black_box(gspat::solve_batch_with(&f32_solver, black_box(&probs), &opts).unwrap());
+            });
         }
     }
     g.finish();
 }
 
 /// Accuracy of one solve of each library, |p|/target under our piston model (and D = 1).
-fn quality() -> HashMap<(usize, usize), [Quality; 5]> {
+fn quality() -> HashMap<(usize, usize), [Quality; 6]> {
     let piston = common_model();
     let sphere = sphere_model();
     let env = Environment::new();
@@ -193,6 +206,13 @@ fn quality() -> HashMap<(usize, usize), [Quality; 5]> {
                 Quality::of(&ratios(b, &piston, &autd, &pts, TARGET_PA)),
                 Quality::of(&ratios(b, &sphere, &ours_s, &pts, TARGET_PA)),
                 Quality::of(&ratios(b, &sphere, &autd, &pts, TARGET_PA)),
+                Quality::of(&ratios(
+                    b,
+                    &piston,
+                    &ours_solve_f32(b, &piston, &pts),
+                    &pts,
+                    TARGET_PA,
+                )),
             ];
             println!(
                 "{:<22} {:>3}  {:<22} {:<22} {:<22} |        {:<22} {:<22}",
@@ -219,37 +239,48 @@ fn fmt_rate(r: Option<f64>) -> String {
     }
 }
 
-fn summary(q: &HashMap<(usize, usize), [Quality; 5]>) {
+fn summary(q: &HashMap<(usize, usize), [Quality; 6]>) {
     println!(
         "\nGS-PAT solutions/s (median of criterion's samples; all cores = rayon, {} threads, batch {BATCH}); \
          published: {PUBLISHED_GPU:.0}/s for 32 points on 512 transducers (GPU)",
         rayon::current_num_threads()
     );
-    println!("| transducers | points | ours 1 core | ours all cores | autd3 1 core | ours/autd3 (1 core) | |p|/target ours | |p|/target autd3 |");
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("| transducers | points | ours f64 1 core | ours f32 1 core | ours f64 all cores | ours f32 all cores | autd3 1 core | f32/f64 (1 core) | ours f32/autd3 (1 core) | |p|/target ours f64 | ours f32 | autd3 |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     for case in cases() {
         let m = case.board.len();
         for n in POINTS {
             let rate = |lib: &str, s: usize| median_secs(&id(lib, m, n), s).map(|t| 1.0 / t);
             let ours = rate("ours", SAMPLES_ONE);
+            let fast = rate("ours_f32", SAMPLES_ONE);
             let all = rate("ours_all", SAMPLES_ALL);
+            let fast_all = rate("ours_f32_all", SAMPLES_ALL);
             let autd = rate("autd3", SAMPLES_ONE);
-            let ratio = match (ours, autd) {
+            let ratio = |a: Option<f64>, b: Option<f64>| match (a, b) {
                 (Some(a), Some(b)) => format!("{:.2}×", a / b),
                 _ => "—".into(),
             };
             let r = &q[&(m, n)];
             println!(
-                "| {} | {n} | {} | {} | {} | {ratio} | {} | {} |",
+                "| {} | {n} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 case.label,
                 fmt_rate(ours),
+                fmt_rate(fast),
                 fmt_rate(all),
+                fmt_rate(fast_all),
                 fmt_rate(autd),
+                ratio(fast, ours),
+                ratio(fast, autd),
                 r[0],
+                r[5],
                 r[2]
             );
         }
     }
+    println!(
+        "(ours f32 runs the {} code, chosen at run time)",
+        acoustics::Isa::detect().name()
+    );
 }
 
 fn main() {

@@ -258,6 +258,13 @@ pub fn ours_solve(board: &Board, model: &Acoustic, points: &[[f64; 3]]) -> Vec<A
         .expect("solve")
 }
 
+/// The same with the f32 SIMD solver.
+pub fn ours_solve_f32(board: &Board, model: &Acoustic, points: &[[f64; 3]]) -> Vec<Activation> {
+    let mut s = acoustics::GsPatF32::new(board, model).expect("solver");
+    s.solve(points, &vec![TARGET_PA; points.len()], &our_options())
+        .expect("solve")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
