@@ -212,8 +212,18 @@ fn bench(c: &mut Criterion) {
     g.bench_function("field_derivs_64", |b| {
         b.iter(|| black_box(s.trap.field.derivs(black_box([0.0005, 0.0, s.eq]))))
     });
+    // The same one transducer at a time with libm (the path before the eight-lane kernel).
+    g.bench_function("field_derivs_64_reference", |b| {
+        b.iter(|| {
+            black_box(
+                s.trap
+                    .field
+                    .derivs_reference(black_box([0.0005, 0.0, s.eq])),
+            )
+        })
+    });
     // What the force cache pays per node after a new drive: the stored unit terms recombined.
-    let mut units = vec![[C64::new(0.0, 0.0); 10]; s.trap.field.len()];
+    let mut units = vec![0.0; s.trap.field.unit_terms_len()];
     s.trap
         .field
         .unit_terms_into([0.0005, 0.0, s.eq], &mut units);

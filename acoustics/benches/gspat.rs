@@ -1,9 +1,10 @@
 //! GS-PAT solutions per second: 1, 8, 32 points on 64, 256, 512 transducers, one core and all
-//! cores (rayon over a batch of independent solves). Published: 17,000/s for 32 points on 512
-//! transducers on a GTX 1660 (Plasencia et al. 2020).
+//! cores (rayon over a batch of independent solves), the f64 solver (`f64/…`) beside the f32
+//! SIMD one (`f32/…`, the instruction set chosen at run time). Published: 17,000/s for 32 points
+//! on 512 transducers on a GTX 1660 (Plasencia et al. 2020).
 //!
 //!     cargo bench -p acoustics --bench gspat
-use acoustics::{gspat, Acoustic, Board, GsPat, GsPatOptions};
+use acoustics::{gspat, Acoustic, Board, GsPat, GsPatF32, GsPatOptions};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -43,18 +44,23 @@ fn bench(c: &mut Criterion) {
             let pts = points(&mut rng, n, z);
             let t = vec![1000.0; n];
             let mut s = GsPat::new(&b, &m).unwrap();
+            let mut s32 = GsPatF32::new(&b, &m).unwrap();
             let mut out = Vec::new();
             g.throughput(Throughput::Elements(1));
-            g.bench_with_input(
-                BenchmarkId::new(format!("M{}", b.len()), format!("N{n}")),
-                &n,
-                |bch, _| {
-                    bch.iter(|| {
-                        s.solve_into(black_box(&pts), &t, &opts, &mut out).unwrap();
-                        black_box(&out);
-                    })
-                },
-            );
+            let id = |p: &str| BenchmarkId::new(format!("{p}/M{}", b.len()), format!("N{n}"));
+            g.bench_function(id("f64"), |bch| {
+                bch.iter(|| {
+                    s.solve_into(black_box(&pts), &t, &opts, &mut out).unwrap();
+                    black_box(&out);
+                })
+            });
+            g.bench_function(id("f32"), |bch| {
+                bch.iter(|| {
+                    s32.solve_into(black_box(&pts), &t, &opts, &mut out)
+                        .unwrap();
+                    black_box(&out);
+                })
+            });
         }
     }
     g.finish();
@@ -73,11 +79,14 @@ fn bench(c: &mut Criterion) {
                 })
                 .collect();
             g.throughput(Throughput::Elements(batch as u64));
-            g.bench_with_input(
-                BenchmarkId::new(format!("M{}", b.len()), format!("N{n}")),
-                &n,
-                |bch, _| bch.iter(|| black_box(gspat::solve_batch(&b, &m, &probs, &opts).unwrap())),
-            );
+            let id = |p: &str| BenchmarkId::new(format!("{p}/M{}", b.len()), format!("N{n}"));
+            let (s, s32) = (GsPat::new(&b, &m).unwrap(), GsPatF32::new(&b, &m).unwrap());
+            g.bench_function(id("f64"), |bch| {
+                bch.iter(|| black_box(gspat::solve_batch_with(&s, &probs, &opts).unwrap()))
+            });
+            g.bench_function(id("f32"), |bch| {
+                bch.iter(|| black_box(gspat::solve_batch_with(&s32, &probs, &opts).unwrap()))
+            });
         }
     }
     g.finish();

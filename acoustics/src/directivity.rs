@@ -69,17 +69,24 @@ fn series(c: &[f64; N_SERIES], w: f64, w2: f64, w4: f64) -> f64 {
 pub fn directivity_q(q: f64) -> (f64, f64, f64) {
     let q = q.max(0.0);
     if q < Q_SERIES {
-        let w = -0.25 * q;
-        let w2 = w * w;
-        let w4 = w2 * w2;
-        (
-            series(&C_G, w, w2, w4),
-            series(&C_G1, w, w2, w4),
-            series(&C_G2, w, w2, w4),
-        )
+        directivity_series(q)
     } else {
         directivity_q_reference(q)
     }
+}
+
+/// (G, G', G'') by the power series alone, for q < [`Q_SERIES`] (no branch: the field's lanes
+/// call it where every q is known to be in range).
+#[inline(always)]
+pub fn directivity_series(q: f64) -> (f64, f64, f64) {
+    let w = -0.25 * q.max(0.0);
+    let w2 = w * w;
+    let w4 = w2 * w2;
+    (
+        series(&C_G, w, w2, w4),
+        series(&C_G1, w, w2, w4),
+        series(&C_G2, w, w2, w4),
+    )
 }
 
 /// G(q) alone (see [`directivity_q`]).

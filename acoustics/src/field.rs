@@ -161,6 +161,9 @@ pub struct ArrayField {
     p_ref: f64,
     coef: Vec<C64>,
     min_d2: f64,
+    /// The same transducers eight to a vector, when the directivity is within its series (then
+    /// `derivs`, `unit_terms_into` and `combine` run there).
+    pub(crate) lanes: Option<crate::field_lanes::Lanes>,
 }
 
 impl ArrayField {
@@ -179,7 +182,9 @@ impl ArrayField {
             p_ref: model.transducer.p_ref,
             coef: vec![C64::new(0.0, 0.0); board.len()],
             min_d2: 1e-18,
+            lanes: None,
         };
+        f.set_lanes();
         f.set_activations(activations)?;
         Ok(f)
     }
@@ -206,6 +211,7 @@ impl ArrayField {
             p_ref: model.transducer.p_ref,
             coef: Vec::new(),
             min_d2: 1e-18,
+            lanes: None,
         };
         f.set_sources(positions, normals, gains, activations)?;
         Ok(f)
@@ -272,7 +278,19 @@ impl ArrayField {
         }
         self.coef.clear();
         self.coef.resize(n, C64::new(0.0, 0.0));
+        self.set_lanes();
         self.set_activations(activations)
+    }
+
+    /// The lanes' geometry (when the directivity's series covers every angle: q ≤ (ka)²).
+    fn set_lanes(&mut self) {
+        if self.ka2 >= crate::directivity::Q_SERIES {
+            self.lanes = None;
+            return;
+        }
+        let lanes = self.lanes.get_or_insert_with(Default::default);
+        (lanes.k, lanes.ka2, lanes.min_d2) = (self.k, self.ka2, self.min_d2);
+        lanes.set_geometry(&self.pos, &self.normal);
     }
 
     /// Transducer positions (this field's frame), m.
@@ -307,6 +325,9 @@ impl ArrayField {
         }
         for ((c, a), g) in self.coef.iter_mut().zip(activations).zip(&self.gain) {
             *c = C64::from_polar(self.p_ref * g * a.amplitude, a.phase);
+        }
+        if let Some(l) = self.lanes.as_mut() {
+            l.set_coefs(&self.coef);
         }
         Ok(())
     }
@@ -441,6 +462,16 @@ impl ArrayField {
     /// Pressure, gradient and Hessian at `r`, analytic. Allocation-free.
     #[inline]
     pub fn derivs(&self, r: [f64; 3]) -> FieldDerivs {
+        match &self.lanes {
+            Some(l) => from_terms(&l.derivs(r)),
+            None => self.derivs_reference(r),
+        }
+    }
+
+    /// [`ArrayField::derivs`] one transducer at a time with libm's sin/cos: the reference the
+    /// eight-lane path is tested and benchmarked against (and the path for pistons too wide for
+    /// the directivity's series).
+    pub fn derivs_reference(&self, r: [f64; 3]) -> FieldDerivs {
         self.sum_terms(r, (0..self.pos.len()).map(|t| (t, self.coef[t])))
     }
 
@@ -454,33 +485,51 @@ impl ArrayField {
         from_terms(&acc)
     }
 
-    /// Writes every transducer's unit-drive terms at `r` into `out` (transducer-major,
-    /// [`UNIT_TERMS`] each: f, ∇f, Hessian in [`SYM`] order) and returns the field of the current
-    /// drive there, bit for bit what [`ArrayField::derivs`] gives. The terms do not depend on the
-    /// drive: [`ArrayField::combine`] turns them into the field of any later drive for ~1/15 of
-    /// the cost of a direct evaluation (benches/bead.rs).
-    pub fn unit_terms_into(&self, r: [f64; 3], out: &mut [UnitTerms]) -> FieldDerivs {
-        debug_assert_eq!(out.len(), self.pos.len());
+    /// How many f64 `unit_terms_into` fills: 20 per transducer (re and im of f, ∇f and the
+    /// Hessian), padded to whole vectors on the eight-lane path.
+    pub fn unit_terms_len(&self) -> usize {
+        self.lanes
+            .as_ref()
+            .map_or(2 * UNIT_TERMS * self.pos.len(), |l| l.store_len())
+    }
+
+    /// Writes every transducer's unit-drive terms at `r` into `out` ([`ArrayField::unit_terms_len`]
+    /// f64: f, ∇f, Hessian in [`SYM`] order, in an order of the field's own) and returns the
+    /// field of the current drive there, bit for bit what [`ArrayField::derivs`] gives. The
+    /// terms do not depend on the drive: [`ArrayField::combine`] turns them into the field of
+    /// any later drive for a fraction of the cost of a direct evaluation (benches/bead.rs).
+    pub fn unit_terms_into(&self, r: [f64; 3], out: &mut [f64]) -> FieldDerivs {
+        debug_assert_eq!(out.len(), self.unit_terms_len());
+        if let Some(l) = &self.lanes {
+            return from_terms(&l.unit_terms_into(r, out));
+        }
         let mut acc = [C64::new(0.0, 0.0); UNIT_TERMS];
-        for (t, slot) in out.iter_mut().enumerate() {
-            *slot = self.unit_terms(t, r);
-            accumulate(&mut acc, self.coef[t], slot);
+        for (t, slot) in out.chunks_exact_mut(2 * UNIT_TERMS).enumerate() {
+            let u = self.unit_terms(t, r);
+            for (m, v) in u.iter().enumerate() {
+                (slot[2 * m], slot[2 * m + 1]) = (v.re, v.im);
+            }
+            accumulate(&mut acc, self.coef[t], &u);
         }
         from_terms(&acc)
     }
 
     /// The field of the current drive from unit terms stored by [`ArrayField::unit_terms_into`]
     /// at some point (the same sums in the same order as a direct evaluation there: equal bits).
-    pub fn combine(&self, units: &[UnitTerms]) -> FieldDerivs {
-        debug_assert_eq!(units.len(), self.coef.len());
+    pub fn combine(&self, units: &[f64]) -> FieldDerivs {
+        debug_assert_eq!(units.len(), self.unit_terms_len());
+        if let Some(l) = &self.lanes {
+            return from_terms(&l.combine(units));
+        }
         // (re, im) pairs in SSE2 registers: lane 0 cf.re·u.re + (−cf.im)·u.im, lane 1
         // cf.re·u.im + cf.im·u.re — the products and sums of `accumulate`, so the same bits.
         let mut acc = [f64x2::ZERO; UNIT_TERMS];
-        for (cf, u) in self.coef.iter().zip(units) {
+        for (cf, u) in self.coef.iter().zip(units.chunks_exact(2 * UNIT_TERMS)) {
             let a = f64x2::splat(cf.re);
             let b = f64x2::from([-cf.im, cf.im]);
-            for (s, x) in acc.iter_mut().zip(u) {
-                *s += a * f64x2::from([x.re, x.im]) + b * f64x2::from([x.im, x.re]);
+            for (m, s) in acc.iter_mut().enumerate() {
+                let (re, im) = (u[2 * m], u[2 * m + 1]);
+                *s += a * f64x2::from([re, im]) + b * f64x2::from([im, re]);
             }
         }
         let acc: [C64; UNIT_TERMS] = std::array::from_fn(|m| {

@@ -32,7 +32,7 @@ use std::hash::{BuildHasherDefault, Hasher};
 
 use serde::{Deserialize, Serialize};
 
-use crate::field::{ArrayField, FieldDerivs, UnitTerms, C64, UNIT_TERMS};
+use crate::field::{ArrayField, FieldDerivs};
 use crate::gorkov::Gorkov;
 
 /// Settings of the force cache.
@@ -176,8 +176,9 @@ pub struct ForceCache {
     config: ForceCacheConfig,
     inv_h: f64,
     nodes: NodeMap,
-    /// Unit terms of memoised nodes, `n_sources` per node, in memo order.
-    units: Vec<UnitTerms>,
+    /// Unit terms of memoised nodes, `n_sources` f64 (the field's `unit_terms_len`) per node, in
+    /// memo order.
+    units: Vec<f64>,
     n_sources: usize,
     /// Drive generation: nodes of another generation are stale.
     gen: u64,
@@ -418,13 +419,14 @@ impl ForceCache {
         if self.is_near(field, idx) {
             return true;
         }
-        if self.nodes.len() + 64 > self.config.max_nodes || self.n_sources != field.len() {
+        if self.nodes.len() + 64 > self.config.max_nodes || self.n_sources != field.unit_terms_len()
+        {
             self.clear();
-            self.n_sources = field.len();
+            self.n_sources = field.unit_terms_len();
         }
         let h = self.config.spacing;
         let n = self.n_sources;
-        let memo_cap = self.config.memo_bytes / std::mem::size_of::<UnitTerms>();
+        let memo_cap = self.config.memo_bytes / std::mem::size_of::<f64>();
         let gen = self.gen;
         let ForceCache {
             nodes,
@@ -452,7 +454,7 @@ impl ForceCache {
                             stats.node_evals += 1;
                             let m = units.len();
                             node.memo = (m / n) as u32;
-                            units.resize(m + n, [C64::new(0.0, 0.0); UNIT_TERMS]);
+                            units.resize(m + n, 0.0);
                             field.unit_terms_into(r, &mut units[m..])
                         } else {
                             stats.node_evals += 1;

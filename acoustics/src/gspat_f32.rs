@@ -21,6 +21,7 @@ use crate::board::Board;
 use crate::error::{AcousticsError, Result};
 use crate::field::Activation;
 use crate::gspat::{check_problem, AmplitudeMode, GsPatOptions};
+use crate::isa::{Isa, Level};
 use crate::medium::Acoustic;
 
 /// Vector width the loops are written in (f32 lanes of one AVX-512 register).
@@ -33,52 +34,6 @@ const MAX_KA2: f64 = 16.0;
 /// Columns of the Gram matrix summed together (independent accumulators hide the FMA latency and
 /// each row of F is loaded once for all of them).
 const BLOCK: usize = 4;
-
-/// The instruction set a solve is compiled for, found once per solver.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Isa(Level);
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Level {
-    Avx512,
-    Avx2,
-    Portable,
-}
-
-impl Isa {
-    /// The widest instruction set this CPU has.
-    pub fn detect() -> Isa {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f")
-                && std::arch::is_x86_feature_detected!("avx512vl")
-                && std::arch::is_x86_feature_detected!("avx512dq")
-                && std::arch::is_x86_feature_detected!("fma")
-            {
-                return Isa(Level::Avx512);
-            }
-            if std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma")
-            {
-                return Isa(Level::Avx2);
-            }
-        }
-        Isa(Level::Portable)
-    }
-
-    /// Plain code for any CPU (what the binary was built for).
-    pub fn portable() -> Isa {
-        Isa(Level::Portable)
-    }
-
-    pub fn name(self) -> &'static str {
-        match self.0 {
-            Level::Avx512 => "avx512",
-            Level::Avx2 => "avx2+fma",
-            Level::Portable => "portable",
-        }
-    }
-}
 
 /// Transducers as structure of arrays (f32, padded with silent ones to a multiple of [`LANES`]).
 #[derive(Debug, Clone)]
@@ -315,7 +270,7 @@ fn run_solve(
     ) -> std::result::Result<(), Refused> {
         solve_body::<true>(g, w, p, a, it)
     }
-    match isa.0 {
+    match isa.level() {
         // SAFETY: an Isa other than Portable is made only by `Isa::detect`, once the CPU has
         // reported every feature these variants are compiled with.
         #[cfg(target_arch = "x86_64")]

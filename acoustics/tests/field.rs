@@ -112,6 +112,55 @@ fn random_field(seed: u64) -> (ArrayField, Vec<[f64; 3]>) {
     )
 }
 
+/// The eight-lane path (polynomial sin/cos, lanes summed in a tree) against the reference one
+/// transducer at a time with libm, on every shipped board and behind it: the same field to
+/// rounding.
+#[test]
+fn eight_lane_field_matches_the_one_at_a_time_reference() {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mut worst = 0.0f64;
+    for b in [
+        Board::acoustobots_8x8(),
+        Board::openmpd_16x16(),
+        Board::openmpd_pair(0.2388),
+    ] {
+        let acts: Vec<Activation> = (0..b.len())
+            .map(|_| Activation {
+                amplitude: rng.random_range(0.2..1.0),
+                phase: rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
+            })
+            .collect();
+        let f = ArrayField::new(&b, &Acoustic::default(), &acts).unwrap();
+        for _ in 0..200 {
+            let r = [
+                rng.random_range(-0.1..0.1),
+                rng.random_range(-0.1..0.1),
+                rng.random_range(-0.05..0.2),
+            ];
+            let (a, want) = (f.derivs(r), f.derivs_reference(r));
+            let scale = want
+                .hess
+                .iter()
+                .flatten()
+                .map(|v| v.norm())
+                .fold(want.p.norm(), f64::max);
+            let mut err = rel(a.p, want.p) * want.p.norm() / scale.max(1e-300);
+            for i in 0..3 {
+                err = err.max(
+                    (a.grad[i] - want.grad[i]).norm()
+                        / want.grad.iter().map(|g| g.norm()).fold(1e-300, f64::max),
+                );
+                for j in 0..3 {
+                    err = err.max((a.hess[i][j] - want.hess[i][j]).norm() / scale.max(1e-300));
+                }
+            }
+            worst = worst.max(err);
+        }
+    }
+    println!("eight lanes against the reference: worst relative error {worst:.2e}");
+    assert!(worst < 1e-12, "{worst}");
+}
+
 /// Central differences with h = 1e-6 m have truncation (kh)²/6 ≈ 1e-7: the analytic
 /// gradient and Hessian must agree to 1e-6 relative to the largest component.
 #[test]
@@ -329,7 +378,7 @@ fn stored_unit_terms_recombine_to_the_direct_field_bit_for_bit() {
         })
         .collect();
     for r in pts {
-        let mut units = vec![[C64::new(0.0, 0.0); 10]; f.len()];
+        let mut units = vec![0.0; f.unit_terms_len()];
         let direct = f.unit_terms_into(r, &mut units);
         assert_eq!(direct, f.derivs(r));
         assert_eq!(f.combine(&units), direct);

@@ -1,0 +1,477 @@
+//! The field, its gradient and its Hessian summed over transducers eight at a time (f64 lanes of
+//! one AVX-512 register): what [`crate::field::ArrayField::derivs`], `unit_terms_into` and
+//! `combine` run when the piston's directivity is within its power series (k·a < 4, every
+//! shipped transducer).
+//!
+//! The transducers are held as structure of arrays padded to a multiple of 8 with silent ones;
+//! the propagator's sin/cos is a polynomial (no libm call), so each lane's terms are plain
+//! arithmetic the compiler vectorises. The code is compiled for AVX-512, AVX2 and plain x86-64
+//! and chosen at run time ([`Isa`]); no multiply-add is fused and lanes are summed in one fixed
+//! order, so every variant gives the same bits: results do not depend on the machine.
+
+use crate::directivity::directivity_series;
+use crate::field::{C64, SYM, UNIT_TERMS};
+use crate::isa::Isa;
+
+/// Transducers per vector.
+pub(crate) const L: usize = 8;
+
+/// Re and im of the ten unit terms (f, ∇f, Hessian in [`SYM`] order), lane by lane.
+type Terms = ([V8; UNIT_TERMS], [V8; UNIT_TERMS]);
+
+const ZERO_TERMS: Terms = ([V8([0.0; L]); UNIT_TERMS], [V8([0.0; L]); UNIT_TERMS]);
+
+/// `$name(isa, args…)` runs `$body(args…)` compiled for the instruction set `isa` (the body is
+/// `#[inline(always)]`, so each variant holds its own copy of it).
+macro_rules! variants {
+    ($name:ident => $body:ident($($a:ident: $t:ty),*) -> $r:ty) => {
+        fn $name(isa: Isa, $($a: $t),*) -> $r {
+            #[cfg(target_arch = "x86_64")]
+            #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2")]
+            fn avx512($($a: $t),*) -> $r {
+                $body($($a),*)
+            }
+            #[cfg(target_arch = "x86_64")]
+            #[target_feature(enable = "avx2")]
+            fn avx2($($a: $t),*) -> $r {
+                $body($($a),*)
+            }
+            match isa.level() {
+                // SAFETY: an Isa other than portable is made only by `Isa::detect`, once the
+                // CPU has reported every feature these variants are compiled with.
+                #[cfg(target_arch = "x86_64")]
+                crate::isa::Level::Avx512 => unsafe { avx512($($a),*) },
+                // SAFETY: as above.
+                #[cfg(target_arch = "x86_64")]
+                crate::isa::Level::Avx2 => unsafe { avx2($($a),*) },
+                _ => $body($($a),*),
+            }
+        }
+    };
+}
+
+variants!(derivs_in => derivs_body(s: &Lanes, r: [f64; 3]) -> [C64; UNIT_TERMS]);
+variants!(unit_terms_in => unit_terms_body(s: &Lanes, r: [f64; 3], out: &mut [f64]) -> [C64; UNIT_TERMS]);
+variants!(combine_in => combine_body(s: &Lanes, units: &[f64]) -> [C64; UNIT_TERMS]);
+
+/// Transducers as structure of arrays, padded to a multiple of [`L`] with silent ones (no drive,
+/// 1 m below, facing up); `cr`, `ci` the drive coefficients.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Lanes {
+    px: Vec<f64>,
+    py: Vec<f64>,
+    pz: Vec<f64>,
+    nx: Vec<f64>,
+    ny: Vec<f64>,
+    nz: Vec<f64>,
+    cr: Vec<f64>,
+    ci: Vec<f64>,
+    pub k: f64,
+    pub ka2: f64,
+    pub min_d2: f64,
+    isa: Option<Isa>,
+}
+
+impl Lanes {
+    pub fn set_geometry(&mut self, pos: &[[f64; 3]], normal: &[[f64; 3]]) {
+        let mp = pos.len().div_ceil(L) * L;
+        let fill = |v: &mut Vec<f64>, it: &mut dyn Iterator<Item = f64>, pad: f64| {
+            v.clear();
+            v.extend(it);
+            v.resize(mp, pad);
+        };
+        fill(&mut self.px, &mut pos.iter().map(|p| p[0]), 0.0);
+        fill(&mut self.py, &mut pos.iter().map(|p| p[1]), 0.0);
+        fill(&mut self.pz, &mut pos.iter().map(|p| p[2]), -1.0);
+        fill(&mut self.nx, &mut normal.iter().map(|n| n[0]), 0.0);
+        fill(&mut self.ny, &mut normal.iter().map(|n| n[1]), 0.0);
+        fill(&mut self.nz, &mut normal.iter().map(|n| n[2]), 1.0);
+        self.isa.get_or_insert_with(Isa::current);
+    }
+
+    pub fn set_coefs(&mut self, coef: &[C64]) {
+        let mp = self.px.len();
+        self.cr.clear();
+        self.cr.extend(coef.iter().map(|c| c.re));
+        self.cr.resize(mp, 0.0);
+        self.ci.clear();
+        self.ci.extend(coef.iter().map(|c| c.im));
+        self.ci.resize(mp, 0.0);
+    }
+
+    fn isa(&self) -> Isa {
+        self.isa.unwrap_or_else(Isa::portable)
+    }
+
+    /// Σ_t coef_t · (f_t, ∇f_t, Hf_t)(r).
+    pub fn derivs(&self, r: [f64; 3]) -> [C64; UNIT_TERMS] {
+        derivs_in(self.isa(), self, r)
+    }
+
+    /// f64 `unit_terms_into` fills: 20 per transducer, padded to whole chunks.
+    pub fn store_len(&self) -> usize {
+        self.px.len() / L * CHUNK_F64
+    }
+
+    /// The same, every transducer's unit terms written to `out` ([`Lanes::store_len`] f64, in
+    /// the lanes' own order: for [`Lanes::combine`] only).
+    pub fn unit_terms_into(&self, r: [f64; 3], out: &mut [f64]) -> [C64; UNIT_TERMS] {
+        unit_terms_in(self.isa(), self, r, out)
+    }
+
+    /// The sum of the current drive over stored unit terms: the same products and sums as
+    /// [`Lanes::derivs`] at the point they were stored at, so the same bits.
+    pub fn combine(&self, units: &[f64]) -> [C64; UNIT_TERMS] {
+        combine_in(self.isa(), self, units)
+    }
+}
+
+#[inline(always)]
+fn derivs_body(s: &Lanes, r: [f64; 3]) -> [C64; UNIT_TERMS] {
+    let mut acc = ZERO_TERMS;
+    for c in 0..s.px.len() / L {
+        let u = chunk_terms(s, c, r);
+        accumulate(&mut acc, s, c, &u);
+    }
+    reduce(&acc)
+}
+
+/// f64 a chunk's unit terms take in a store: `[part][m][lane]` (part 0 re, 1 im), so that each
+/// term of the 8 lanes is one contiguous vector.
+const CHUNK_F64: usize = 2 * UNIT_TERMS * L;
+
+#[inline(always)]
+fn unit_terms_body(s: &Lanes, r: [f64; 3], out: &mut [f64]) -> [C64; UNIT_TERMS] {
+    let mut acc = ZERO_TERMS;
+    for (c, store) in out
+        .chunks_exact_mut(CHUNK_F64)
+        .enumerate()
+        .take(s.px.len() / L)
+    {
+        let u = chunk_terms(s, c, r);
+        accumulate(&mut acc, s, c, &u);
+        for (k, v) in u.0.iter().chain(&u.1).enumerate() {
+            store[k * L..(k + 1) * L].copy_from_slice(&v.0);
+        }
+    }
+    reduce(&acc)
+}
+
+#[inline(always)]
+fn combine_body(s: &Lanes, units: &[f64]) -> [C64; UNIT_TERMS] {
+    let mut acc = ZERO_TERMS;
+    for (c, store) in units
+        .chunks_exact(CHUNK_F64)
+        .enumerate()
+        .take(s.px.len() / L)
+    {
+        let mut u = ZERO_TERMS;
+        for (k, v) in u.0.iter_mut().chain(u.1.iter_mut()).enumerate() {
+            *v = V8::load(&store[k * L..(k + 1) * L]);
+        }
+        accumulate(&mut acc, s, c, &u);
+    }
+    reduce(&acc)
+}
+
+/// acc += coef · u, lane by lane (the one place the drive meets the terms).
+#[inline(always)]
+fn accumulate(acc: &mut Terms, s: &Lanes, c: usize, u: &Terms) {
+    let o = c * L;
+    let (cr, ci) = (V8::load(&s.cr[o..o + L]), V8::load(&s.ci[o..o + L]));
+    // Written out term by term: as a loop over the terms the compiler vectorises across them
+    // (10, masked) instead of across the lanes.
+    macro_rules! term {
+        ($($m:literal)*) => {$(
+            acc.0[$m] = acc.0[$m] + (cr * u.0[$m] - ci * u.1[$m]);
+            acc.1[$m] = acc.1[$m] + (cr * u.1[$m] + ci * u.0[$m]);
+        )*};
+    }
+    term!(0 1 2 3 4 5 6 7 8 9);
+}
+
+/// The lanes summed in a fixed tree: (l, l+4), then (l, l+2), then (0, 1).
+#[inline(always)]
+fn reduce(acc: &Terms) -> [C64; UNIT_TERMS] {
+    let sum = |v: &V8| {
+        let v = &v.0;
+        let a: [f64; 4] = std::array::from_fn(|i| v[i] + v[i + 4]);
+        let b = [a[0] + a[2], a[1] + a[3]];
+        b[0] + b[1]
+    };
+    std::array::from_fn(|m| C64::new(sum(&acc.0[m]), sum(&acc.1[m])))
+}
+
+/// Unit-drive terms of the 8 transducers of chunk `c` at `r` (see `ArrayField::unit_terms`
+/// for the formulas: f = G·E with E = exp(ikd)/d, G the piston directivity in q = (ka sinθ)²),
+/// written in whole-vector operations so that each is one vector instruction.
+#[inline(always)]
+fn chunk_terms(s: &Lanes, c: usize, r: [f64; 3]) -> Terms {
+    let o = c * L;
+    let at = |v: &Vec<f64>| V8::load(&v[o..o + L]);
+    let p = [at(&s.px), at(&s.py), at(&s.pz)];
+    let n = [at(&s.nx), at(&s.ny), at(&s.nz)];
+    let (k, ka2) = (V8::splat(s.k), V8::splat(s.ka2));
+    let rv = [
+        V8::splat(r[0]) - p[0],
+        V8::splat(r[1]) - p[1],
+        V8::splat(r[2]) - p[2],
+    ];
+    let d2 = (rv[0] * rv[0] + rv[1] * rv[1] + rv[2] * rv[2]).max(V8::splat(s.min_d2));
+    let one = V8::splat(1.0);
+    let inv_d2 = one / d2;
+    let d = d2.sqrt();
+    let inv_d = one / d;
+    let z = n[0] * rv[0] + n[1] * rv[1] + n[2] * rv[2];
+    let front = V8::select_gt(z, V8::splat(0.0), one, V8::splat(0.0));
+    let z2 = z * z;
+    let q = ka2 * (one - z2 * inv_d2);
+    let (g, g1, g2) = q.map3(directivity_series);
+    let inv_d4 = inv_d2 * inv_d2;
+    let a1 = V8::splat(2.0) * z * inv_d2;
+    let a2 = V8::splat(2.0) * z2 * inv_d4;
+    let gq = [0, 1, 2].map(|i| -(ka2 * (a1 * n[i] - a2 * rv[i])));
+    let c_nn = V8::splat(2.0) * inv_d2;
+    let c_nr = V8::splat(-4.0) * z * inv_d4;
+    let c_id = V8::splat(-2.0) * z2 * inv_d4;
+    let c_rr = V8::splat(8.0) * z2 * inv_d4 * inv_d2;
+    let (sn, cs) = (k * d).map2(sin_cos);
+    // Behind the face the whole transducer is silenced through E.
+    let e = (cs * inv_d * front, sn * inv_d * front);
+    let w = (-inv_d, k);
+    let e1 = mul(e, w);
+    let ww = mul(w, w);
+    let e2 = mul(e, (ww.0 + inv_d2, ww.1));
+    let rh = [rv[0] * inv_d, rv[1] * inv_d, rv[2] * inv_d];
+    let gg = [g1 * gq[0], g1 * gq[1], g1 * gq[2]];
+    let e1_over_d = scale(e1, inv_d);
+    let alpha = scale((e2.0 - e1_over_d.0, e2.1 - e1_over_d.1), g);
+    let beta = scale(e1_over_d, g);
+    let g1_ka2 = g1 * ka2;
+    let mut out = ZERO_TERMS;
+    let mut put = |m: usize, v: Cx| {
+        out.0[m] = v.0;
+        out.1[m] = v.1;
+    };
+    put(0, scale(e, g));
+    // Written out component by component (see `accumulate`: as loops they would be vectorised
+    // across the components instead of the lanes).
+    macro_rules! gradient {
+        ($($i:literal)*) => {$(
+            put(1 + $i, add(scale(e1, g * rh[$i]), scale(e, gg[$i])));
+        )*};
+    }
+    gradient!(0 1 2);
+    macro_rules! hessian {
+        ($($m:literal)*) => {$({
+            let (i, j) = SYM[$m];
+            let rr = rh[i] * rh[j];
+            let mut hu = c_nn * n[i] * n[j] + c_nr * (n[i] * rv[j] + rv[i] * n[j]) + c_rr * rv[i] * rv[j];
+            if i == j {
+                hu = hu + c_id;
+            }
+            let h_g = g2 * gq[i] * gq[j] - g1_ka2 * hu;
+            let sym = rh[j] * gg[i] + rh[i] * gg[j];
+            let mut h = add(add(scale(alpha, rr), scale(e, h_g)), scale(e1, sym));
+            if i == j {
+                h = add(h, beta);
+            }
+            put(4 + $m, h);
+        })*};
+    }
+    hessian!(0 1 2 3 4 5);
+    out
+}
+
+/// Eight f64 lanes; every operation is a loop over the lanes the compiler turns into one vector
+/// instruction (or two, or eight scalar ones, as the instruction set allows).
+#[derive(Debug, Clone, Copy)]
+struct V8([f64; L]);
+
+impl V8 {
+    #[inline(always)]
+    fn splat(x: f64) -> V8 {
+        V8([x; L])
+    }
+    #[inline(always)]
+    fn load(s: &[f64]) -> V8 {
+        let mut v = [0.0; L];
+        v.copy_from_slice(s);
+        V8(v)
+    }
+    #[inline(always)]
+    fn map(self, f: impl Fn(f64) -> f64) -> V8 {
+        V8(std::array::from_fn(|l| f(self.0[l])))
+    }
+    #[inline(always)]
+    fn map2(self, f: impl Fn(f64) -> (f64, f64)) -> (V8, V8) {
+        let (mut a, mut b) = ([0.0; L], [0.0; L]);
+        for l in 0..L {
+            (a[l], b[l]) = f(self.0[l]);
+        }
+        (V8(a), V8(b))
+    }
+    #[inline(always)]
+    fn map3(self, f: impl Fn(f64) -> (f64, f64, f64)) -> (V8, V8, V8) {
+        let (mut a, mut b, mut c) = ([0.0; L], [0.0; L], [0.0; L]);
+        for l in 0..L {
+            (a[l], b[l], c[l]) = f(self.0[l]);
+        }
+        (V8(a), V8(b), V8(c))
+    }
+    #[inline(always)]
+    fn sqrt(self) -> V8 {
+        self.map(f64::sqrt)
+    }
+    #[inline(always)]
+    fn max(self, o: V8) -> V8 {
+        V8(std::array::from_fn(|l| self.0[l].max(o.0[l])))
+    }
+    /// a > b ? x : y, lane by lane.
+    #[inline(always)]
+    fn select_gt(a: V8, b: V8, x: V8, y: V8) -> V8 {
+        V8(std::array::from_fn(|l| {
+            if a.0[l] > b.0[l] {
+                x.0[l]
+            } else {
+                y.0[l]
+            }
+        }))
+    }
+}
+
+macro_rules! lanewise {
+    ($tr:ident, $f:ident, $op:tt) => {
+        impl std::ops::$tr for V8 {
+            type Output = V8;
+            #[inline(always)]
+            fn $f(self, o: V8) -> V8 {
+                V8(std::array::from_fn(|l| self.0[l] $op o.0[l]))
+            }
+        }
+    };
+}
+lanewise!(Add, add, +);
+lanewise!(Sub, sub, -);
+lanewise!(Mul, mul, *);
+lanewise!(Div, div, /);
+
+impl std::ops::Neg for V8 {
+    type Output = V8;
+    #[inline(always)]
+    fn neg(self) -> V8 {
+        self.map(|x| -x)
+    }
+}
+
+/// Complex numbers as (re, im) vectors, multiplied as `num_complex` does.
+type Cx = (V8, V8);
+
+#[inline(always)]
+fn mul(a: Cx, b: Cx) -> Cx {
+    (a.0 * b.0 - a.1 * b.1, a.0 * b.1 + a.1 * b.0)
+}
+
+#[inline(always)]
+fn scale(a: Cx, x: V8) -> Cx {
+    (a.0 * x, a.1 * x)
+}
+
+#[inline(always)]
+fn add(a: Cx, b: Cx) -> Cx {
+    (a.0 + b.0, a.1 + b.1)
+}
+
+/// (sin x, cos x) for 0 ≤ x ≲ 10⁶: x = q·π/2 + r by Cody–Waite reduction (π/2 in three parts,
+/// the first exact in 24 bits), the Cephes minimax polynomials on |r| ≤ π/4 (≈ 1 ulp), the
+/// quadrant by selects on q mod 4 (in floats: the conversion to an integer would not vectorise).
+#[inline(always)]
+pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
+    const P1: f64 = 1.570_796_251_296_997_070_31;
+    const P2: f64 = 7.549_789_415_861_596_353_35e-8;
+    const P3: f64 = 5.390_302_858_158_119_052_90e-15;
+    const S: [f64; 6] = [
+        1.589_623_015_765_465_680_60e-10,
+        -2.505_074_776_285_780_728_66e-8,
+        2.755_731_362_138_572_452_13e-6,
+        -1.984_126_982_958_953_859_96e-4,
+        8.333_333_333_322_118_588_78e-3,
+        -1.666_666_666_666_663_072_95e-1,
+    ];
+    const C: [f64; 6] = [
+        -1.135_853_652_138_768_173_00e-11,
+        2.087_570_084_197_473_167_78e-9,
+        -2.755_731_417_929_673_881_12e-7,
+        2.480_158_728_885_170_453_48e-5,
+        -1.388_888_888_887_305_641_16e-3,
+        4.166_666_666_666_659_292_18e-2,
+    ];
+    let qf = (x * std::f64::consts::FRAC_2_PI).round_ties_even();
+    let quadrant = qf - 4.0 * (qf * 0.25).floor();
+    let r = ((x - qf * P1) - qf * P2) - qf * P3;
+    let z = r * r;
+    let ps = S.iter().fold(0.0, |acc, &c| acc * z + c);
+    let pc = C.iter().fold(0.0, |acc, &c| acc * z + c);
+    let s = r + r * z * ps;
+    let c = 1.0 - 0.5 * z + z * z * pc;
+    let odd = quadrant == 1.0 || quadrant == 3.0;
+    let (sn, cs) = if odd { (c, s) } else { (s, c) };
+    let sn = if quadrant >= 2.0 { -sn } else { sn };
+    let cs = if quadrant == 1.0 || quadrant == 2.0 {
+        -cs
+    } else {
+        cs
+    };
+    (sn, cs)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_instruction_set_gives_the_same_bits() {
+        let b = crate::Board::openmpd_16x16();
+        let acts: Vec<crate::Activation> = (0..b.len())
+            .map(|t| crate::Activation {
+                amplitude: 0.3 + 0.7 * ((t * 37 % 101) as f64 / 101.0),
+                phase: t as f64 * 0.7,
+            })
+            .collect();
+        let f = crate::ArrayField::new(&b, &crate::Acoustic::default(), &acts).unwrap();
+        let fast = f
+            .lanes
+            .clone()
+            .expect("the shipped piston is within the series");
+        let mut plain = fast.clone();
+        plain.isa = Some(Isa::portable());
+        assert_eq!(fast.isa(), Isa::current());
+        let mut store = (vec![0.0; fast.store_len()], vec![0.0; fast.store_len()]);
+        for k in 0..50 {
+            let r = [
+                0.003 * k as f64 - 0.07,
+                0.002 * k as f64 - 0.05,
+                0.01 + 0.004 * k as f64,
+            ];
+            assert_eq!(fast.derivs(r), plain.derivs(r), "at {r:?}");
+            assert_eq!(
+                fast.unit_terms_into(r, &mut store.0),
+                plain.unit_terms_into(r, &mut store.1)
+            );
+            assert_eq!(store.0, store.1);
+            assert_eq!(fast.combine(&store.0), plain.combine(&store.0));
+        }
+    }
+
+    #[test]
+    fn sin_cos_is_within_two_ulp_of_libm_over_a_boards_phases() {
+        let mut worst = 0.0f64;
+        for k in 0..400_000 {
+            let x = k as f64 * 2.5e-3 + 1e-7 * (k % 7) as f64; // 0 … 1000 rad
+            let (s, c) = sin_cos(x);
+            let (ws, wc) = x.sin_cos();
+            worst = worst.max((s - ws).abs()).max((c - wc).abs());
+        }
+        assert!(worst < 4e-16, "worst error {worst}");
+    }
+}

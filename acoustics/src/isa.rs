@@ -1,0 +1,59 @@
+//! Which vector instructions the SIMD code (GS-PAT in f32, the field's lanes) is run with: each
+//! such function is compiled for AVX-512, AVX2 and plain x86-64, and the variant chosen at run
+//! time from what the CPU reports, so one binary runs on any x86-64 and uses the widest unit.
+
+/// The instruction set SIMD code runs, found from what the CPU reports.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Isa(Level);
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Level {
+    Avx512,
+    Avx2,
+    Portable,
+}
+
+impl Isa {
+    /// The widest instruction set this CPU has.
+    pub fn detect() -> Isa {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f")
+                && std::arch::is_x86_feature_detected!("avx512vl")
+                && std::arch::is_x86_feature_detected!("avx512dq")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                return Isa(Level::Avx512);
+            }
+            if std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                return Isa(Level::Avx2);
+            }
+        }
+        Isa(Level::Portable)
+    }
+
+    /// What this CPU has, detected once per process.
+    pub fn current() -> Isa {
+        static CURRENT: std::sync::OnceLock<Isa> = std::sync::OnceLock::new();
+        *CURRENT.get_or_init(Isa::detect)
+    }
+
+    pub(crate) fn level(self) -> Level {
+        self.0
+    }
+
+    /// Plain code for any CPU (what the binary was built for).
+    pub fn portable() -> Isa {
+        Isa(Level::Portable)
+    }
+
+    pub fn name(self) -> &'static str {
+        match self.0 {
+            Level::Avx512 => "avx512",
+            Level::Avx2 => "avx2+fma",
+            Level::Portable => "portable",
+        }
+    }
+}
