@@ -47,6 +47,25 @@ fn every_shipped_scenario_succeeds_over_several_seeds() {
     }
 }
 
+/// The ten-robot fleet: every target city reached, no collision, every bead held through the
+/// neighbours' fields.
+#[test]
+fn the_ten_robot_fleet_covers_its_cities_and_keeps_every_bead() {
+    for s in run_seeds("scenarios/fleet-ten-robots.toml", 1..=2) {
+        assert!(s.success, "seed {}: {:#?}", s.seed, s.coverage);
+        assert_eq!(s.robots.len(), 10);
+        for r in &s.robots {
+            assert_eq!(r.collisions, 0, "seed {} robot {}", s.seed, r.id);
+            let lev = r.levitation.as_ref().expect("levitation is on");
+            assert!(
+                lev.survived,
+                "seed {} robot {}: {:?}",
+                s.seed, r.id, lev.dropped
+            );
+        }
+    }
+}
+
 const INTO_THE_SEA: &str = r#"
 name = "into the sea"
 seed = 2

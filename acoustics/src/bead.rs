@@ -482,6 +482,15 @@ impl BeadSim {
     /// Storage is reused: no allocation once the sizes have been seen. While any neighbour is set
     /// the force is evaluated directly (the cache of the own field is kept for later).
     pub fn set_neighbours(&mut self, boards: &[NeighbourBoard<'_>]) -> Result<()> {
+        // Boards that neither moved nor changed their drive keep the expansion as it is.
+        let unchanged = boards.len() == self.n_neighbours
+            && boards
+                .iter()
+                .zip(&self.neighbours)
+                .all(|(b, f)| f.has_sources(b.positions, b.normals, b.gains, b.activations));
+        if unchanged {
+            return Ok(());
+        }
         for (i, b) in boards.iter().enumerate() {
             if i < self.neighbours.len() {
                 self.neighbours[i].set_sources(b.positions, b.normals, b.gains, b.activations)?;

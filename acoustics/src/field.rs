@@ -293,6 +293,32 @@ impl ArrayField {
         lanes.set_geometry(&self.pos, &self.normal);
     }
 
+    /// Whether `set_sources` with these arguments would leave the field as it is (the same
+    /// positions, normals, gains and drive, to the bit): a neighbour that has not moved and not
+    /// changed its drive needs no new expansion.
+    pub fn has_sources(
+        &self,
+        positions: &[[f64; 3]],
+        normals: &[[f64; 3]],
+        gains: Option<&[f64]>,
+        activations: &[Activation],
+    ) -> bool {
+        let n = self.pos.len();
+        if positions.len() != n || normals.len() != n || activations.len() != n {
+            return false;
+        }
+        let gain = |t: usize| gains.map_or(1.0, |g| g.get(t).copied().unwrap_or(f64::NAN));
+        (0..n).all(|t| {
+            let nv = normals[t];
+            let l = (nv[0] * nv[0] + nv[1] * nv[1] + nv[2] * nv[2]).sqrt();
+            let a = activations[t];
+            positions[t] == self.pos[t]
+                && [nv[0] / l, nv[1] / l, nv[2] / l] == self.normal[t]
+                && gain(t) == self.gain[t]
+                && C64::from_polar(self.p_ref * self.gain[t] * a.amplitude, a.phase) == self.coef[t]
+        })
+    }
+
     /// Transducer positions (this field's frame), m.
     pub fn positions(&self) -> &[[f64; 3]] {
         &self.pos
@@ -545,6 +571,14 @@ impl ArrayField {
     /// relative error is O(1/(k d)) plus the directivity's angular variation: meant for the
     /// higher-order terms of a local Taylor expansion about `r` of a field from distant sources.
     pub fn far_field_higher(&self, r: [f64; 3]) -> ([C64; 10], [C64; 15]) {
+        match &self.lanes {
+            Some(l) => l.far_field_higher(r),
+            None => self.far_field_higher_reference(r),
+        }
+    }
+
+    /// [`ArrayField::far_field_higher`] one transducer at a time with libm (the reference).
+    pub fn far_field_higher_reference(&self, r: [f64; 3]) -> ([C64; 10], [C64; 15]) {
         let k = self.k;
         let mut t3 = [C64::new(0.0, 0.0); 10];
         let mut t4 = [C64::new(0.0, 0.0); 15];

@@ -53,6 +53,7 @@ macro_rules! variants {
 variants!(derivs_in => derivs_body(s: &Lanes, r: [f64; 3]) -> [C64; UNIT_TERMS]);
 variants!(unit_terms_in => unit_terms_body(s: &Lanes, r: [f64; 3], out: &mut [f64]) -> [C64; UNIT_TERMS]);
 variants!(combine_in => combine_body(s: &Lanes, units: &[f64]) -> [C64; UNIT_TERMS]);
+variants!(far_field_in => far_field_body(s: &Lanes, r: [f64; 3]) -> ([C64; 10], [C64; 15]));
 
 /// Transducers as structure of arrays, padded to a multiple of [`L`] with silent ones (no drive,
 /// 1 m below, facing up); `cr`, `ci` the drive coefficients.
@@ -119,6 +120,12 @@ impl Lanes {
         unit_terms_in(self.isa(), self, r, out)
     }
 
+    /// Third and fourth derivatives in the far-field approximation (see
+    /// `ArrayField::far_field_higher`), eight transducers at a time.
+    pub fn far_field_higher(&self, r: [f64; 3]) -> ([C64; 10], [C64; 15]) {
+        far_field_in(self.isa(), self, r)
+    }
+
     /// The sum of the current drive over stored unit terms: the same products and sums as
     /// [`Lanes::derivs`] at the point they were stored at, so the same bits.
     pub fn combine(&self, units: &[f64]) -> [C64; UNIT_TERMS] {
@@ -174,6 +181,63 @@ fn combine_body(s: &Lanes, units: &[f64]) -> [C64; UNIT_TERMS] {
     reduce(&acc)
 }
 
+#[inline(always)]
+fn far_field_body(s: &Lanes, r: [f64; 3]) -> ([C64; 10], [C64; 15]) {
+    let zero = V8::splat(0.0);
+    let (mut t3, mut t4) = ([(zero, zero); 10], [(zero, zero); 15]);
+    let (k, ka2, one) = (V8::splat(s.k), V8::splat(s.ka2), V8::splat(1.0));
+    let (k3, k4) = (V8::splat(s.k.powi(3)), V8::splat(s.k.powi(4)));
+    for c in 0..s.px.len() / L {
+        let o = c * L;
+        let at = |v: &Vec<f64>| V8::load(&v[o..o + L]);
+        let rv = [
+            V8::splat(r[0]) - at(&s.px),
+            V8::splat(r[1]) - at(&s.py),
+            V8::splat(r[2]) - at(&s.pz),
+        ];
+        let d2 = (rv[0] * rv[0] + rv[1] * rv[1] + rv[2] * rv[2]).max(V8::splat(s.min_d2));
+        let d = d2.sqrt();
+        let nh = [rv[0] / d, rv[1] / d, rv[2] / d];
+        let z = at(&s.nx) * rv[0] + at(&s.ny) * rv[1] + at(&s.nz) * rv[2];
+        let front = V8::select_gt(z, zero, one, zero);
+        let (g, _, _) = (ka2 * (one - z * z / d2)).map3(directivity_series);
+        let (sn, cs) = (k * d).map2(sin_cos);
+        let amp = g / d * front;
+        let prop = (amp * cs, amp * sn);
+        let cf = mul((at(&s.cr), at(&s.ci)), prop);
+        // (ik)³ = −i k³, (ik)⁴ = k⁴
+        let c3 = (cf.1 * k3, -(cf.0 * k3));
+        let c4 = scale(cf, k4);
+        macro_rules! third {
+            ($($m:literal)*) => {$({
+                let [i, j, l] = crate::field::SYM3[$m];
+                t3[$m] = add(t3[$m], scale(c3, nh[i] * nh[j] * nh[l]));
+            })*};
+        }
+        third!(0 1 2 3 4 5 6 7 8 9);
+        macro_rules! fourth {
+            ($($m:literal)*) => {$({
+                let [i, j, l, q] = crate::field::SYM4[$m];
+                t4[$m] = add(t4[$m], scale(c4, nh[i] * nh[j] * nh[l] * nh[q]));
+            })*};
+        }
+        fourth!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14);
+    }
+    let sum = |v: &Cx| {
+        let r = reduce_lanes(&v.0);
+        C64::new(r, reduce_lanes(&v.1))
+    };
+    (t3.map(|v| sum(&v)), t4.map(|v| sum(&v)))
+}
+
+/// The lanes of one vector summed in the fixed tree of [`reduce`].
+#[inline(always)]
+fn reduce_lanes(v: &V8) -> f64 {
+    let v = &v.0;
+    let a: [f64; 4] = std::array::from_fn(|i| v[i] + v[i + 4]);
+    (a[0] + a[2]) + (a[1] + a[3])
+}
+
 /// acc += coef · u, lane by lane (the one place the drive meets the terms).
 #[inline(always)]
 fn accumulate(acc: &mut Terms, s: &Lanes, c: usize, u: &Terms) {
@@ -193,13 +257,7 @@ fn accumulate(acc: &mut Terms, s: &Lanes, c: usize, u: &Terms) {
 /// The lanes summed in a fixed tree: (l, l+4), then (l, l+2), then (0, 1).
 #[inline(always)]
 fn reduce(acc: &Terms) -> [C64; UNIT_TERMS] {
-    let sum = |v: &V8| {
-        let v = &v.0;
-        let a: [f64; 4] = std::array::from_fn(|i| v[i] + v[i + 4]);
-        let b = [a[0] + a[2], a[1] + a[3]];
-        b[0] + b[1]
-    };
-    std::array::from_fn(|m| C64::new(sum(&acc.0[m]), sum(&acc.1[m])))
+    std::array::from_fn(|m| C64::new(reduce_lanes(&acc.0[m]), reduce_lanes(&acc.1[m])))
 }
 
 /// Unit-drive terms of the 8 transducers of chunk `c` at `r` (see `ArrayField::unit_terms`

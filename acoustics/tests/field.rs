@@ -157,6 +157,29 @@ fn eight_lane_field_matches_the_one_at_a_time_reference() {
             worst = worst.max(err);
         }
     }
+    // The far-field third and fourth derivatives likewise (the neighbours' expansion).
+    for b in [Board::acoustobots_8x8(), Board::openmpd_pair(0.2388)] {
+        let acts = vec![
+            Activation {
+                amplitude: 0.8,
+                phase: 0.3
+            };
+            b.len()
+        ];
+        let f = ArrayField::new(&b, &Acoustic::default(), &acts).unwrap();
+        for k in 0..50 {
+            let r = [0.3 - 0.012 * k as f64, 0.2, 0.02 + 0.002 * k as f64];
+            let ((a3, a4), (w3, w4)) = (f.far_field_higher(r), f.far_field_higher_reference(r));
+            let scale3 = w3.iter().map(|v| v.norm()).fold(1e-300, f64::max);
+            let scale4 = w4.iter().map(|v| v.norm()).fold(1e-300, f64::max);
+            for (x, y) in a3.iter().zip(&w3) {
+                worst = worst.max((x - y).norm() / scale3);
+            }
+            for (x, y) in a4.iter().zip(&w4) {
+                worst = worst.max((x - y).norm() / scale4);
+            }
+        }
+    }
     println!("eight lanes against the reference: worst relative error {worst:.2e}");
     assert!(worst < 1e-12, "{worst}");
 }
@@ -448,4 +471,32 @@ fn a_board_turned_upside_down_holds_nothing_above_it() {
         "{:?}",
         rep.reason
     );
+}
+
+#[test]
+fn a_field_knows_when_it_is_given_the_sources_it_has() {
+    let b = Board::acoustobots_8x8();
+    let pos: Vec<[f64; 3]> = b.transducers.iter().map(|t| t.position).collect();
+    let nor: Vec<[f64; 3]> = b
+        .transducers
+        .iter()
+        .map(|t| [t.normal[0] * 2.0, t.normal[1] * 2.0, t.normal[2] * 2.0])
+        .collect();
+    let acts = vec![
+        Activation {
+            amplitude: 0.7,
+            phase: 1.1
+        };
+        b.len()
+    ];
+    let f = ArrayField::from_sources(&Acoustic::default(), &pos, &nor, None, &acts).unwrap();
+    assert!(f.has_sources(&pos, &nor, None, &acts));
+    let mut moved = pos.clone();
+    moved[5][0] += 1e-12;
+    assert!(!f.has_sources(&moved, &nor, None, &acts));
+    let mut redriven = acts.clone();
+    redriven[63].phase += 1e-9;
+    assert!(!f.has_sources(&pos, &nor, None, &redriven));
+    assert!(!f.has_sources(&pos, &nor, Some(&vec![0.9; 64]), &acts));
+    assert!(!f.has_sources(&pos[1..], &nor[1..], None, &acts[1..]));
 }

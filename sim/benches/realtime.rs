@@ -10,7 +10,11 @@ use sim::twin::{RunOptions, Twin};
 use std::path::Path;
 use std::time::Instant;
 
-const SCENARIOS: [&str; 2] = ["london-liverpool-edinburgh.toml", "crossing-routes.toml"];
+const SCENARIOS: [&str; 3] = [
+    "london-liverpool-edinburgh.toml",
+    "crossing-routes.toml",
+    "fleet-ten-robots.toml",
+];
 
 fn realtime(c: &mut Criterion) {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
