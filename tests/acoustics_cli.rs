@@ -178,6 +178,34 @@ fn solve_reports_phases_amplitudes_pressure_and_frame() {
     for a in w["achieved_abs_pressure"].as_array().unwrap() {
         assert!((a.as_f64().unwrap() / 800.0 - 1.0).abs() < 0.02, "{a}");
     }
+    // The f32 solver gives the same frame and pressures to its accuracy.
+    let three = [
+        "--point",
+        "0.01,0,0.05",
+        "--point",
+        "-0.01,0.01,0.04",
+        "--point",
+        "0,-0.01,0.06",
+    ];
+    let f64_run = json(&[&["solve", "--json", "--mode", "amplitude"][..], &three].concat());
+    let f32_run = json(
+        &[
+            &["solve", "--json", "--mode", "amplitude", "--f32"][..],
+            &three,
+        ]
+        .concat(),
+    );
+    for (a, b) in f64_run["achieved_abs_pressure"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(f32_run["achieved_abs_pressure"].as_array().unwrap())
+    {
+        let (a, b) = (a.as_f64().unwrap(), b.as_f64().unwrap());
+        assert!((a - b).abs() < 1e-3 * a, "{a} vs {b}");
+    }
+    let (ok, _, err) = run(&["solve", "--f32", "--weighted", "--point", "0,0,0.05"]);
+    assert!(!ok && err.contains("--weighted"), "{err}");
 }
 
 #[test]

@@ -21,39 +21,10 @@ type Terms = ([V8; UNIT_TERMS], [V8; UNIT_TERMS]);
 
 const ZERO_TERMS: Terms = ([V8([0.0; L]); UNIT_TERMS], [V8([0.0; L]); UNIT_TERMS]);
 
-/// `$name(isa, args…)` runs `$body(args…)` compiled for the instruction set `isa` (the body is
-/// `#[inline(always)]`, so each variant holds its own copy of it).
-macro_rules! variants {
-    ($name:ident => $body:ident($($a:ident: $t:ty),*) -> $r:ty) => {
-        fn $name(isa: Isa, $($a: $t),*) -> $r {
-            #[cfg(target_arch = "x86_64")]
-            #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2")]
-            fn avx512($($a: $t),*) -> $r {
-                $body($($a),*)
-            }
-            #[cfg(target_arch = "x86_64")]
-            #[target_feature(enable = "avx2")]
-            fn avx2($($a: $t),*) -> $r {
-                $body($($a),*)
-            }
-            match isa.level() {
-                // SAFETY: an Isa other than portable is made only by `Isa::detect`, once the
-                // CPU has reported every feature these variants are compiled with.
-                #[cfg(target_arch = "x86_64")]
-                crate::isa::Level::Avx512 => unsafe { avx512($($a),*) },
-                // SAFETY: as above.
-                #[cfg(target_arch = "x86_64")]
-                crate::isa::Level::Avx2 => unsafe { avx2($($a),*) },
-                _ => $body($($a),*),
-            }
-        }
-    };
-}
-
-variants!(derivs_in => derivs_body(s: &Lanes, r: [f64; 3]) -> [C64; UNIT_TERMS]);
-variants!(unit_terms_in => unit_terms_body(s: &Lanes, r: [f64; 3], out: &mut [f64]) -> [C64; UNIT_TERMS]);
-variants!(combine_in => combine_body(s: &Lanes, units: &[f64]) -> [C64; UNIT_TERMS]);
-variants!(far_field_in => far_field_body(s: &Lanes, r: [f64; 3]) -> ([C64; 10], [C64; 15]));
+crate::isa::variants!(derivs_in(s: &Lanes, r: [f64; 3]) -> [C64; UNIT_TERMS] => derivs_body, derivs_body);
+crate::isa::variants!(unit_terms_in(s: &Lanes, r: [f64; 3], out: &mut [f64]) -> [C64; UNIT_TERMS] => unit_terms_body, unit_terms_body);
+crate::isa::variants!(combine_in(s: &Lanes, units: &[f64]) -> [C64; UNIT_TERMS] => combine_body, combine_body);
+crate::isa::variants!(far_field_in(s: &Lanes, r: [f64; 3]) -> ([C64; 10], [C64; 15]) => far_field_body, far_field_body);
 
 /// Transducers as structure of arrays, padded to a multiple of [`L`] with silent ones (no drive,
 /// 1 m below, facing up); `cr`, `ci` the drive coefficients.
@@ -157,9 +128,13 @@ fn unit_terms_body(s: &Lanes, r: [f64; 3], out: &mut [f64]) -> [C64; UNIT_TERMS]
     {
         let u = chunk_terms(s, c, r);
         accumulate(&mut acc, s, c, &u);
-        for (k, v) in u.0.iter().chain(&u.1).enumerate() {
-            store[k * L..(k + 1) * L].copy_from_slice(&v.0);
+        macro_rules! store {
+            ($($m:literal)*) => {$(
+                store[$m * L..($m + 1) * L].copy_from_slice(&u.0[$m].0);
+                store[(UNIT_TERMS + $m) * L..(UNIT_TERMS + $m + 1) * L].copy_from_slice(&u.1[$m].0);
+            )*};
         }
+        store!(0 1 2 3 4 5 6 7 8 9);
     }
     reduce(&acc)
 }
@@ -172,10 +147,16 @@ fn combine_body(s: &Lanes, units: &[f64]) -> [C64; UNIT_TERMS] {
         .enumerate()
         .take(s.px.len() / L)
     {
+        let at = |k: usize| V8::load(&store[k * L..(k + 1) * L]);
         let mut u = ZERO_TERMS;
-        for (k, v) in u.0.iter_mut().chain(u.1.iter_mut()).enumerate() {
-            *v = V8::load(&store[k * L..(k + 1) * L]);
+        // Written out (see `accumulate`).
+        macro_rules! load {
+            ($($m:literal)*) => {$(
+                u.0[$m] = at($m);
+                u.1[$m] = at(UNIT_TERMS + $m);
+            )*};
         }
+        load!(0 1 2 3 4 5 6 7 8 9);
         accumulate(&mut acc, s, c, &u);
     }
     reduce(&acc)

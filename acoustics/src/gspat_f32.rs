@@ -21,7 +21,7 @@ use crate::board::Board;
 use crate::error::{AcousticsError, Result};
 use crate::field::Activation;
 use crate::gspat::{check_problem, AmplitudeMode, GsPatOptions};
-use crate::isa::{Isa, Level};
+use crate::isa::Isa;
 use crate::medium::Acoustic;
 
 /// Vector width the loops are written in (f32 lanes of one AVX-512 register).
@@ -239,49 +239,14 @@ enum Refused {
     OnTransducer(usize, usize),
 }
 
-/// The solve compiled for `isa`.
-fn run_solve(
-    isa: Isa,
+// The solve compiled for the instruction set; with FMA the multiply-adds are fused.
+crate::isa::variants!(run_solve(
     geo: &Geometry,
     work: &mut Work,
     pts: &[[f32; 3]],
     amps: &[f32],
-    iterations: usize,
-) -> std::result::Result<(), Refused> {
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2,fma")]
-    fn avx512(
-        g: &Geometry,
-        w: &mut Work,
-        p: &[[f32; 3]],
-        a: &[f32],
-        it: usize,
-    ) -> std::result::Result<(), Refused> {
-        solve_body::<true>(g, w, p, a, it)
-    }
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    fn avx2(
-        g: &Geometry,
-        w: &mut Work,
-        p: &[[f32; 3]],
-        a: &[f32],
-        it: usize,
-    ) -> std::result::Result<(), Refused> {
-        solve_body::<true>(g, w, p, a, it)
-    }
-    match isa.level() {
-        // SAFETY: an Isa other than Portable is made only by `Isa::detect`, once the CPU has
-        // reported every feature these variants are compiled with.
-        #[cfg(target_arch = "x86_64")]
-        Level::Avx512 => unsafe { avx512(geo, work, pts, amps, iterations) },
-        // SAFETY: as above.
-        #[cfg(target_arch = "x86_64")]
-        Level::Avx2 => unsafe { avx2(geo, work, pts, amps, iterations) },
-        // Without FMA in the instruction set, a fused multiply-add would be a libm call.
-        _ => solve_body::<false>(geo, work, pts, amps, iterations),
-    }
-}
+    iterations: usize
+) -> std::result::Result<(), Refused> => solve_body::<true>, solve_body::<false>);
 
 /// The four steps of GS-PAT (see `gspat`), inlined into each instruction-set variant; `F`:
 /// multiply-adds are fused.

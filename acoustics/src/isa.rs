@@ -57,3 +57,35 @@ impl Isa {
         }
     }
 }
+
+/// `$name(isa, args…)` runs `$fast(args…)` compiled for AVX-512 or AVX2 (with FMA) when `isa`
+/// says the CPU has them, else `$portable(args…)`; the bodies are `#[inline(always)]`, so each
+/// variant holds its own copy. (`$fast` and `$portable` are one function where the results must
+/// not depend on the instruction set.)
+macro_rules! variants {
+    ($name:ident($($a:ident: $t:ty),*) -> $r:ty => $fast:expr, $portable:expr) => {
+        fn $name(isa: $crate::isa::Isa, $($a: $t),*) -> $r {
+            #[cfg(target_arch = "x86_64")]
+            #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2,fma")]
+            fn avx512($($a: $t),*) -> $r {
+                ($fast)($($a),*)
+            }
+            #[cfg(target_arch = "x86_64")]
+            #[target_feature(enable = "avx2,fma")]
+            fn avx2($($a: $t),*) -> $r {
+                ($fast)($($a),*)
+            }
+            match isa.level() {
+                // SAFETY: an Isa other than portable is made only by `Isa::detect`, once the
+                // CPU has reported every feature these variants are compiled with.
+                #[cfg(target_arch = "x86_64")]
+                $crate::isa::Level::Avx512 => unsafe { avx512($($a),*) },
+                // SAFETY: as above.
+                #[cfg(target_arch = "x86_64")]
+                $crate::isa::Level::Avx2 => unsafe { avx2($($a),*) },
+                _ => ($portable)($($a),*),
+            }
+        }
+    };
+}
+pub(crate) use variants;

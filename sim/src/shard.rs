@@ -446,6 +446,16 @@ fn check_together(found: &[Found]) -> Result<(), ShardError> {
     Ok(())
 }
 
+/// Every item the shards ran between them (cells, seeds), sorted.
+pub fn done_items(found: &[Found]) -> Vec<u64> {
+    let mut items: Vec<u64> = found
+        .iter()
+        .flat_map(|f| f.manifest.done.iter().copied())
+        .collect();
+    items.sort_unstable();
+    items
+}
+
 /// `src`'s files hard-linked into `dst` (copied where a link cannot be made, as across file
 /// systems), folders made as needed; what `dst` held under the same names is replaced.
 pub fn link_tree(src: &Path, dst: &Path) -> Result<(), ShardError> {

@@ -455,6 +455,10 @@ pub struct SolveArgs {
     /// Signature added after solving (none, twin[:deg], vortex[:charge])
     #[arg(long, default_value = "none")]
     pub signature: String,
+    /// Solve in f32 with SIMD (the instruction set chosen at run time; the published
+    /// algorithm, not --weighted): 3–9× faster, drives within 3e-3 of the f64 solution
+    #[arg(long, conflicts_with = "weighted")]
+    pub f32: bool,
 }
 
 /// Solves GS-PAT and prints phases, amplitudes, achieved |p| and the board frame.
@@ -480,8 +484,11 @@ pub fn run_solve(a: &SolveArgs) -> Result<()> {
         mode,
         weighted: a.weighted,
     };
-    let mut s = GsPat::new(&board, &m)?;
-    let mut acts = s.solve(&pts, &targets, &opts)?;
+    let mut acts = if a.f32 {
+        acoustics::GsPatF32::new(&board, &m)?.solve(&pts, &targets, &opts)?
+    } else {
+        GsPat::new(&board, &m)?.solve(&pts, &targets, &opts)?
+    };
     let sig = Signature::parse(&a.signature)?;
     if sig != Signature::None {
         let c0 = pts[0];

@@ -183,11 +183,7 @@ pub fn training_fingerprint(file: &Path, seeds: u64, episodes: u64) -> Result<St
 /// `out`, then the curves and summary as one machine would have drawn them.
 pub fn merge_training(found: &[crate::shard::Found], out: &Path, window: u64) -> Result<()> {
     let m = &found[0].manifest;
-    let mut seeds: Vec<u64> = found
-        .iter()
-        .flat_map(|f| f.manifest.done.iter().copied())
-        .collect();
-    seeds.sort_unstable();
+    let seeds = crate::shard::done_items(found);
     anyhow::ensure!(
         seeds.len() == m.items && seeds.iter().enumerate().all(|(k, &s)| s == k as u64),
         "the shards trained seeds {seeds:?} between them, not 0..{}",

@@ -945,11 +945,7 @@ fn report_trials(
 /// as one machine would have written them. `source` is the scenario, checked against the shards.
 pub fn merge_trials(found: &[shard::Found], source: &Path, out: &Path, json: bool) -> Result<()> {
     let m = &found[0].manifest;
-    let mut seeds: Vec<u64> = found
-        .iter()
-        .flat_map(|f| f.manifest.done.iter().copied())
-        .collect();
-    seeds.sort_unstable();
+    let seeds = shard::done_items(found);
     let (first, last) = (
         seeds.first().copied().unwrap_or(0),
         seeds.last().copied().unwrap_or(0),
