@@ -230,33 +230,67 @@ struct NeighbourExpansion {
     t4: [[[[C64; 3]; 3]; 3]; 3],
 }
 
-impl NeighbourExpansion {
-    fn new(centre: [f64; 3], fields: &[ArrayField]) -> Self {
+/// One neighbour's share of a [`NeighbourExpansion`] about a centre: the expansion is a sum of
+/// these, so a neighbour that has not changed keeps its share.
+#[derive(Debug, Clone)]
+struct ExpansionPart {
+    d: FieldDerivs,
+    /// Central differences of the exact Hessian along each axis.
+    hp: [[[C64; 3]; 3]; 3],
+    /// Far-field fourth derivatives.
+    s4: [C64; 15],
+}
+
+impl ExpansionPart {
+    fn new(centre: [f64; 3], f: &ArrayField) -> Self {
         let z = C64::new(0.0, 0.0);
-        let mut d = FieldDerivs::default();
-        let mut s3 = [z; 10];
-        let mut s4 = [z; 15];
         // Third derivatives: central differences of the exact Hessians (step h, error
         // O((k h)²) ≈ 1e-5 relative); fourth: far-field approximation (its O(1/(k d)) error
         // enters only at second order in the offset).
         let h = 1e-5;
         let mut hp = [[[z; 3]; 3]; 3];
-        for f in fields {
-            d += f.derivs(centre);
-            for (l, hl) in hp.iter_mut().enumerate() {
-                let mut a = centre;
-                let mut b = centre;
-                a[l] += h;
-                b[l] -= h;
-                let (da, db) = (f.derivs(a), f.derivs(b));
-                for (row, (ra, rb)) in hl.iter_mut().zip(da.hess.iter().zip(&db.hess)) {
-                    for (x, (ya, yb)) in row.iter_mut().zip(ra.iter().zip(rb)) {
-                        *x += (ya - yb) * (0.5 / h);
-                    }
+        for (l, hl) in hp.iter_mut().enumerate() {
+            let mut a = centre;
+            let mut b = centre;
+            a[l] += h;
+            b[l] -= h;
+            let (da, db) = (f.derivs(a), f.derivs(b));
+            for (row, (ra, rb)) in hl.iter_mut().zip(da.hess.iter().zip(&db.hess)) {
+                for (x, (ya, yb)) in row.iter_mut().zip(ra.iter().zip(rb)) {
+                    *x = (ya - yb) * (0.5 / h);
                 }
             }
-            let (_, b) = f.far_field_higher(centre);
-            for (x, y) in s4.iter_mut().zip(b) {
+        }
+        ExpansionPart {
+            d: f.derivs(centre),
+            hp,
+            s4: f.far_field_higher(centre).1,
+        }
+    }
+}
+
+impl NeighbourExpansion {
+    /// The expansion about `centre` from every neighbour's share there.
+    fn from_parts<'a>(
+        centre: [f64; 3],
+        parts: impl IntoIterator<Item = &'a ExpansionPart>,
+    ) -> Self {
+        let z = C64::new(0.0, 0.0);
+        let mut d = FieldDerivs::default();
+        let mut s3 = [z; 10];
+        let mut s4 = [z; 15];
+        let mut hp = [[[z; 3]; 3]; 3];
+        for part in parts {
+            d += part.d;
+            for (acc, x) in hp
+                .iter_mut()
+                .flatten()
+                .flatten()
+                .zip(part.hp.iter().flatten().flatten())
+            {
+                *acc += x;
+            }
+            for (x, y) in s4.iter_mut().zip(part.s4) {
                 *x += y;
             }
         }
@@ -377,8 +411,11 @@ pub struct BeadSim {
     neighbours: Vec<ArrayField>,
     n_neighbours: usize,
     /// The neighbours' field expanded about a recent bead position (fast path; rebuilt when the
-    /// bead moves more than `recentre` from its centre, dropped when the neighbours change).
+    /// bead moves more than `recentre` from its centre, or summed again from `parts` when a
+    /// neighbour changes).
     expansion: Option<NeighbourExpansion>,
+    /// Each active neighbour's share of the expansion about its centre; None once it changed.
+    parts: Vec<Option<ExpansionPart>>,
     recentre: f64,
 }
 
@@ -434,6 +471,7 @@ impl BeadSim {
             neighbours: Vec::new(),
             n_neighbours: 0,
             expansion: None,
+            parts: Vec::new(),
             recentre: NEIGHBOUR_RECENTRE_WAVELENGTHS * model.wavelength(),
         })
     }
@@ -482,16 +520,20 @@ impl BeadSim {
     /// Storage is reused: no allocation once the sizes have been seen. While any neighbour is set
     /// the force is evaluated directly (the cache of the own field is kept for later).
     pub fn set_neighbours(&mut self, boards: &[NeighbourBoard<'_>]) -> Result<()> {
-        // Boards that neither moved nor changed their drive keep the expansion as it is.
-        let unchanged = boards.len() == self.n_neighbours
-            && boards
-                .iter()
-                .zip(&self.neighbours)
-                .all(|(b, f)| f.has_sources(b.positions, b.normals, b.gains, b.activations));
-        if unchanged {
-            return Ok(());
+        let same_count = boards.len() == self.n_neighbours;
+        if !same_count {
+            // Another set of neighbours: the expansion starts again wherever the bead is.
+            self.expansion = None;
+            self.parts.clear();
         }
+        self.parts.resize(boards.len(), None);
         for (i, b) in boards.iter().enumerate() {
+            // A board that neither moved nor changed its drive keeps its share of the expansion.
+            if same_count
+                && self.neighbours[i].has_sources(b.positions, b.normals, b.gains, b.activations)
+            {
+                continue;
+            }
             if i < self.neighbours.len() {
                 self.neighbours[i].set_sources(b.positions, b.normals, b.gains, b.activations)?;
             } else {
@@ -503,10 +545,17 @@ impl BeadSim {
                     b.activations,
                 )?);
             }
+            self.parts[i] = None;
         }
         self.n_neighbours = boards.len();
-        self.expansion = None;
         Ok(())
+    }
+
+    /// Drops the neighbours' expansion: the next force evaluation expands their field about the
+    /// point it is asked at (to place the centre where a test wants it).
+    pub fn reset_neighbour_expansion(&mut self) {
+        self.expansion = None;
+        self.parts.iter_mut().for_each(|p| *p = None);
     }
 
     /// The active neighbour fields.
@@ -574,11 +623,20 @@ impl BeadSim {
             }
             None => true,
         };
+        let centre = match &self.expansion {
+            Some(e) if !recentre => e.centre,
+            _ => r,
+        };
         if recentre {
-            self.expansion = Some(NeighbourExpansion::new(
-                r,
-                &self.neighbours[..self.n_neighbours],
-            ));
+            self.parts.iter_mut().for_each(|p| *p = None);
+        }
+        if self.expansion.is_none() || self.parts.iter().any(Option::is_none) {
+            let fields = &self.neighbours[..self.n_neighbours];
+            for (p, f) in self.parts.iter_mut().zip(fields) {
+                p.get_or_insert_with(|| ExpansionPart::new(centre, f));
+            }
+            let parts = self.parts.iter().flatten();
+            self.expansion = Some(NeighbourExpansion::from_parts(centre, parts));
         }
         let mut d = if self.warming_up() {
             self.field.derivs(r)

@@ -44,6 +44,39 @@ fn boards(l: &Layout) -> Vec<NeighbourBoard<'_>> {
         .collect()
 }
 
+/// A neighbour that changes its drive has its share of the expansion made again about the same
+/// centre, the others' kept: the force equals that of an expansion built afresh from the new
+/// neighbours about that centre, to the bit.
+#[test]
+fn a_changed_neighbour_is_expanded_again_and_the_others_are_kept() {
+    let (board, model, bead, trap, eq) = trap_at(0.02);
+    let st = BeadState {
+        t: 0.0,
+        position: Vector3::new(0.0, 0.0, eq),
+        velocity: Vector3::zeros(),
+    };
+    let cfg = BeadConfig::for_model(&model);
+    let (_, l) = layouts(&board, &trap).pop().expect("two-neighbour layout");
+    let mut changed = l.clone();
+    for a in changed[1].2.iter_mut() {
+        a.phase += 0.4;
+    }
+    let (c, r) = ([1e-5, 0.0, eq], [1e-5, 2e-5, eq + 1e-5]);
+    let mut kept = BeadSim::new(&board, &model, &bead, &trap.activations, cfg, st).unwrap();
+    kept.set_neighbours(&boards(&l)).unwrap();
+    kept.radiation_force_fast(c);
+    kept.set_neighbours(&boards(&changed)).unwrap();
+    let mut fresh = BeadSim::new(&board, &model, &bead, &trap.activations, cfg, st).unwrap();
+    fresh.set_neighbours(&boards(&changed)).unwrap();
+    fresh.radiation_force_fast(c);
+    assert_eq!(kept.radiation_force_fast(r), fresh.radiation_force_fast(r));
+    // and the change is felt: the old neighbours give another force there.
+    let mut old = BeadSim::new(&board, &model, &bead, &trap.activations, cfg, st).unwrap();
+    old.set_neighbours(&boards(&l)).unwrap();
+    old.radiation_force_fast(c);
+    assert_ne!(old.radiation_force_fast(r), fresh.radiation_force_fast(r));
+}
+
 #[test]
 fn fast_neighbour_force_matches_exact_total_within_0_5_percent_of_weight() {
     let (board, model, bead, trap, eq) = trap_at(0.02);
@@ -86,7 +119,7 @@ fn fast_neighbour_force_matches_exact_total_within_0_5_percent_of_weight() {
             ];
             let nu = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
             let c = [0, 1, 2].map(|i| r[i] + 0.999 * radius * u[i] / nu);
-            fast.set_neighbours(&nb).unwrap();
+            fast.reset_neighbour_expansion();
             fast.radiation_force_fast(c);
             let ff = fast.radiation_force_fast(r);
             let fe = exact.radiation_force(r).unwrap();
