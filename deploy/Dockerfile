@@ -1,5 +1,6 @@
 # The acoustobots binary and the shipped scenarios, for the Kubernetes Jobs in deploy/kubernetes.
 #   docker build -f deploy/Dockerfile -t registry.example.org/acoustobots:latest .
+# (BuildKit, Docker's default builder, leaves out what Dockerfile.dockerignore beside it lists.)
 FROM rust:1-bookworm AS build
 WORKDIR /src
 COPY . .
