@@ -8,7 +8,7 @@
 //! - R = F·Bᵀ is a Hermitian Gram matrix scaled by column (B = conj F / Σ|F|²): only its upper
 //!   triangle is summed.
 //! - The whole solve is compiled three times (AVX-512, AVX2 + FMA, portable) and the variant is
-//!   chosen at run time from what the CPU reports ([`Isa::detect`]), so one binary runs
+//!   chosen at run time from what the CPU reports ([`Isa::current`]), so one binary runs
 //!   everywhere and uses the widest unit it finds.
 //!
 //! Error against the f64 solver (acoustics/tests/gspat_f32.rs, 1–32 points on the 8×8, 16×16 and
@@ -86,7 +86,7 @@ pub struct GsPatF32 {
 impl GsPatF32 {
     /// Solver for `board` under `model`, using the widest instruction set the CPU has.
     pub fn new(board: &Board, model: &Acoustic) -> Result<GsPatF32> {
-        Self::with_isa(board, model, Isa::detect())
+        Self::with_isa(board, model, Isa::current())
     }
 
     /// Solver that runs the code compiled for `isa` (to compare the variants).
