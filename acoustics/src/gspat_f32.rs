@@ -14,8 +14,8 @@
 //! Error against the f64 solver (acoustics/tests/gspat_f32.rs, 1–32 points on the 8×8, 16×16 and
 //! 512-transducer pair, both amplitude modes, both code variants): one point, every complex
 //! drive within 2e-5 of full drive and |p| within 2e-7 of the target; 32 points, drives within
-//! 2.9e-3 and |p| within 1.6e-3 of the target (phase-only on the 16×16, where the f64 result is
-//! itself that sensitive to its inputs' last bits). The boards' phase step is 2π/256 = 0.025 rad.
+//! 2.9e-3 and |p| within 1.6e-3 of the target (the worst: phase-only on the 16×16). The boards'
+//! phase step is 2π/256 = 0.025 rad.
 
 use crate::board::Board;
 use crate::error::{AcousticsError, Result};
