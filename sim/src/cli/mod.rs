@@ -57,3 +57,37 @@ pub struct SetArgs {
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<crate::scenario::Override>,
 }
+
+/// A shard's folder, `out`/shard-I-of-N, made ready; its old manifest (a shard run again) is
+/// removed first, so the folder reads as unfinished until this run ends.
+pub fn shard_dir(
+    out: Option<&std::path::Path>,
+    r: &crate::shard::Resolved,
+    file: &std::path::Path,
+) -> anyhow::Result<std::path::PathBuf> {
+    let Some(out) = out else {
+        anyhow::bail!(
+            "{}: shard {} ({}) writes a partial result and needs --out DIR (into DIR/{}, for \
+             `acoustobots merge DIR`)",
+            file.display(),
+            r.shard,
+            r.from,
+            r.shard.dir_name()
+        );
+    };
+    let dir = out.join(r.shard.dir_name());
+    crate::cli::run_cmd::prepare_out(&dir, "--out")?;
+    match std::fs::remove_file(dir.join(crate::shard::MANIFEST)) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            let path = dir.join(crate::shard::MANIFEST);
+            anyhow::bail!("removing the old {}: {e}", path.display())
+        }
+        _ => Ok(dir),
+    }
+}
+
+/// The `--set` flags as given, KEY=VALUE.
+pub fn set_flags(set: &SetArgs) -> Vec<String> {
+    let flag = |o: &crate::scenario::Override| o.flag.trim_start_matches("--set ").to_string();
+    set.set.iter().map(flag).collect()
+}

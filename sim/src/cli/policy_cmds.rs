@@ -240,7 +240,7 @@ fn train_and_plot(a: &TrainArgs) -> Result<()> {
         anyhow::bail!("a shard of training streams no curves (--rerun, --rrd): merge the shards, then `train --plot-only --rrd F`");
     }
     let out = match &shard {
-        Some(r) => super::stress_cmd::shard_dir(Some(&a.out), r, &a.file)?,
+        Some(r) => super::shard_dir(Some(&a.out), r, &a.file)?,
         None => a.out.clone(),
     };
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;

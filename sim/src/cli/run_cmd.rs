@@ -296,7 +296,7 @@ fn planner_figures(twin: &Twin, map: &FloorMap, seeds: &[u64]) -> Result<Option<
 
 /// What the set sums of one trial (the paper's columns).
 #[derive(Debug, Clone, Copy, Serialize, serde::Deserialize)]
-pub struct Figures {
+struct Figures {
     seed: u64,
     success: bool,
     collisions: f64,
@@ -308,7 +308,7 @@ pub struct Figures {
 /// order, so the set is the same whatever order the trials end in and whichever machines ran
 /// them.
 #[derive(Debug, Default)]
-pub struct Tally(Vec<Figures>);
+struct Tally(Vec<Figures>);
 
 impl Tally {
     fn add(&mut self, seed: u64, s: &RunSummary) {
@@ -794,11 +794,7 @@ fn run_trials(
     shard: Option<&shard::Resolved>,
 ) -> Result<()> {
     let out = match shard {
-        Some(r) => Some(super::stress_cmd::shard_dir(
-            args.out.as_deref(),
-            r,
-            &args.file,
-        )?),
+        Some(r) => Some(super::shard_dir(args.out.as_deref(), r, &args.file)?),
         None => args.out.clone(),
     };
     let offsets: Vec<u64> = (0..args.trials)
@@ -878,7 +874,7 @@ fn finish_trials_shard(
     if let Some(p) = planner {
         p.write(&dir.join("planner.csv"))?;
     }
-    let set = super::stress_cmd::set_flags(&args.set);
+    let set = super::set_flags(&args.set);
     let print = trials_fingerprint(twin, seed, args.trials)?;
     let mut m = shard::Manifest::new(shard::Kind::Trials, &args.file, set, print, r.shard);
     m.items = args.trials as usize;

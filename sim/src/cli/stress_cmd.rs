@@ -164,7 +164,7 @@ fn run_cells(
 /// One shard's cells into `--out`/shard-I-of-N: results.csv (exact) and shard.json, for
 /// `acoustobots merge`.
 fn run_shard(args: &StressArgs, sweep: &Sweep, r: &shard::Resolved) -> Result<()> {
-    let dir = shard_dir(args.out.as_deref(), r, &args.file)?;
+    let dir = super::shard_dir(args.out.as_deref(), r, &args.file)?;
     anyhow::ensure!(
         args.rrd.is_none(),
         "--rrd records the sweep's worst cell, which is known only once the shards are merged: \
@@ -179,7 +179,7 @@ fn run_shard(args: &StressArgs, sweep: &Sweep, r: &shard::Resolved) -> Result<()
     let mut manifest = shard::Manifest::new(
         shard::Kind::Stress,
         &args.file,
-        set_flags(&args.set),
+        super::set_flags(&args.set),
         sweep.fingerprint()?,
         r.shard,
     );
@@ -212,34 +212,6 @@ fn run_shard(args: &StressArgs, sweep: &Sweep, r: &shard::Resolved) -> Result<()
         );
     }
     Ok(())
-}
-
-/// A shard's folder, `out`/shard-I-of-N, made ready; its old manifest (a shard run again) is
-/// removed first, so the folder reads as unfinished until this run ends.
-pub fn shard_dir(out: Option<&Path>, r: &shard::Resolved, file: &Path) -> Result<PathBuf> {
-    let Some(out) = out else {
-        anyhow::bail!(
-            "{}: shard {} ({}) writes a partial result and needs --out DIR (into DIR/{}, for \
-             `acoustobots merge DIR`)",
-            file.display(),
-            r.shard,
-            r.from,
-            r.shard.dir_name()
-        );
-    };
-    let dir = out.join(r.shard.dir_name());
-    crate::cli::run_cmd::prepare_out(&dir, "--out")?;
-    match std::fs::remove_file(dir.join(shard::MANIFEST)) {
-        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e)
-            .with_context(|| format!("removing the old {}", dir.join(shard::MANIFEST).display())),
-        _ => Ok(dir),
-    }
-}
-
-/// The `--set` flags as given, KEY=VALUE.
-pub fn set_flags(set: &super::SetArgs) -> Vec<String> {
-    let flag = |o: &crate::scenario::Override| o.flag.trim_start_matches("--set ").to_string();
-    set.set.iter().map(flag).collect()
 }
 
 /// cells.csv (in cell order, replacing cells.partial.csv), survival.png and worst.png.
