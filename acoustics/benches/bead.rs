@@ -222,6 +222,24 @@ fn bench(c: &mut Criterion) {
             )
         })
     });
+    // A neighbour's share of the local expansion at a bead 0.25 m away: the field with its
+    // exact third derivatives (one pass) and far-field fourth, against what it cost before, the
+    // field plus central differences of six exact Hessians plus the far-field pass.
+    let far = [0.0005, 0.25, s.eq];
+    g.bench_function("field_expansion_share_64", |b| {
+        b.iter(|| black_box(s.trap.field.expansion_terms(black_box(far))))
+    });
+    g.bench_function("field_expansion_share_64_differences", |b| {
+        b.iter(|| {
+            let r = black_box(far);
+            let f = &s.trap.field;
+            black_box((
+                f.derivs(r),
+                f.third_by_differences(r, 1e-5),
+                f.far_field_higher(r),
+            ))
+        })
+    });
     // What the force cache pays per node after a new drive: the stored unit terms recombined.
     let mut units = vec![0.0; s.trap.field.unit_terms_len()];
     s.trap

@@ -235,37 +235,17 @@ struct NeighbourExpansion {
 #[derive(Debug, Clone)]
 struct ExpansionPart {
     d: FieldDerivs,
-    /// Central differences of the exact Hessian along each axis.
-    hp: [[[C64; 3]; 3]; 3],
-    /// Far-field fourth derivatives.
+    /// Third derivatives, exact ([`SYM3`] order).
+    s3: [C64; 10],
+    /// Far-field fourth derivatives (their O(1/(k d)) error enters only at second order in the
+    /// offset).
     s4: [C64; 15],
 }
 
 impl ExpansionPart {
     fn new(centre: [f64; 3], f: &ArrayField) -> Self {
-        let z = C64::new(0.0, 0.0);
-        // Third derivatives: central differences of the exact Hessians (step h, error
-        // O((k h)²) ≈ 1e-5 relative); fourth: far-field approximation (its O(1/(k d)) error
-        // enters only at second order in the offset).
-        let h = 1e-5;
-        let mut hp = [[[z; 3]; 3]; 3];
-        for (l, hl) in hp.iter_mut().enumerate() {
-            let mut a = centre;
-            let mut b = centre;
-            a[l] += h;
-            b[l] -= h;
-            let (da, db) = (f.derivs(a), f.derivs(b));
-            for (row, (ra, rb)) in hl.iter_mut().zip(da.hess.iter().zip(&db.hess)) {
-                for (x, (ya, yb)) in row.iter_mut().zip(ra.iter().zip(rb)) {
-                    *x = (ya - yb) * (0.5 / h);
-                }
-            }
-        }
-        ExpansionPart {
-            d: f.derivs(centre),
-            hp,
-            s4: f.far_field_higher(centre).1,
-        }
+        let (d, s3, s4) = f.expansion_terms(centre);
+        ExpansionPart { d, s3, s4 }
     }
 }
 
@@ -279,24 +259,14 @@ impl NeighbourExpansion {
         let mut d = FieldDerivs::default();
         let mut s3 = [z; 10];
         let mut s4 = [z; 15];
-        let mut hp = [[[z; 3]; 3]; 3];
         for part in parts {
             d += part.d;
-            for (acc, x) in hp
-                .iter_mut()
-                .flatten()
-                .flatten()
-                .zip(part.hp.iter().flatten().flatten())
-            {
-                *acc += x;
+            for (x, y) in s3.iter_mut().zip(part.s3) {
+                *x += y;
             }
             for (x, y) in s4.iter_mut().zip(part.s4) {
                 *x += y;
             }
-        }
-        for (m, &[i, j, l]) in SYM3.iter().enumerate() {
-            // the three differences that give this component, averaged
-            s3[m] = (hp[l][i][j] + hp[j][i][l] + hp[i][j][l]) * (1.0 / 3.0);
         }
         let mut t3 = [[[z; 3]; 3]; 3];
         for (m, &[i, j, l]) in SYM3.iter().enumerate() {
@@ -315,12 +285,15 @@ impl NeighbourExpansion {
         for (m, &idx) in SYM4.iter().enumerate() {
             // every permutation of the four indices
             for p in 0..24 {
-                let mut rest = idx.to_vec();
+                let (mut rest, mut left) = (idx, 4);
                 let mut q = p;
                 let mut out = [0usize; 4];
-                for (slot, n) in out.iter_mut().zip([4usize, 3, 2, 1]) {
-                    *slot = rest.remove(q % n);
-                    q /= n;
+                for slot in out.iter_mut() {
+                    let k = q % left;
+                    *slot = rest[k];
+                    rest.copy_within(k + 1..left, k);
+                    q /= left;
+                    left -= 1;
                 }
                 t4[out[0]][out[1]][out[2]][out[3]] = s4[m];
             }

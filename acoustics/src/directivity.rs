@@ -43,6 +43,7 @@ const fn series_coefs(n: usize, scale: f64) -> [f64; N_SERIES] {
 const C_G: [f64; N_SERIES] = series_coefs(1, 1.0);
 const C_G1: [f64; N_SERIES] = series_coefs(2, -0.25);
 const C_G2: [f64; N_SERIES] = series_coefs(3, 1.0 / 16.0);
+const C_G3: [f64; N_SERIES] = series_coefs(4, -1.0 / 64.0);
 
 /// Σ c_m wᵐ as four interleaved Horner chains in w⁴ (c_{4i+j} in chain j), joined by w, w²
 /// and w³: a dependency chain a quarter as long as plain Horner's, which is what bounds the
@@ -87,6 +88,15 @@ pub fn directivity_series(q: f64) -> (f64, f64, f64) {
         series(&C_G1, w, w2, w4),
         series(&C_G2, w, w2, w4),
     )
+}
+
+/// d³G/dq³ = −J4(x)/(4x⁴) by the power series, for q < [`Q_SERIES`] (the field's third
+/// derivatives).
+#[inline(always)]
+pub fn directivity_series_g3(q: f64) -> f64 {
+    let w = -0.25 * q.max(0.0);
+    let w2 = w * w;
+    series(&C_G3, w, w2, w2 * w2)
 }
 
 /// G(q) alone (see [`directivity_q`]).

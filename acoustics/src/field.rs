@@ -160,6 +160,10 @@ pub struct ArrayField {
     gain: Vec<f64>,
     p_ref: f64,
     coef: Vec<C64>,
+    /// The normals and activations as given, for [`ArrayField::has_sources`] (no sqrt or
+    /// sin/cos) and for `set_sources` to keep `coef` when the drive is the same.
+    given_normal: Vec<[f64; 3]>,
+    drive: Vec<Activation>,
     min_d2: f64,
     /// The same transducers eight to a vector, when the directivity is within its series (then
     /// `derivs`, `unit_terms_into` and `combine` run there).
@@ -181,6 +185,8 @@ impl ArrayField {
             gain: board.transducers.iter().map(|t| t.amplitude_gain).collect(),
             p_ref: model.transducer.p_ref,
             coef: vec![C64::new(0.0, 0.0); board.len()],
+            given_normal: Vec::new(),
+            drive: Vec::new(),
             min_d2: 1e-18,
             lanes: None,
         };
@@ -210,6 +216,8 @@ impl ArrayField {
             gain: Vec::new(),
             p_ref: model.transducer.p_ref,
             coef: Vec::new(),
+            given_normal: Vec::new(),
+            drive: Vec::new(),
             min_d2: 1e-18,
             lanes: None,
         };
@@ -264,13 +272,23 @@ impl ArrayField {
                 });
             }
         }
+        // A board that only moved keeps its coefficients (no sin/cos per transducer).
+        let same_drive = self.coef.len() == n && self.gains_are(gains) && activations == self.drive;
         self.pos.clear();
         self.pos.extend_from_slice(positions);
-        self.normal.clear();
-        self.normal.extend(normals.iter().map(|nv| {
-            let l = (nv[0] * nv[0] + nv[1] * nv[1] + nv[2] * nv[2]).sqrt();
-            [nv[0] / l, nv[1] / l, nv[2] / l]
-        }));
+        if normals != self.given_normal.as_slice() {
+            self.given_normal.clear();
+            self.given_normal.extend_from_slice(normals);
+            self.normal.clear();
+            self.normal.extend(normals.iter().map(|nv| {
+                let l = (nv[0] * nv[0] + nv[1] * nv[1] + nv[2] * nv[2]).sqrt();
+                [nv[0] / l, nv[1] / l, nv[2] / l]
+            }));
+        }
+        self.set_lanes();
+        if same_drive {
+            return Ok(());
+        }
         self.gain.clear();
         match gains {
             Some(g) => self.gain.extend_from_slice(g),
@@ -278,8 +296,16 @@ impl ArrayField {
         }
         self.coef.clear();
         self.coef.resize(n, C64::new(0.0, 0.0));
-        self.set_lanes();
+        self.drive.clear();
         self.set_activations(activations)
+    }
+
+    /// The gains are these (1 for every transducer when `None`).
+    fn gains_are(&self, gains: Option<&[f64]>) -> bool {
+        match gains {
+            Some(g) => g == self.gain.as_slice(),
+            None => self.gain.iter().all(|&g| g == 1.0),
+        }
     }
 
     /// The lanes' geometry (when the directivity's series covers every angle: q ≤ (ka)²).
@@ -294,7 +320,7 @@ impl ArrayField {
     }
 
     /// Whether `set_sources` with these arguments would leave the field as it is (the same
-    /// positions, normals, gains and drive, to the bit): a neighbour that has not moved and not
+    /// positions, normals, gains and activations, to the bit): a neighbour that has not moved and not
     /// changed its drive needs no new expansion.
     pub fn has_sources(
         &self,
@@ -307,16 +333,10 @@ impl ArrayField {
         if positions.len() != n || normals.len() != n || activations.len() != n {
             return false;
         }
-        let gain = |t: usize| gains.map_or(1.0, |g| g.get(t).copied().unwrap_or(f64::NAN));
-        (0..n).all(|t| {
-            let nv = normals[t];
-            let l = (nv[0] * nv[0] + nv[1] * nv[1] + nv[2] * nv[2]).sqrt();
-            let a = activations[t];
-            positions[t] == self.pos[t]
-                && [nv[0] / l, nv[1] / l, nv[2] / l] == self.normal[t]
-                && gain(t) == self.gain[t]
-                && C64::from_polar(self.p_ref * self.gain[t] * a.amplitude, a.phase) == self.coef[t]
-        })
+        positions == self.pos.as_slice()
+            && activations == self.drive.as_slice()
+            && normals == self.given_normal.as_slice()
+            && self.gains_are(gains)
     }
 
     /// Transducer positions (this field's frame), m.
@@ -352,6 +372,8 @@ impl ArrayField {
         for ((c, a), g) in self.coef.iter_mut().zip(activations).zip(&self.gain) {
             *c = C64::from_polar(self.p_ref * g * a.amplitude, a.phase);
         }
+        self.drive.clear();
+        self.drive.extend_from_slice(activations);
         if let Some(l) = self.lanes.as_mut() {
             l.set_coefs(&self.coef);
         }
@@ -563,6 +585,38 @@ impl ArrayField {
             C64::new(re, im)
         });
         from_terms(&acc)
+    }
+
+    /// What a local Taylor expansion of this field about `r` needs: p, ∇p and the Hessian (as
+    /// [`ArrayField::derivs`] gives them, to the bit), the third derivatives ([`SYM3`] order)
+    /// and the far-field fourth ([`ArrayField::far_field_higher`], [`SYM4`] order). The third
+    /// derivatives are analytic, in the same pass, where the eight-lane path runs; for pistons
+    /// too wide for it, central differences of exact Hessians (step 10 µm, O((k h)²) ≈ 1e-5).
+    pub fn expansion_terms(&self, r: [f64; 3]) -> (FieldDerivs, [C64; 10], [C64; 15]) {
+        if let Some(l) = &self.lanes {
+            let (d, t3, t4) = l.expansion_terms(r);
+            return (from_terms(&d), t3, t4);
+        }
+        (
+            self.derivs(r),
+            self.third_by_differences(r, 1e-5),
+            self.far_field_higher(r).1,
+        )
+    }
+
+    /// Third derivatives at `r` ([`SYM3`] order) by central differences of exact Hessians with
+    /// step `h` (the three differences that give a component averaged).
+    pub fn third_by_differences(&self, r: [f64; 3], h: f64) -> [C64; 10] {
+        let hp: [[[C64; 3]; 3]; 3] = std::array::from_fn(|l| {
+            let (mut a, mut b) = (r, r);
+            a[l] += h;
+            b[l] -= h;
+            let (da, db) = (self.derivs(a), self.derivs(b));
+            std::array::from_fn(|i| {
+                std::array::from_fn(|j| (da.hess[i][j] - db.hess[i][j]) * (0.5 / h))
+            })
+        });
+        SYM3.map(|[i, j, l]| (hp[l][i][j] + hp[j][i][l] + hp[i][j][l]) * (1.0 / 3.0))
     }
 
     /// Third and fourth derivatives of the field at `r` in the far-field (plane-wave) approximation

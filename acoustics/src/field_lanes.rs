@@ -9,7 +9,7 @@
 //! and chosen at run time ([`Isa`]); no multiply-add is fused and lanes are summed in one fixed
 //! order, so every variant gives the same bits: results do not depend on the machine.
 
-use crate::directivity::directivity_series;
+use crate::directivity::{directivity_series, directivity_series_g3};
 use crate::field::{C64, SYM, UNIT_TERMS};
 use crate::isa::Isa;
 
@@ -25,6 +25,11 @@ crate::isa::variants!(derivs_in(s: &Lanes, r: [f64; 3]) -> [C64; UNIT_TERMS] => 
 crate::isa::variants!(unit_terms_in(s: &Lanes, r: [f64; 3], out: &mut [f64]) -> [C64; UNIT_TERMS] => unit_terms_body, unit_terms_body);
 crate::isa::variants!(combine_in(s: &Lanes, units: &[f64]) -> [C64; UNIT_TERMS] => combine_body, combine_body);
 crate::isa::variants!(far_field_in(s: &Lanes, r: [f64; 3]) -> ([C64; 10], [C64; 15]) => far_field_body, far_field_body);
+crate::isa::variants!(expansion_in(s: &Lanes, r: [f64; 3]) -> ExpansionTerms => expansion_body, expansion_body);
+
+/// p, ∇p and the Hessian ([`UNIT_TERMS`], as `derivs` gives them), the exact third derivatives
+/// ([`crate::field::SYM3`] order) and the far-field fourth ([`crate::field::SYM4`] order).
+pub(crate) type ExpansionTerms = ([C64; UNIT_TERMS], [C64; 10], [C64; 15]);
 
 /// Transducers as structure of arrays, padded to a multiple of [`L`] with silent ones (no drive,
 /// 1 m below, facing up); `cr`, `ci` the drive coefficients.
@@ -95,6 +100,12 @@ impl Lanes {
     /// `ArrayField::far_field_higher`), eight transducers at a time.
     pub fn far_field_higher(&self, r: [f64; 3]) -> ([C64; 10], [C64; 15]) {
         far_field_in(self.isa(), self, r)
+    }
+
+    /// What a local Taylor expansion about `r` needs ([`ExpansionTerms`]) in one pass: the
+    /// first ten exactly as [`Lanes::derivs`] gives them (same bits).
+    pub fn expansion_terms(&self, r: [f64; 3]) -> ExpansionTerms {
+        expansion_in(self.isa(), self, r)
     }
 
     /// The sum of the current drive over stored unit terms: the same products and sums as
@@ -209,6 +220,154 @@ fn far_field_body(s: &Lanes, r: [f64; 3]) -> ([C64; 10], [C64; 15]) {
         C64::new(r, reduce_lanes(&v.1))
     };
     (t3.map(|v| sum(&v)), t4.map(|v| sum(&v)))
+}
+
+#[inline(always)]
+fn expansion_body(s: &Lanes, r: [f64; 3]) -> ExpansionTerms {
+    let mut acc = ZERO_TERMS;
+    let zero = (V8::splat(0.0), V8::splat(0.0));
+    let (mut t3, mut t4) = ([zero; 10], [zero; 15]);
+    for c in 0..s.px.len() / L {
+        let u = chunk_terms(s, c, r);
+        accumulate(&mut acc, s, c, &u);
+        let (u3, u4) = chunk_higher(s, c, r);
+        let o = c * L;
+        let cf = (V8::load(&s.cr[o..o + L]), V8::load(&s.ci[o..o + L]));
+        // Written out (see `accumulate`).
+        macro_rules! acc3 {
+            ($($m:literal)*) => {$( t3[$m] = add(t3[$m], mul(cf, u3[$m])); )*};
+        }
+        acc3!(0 1 2 3 4 5 6 7 8 9);
+        macro_rules! acc4 {
+            ($($m:literal)*) => {$( t4[$m] = add(t4[$m], mul(cf, u4[$m])); )*};
+        }
+        acc4!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14);
+    }
+    let sum = |v: &Cx| C64::new(reduce_lanes(&v.0), reduce_lanes(&v.1));
+    (reduce(&acc), t3.map(|v| sum(&v)), t4.map(|v| sum(&v)))
+}
+
+/// Unit-drive third derivatives of the 8 transducers of chunk `c` at `r`, exact, and fourth in
+/// the far field (k⁴ n̂n̂n̂n̂ f). With f = G(q)·E(d) as in [`chunk_terms`]:
+/// ∂ᵢⱼₗf = Gᵢⱼₗ E + Σ₃ Gᵢⱼ Eₗ + Σ₃ Gᵢ Eⱼₗ + G Eᵢⱼₗ (Σ₃ over the three placements of the odd index
+/// out), Gᵢⱼₗ = G‴ qᵢqⱼqₗ + G″ Σ₃ qᵢⱼqₗ + G′ qᵢⱼₗ, and radially
+/// Eᵢⱼₗ = (E‴ − 3E″/d + 3E′/d²) r̂ᵢr̂ⱼr̂ₗ + (E″/d − E′/d²) Σ₃ δᵢⱼ r̂ₗ. Every index is a literal
+/// of the macros below, so each term is straight-line vector code.
+#[inline(always)]
+fn chunk_higher(s: &Lanes, c: usize, r: [f64; 3]) -> ([Cx; 10], [Cx; 15]) {
+    let o = c * L;
+    let at = |v: &Vec<f64>| V8::load(&v[o..o + L]);
+    let p = [at(&s.px), at(&s.py), at(&s.pz)];
+    let n = [at(&s.nx), at(&s.ny), at(&s.nz)];
+    let (k, ka2) = (V8::splat(s.k), V8::splat(s.ka2));
+    let rv = [
+        V8::splat(r[0]) - p[0],
+        V8::splat(r[1]) - p[1],
+        V8::splat(r[2]) - p[2],
+    ];
+    let d2 = (rv[0] * rv[0] + rv[1] * rv[1] + rv[2] * rv[2]).max(V8::splat(s.min_d2));
+    let (zero, one, two) = (V8::splat(0.0), V8::splat(1.0), V8::splat(2.0));
+    let inv_d2 = one / d2;
+    let d = d2.sqrt();
+    let inv_d = one / d;
+    let z = n[0] * rv[0] + n[1] * rv[1] + n[2] * rv[2];
+    let front = V8::select_gt(z, zero, one, zero);
+    let z2 = z * z;
+    let q = ka2 * (one - z2 * inv_d2);
+    let (g, g1, g2) = q.map3(directivity_series);
+    let g3 = q.map(directivity_series_g3);
+    let inv_d4 = inv_d2 * inv_d2;
+    let inv_d6 = inv_d4 * inv_d2;
+    let (sn, cs) = (k * d).map2(sin_cos);
+    let e = (cs * inv_d * front, sn * inv_d * front);
+    let w = (-inv_d, k);
+    let e1 = mul(e, w);
+    let ww = mul(w, w);
+    let e2 = mul(e, (ww.0 + inv_d2, ww.1));
+    // E‴ = E·(w³ + 3w/d² − 2/d³)
+    let www = mul(ww, w);
+    let three_inv_d2 = V8::splat(3.0) * inv_d2;
+    let e3 = mul(
+        e,
+        (
+            www.0 + w.0 * three_inv_d2 - two * inv_d2 * inv_d,
+            www.1 + w.1 * three_inv_d2,
+        ),
+    );
+    let rh = [rv[0] * inv_d, rv[1] * inv_d, rv[2] * inv_d];
+    let c_rrr = add(
+        add(e3, scale(e2, V8::splat(-3.0) * inv_d)),
+        scale(e1, three_inv_d2),
+    );
+    let c_dr = add(scale(e2, inv_d), scale(e1, -inv_d2));
+    let a_rad = add(e2, scale(e1, -inv_d));
+    let b_rad = scale(e1, inv_d);
+    // u = 1/d² and its derivatives; q = ka²(1 − z²u), z = n·(r − p); G's and E's derivatives.
+    let ui = [0, 1, 2].map(|i| V8::splat(-2.0) * rv[i] * inv_d4);
+    let qi = [0, 1, 2].map(|i| -(ka2 * (two * z * n[i] * inv_d2 + z2 * ui[i])));
+    let gi = [0, 1, 2].map(|i| g1 * qi[i]);
+    let el = [0, 1, 2].map(|i| scale(e1, rh[i]));
+    let (mut uij, mut qij, mut gij) = ([[zero; 3]; 3], [[zero; 3]; 3], [[zero; 3]; 3]);
+    let mut ejl = [[(zero, zero); 3]; 3];
+    macro_rules! pair {
+        ($($i:literal $j:literal)*) => {$({
+            let mut u = V8::splat(8.0) * rv[$i] * rv[$j] * inv_d6;
+            let mut ee = scale(a_rad, rh[$i] * rh[$j]);
+            if $i == $j {
+                u = u - two * inv_d4;
+                ee = add(ee, b_rad);
+            }
+            let qq = -(ka2
+                * (two * n[$i] * n[$j] * inv_d2
+                    + two * z * (n[$i] * ui[$j] + n[$j] * ui[$i])
+                    + z2 * u));
+            let gg = g2 * qi[$i] * qi[$j] + g1 * qq;
+            (uij[$i][$j], uij[$j][$i]) = (u, u);
+            (qij[$i][$j], qij[$j][$i]) = (qq, qq);
+            (gij[$i][$j], gij[$j][$i]) = (gg, gg);
+            (ejl[$i][$j], ejl[$j][$i]) = (ee, ee);
+        })*};
+    }
+    pair!(0 0 0 1 0 2 1 1 1 2 2 2);
+    let mut t3 = [(zero, zero); 10];
+    macro_rules! third {
+        ($($m:literal)*) => {$({
+            let [i, j, l] = crate::field::SYM3[$m];
+            // Σ₃ δ·rv and Σ₃ δ·r̂ over the placements of the odd index out.
+            let (mut drv, mut drh) = (zero, zero);
+            for (a, b, x) in [(i, j, l), (i, l, j), (j, l, i)] {
+                if a == b {
+                    drv = drv + rv[x];
+                    drh = drh + rh[x];
+                }
+            }
+            let uijl = V8::splat(8.0) * drv * inv_d6
+                - V8::splat(48.0) * rv[i] * rv[j] * rv[l] * inv_d6 * inv_d2;
+            let qijl = -(ka2
+                * (two * (n[i] * n[j] * ui[l] + n[l] * n[i] * ui[j] + n[l] * n[j] * ui[i])
+                    + two * z * (n[i] * uij[j][l] + n[j] * uij[i][l] + n[l] * uij[i][j])
+                    + z2 * uijl));
+            let g_ijl = g3 * qi[i] * qi[j] * qi[l]
+                + g2 * (qij[i][l] * qi[j] + qi[i] * qij[j][l] + qij[i][j] * qi[l])
+                + g1 * qijl;
+            let e_ijl = add(scale(c_rrr, rh[i] * rh[j] * rh[l]), scale(c_dr, drh));
+            let mut t = add(scale(e, g_ijl), scale(e_ijl, g));
+            t = add(t, add(add(scale(el[l], gij[i][j]), scale(el[j], gij[i][l])), scale(el[i], gij[j][l])));
+            t = add(t, add(add(scale(ejl[j][l], gi[i]), scale(ejl[i][l], gi[j])), scale(ejl[i][j], gi[l])));
+            t3[$m] = t;
+        })*};
+    }
+    third!(0 1 2 3 4 5 6 7 8 9);
+    let f4 = scale(e, g * V8::splat(s.k.powi(4)));
+    let mut t4 = [(zero, zero); 15];
+    macro_rules! fourth {
+        ($($m:literal)*) => {$({
+            let [i, j, l, q] = crate::field::SYM4[$m];
+            t4[$m] = scale(f4, rh[i] * rh[j] * rh[l] * rh[q]);
+        })*};
+    }
+    fourth!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14);
+    (t3, t4)
 }
 
 /// The lanes of one vector summed in the fixed tree of [`reduce`].
@@ -499,6 +658,7 @@ mod tests {
             );
             assert_eq!(store.0, store.1);
             assert_eq!(fast.combine(&store.0), plain.combine(&store.0));
+            assert_eq!(fast.expansion_terms(r), plain.expansion_terms(r));
         }
     }
 

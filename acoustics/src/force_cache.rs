@@ -144,6 +144,9 @@ type NodeMap = HashMap<[i32; 3], Node, BuildHasherDefault<NodeHasher>>;
 #[derive(Debug, Clone)]
 struct Cell {
     idx: [i32; 3],
+    /// Valid for the current drive and lattice (the storage outlives them: 1.5 KiB here,
+    /// 20 KiB for the field's cell, that a new drive every few steps would allocate again).
+    live: bool,
     direct: bool,
     /// Node forces, index (a·4 + b)·4 + c for offsets (a, b, c) − 1 along x, y, z.
     v: Box<[[f64; 3]; 64]>,
@@ -153,6 +156,7 @@ struct Cell {
 #[derive(Debug, Clone)]
 struct DerivCell {
     idx: [i32; 3],
+    live: bool,
     direct: bool,
     /// Node fields, indexed as in [`Cell`].
     v: Box<[FieldDerivs; 64]>,
@@ -241,13 +245,24 @@ impl ForceCache {
     /// Forgets every node and its unit terms (keeps the memory). Call when the geometry changes
     /// (another board, or transducers moved); for a new drive call [`ForceCache::invalidate`].
     pub fn clear(&mut self) {
-        if !self.nodes.is_empty() || self.cell.is_some() || self.dcell.is_some() {
+        let live = self.cell.as_ref().is_some_and(|c| c.live)
+            || self.dcell.as_ref().is_some_and(|c| c.live);
+        if !self.nodes.is_empty() || live {
             self.stats.clears += 1;
         }
         self.nodes.clear();
         self.units.clear();
-        self.cell = None;
-        self.dcell = None;
+        self.retire_cells();
+    }
+
+    /// The current cells are stale; their storage is kept for the next ones.
+    fn retire_cells(&mut self) {
+        if let Some(c) = self.cell.as_mut() {
+            c.live = false;
+        }
+        if let Some(c) = self.dcell.as_mut() {
+            c.live = false;
+        }
     }
 
     /// The drive changed (same geometry): every node's field is stale and is recombined from
@@ -255,8 +270,7 @@ impl ForceCache {
     pub fn invalidate(&mut self) {
         self.gen += 1;
         self.stats.invalidations += 1;
-        self.cell = None;
-        self.dcell = None;
+        self.retire_cells();
     }
 
     /// Force at the array-frame point `r` (N): interpolated, or direct near a source.
@@ -271,7 +285,7 @@ impl ForceCache {
         }
         let idx = [fl[0] as i32, fl[1] as i32, fl[2] as i32];
         let cell = match &self.cell {
-            Some(c) if c.idx == idx => c,
+            Some(c) if c.live && c.idx == idx => c,
             _ => {
                 self.enter(field, gorkov, idx);
                 self.cell.as_ref().expect("cell just built")
@@ -323,7 +337,7 @@ impl ForceCache {
         }
         let idx = [fl[0] as i32, fl[1] as i32, fl[2] as i32];
         let cell = match &self.dcell {
-            Some(c) if c.idx == idx => c,
+            Some(c) if c.live && c.idx == idx => c,
             _ => {
                 self.enter_derivs(field, gorkov, idx);
                 self.dcell.as_ref().expect("cell just built")
@@ -386,6 +400,7 @@ impl ForceCache {
         let near = self.fill_nodes(field, gorkov, idx, |k, node| v[k] = node.derivs);
         self.dcell = Some(DerivCell {
             idx,
+            live: true,
             direct: near,
             v,
         });
@@ -400,6 +415,7 @@ impl ForceCache {
         let near = self.fill_nodes(field, gorkov, idx, |k, node| v[k] = node.force);
         self.cell = Some(Cell {
             idx,
+            live: true,
             direct: near,
             v,
         });

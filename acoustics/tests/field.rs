@@ -184,6 +184,43 @@ fn eight_lane_field_matches_the_one_at_a_time_reference() {
     assert!(worst < 1e-12, "{worst}");
 }
 
+/// The third derivatives of the neighbours' expansion, analytic in one pass, against
+/// differences of exact Hessians (central, Richardson-extrapolated from steps h and h/2: error
+/// O((k h)⁴) ≈ 1e-10 at h = 20 µm), near a board and at a neighbour's distances; the first ten
+/// terms are `derivs` to the bit and the fourth derivatives `far_field_higher`'s to rounding.
+#[test]
+fn expansion_third_derivatives_match_differences_of_exact_hessians() {
+    let (f, mut pts) = random_field(8);
+    pts.extend([
+        [0.0, 0.25, 0.02],
+        [0.3, -0.4, 0.05],
+        [-0.9, 0.1, 0.01],
+        [0.0, 0.02, 0.003],
+    ]);
+    let mut worst: f64 = 0.0;
+    for r in pts {
+        let (d, t3, t4) = f.expansion_terms(r);
+        assert_eq!(d, f.derivs(r), "at {r:?}");
+        let (_, w4) = f.far_field_higher(r);
+        let scale4 = w4.iter().map(|v| v.norm()).fold(1e-300, f64::max);
+        for (x, y) in t4.iter().zip(&w4) {
+            assert!((x - y).norm() <= 1e-12 * scale4, "fourth at {r:?}");
+        }
+        let h = 2e-5;
+        let (a, b) = (
+            f.third_by_differences(r, h),
+            f.third_by_differences(r, 0.5 * h),
+        );
+        let want: Vec<_> = a.iter().zip(&b).map(|(a, b)| (b * 4.0 - a) / 3.0).collect();
+        let scale = want.iter().map(|v| v.norm()).fold(1e-300, f64::max);
+        for (x, y) in t3.iter().zip(&want) {
+            worst = worst.max((x - y).norm() / scale);
+        }
+    }
+    println!("analytic third derivatives against extrapolated differences: worst {worst:.2e}");
+    assert!(worst < 1e-7, "{worst}");
+}
+
 /// Central differences with h = 1e-6 m have truncation (kh)²/6 ≈ 1e-7: the analytic
 /// gradient and Hessian must agree to 1e-6 relative to the largest component.
 #[test]

@@ -6,7 +6,7 @@
 
 use acoustics::bead::{BeadConfig, DropCause, PoseState};
 use acoustics::{Activation, Board, HeightReport, TrapModel};
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 use robots::StepMotion;
 use serde::{Deserialize, Serialize};
@@ -310,25 +310,26 @@ pub fn neighbour_of(
     weight: f64,
     phase: f64,
 ) -> Neighbour {
-    let seen = |mine: &PoseState, theirs: &PoseState, r: [f64; 3]| {
-        let p = theirs.to_array(mine.to_world(Vector3::from(r)));
+    // One rigid map from `mine`'s frame to `theirs`' per instant (a matrix and a shift), not
+    // two quaternion rotations per transducer.
+    let map = |mine: &PoseState, theirs: &PoseState| {
+        let inv = theirs.orientation.inverse();
+        let rot = (inv * mine.orientation).to_rotation_matrix();
+        (rot, inv * (mine.position - theirs.position))
+    };
+    let (m0, m1) = (map(mine0, theirs0), map(mine1, theirs1));
+    let seen = |(rot, shift): &(Rotation3<f64>, Vector3<f64>), r: [f64; 3]| {
+        let p = rot * Vector3::from(r) + shift;
         [p.x, p.y, p.z]
     };
     let tr = &board.transducers;
     Neighbour {
-        positions_start: tr
-            .iter()
-            .map(|t| seen(mine0, theirs0, t.position))
-            .collect(),
-        positions: tr
-            .iter()
-            .map(|t| seen(mine1, theirs1, t.position))
-            .collect(),
+        positions_start: tr.iter().map(|t| seen(&m0, t.position)).collect(),
+        positions: tr.iter().map(|t| seen(&m1, t.position)).collect(),
         normals: tr
             .iter()
             .map(|t| {
-                let n =
-                    theirs1.orientation.inverse() * (mine1.orientation * Vector3::from(t.normal));
+                let n = m1.0 * Vector3::from(t.normal);
                 [n.x, n.y, n.z]
             })
             .collect(),
