@@ -136,6 +136,29 @@ fn accumulate(acc: &mut [C64; UNIT_TERMS], cf: C64, u: &UnitTerms) {
     }
 }
 
+impl FieldDerivs {
+    /// The ten independent components as re, im pairs: p, ∇p, the Hessian in [`SYM`] order
+    /// (what interpolation sums, contiguously).
+    #[inline(always)]
+    pub fn to_flat(&self) -> [f64; 2 * UNIT_TERMS] {
+        let t: [C64; UNIT_TERMS] = std::array::from_fn(|m| match m {
+            0 => self.p,
+            1..=3 => self.grad[m - 1],
+            _ => {
+                let (i, j) = SYM[m - 4];
+                self.hess[i][j]
+            }
+        });
+        std::array::from_fn(|k| if k % 2 == 0 { t[k / 2].re } else { t[k / 2].im })
+    }
+
+    /// The inverse of [`FieldDerivs::to_flat`] (the Hessian made symmetric).
+    #[inline(always)]
+    pub fn from_flat(v: &[f64; 2 * UNIT_TERMS]) -> FieldDerivs {
+        from_terms(&std::array::from_fn(|m| C64::new(v[2 * m], v[2 * m + 1])))
+    }
+}
+
 #[inline(always)]
 fn from_terms(acc: &[C64; UNIT_TERMS]) -> FieldDerivs {
     let mut hess = [[C64::new(0.0, 0.0); 3]; 3];

@@ -158,20 +158,38 @@ struct DerivCell {
     idx: [i32; 3],
     live: bool,
     direct: bool,
-    /// Node fields, indexed as in [`Cell`].
-    v: Box<[FieldDerivs; 64]>,
+    /// Node fields ([`FieldDerivs::to_flat`]), indexed as in [`Cell`].
+    v: Box<[[f64; FLAT]; 64]>,
 }
 
-/// acc += w·x, component by component.
+/// f64 in a node's field as the interpolation sums it.
+const FLAT: usize = 2 * crate::field::UNIT_TERMS;
+
+/// The tensor-product cubic through a cell's 4×4×4 node values at lattice fractions `f`
+/// (weights [`weights`]), component by component: z, then y, then x.
 #[inline(always)]
-fn axpy(acc: &mut FieldDerivs, w: f64, x: &FieldDerivs) {
-    acc.p += x.p * w;
-    for i in 0..3 {
-        acc.grad[i] += x.grad[i] * w;
-        for j in i..3 {
-            acc.hess[i][j] += x.hess[i][j] * w;
+fn tricubic<const N: usize>(v: &[[f64; N]; 64], f: [f64; 3]) -> [f64; N] {
+    let (wx, wy, wz) = (weights(f[0]), weights(f[1]), weights(f[2]));
+    let mut out = [0.0; N];
+    for (a, &wa) in wx.iter().enumerate() {
+        let mut ya = [0.0; N];
+        for (b, &wb) in wy.iter().enumerate() {
+            let base = (a * 4 + b) * 4;
+            let mut zb = [0.0; N];
+            for (c, &wc) in wz.iter().enumerate() {
+                for (z, x) in zb.iter_mut().zip(&v[base + c]) {
+                    *z += wc * x;
+                }
+            }
+            for (y, z) in ya.iter_mut().zip(&zb) {
+                *y += wb * z;
+            }
+        }
+        for (o, y) in out.iter_mut().zip(&ya) {
+            *o += wa * y;
         }
     }
+    out
 }
 
 /// The lattice and the current cell.
@@ -296,31 +314,7 @@ impl ForceCache {
             return gorkov.force(&field.derivs(r));
         }
         self.stats.interpolated += 1;
-        let wx = weights(s[0] - fl[0]);
-        let wy = weights(s[1] - fl[1]);
-        let wz = weights(s[2] - fl[2]);
-        let v = &cell.v;
-        let mut out = [0.0; 3];
-        for (a, &wa) in wx.iter().enumerate() {
-            let mut ya = [0.0; 3];
-            for (b, &wb) in wy.iter().enumerate() {
-                let base = (a * 4 + b) * 4;
-                let mut zb = [0.0; 3];
-                for (c, &wc) in wz.iter().enumerate() {
-                    let n = &v[base + c];
-                    zb[0] += wc * n[0];
-                    zb[1] += wc * n[1];
-                    zb[2] += wc * n[2];
-                }
-                ya[0] += wb * zb[0];
-                ya[1] += wb * zb[1];
-                ya[2] += wb * zb[2];
-            }
-            out[0] += wa * ya[0];
-            out[1] += wa * ya[1];
-            out[2] += wa * ya[2];
-        }
-        out
+        tricubic(&cell.v, [s[0] - fl[0], s[1] - fl[1], s[2] - fl[2]])
     }
 
     /// The field itself (p, ∇p, Hessian) at the array-frame point `r`, interpolated
@@ -348,29 +342,10 @@ impl ForceCache {
             return field.derivs(r);
         }
         self.stats.interpolated += 1;
-        let wx = weights(s[0] - fl[0]);
-        let wy = weights(s[1] - fl[1]);
-        let wz = weights(s[2] - fl[2]);
-        let v = &cell.v;
-        let mut out = FieldDerivs::default();
-        for (a, &wa) in wx.iter().enumerate() {
-            let mut ya = FieldDerivs::default();
-            for (b, &wb) in wy.iter().enumerate() {
-                let base = (a * 4 + b) * 4;
-                let mut zb = FieldDerivs::default();
-                for (c, &wc) in wz.iter().enumerate() {
-                    axpy(&mut zb, wc, &v[base + c]);
-                }
-                axpy(&mut ya, wb, &zb);
-            }
-            axpy(&mut out, wa, &ya);
-        }
-        for i in 0..3 {
-            for j in 0..i {
-                out.hess[i][j] = out.hess[j][i];
-            }
-        }
-        out
+        FieldDerivs::from_flat(&tricubic(
+            &cell.v,
+            [s[0] - fl[0], s[1] - fl[1], s[2] - fl[2]],
+        ))
     }
 
     /// True when the 4×4×4 stencil of cell `idx` comes within `min_distance` of a source.
@@ -395,9 +370,9 @@ impl ForceCache {
     fn enter_derivs(&mut self, field: &ArrayField, gorkov: &Gorkov, idx: [i32; 3]) {
         let mut v = match self.dcell.take() {
             Some(c) => c.v,
-            None => Box::new([FieldDerivs::default(); 64]),
+            None => Box::new([[0.0; FLAT]; 64]),
         };
-        let near = self.fill_nodes(field, gorkov, idx, |k, node| v[k] = node.derivs);
+        let near = self.fill_nodes(field, gorkov, idx, |k, node| v[k] = node.derivs.to_flat());
         self.dcell = Some(DerivCell {
             idx,
             live: true,
