@@ -220,15 +220,71 @@ pub struct Dropped {
 }
 
 /// Local Taylor expansion of the neighbours' summed field about `centre` (array frame): exact p,
-/// ∇p and Hessian there, third derivatives by differences of exact Hessians, far-field fourth
-/// derivatives (full index tensors).
+/// ∇p, Hessian and third derivatives there, far-field fourth derivatives (their independent
+/// components, [`SYM3`] and [`SYM4`] order).
 #[derive(Debug, Clone)]
 struct NeighbourExpansion {
     centre: [f64; 3],
     d: FieldDerivs,
-    t3: [[[C64; 3]; 3]; 3],
-    t4: [[[[C64; 3]; 3]; 3]; 3],
+    s3: [C64; 10],
+    s4: [C64; 15],
 }
+
+/// Where component (i, j, l) of a symmetric three-index tensor sits in [`SYM3`] order, and
+/// (i, j, l, q) of a four-index one in [`SYM4`] order.
+const AT3: [[[usize; 3]; 3]; 3] = {
+    let mut t = [[[0; 3]; 3]; 3];
+    let mut m = 0;
+    while m < SYM3.len() {
+        let [a, b, c] = SYM3[m];
+        let perms = [
+            [a, b, c],
+            [a, c, b],
+            [b, a, c],
+            [b, c, a],
+            [c, a, b],
+            [c, b, a],
+        ];
+        let mut p = 0;
+        while p < perms.len() {
+            let [i, j, l] = perms[p];
+            t[i][j][l] = m;
+            p += 1;
+        }
+        m += 1;
+    }
+    t
+};
+const AT4: [[[[usize; 3]; 3]; 3]; 3] = {
+    let mut t = [[[[0; 3]; 3]; 3]; 3];
+    let mut code = 0;
+    while code < 81 {
+        let idx = [code / 27, code / 9 % 3, code / 3 % 3, code % 3];
+        // sorted, by counting how many of each index there are
+        let mut count = [0; 3];
+        let mut n = 0;
+        while n < 4 {
+            count[idx[n]] += 1;
+            n += 1;
+        }
+        let mut m = 0;
+        while m < SYM4.len() {
+            let s = SYM4[m];
+            let mut c = [0; 3];
+            let mut n = 0;
+            while n < 4 {
+                c[s[n]] += 1;
+                n += 1;
+            }
+            if c[0] == count[0] && c[1] == count[1] && c[2] == count[2] {
+                t[idx[0]][idx[1]][idx[2]][idx[3]] = m;
+            }
+            m += 1;
+        }
+        code += 1;
+    }
+    t
+};
 
 /// One neighbour's share of a [`NeighbourExpansion`] about a centre: the expansion is a sum of
 /// these, so a neighbour that has not changed keeps its share.
@@ -246,6 +302,32 @@ impl ExpansionPart {
     fn new(centre: [f64; 3], f: &ArrayField) -> Self {
         let (d, s3, s4) = f.expansion_terms(centre);
         ExpansionPart { d, s3, s4 }
+    }
+}
+
+/// Shares of one neighbour kept at most: the lattice centres a bead in its trap keeps coming back
+/// to while that neighbour stands still.
+const SHARES_KEPT: usize = 32;
+
+/// One neighbour's shares about the lattice centres the bead has been near since the neighbour
+/// last moved or changed its drive (then they are dropped).
+#[derive(Debug, Clone, Default)]
+struct Shares(Vec<([i32; 3], ExpansionPart)>);
+
+impl Shares {
+    /// The share about the centre `key` (at `centre`), made if it is not kept.
+    fn about(&mut self, key: [i32; 3], centre: [f64; 3], f: &ArrayField) -> &ExpansionPart {
+        let at = match self.0.iter().position(|(k, _)| *k == key) {
+            Some(at) => at,
+            None => {
+                if self.0.len() >= SHARES_KEPT {
+                    self.0.clear();
+                }
+                self.0.push((key, ExpansionPart::new(centre, f)));
+                self.0.len() - 1
+            }
+        };
+        &self.0[at].1
     }
 }
 
@@ -268,37 +350,7 @@ impl NeighbourExpansion {
                 *x += y;
             }
         }
-        let mut t3 = [[[z; 3]; 3]; 3];
-        for (m, &[i, j, l]) in SYM3.iter().enumerate() {
-            for [a, b, c] in [
-                [i, j, l],
-                [i, l, j],
-                [j, i, l],
-                [j, l, i],
-                [l, i, j],
-                [l, j, i],
-            ] {
-                t3[a][b][c] = s3[m];
-            }
-        }
-        let mut t4 = [[[[z; 3]; 3]; 3]; 3];
-        for (m, &idx) in SYM4.iter().enumerate() {
-            // every permutation of the four indices
-            for p in 0..24 {
-                let (mut rest, mut left) = (idx, 4);
-                let mut q = p;
-                let mut out = [0usize; 4];
-                for slot in out.iter_mut() {
-                    let k = q % left;
-                    *slot = rest[k];
-                    rest.copy_within(k + 1..left, k);
-                    q /= left;
-                    left -= 1;
-                }
-                t4[out[0]][out[1]][out[2]][out[3]] = s4[m];
-            }
-        }
-        NeighbourExpansion { centre, d, t3, t4 }
+        NeighbourExpansion { centre, d, s3, s4 }
     }
 
     /// The expanded field at `r` (to fourth order in p, third in ∇p, second in the Hessian).
@@ -318,10 +370,10 @@ impl NeighbourExpansion {
                 let mut acc2 = z;
                 let mut acc1 = z;
                 for k in 0..3 {
-                    let q = &self.t4[i][j][k];
-                    let q1 = q[0] * dl[0] + q[1] * dl[1] + q[2] * dl[2];
+                    let q = |l: usize| self.s4[AT4[i][j][k][l]];
+                    let q1 = q(0) * dl[0] + q(1) * dl[1] + q(2) * dl[2];
                     acc2 += q1 * dl[k];
-                    acc1 += self.t3[i][j][k] * dl[k];
+                    acc1 += self.s3[AT3[i][j][k]] * dl[k];
                 }
                 q2[i][j] = acc2;
                 q2[j][i] = acc2;
@@ -353,8 +405,9 @@ impl NeighbourExpansion {
     }
 }
 
-/// Radius, in wavelengths, of the neighbours' Taylor expansion about a bead position before it
-/// is rebuilt (fast path).
+/// Radius ρ, in wavelengths, of the neighbours' Taylor expansions (fast path): they are taken
+/// about the nodes of a lattice of spacing 2ρ/√3, each point about its nearest node, so no
+/// point is farther than ρ from its centre ([`BeadSim::neighbour_expansion_centre`]).
 pub const NEIGHBOUR_RECENTRE_WAVELENGTHS: f64 = 1.0 / 80.0;
 
 /// A bead in the field of one board.
@@ -383,13 +436,15 @@ pub struct BeadSim {
     /// Neighbour fields; the first `n_neighbours` are active (storage is reused).
     neighbours: Vec<ArrayField>,
     n_neighbours: usize,
-    /// The neighbours' field expanded about a recent bead position (fast path; rebuilt when the
-    /// bead moves more than `recentre` from its centre, or summed again from `parts` when a
-    /// neighbour changes).
-    expansion: Option<NeighbourExpansion>,
-    /// Each active neighbour's share of the expansion about its centre; None once it changed.
-    parts: Vec<Option<ExpansionPart>>,
-    recentre: f64,
+    /// The neighbours' field expanded about the lattice node nearest the bead (fast path),
+    /// with the node's index; summed again from `shares` when the bead is nearer another node
+    /// or `expansion_stale` (a neighbour changed).
+    expansion: Option<([i32; 3], NeighbourExpansion)>,
+    expansion_stale: bool,
+    /// Each active neighbour's shares, by lattice node.
+    shares: Vec<Shares>,
+    /// The lattice's spacing, m.
+    expansion_spacing: f64,
 }
 
 impl BeadSim {
@@ -444,8 +499,11 @@ impl BeadSim {
             neighbours: Vec::new(),
             n_neighbours: 0,
             expansion: None,
-            parts: Vec::new(),
-            recentre: NEIGHBOUR_RECENTRE_WAVELENGTHS * model.wavelength(),
+            expansion_stale: false,
+            shares: Vec::new(),
+            expansion_spacing: 2.0 / 3f64.sqrt()
+                * NEIGHBOUR_RECENTRE_WAVELENGTHS
+                * model.wavelength(),
         })
     }
 
@@ -495,13 +553,13 @@ impl BeadSim {
     pub fn set_neighbours(&mut self, boards: &[NeighbourBoard<'_>]) -> Result<()> {
         let same_count = boards.len() == self.n_neighbours;
         if !same_count {
-            // Another set of neighbours: the expansion starts again wherever the bead is.
+            // Another set of neighbours: the expansion starts again.
             self.expansion = None;
-            self.parts.clear();
+            self.shares.clear();
         }
-        self.parts.resize(boards.len(), None);
+        self.shares.resize_with(boards.len(), Shares::default);
         for (i, b) in boards.iter().enumerate() {
-            // A board that neither moved nor changed its drive keeps its share of the expansion.
+            // A board that neither moved nor changed its drive keeps its shares of the expansion.
             if same_count
                 && self.neighbours[i].has_sources(b.positions, b.normals, b.gains, b.activations)
             {
@@ -518,17 +576,28 @@ impl BeadSim {
                     b.activations,
                 )?);
             }
-            self.parts[i] = None;
+            self.shares[i].0.clear();
+            self.expansion_stale = true;
         }
         self.n_neighbours = boards.len();
         Ok(())
     }
 
-    /// Drops the neighbours' expansion: the next force evaluation expands their field about the
-    /// point it is asked at (to place the centre where a test wants it).
-    pub fn reset_neighbour_expansion(&mut self) {
-        self.expansion = None;
-        self.parts.iter_mut().for_each(|p| *p = None);
+    /// The lattice node the neighbours' field is expanded about for a bead at `r` (array
+    /// frame), with its index; None for a point no lattice reaches (non-finite or absurdly far).
+    fn expansion_node(&self, r: [f64; 3]) -> Option<([i32; 3], [f64; 3])> {
+        let s = self.expansion_spacing;
+        let u = r.map(|x| (x / s).round());
+        u.iter().all(|v| v.abs() < 1e9).then(|| {
+            let key = u.map(|v| v as i32);
+            (key, key.map(|i| i as f64 * s))
+        })
+    }
+
+    /// The centre of the neighbours' expansion that serves a bead at `r` (array frame): the
+    /// nearest node of the lattice (within ρ = [`NEIGHBOUR_RECENTRE_WAVELENGTHS`]·λ of `r`).
+    pub fn neighbour_expansion_centre(&self, r: [f64; 3]) -> Option<[f64; 3]> {
+        self.expansion_node(r).map(|(_, c)| c)
     }
 
     /// The active neighbour fields.
@@ -588,28 +657,20 @@ impl BeadSim {
         if *self.cache.config() != cfg {
             self.cache = ForceCache::new(cfg);
         }
-        let recentre = match &self.expansion {
-            Some(e) => {
-                let c = e.centre;
-                let d2 = (r[0] - c[0]).powi(2) + (r[1] - c[1]).powi(2) + (r[2] - c[2]).powi(2);
-                d2.partial_cmp(&(self.recentre * self.recentre)) != Some(std::cmp::Ordering::Less)
-            }
-            None => true,
+        let Some((key, centre)) = self.expansion_node(r) else {
+            // Far outside any lattice (or NaN): the direct sum says what is there.
+            return self.gorkov.force(&self.total_derivs(r));
         };
-        let centre = match &self.expansion {
-            Some(e) if !recentre => e.centre,
-            _ => r,
-        };
-        if recentre {
-            self.parts.iter_mut().for_each(|p| *p = None);
-        }
-        if self.expansion.is_none() || self.parts.iter().any(Option::is_none) {
+        let current = matches!(&self.expansion, Some((k, _)) if *k == key);
+        if !current || self.expansion_stale {
             let fields = &self.neighbours[..self.n_neighbours];
-            for (p, f) in self.parts.iter_mut().zip(fields) {
-                p.get_or_insert_with(|| ExpansionPart::new(centre, f));
-            }
-            let parts = self.parts.iter().flatten();
-            self.expansion = Some(NeighbourExpansion::from_parts(centre, parts));
+            let parts = self
+                .shares
+                .iter_mut()
+                .zip(fields)
+                .map(|(s, f)| &*s.about(key, centre, f));
+            self.expansion = Some((key, NeighbourExpansion::from_parts(centre, parts)));
+            self.expansion_stale = false;
         }
         let mut d = if self.warming_up() {
             self.field.derivs(r)
@@ -620,6 +681,7 @@ impl BeadSim {
             .expansion
             .as_ref()
             .expect("expansion just built")
+            .1
             .eval(r);
         self.gorkov.force(&d)
     }
@@ -792,5 +854,29 @@ impl BeadSim {
     /// Array-frame position of the bead now.
     pub fn position_in_array(&self, motion: &impl ArrayMotion) -> Vector3<f64> {
         motion.pose_at(self.state.t).to_array(self.state.position)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every component of the full index tensors finds its independent one: the sorted indices.
+    #[test]
+    fn symmetric_tensor_tables_point_at_the_sorted_indices() {
+        for i in 0..3 {
+            for j in 0..3 {
+                for l in 0..3 {
+                    let mut s = [i, j, l];
+                    s.sort_unstable();
+                    assert_eq!(SYM3[AT3[i][j][l]], s);
+                    for q in 0..3 {
+                        let mut s = [i, j, l, q];
+                        s.sort_unstable();
+                        assert_eq!(SYM4[AT4[i][j][l][q]], s);
+                    }
+                }
+            }
+        }
     }
 }

@@ -61,8 +61,11 @@ fn a_changed_neighbour_is_expanded_again_and_the_others_are_kept() {
     for a in changed[1].2.iter_mut() {
         a.phase += 0.4;
     }
-    let (c, r) = ([1e-5, 0.0, eq], [1e-5, 2e-5, eq + 1e-5]);
     let mut kept = BeadSim::new(&board, &model, &bead, &trap.activations, cfg, st).unwrap();
+    // c a node of the expansions' lattice, r within its cell: both served by the one centre.
+    let c = kept.neighbour_expansion_centre([1e-5, 0.0, eq]).unwrap();
+    let r = [c[0] + 1e-5, c[1] + 2e-5, c[2] + 1e-5];
+    assert_eq!(kept.neighbour_expansion_centre(r), Some(c));
     kept.set_neighbours(&boards(&l)).unwrap();
     kept.radiation_force_fast(c);
     kept.set_neighbours(&boards(&changed)).unwrap();
@@ -105,22 +108,27 @@ fn fast_neighbour_force_matches_exact_total_within_0_5_percent_of_weight() {
             fast.radiation_force_fast([0.0, 0.0, eq]);
         }
         let (mut worst, mut change) = (0.0f64, 0.0f64);
+        let mut worst_case = true;
         for _ in 0..1500 {
             let r = [
                 rng.random_range(-2e-3..2e-3),
                 rng.random_range(-2e-3..2e-3),
                 eq + rng.random_range(-2e-3..2e-3),
             ];
-            // Centre the expansion just inside its radius from r: the worst case it serves.
-            let u: [f64; 3] = [
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-            ];
-            let nu = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
-            let c = [0, 1, 2].map(|i| r[i] + 0.999 * radius * u[i] / nu);
-            fast.reset_neighbour_expansion();
-            fast.radiation_force_fast(c);
+            // Every other point at a corner of its lattice cell, just inside the radius from the
+            // centre that serves it: the worst case.
+            let r = if worst_case {
+                let c = fast.neighbour_expansion_centre(r).unwrap();
+                let corner = [0, 1, 2].map(|i| {
+                    let side = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+                    c[i] + side * 0.999 * radius / 3f64.sqrt()
+                });
+                assert_eq!(fast.neighbour_expansion_centre(corner), Some(c));
+                corner
+            } else {
+                r
+            };
+            worst_case = !worst_case;
             let ff = fast.radiation_force_fast(r);
             let fe = exact.radiation_force(r).unwrap();
             let f0 = trap.field.derivs(r);
