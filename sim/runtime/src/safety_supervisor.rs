@@ -272,19 +272,18 @@ impl PressureCap {
 
     /// Peak |p| (Pa) at the probes for `activations` (NaN when they are not one per transducer).
     pub fn pressure(&self, activations: &[Activation]) -> f64 {
-        let mut peak = 0.0f64;
-        for u in &self.units {
-            if u.len() != activations.len() {
-                return f64::NAN;
-            }
-            let p: C64 = u
-                .iter()
-                .zip(activations)
-                .map(|(g, a)| g * C64::from_polar(a.amplitude, a.phase))
-                .sum();
-            peak = peak.max(p.norm());
+        if self.units.iter().any(|u| u.len() != activations.len()) {
+            return f64::NAN;
         }
-        peak
+        // Each transducer's phasor once (a sin/cos each), then every probe's sum in order.
+        let mut sums = vec![C64::new(0.0, 0.0); self.units.len()];
+        for (t, a) in activations.iter().enumerate() {
+            let c = C64::from_polar(a.amplitude, a.phase);
+            for (sum, u) in sums.iter_mut().zip(&self.units) {
+                *sum += u[t] * c;
+            }
+        }
+        sums.iter().map(|p| p.norm()).fold(0.0, f64::max)
     }
 
     /// `activations` (with `frame`, their wire frame) as they may leave: unchanged when within
