@@ -119,7 +119,7 @@ impl Lanes {
 fn derivs_body(s: &Lanes, r: [f64; 3]) -> [C64; UNIT_TERMS] {
     let mut acc = ZERO_TERMS;
     for c in 0..s.px.len() / L {
-        let u = chunk_terms(s, c, r);
+        let u = chunk_terms(s, &Chunk::at(s, c, r));
         accumulate(&mut acc, s, c, &u);
     }
     reduce(&acc)
@@ -137,7 +137,7 @@ fn unit_terms_body(s: &Lanes, r: [f64; 3], out: &mut [f64]) -> [C64; UNIT_TERMS]
         .enumerate()
         .take(s.px.len() / L)
     {
-        let u = chunk_terms(s, c, r);
+        let u = chunk_terms(s, &Chunk::at(s, c, r));
         accumulate(&mut acc, s, c, &u);
         macro_rules! store {
             ($($m:literal)*) => {$(
@@ -228,9 +228,10 @@ fn expansion_body(s: &Lanes, r: [f64; 3]) -> ExpansionTerms {
     let zero = (V8::splat(0.0), V8::splat(0.0));
     let (mut t3, mut t4) = ([zero; 10], [zero; 15]);
     for c in 0..s.px.len() / L {
-        let u = chunk_terms(s, c, r);
+        let ch = Chunk::at(s, c, r);
+        let u = chunk_terms(s, &ch);
         accumulate(&mut acc, s, c, &u);
-        let (u3, u4) = chunk_higher(s, c, r);
+        let (u3, u4) = chunk_higher(s, &ch);
         let o = c * L;
         let cf = (V8::load(&s.cr[o..o + L]), V8::load(&s.ci[o..o + L]));
         // Written out (see `accumulate`).
@@ -247,43 +248,36 @@ fn expansion_body(s: &Lanes, r: [f64; 3]) -> ExpansionTerms {
     (reduce(&acc), t3.map(|v| sum(&v)), t4.map(|v| sum(&v)))
 }
 
-/// Unit-drive third derivatives of the 8 transducers of chunk `c` at `r`, exact, and fourth in
+/// Unit-drive third derivatives of the 8 transducers of a chunk at a point, exact, and fourth in
 /// the far field (k⁴ n̂n̂n̂n̂ f). With f = G(q)·E(d) as in [`chunk_terms`]:
 /// ∂ᵢⱼₗf = Gᵢⱼₗ E + Σ₃ Gᵢⱼ Eₗ + Σ₃ Gᵢ Eⱼₗ + G Eᵢⱼₗ (Σ₃ over the three placements of the odd index
 /// out), Gᵢⱼₗ = G‴ qᵢqⱼqₗ + G″ Σ₃ qᵢⱼqₗ + G′ qᵢⱼₗ, and radially
 /// Eᵢⱼₗ = (E‴ − 3E″/d + 3E′/d²) r̂ᵢr̂ⱼr̂ₗ + (E″/d − E′/d²) Σ₃ δᵢⱼ r̂ₗ. Every index is a literal
 /// of the macros below, so each term is straight-line vector code.
 #[inline(always)]
-fn chunk_higher(s: &Lanes, c: usize, r: [f64; 3]) -> ([Cx; 10], [Cx; 15]) {
-    let o = c * L;
-    let at = |v: &Vec<f64>| V8::load(&v[o..o + L]);
-    let p = [at(&s.px), at(&s.py), at(&s.pz)];
-    let n = [at(&s.nx), at(&s.ny), at(&s.nz)];
-    let (k, ka2) = (V8::splat(s.k), V8::splat(s.ka2));
-    let rv = [
-        V8::splat(r[0]) - p[0],
-        V8::splat(r[1]) - p[1],
-        V8::splat(r[2]) - p[2],
-    ];
-    let d2 = (rv[0] * rv[0] + rv[1] * rv[1] + rv[2] * rv[2]).max(V8::splat(s.min_d2));
-    let (zero, one, two) = (V8::splat(0.0), V8::splat(1.0), V8::splat(2.0));
-    let inv_d2 = one / d2;
-    let d = d2.sqrt();
-    let inv_d = one / d;
-    let z = n[0] * rv[0] + n[1] * rv[1] + n[2] * rv[2];
-    let front = V8::select_gt(z, zero, one, zero);
-    let z2 = z * z;
-    let q = ka2 * (one - z2 * inv_d2);
-    let (g, g1, g2) = q.map3(directivity_series);
+fn chunk_higher(s: &Lanes, ch: &Chunk) -> ([Cx; 10], [Cx; 15]) {
+    let Chunk {
+        n,
+        rv,
+        rh,
+        inv_d,
+        inv_d2,
+        z,
+        z2,
+        q,
+        g,
+        g1,
+        g2,
+        e,
+        e1,
+        e2,
+        w,
+        ww,
+    } = *ch;
+    let (zero, two, ka2) = (V8::splat(0.0), V8::splat(2.0), V8::splat(s.ka2));
     let g3 = q.map(directivity_series_g3);
     let inv_d4 = inv_d2 * inv_d2;
     let inv_d6 = inv_d4 * inv_d2;
-    let (sn, cs) = (k * d).map2(sin_cos);
-    let e = (cs * inv_d * front, sn * inv_d * front);
-    let w = (-inv_d, k);
-    let e1 = mul(e, w);
-    let ww = mul(w, w);
-    let e2 = mul(e, (ww.0 + inv_d2, ww.1));
     // E‴ = E·(w³ + 3w/d² − 2/d³)
     let www = mul(ww, w);
     let three_inv_d2 = V8::splat(3.0) * inv_d2;
@@ -294,7 +288,6 @@ fn chunk_higher(s: &Lanes, c: usize, r: [f64; 3]) -> ([Cx; 10], [Cx; 15]) {
             www.1 + w.1 * three_inv_d2,
         ),
     );
-    let rh = [rv[0] * inv_d, rv[1] * inv_d, rv[2] * inv_d];
     let c_rrr = add(
         add(e3, scale(e2, V8::splat(-3.0) * inv_d)),
         scale(e1, three_inv_d2),
@@ -400,31 +393,104 @@ fn reduce(acc: &Terms) -> [C64; UNIT_TERMS] {
     std::array::from_fn(|m| C64::new(reduce_lanes(&acc.0[m]), reduce_lanes(&acc.1[m])))
 }
 
-/// Unit-drive terms of the 8 transducers of chunk `c` at `r` (see `ArrayField::unit_terms`
+/// What every term of the 8 transducers of one chunk at a point starts from: the geometry, the
+/// directivity G(q) with two derivatives and the propagator E(d) = exp(ikd)/d with two
+/// (silenced behind the face), and w = ik − 1/d (E′ = E·w).
+#[derive(Clone, Copy)]
+struct Chunk {
+    n: [V8; 3],
+    rv: [V8; 3],
+    rh: [V8; 3],
+    inv_d: V8,
+    inv_d2: V8,
+    z: V8,
+    z2: V8,
+    q: V8,
+    g: V8,
+    g1: V8,
+    g2: V8,
+    e: Cx,
+    e1: Cx,
+    e2: Cx,
+    w: Cx,
+    ww: Cx,
+}
+
+impl Chunk {
+    /// Chunk `c` of `s` seen from `r`.
+    #[inline(always)]
+    fn at(s: &Lanes, c: usize, r: [f64; 3]) -> Chunk {
+        let o = c * L;
+        let at = |v: &Vec<f64>| V8::load(&v[o..o + L]);
+        let p = [at(&s.px), at(&s.py), at(&s.pz)];
+        let n = [at(&s.nx), at(&s.ny), at(&s.nz)];
+        let (k, ka2) = (V8::splat(s.k), V8::splat(s.ka2));
+        let rv = [
+            V8::splat(r[0]) - p[0],
+            V8::splat(r[1]) - p[1],
+            V8::splat(r[2]) - p[2],
+        ];
+        let d2 = (rv[0] * rv[0] + rv[1] * rv[1] + rv[2] * rv[2]).max(V8::splat(s.min_d2));
+        let one = V8::splat(1.0);
+        let inv_d2 = one / d2;
+        let d = d2.sqrt();
+        let inv_d = one / d;
+        let z = n[0] * rv[0] + n[1] * rv[1] + n[2] * rv[2];
+        let front = V8::select_gt(z, V8::splat(0.0), one, V8::splat(0.0));
+        let z2 = z * z;
+        let q = ka2 * (one - z2 * inv_d2);
+        let (g, g1, g2) = q.map3(directivity_series);
+        let (sn, cs) = (k * d).map2(sin_cos);
+        // Behind the face the whole transducer is silenced through E.
+        let e = (cs * inv_d * front, sn * inv_d * front);
+        let w = (-inv_d, k);
+        let e1 = mul(e, w);
+        let ww = mul(w, w);
+        let e2 = mul(e, (ww.0 + inv_d2, ww.1));
+        let rh = [rv[0] * inv_d, rv[1] * inv_d, rv[2] * inv_d];
+        Chunk {
+            n,
+            rv,
+            rh,
+            inv_d,
+            inv_d2,
+            z,
+            z2,
+            q,
+            g,
+            g1,
+            g2,
+            e,
+            e1,
+            e2,
+            w,
+            ww,
+        }
+    }
+}
+
+/// Unit-drive terms of the 8 transducers of a chunk at a point (see `ArrayField::unit_terms`
 /// for the formulas: f = G·E with E = exp(ikd)/d, G the piston directivity in q = (ka sinθ)²),
 /// written in whole-vector operations so that each is one vector instruction.
 #[inline(always)]
-fn chunk_terms(s: &Lanes, c: usize, r: [f64; 3]) -> Terms {
-    let o = c * L;
-    let at = |v: &Vec<f64>| V8::load(&v[o..o + L]);
-    let p = [at(&s.px), at(&s.py), at(&s.pz)];
-    let n = [at(&s.nx), at(&s.ny), at(&s.nz)];
-    let (k, ka2) = (V8::splat(s.k), V8::splat(s.ka2));
-    let rv = [
-        V8::splat(r[0]) - p[0],
-        V8::splat(r[1]) - p[1],
-        V8::splat(r[2]) - p[2],
-    ];
-    let d2 = (rv[0] * rv[0] + rv[1] * rv[1] + rv[2] * rv[2]).max(V8::splat(s.min_d2));
-    let one = V8::splat(1.0);
-    let inv_d2 = one / d2;
-    let d = d2.sqrt();
-    let inv_d = one / d;
-    let z = n[0] * rv[0] + n[1] * rv[1] + n[2] * rv[2];
-    let front = V8::select_gt(z, V8::splat(0.0), one, V8::splat(0.0));
-    let z2 = z * z;
-    let q = ka2 * (one - z2 * inv_d2);
-    let (g, g1, g2) = q.map3(directivity_series);
+fn chunk_terms(s: &Lanes, ch: &Chunk) -> Terms {
+    let Chunk {
+        n,
+        rv,
+        inv_d,
+        inv_d2,
+        z,
+        z2,
+        g,
+        g1,
+        g2,
+        e,
+        e1,
+        e2,
+        rh,
+        ..
+    } = *ch;
+    let ka2 = V8::splat(s.ka2);
     let inv_d4 = inv_d2 * inv_d2;
     let a1 = V8::splat(2.0) * z * inv_d2;
     let a2 = V8::splat(2.0) * z2 * inv_d4;
@@ -433,14 +499,6 @@ fn chunk_terms(s: &Lanes, c: usize, r: [f64; 3]) -> Terms {
     let c_nr = V8::splat(-4.0) * z * inv_d4;
     let c_id = V8::splat(-2.0) * z2 * inv_d4;
     let c_rr = V8::splat(8.0) * z2 * inv_d4 * inv_d2;
-    let (sn, cs) = (k * d).map2(sin_cos);
-    // Behind the face the whole transducer is silenced through E.
-    let e = (cs * inv_d * front, sn * inv_d * front);
-    let w = (-inv_d, k);
-    let e1 = mul(e, w);
-    let ww = mul(w, w);
-    let e2 = mul(e, (ww.0 + inv_d2, ww.1));
-    let rh = [rv[0] * inv_d, rv[1] * inv_d, rv[2] * inv_d];
     let gg = [g1 * gq[0], g1 * gq[1], g1 * gq[2]];
     let e1_over_d = scale(e1, inv_d);
     let alpha = scale((e2.0 - e1_over_d.0, e2.1 - e1_over_d.1), g);
