@@ -668,7 +668,7 @@ impl BeadSim {
                 .shares
                 .iter_mut()
                 .zip(fields)
-                .map(|(s, f)| &*s.about(key, centre, f));
+                .map(|(s, f)| s.about(key, centre, f));
             self.expansion = Some((key, NeighbourExpansion::from_parts(centre, parts)));
             self.expansion_stale = false;
         }
