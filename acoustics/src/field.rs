@@ -343,8 +343,8 @@ impl ArrayField {
     }
 
     /// Whether `set_sources` with these arguments would leave the field as it is (the same
-    /// positions, normals, gains and activations, to the bit): a neighbour that has not moved and not
-    /// changed its drive needs no new expansion.
+    /// positions, normals, gains and activations, to the bit): a neighbour that has not moved
+    /// and not changed its drive needs no new expansion.
     pub fn has_sources(
         &self,
         positions: &[[f64; 3]],

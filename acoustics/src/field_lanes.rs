@@ -344,10 +344,10 @@ fn chunk_higher(s: &Lanes, ch: &Chunk) -> ([Cx; 10], [Cx; 15]) {
                 + g2 * (qij[i][l] * qi[j] + qi[i] * qij[j][l] + qij[i][j] * qi[l])
                 + g1 * qijl;
             let e_ijl = add(scale(c_rrr, rh[i] * rh[j] * rh[l]), scale(c_dr, drh));
-            let mut t = add(scale(e, g_ijl), scale(e_ijl, g));
-            t = add(t, add(add(scale(el[l], gij[i][j]), scale(el[j], gij[i][l])), scale(el[i], gij[j][l])));
-            t = add(t, add(add(scale(ejl[j][l], gi[i]), scale(ejl[i][l], gi[j])), scale(ejl[i][j], gi[l])));
-            t3[$m] = t;
+            let t = add(scale(e, g_ijl), scale(e_ijl, g));
+            let ge = add(add(scale(el[l], gij[i][j]), scale(el[j], gij[i][l])), scale(el[i], gij[j][l]));
+            let eg = add(add(scale(ejl[j][l], gi[i]), scale(ejl[i][l], gi[j])), scale(ejl[i][j], gi[l]));
+            t3[$m] = add(add(t, ge), eg);
         })*};
     }
     third!(0 1 2 3 4 5 6 7 8 9);

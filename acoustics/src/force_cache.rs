@@ -145,7 +145,7 @@ type NodeMap = HashMap<[i32; 3], Node, BuildHasherDefault<NodeHasher>>;
 struct Cell {
     idx: [i32; 3],
     /// Valid for the current drive and lattice (the storage outlives them: 1.5 KiB here,
-    /// 20 KiB for the field's cell, that a new drive every few steps would allocate again).
+    /// 10 KiB for the field's cell, that a new drive every few steps would allocate again).
     live: bool,
     direct: bool,
     /// Node forces, index (a·4 + b)·4 + c for offsets (a, b, c) − 1 along x, y, z.
