@@ -689,10 +689,21 @@ impl BeadSim {
     /// World acceleration as the step uses it.
     #[inline]
     fn accel(&mut self, pose: &PoseState, x: Vector3<f64>, v: Vector3<f64>) -> Vector3<f64> {
+        self.accel_at(pose, x, v).0
+    }
+
+    /// [`BeadSim::accel`] and the array-frame point it was taken at.
+    #[inline]
+    fn accel_at(
+        &mut self,
+        pose: &PoseState,
+        x: Vector3<f64>,
+        v: Vector3<f64>,
+    ) -> (Vector3<f64>, Vector3<f64>) {
         let ra = pose.to_array(x);
         let fa = Vector3::from(self.radiation_force_fast([ra.x, ra.y, ra.z]));
         let fw = pose.orientation * fa;
-        self.gravity + (fw + self.drag(v)) / self.mass
+        (self.gravity + (fw + self.drag(v)) / self.mass, ra)
     }
 
     /// Restarts from `state`: clears the drop event and the cached acceleration.
@@ -758,6 +769,7 @@ impl BeadSim {
             position: x,
             velocity: v,
         } = self.state;
+        let mut ra1 = None;
         let (x1, v1) = match self.config.integrator {
             Integrator::VelocityVerlet => {
                 let a0 = match self.acc {
@@ -767,7 +779,8 @@ impl BeadSim {
                 let vh = v + 0.5 * dt * a0;
                 let x1 = x + dt * vh;
                 let v_pred = v + dt * a0;
-                let a1 = self.accel(&motion.pose_at(t + dt), x1, v_pred);
+                let (a1, ra) = self.accel_at(&motion.pose_at(t + dt), x1, v_pred);
+                ra1 = Some(ra);
                 let v1 = vh + 0.5 * dt * a1;
                 self.acc = Some(a1);
                 (x1, v1)
@@ -796,14 +809,14 @@ impl BeadSim {
             position: x1,
             velocity: v1,
         };
-        let pose = motion.pose_at(t1);
-        let ra = pose.to_array(x1);
+        // Verlet's last force evaluation was at this very point (same pose, same position).
+        let ra = ra1.unwrap_or_else(|| motion.pose_at(t1).to_array(x1));
         let finite = x1.iter().chain(v1.iter()).all(|c| c.is_finite());
         let cause = if !finite {
             Some(DropCause::NonFinite {
                 context: format!(
                     "bead state after the step at t = {t:.6} s (array-frame position before it {:?})",
-                    pose.to_array(x).as_slice()
+                    motion.pose_at(t1).to_array(x).as_slice()
                 ),
             })
         } else if ra.z <= self.particle.radius {
