@@ -141,25 +141,18 @@ const NO_MEMO: u32 = u32::MAX;
 
 type NodeMap = HashMap<[i32; 3], Node, BuildHasherDefault<NodeHasher>>;
 
+/// The current cell of an interpolation: the 4×4×4 node values around it, N per node (the
+/// force's 3, or the field's [`FLAT`]).
 #[derive(Debug, Clone)]
-struct Cell {
+struct Cell<const N: usize> {
     idx: [i32; 3],
-    /// Valid for the current drive and lattice (the storage outlives them: 1.5 KiB here,
-    /// 10 KiB for the field's cell, that a new drive every few steps would allocate again).
+    /// Valid for the current drive and lattice (the storage outlives them: 1.5 KiB for the
+    /// force's cell, 10 KiB for the field's, that a new drive every few steps would allocate
+    /// again).
     live: bool,
     direct: bool,
-    /// Node forces, index (a·4 + b)·4 + c for offsets (a, b, c) − 1 along x, y, z.
-    v: Box<[[f64; 3]; 64]>,
-}
-
-/// The current cell of the field interpolation ([`ForceCache::derivs`]).
-#[derive(Debug, Clone)]
-struct DerivCell {
-    idx: [i32; 3],
-    live: bool,
-    direct: bool,
-    /// Node fields ([`FieldDerivs::to_flat`]), indexed as in [`Cell`].
-    v: Box<[[f64; FLAT]; 64]>,
+    /// Node values, index (a·4 + b)·4 + c for offsets (a, b, c) − 1 along x, y, z.
+    v: Box<[[f64; N]; 64]>,
 }
 
 /// f64 in a node's field as the interpolation sums it.
@@ -204,8 +197,8 @@ pub struct ForceCache {
     n_sources: usize,
     /// Drive generation: nodes of another generation are stale.
     gen: u64,
-    cell: Option<Cell>,
-    dcell: Option<DerivCell>,
+    cell: Option<Cell<3>>,
+    dcell: Option<Cell<FLAT>>,
     stats: ForceCacheStats,
 }
 
@@ -294,27 +287,10 @@ impl ForceCache {
     /// Force at the array-frame point `r` (N): interpolated, or direct near a source.
     #[inline]
     pub fn force(&mut self, field: &ArrayField, gorkov: &Gorkov, r: [f64; 3]) -> [f64; 3] {
-        let s = [r[0] * self.inv_h, r[1] * self.inv_h, r[2] * self.inv_h];
-        let fl = [s[0].floor(), s[1].floor(), s[2].floor()];
-        if !fl.iter().all(|v| v.abs() < 1e9) {
-            // Far outside any sensible lattice (or NaN): the direct path reports it as is.
-            self.stats.direct += 1;
-            return gorkov.force(&field.derivs(r));
+        match self.interpolate(field, gorkov, r, |c| &mut c.cell, |n| n.force) {
+            Some(f) => f,
+            None => gorkov.force(&field.derivs(r)),
         }
-        let idx = [fl[0] as i32, fl[1] as i32, fl[2] as i32];
-        let cell = match &self.cell {
-            Some(c) if c.live && c.idx == idx => c,
-            _ => {
-                self.enter(field, gorkov, idx);
-                self.cell.as_ref().expect("cell just built")
-            }
-        };
-        if cell.direct {
-            self.stats.direct += 1;
-            return gorkov.force(&field.derivs(r));
-        }
-        self.stats.interpolated += 1;
-        tricubic(&cell.v, [s[0] - fl[0], s[1] - fl[1], s[2] - fl[2]])
     }
 
     /// The field itself (p, ∇p, Hessian) at the array-frame point `r`, interpolated
@@ -323,29 +299,54 @@ impl ForceCache {
     /// Gor'kov force is taken, e.g. a neighbouring board's.
     #[inline]
     pub fn derivs(&mut self, field: &ArrayField, gorkov: &Gorkov, r: [f64; 3]) -> FieldDerivs {
+        let flat = |n: &Node| n.derivs.to_flat();
+        match self.interpolate(field, gorkov, r, |c| &mut c.dcell, flat) {
+            Some(v) => FieldDerivs::from_flat(&v),
+            None => field.derivs(r),
+        }
+    }
+
+    /// The tricubic interpolant at `r` of the node values `value` picks, in the cell `slot`
+    /// holds (entered, computing the nodes it lacks, when `r` is in another); None (counted as
+    /// direct) near a source or far outside any sensible lattice (or NaN), where the caller
+    /// evaluates directly.
+    #[inline(always)]
+    fn interpolate<const N: usize>(
+        &mut self,
+        field: &ArrayField,
+        gorkov: &Gorkov,
+        r: [f64; 3],
+        slot: fn(&mut ForceCache) -> &mut Option<Cell<N>>,
+        value: fn(&Node) -> [f64; N],
+    ) -> Option<[f64; N]> {
         let s = [r[0] * self.inv_h, r[1] * self.inv_h, r[2] * self.inv_h];
         let fl = [s[0].floor(), s[1].floor(), s[2].floor()];
         if !fl.iter().all(|v| v.abs() < 1e9) {
             self.stats.direct += 1;
-            return field.derivs(r);
+            return None;
         }
         let idx = [fl[0] as i32, fl[1] as i32, fl[2] as i32];
-        let cell = match &self.dcell {
-            Some(c) if c.live && c.idx == idx => c,
-            _ => {
-                self.enter_derivs(field, gorkov, idx);
-                self.dcell.as_ref().expect("cell just built")
-            }
-        };
+        if !matches!(slot(self), Some(c) if c.live && c.idx == idx) {
+            let mut v = match slot(self).take() {
+                Some(c) => c.v,
+                None => Box::new([[0.0; N]; 64]),
+            };
+            let direct = self.fill_nodes(field, gorkov, idx, |k, node| v[k] = value(node));
+            *slot(self) = Some(Cell {
+                idx,
+                live: true,
+                direct,
+                v,
+            });
+        }
+        let cell = slot(self).as_ref().expect("cell just built");
         if cell.direct {
             self.stats.direct += 1;
-            return field.derivs(r);
+            return None;
         }
+        let out = tricubic(&cell.v, [s[0] - fl[0], s[1] - fl[1], s[2] - fl[2]]);
         self.stats.interpolated += 1;
-        FieldDerivs::from_flat(&tricubic(
-            &cell.v,
-            [s[0] - fl[0], s[1] - fl[1], s[2] - fl[2]],
-        ))
+        Some(out)
     }
 
     /// True when the 4×4×4 stencil of cell `idx` comes within `min_distance` of a source.
@@ -364,36 +365,6 @@ impl ForceCache {
                 + (centre[2] - p[2]).powi(2);
             d2 < reach * reach
         })
-    }
-
-    /// Makes `idx` the current cell of the field interpolation, computing the nodes it lacks.
-    fn enter_derivs(&mut self, field: &ArrayField, gorkov: &Gorkov, idx: [i32; 3]) {
-        let mut v = match self.dcell.take() {
-            Some(c) => c.v,
-            None => Box::new([[0.0; FLAT]; 64]),
-        };
-        let near = self.fill_nodes(field, gorkov, idx, |k, node| v[k] = node.derivs.to_flat());
-        self.dcell = Some(DerivCell {
-            idx,
-            live: true,
-            direct: near,
-            v,
-        });
-    }
-
-    /// Makes `idx` the current cell, computing the nodes it lacks.
-    fn enter(&mut self, field: &ArrayField, gorkov: &Gorkov, idx: [i32; 3]) {
-        let mut v = match self.cell.take() {
-            Some(c) => c.v,
-            None => Box::new([[0.0; 3]; 64]),
-        };
-        let near = self.fill_nodes(field, gorkov, idx, |k, node| v[k] = node.force);
-        self.cell = Some(Cell {
-            idx,
-            live: true,
-            direct: near,
-            v,
-        });
     }
 
     /// Computes the 4×4×4 nodes around cell `idx` that the lattice lacks and hands each, with its
