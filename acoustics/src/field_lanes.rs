@@ -177,29 +177,17 @@ fn combine_body(s: &Lanes, units: &[f64]) -> [C64; UNIT_TERMS] {
 fn far_field_body(s: &Lanes, r: [f64; 3]) -> ([C64; 10], [C64; 15]) {
     let zero = V8::splat(0.0);
     let (mut t3, mut t4) = ([(zero, zero); 10], [(zero, zero); 15]);
-    let (k, ka2, one) = (V8::splat(s.k), V8::splat(s.ka2), V8::splat(1.0));
     let (k3, k4) = (V8::splat(s.k.powi(3)), V8::splat(s.k.powi(4)));
     for c in 0..s.px.len() / L {
+        let ch = Chunk::at(s, c, r);
         let o = c * L;
-        let at = |v: &Vec<f64>| V8::load(&v[o..o + L]);
-        let rv = [
-            V8::splat(r[0]) - at(&s.px),
-            V8::splat(r[1]) - at(&s.py),
-            V8::splat(r[2]) - at(&s.pz),
-        ];
-        let d2 = (rv[0] * rv[0] + rv[1] * rv[1] + rv[2] * rv[2]).max(V8::splat(s.min_d2));
-        let d = d2.sqrt();
-        let nh = [rv[0] / d, rv[1] / d, rv[2] / d];
-        let z = at(&s.nx) * rv[0] + at(&s.ny) * rv[1] + at(&s.nz) * rv[2];
-        let front = V8::select_gt(z, zero, one, zero);
-        let (g, _, _) = (ka2 * (one - z * z / d2)).map3(directivity_series);
-        let (sn, cs) = (k * d).map2(sin_cos);
-        let amp = g / d * front;
-        let prop = (amp * cs, amp * sn);
-        let cf = mul((at(&s.cr), at(&s.ci)), prop);
+        let cf = mul(
+            (V8::load(&s.cr[o..o + L]), V8::load(&s.ci[o..o + L])),
+            scale(ch.e, ch.g),
+        );
+        let nh = ch.rh;
         // (ik)³ = −i k³, (ik)⁴ = k⁴
         let c3 = (cf.1 * k3, -(cf.0 * k3));
-        let c4 = scale(cf, k4);
         macro_rules! third {
             ($($m:literal)*) => {$({
                 let [i, j, l] = crate::field::SYM3[$m];
@@ -207,19 +195,30 @@ fn far_field_body(s: &Lanes, r: [f64; 3]) -> ([C64; 10], [C64; 15]) {
             })*};
         }
         third!(0 1 2 3 4 5 6 7 8 9);
+        let u4 = far_fourth(scale(cf, k4), &nh);
         macro_rules! fourth {
-            ($($m:literal)*) => {$({
-                let [i, j, l, q] = crate::field::SYM4[$m];
-                t4[$m] = add(t4[$m], scale(c4, nh[i] * nh[j] * nh[l] * nh[q]));
-            })*};
+            ($($m:literal)*) => {$( t4[$m] = add(t4[$m], u4[$m]); )*};
         }
         fourth!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14);
     }
-    let sum = |v: &Cx| {
-        let r = reduce_lanes(&v.0);
-        C64::new(r, reduce_lanes(&v.1))
-    };
+    let sum = |v: &Cx| C64::new(reduce_lanes(&v.0), reduce_lanes(&v.1));
     (t3.map(|v| sum(&v)), t4.map(|v| sum(&v)))
+}
+
+/// The far-field fourth derivatives f·n̂n̂n̂n̂ ([`crate::field::SYM4`] order) of terms `f`
+/// (already multiplied by k⁴) arriving along `nh`.
+#[inline(always)]
+fn far_fourth(f: Cx, nh: &[V8; 3]) -> [Cx; 15] {
+    let zero = V8::splat(0.0);
+    let mut t4 = [(zero, zero); 15];
+    macro_rules! fourth {
+        ($($m:literal)*) => {$({
+            let [i, j, l, q] = crate::field::SYM4[$m];
+            t4[$m] = scale(f, nh[i] * nh[j] * nh[l] * nh[q]);
+        })*};
+    }
+    fourth!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14);
+    t4
 }
 
 #[inline(always)]
@@ -265,6 +264,7 @@ fn chunk_higher(s: &Lanes, ch: &Chunk) -> ([Cx; 10], [Cx; 15]) {
         z,
         z2,
         q,
+        gq: qi,
         g,
         g1,
         g2,
@@ -297,7 +297,6 @@ fn chunk_higher(s: &Lanes, ch: &Chunk) -> ([Cx; 10], [Cx; 15]) {
     let b_rad = scale(e1, inv_d);
     // u = 1/d² and its derivatives; q = ka²(1 − z²u), z = n·(r − p); G's and E's derivatives.
     let ui = [0, 1, 2].map(|i| V8::splat(-2.0) * rv[i] * inv_d4);
-    let qi = [0, 1, 2].map(|i| -(ka2 * (two * z * n[i] * inv_d2 + z2 * ui[i])));
     let gi = [0, 1, 2].map(|i| g1 * qi[i]);
     let el = [0, 1, 2].map(|i| scale(e1, rh[i]));
     let (mut uij, mut qij, mut gij) = ([[zero; 3]; 3], [[zero; 3]; 3], [[zero; 3]; 3]);
@@ -351,16 +350,7 @@ fn chunk_higher(s: &Lanes, ch: &Chunk) -> ([Cx; 10], [Cx; 15]) {
         })*};
     }
     third!(0 1 2 3 4 5 6 7 8 9);
-    let f4 = scale(e, g * V8::splat(s.k.powi(4)));
-    let mut t4 = [(zero, zero); 15];
-    macro_rules! fourth {
-        ($($m:literal)*) => {$({
-            let [i, j, l, q] = crate::field::SYM4[$m];
-            t4[$m] = scale(f4, rh[i] * rh[j] * rh[l] * rh[q]);
-        })*};
-    }
-    fourth!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14);
-    (t3, t4)
+    (t3, far_fourth(scale(e, g * V8::splat(s.k.powi(4))), &rh))
 }
 
 /// The lanes of one vector summed in the fixed tree of [`reduce`].
@@ -406,6 +396,8 @@ struct Chunk {
     z: V8,
     z2: V8,
     q: V8,
+    /// ∇q.
+    gq: [V8; 3],
     g: V8,
     g1: V8,
     g2: V8,
@@ -440,6 +432,10 @@ impl Chunk {
         let z2 = z * z;
         let q = ka2 * (one - z2 * inv_d2);
         let (g, g1, g2) = q.map3(directivity_series);
+        let inv_d4 = inv_d2 * inv_d2;
+        let a1 = V8::splat(2.0) * z * inv_d2;
+        let a2 = V8::splat(2.0) * z2 * inv_d4;
+        let gq = [0, 1, 2].map(|i| -(ka2 * (a1 * n[i] - a2 * rv[i])));
         let (sn, cs) = (k * d).map2(sin_cos);
         // Behind the face the whole transducer is silenced through E.
         let e = (cs * inv_d * front, sn * inv_d * front);
@@ -457,6 +453,7 @@ impl Chunk {
             z,
             z2,
             q,
+            gq,
             g,
             g1,
             g2,
@@ -481,6 +478,7 @@ fn chunk_terms(s: &Lanes, ch: &Chunk) -> Terms {
         inv_d2,
         z,
         z2,
+        gq,
         g,
         g1,
         g2,
@@ -492,9 +490,6 @@ fn chunk_terms(s: &Lanes, ch: &Chunk) -> Terms {
     } = *ch;
     let ka2 = V8::splat(s.ka2);
     let inv_d4 = inv_d2 * inv_d2;
-    let a1 = V8::splat(2.0) * z * inv_d2;
-    let a2 = V8::splat(2.0) * z2 * inv_d4;
-    let gq = [0, 1, 2].map(|i| -(ka2 * (a1 * n[i] - a2 * rv[i])));
     let c_nn = V8::splat(2.0) * inv_d2;
     let c_nr = V8::splat(-4.0) * z * inv_d4;
     let c_id = V8::splat(-2.0) * z2 * inv_d4;
