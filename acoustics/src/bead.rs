@@ -18,7 +18,7 @@
 //! Force evaluation ([`BeadConfig::force_eval`]):
 //! - [`ForceEval::Cached`] (default): the radiation force of the board's own field comes from a
 //!   lazily filled lattice, interpolated tricubically ([`crate::force_cache`]); its nodes go
-//!   stale when the activations change and are recombined from their stored per-transducer terms
+//!   stale when the activations change and are evaluated again when a cell needs them
 //!   (set_activations with equal activations changes nothing); after a change of many
 //!   transducers it is used only once `warmup_evals` evaluations have passed without another,
 //!   and it is bypassed near the transducers.
@@ -509,8 +509,8 @@ impl BeadSim {
 
     /// New activations (e.g. from the controller). No allocation after the first call.
     /// Activations equal to the current ones change nothing (the force cache and the kept
-    /// acceleration stay valid). Otherwise the cache's nodes go stale (they are recombined from
-    /// their stored unit terms when needed), and a change of more than `keep_warm_changes`
+    /// acceleration stay valid). Otherwise the cache's nodes go stale (evaluated again, or
+    /// recombined from kept unit terms, when needed), and a change of more than `keep_warm_changes`
     /// transducers — the focus moving — restarts the warm-up.
     pub fn set_activations(&mut self, activations: &[Activation]) -> Result<()> {
         if activations == self.activations.as_slice() {

@@ -20,12 +20,16 @@
 //!
 //! The drive changes often (every phase update that moves the focus), the geometry never: the
 //! field is linear in the drive, p = Σ_t c_t·f_t, and the unit-drive terms f_t (with ∇f_t and
-//! the Hessian) of each transducer at a node do not depend on it. Nodes keep them (up to
-//! `memo_bytes`), so after a new drive ([`ForceCache::invalidate`]) a node is brought up to date
-//! by recombining its stored terms with the new coefficients — the same sums in the same order
-//! as the direct evaluation, so the same bits, for ~1/15 of the cost (no sqrt, sin_cos or
-//! directivity; `cargo bench -p acoustics --bench bead`: field_combine_64 0.33 µs against
-//! field_derivs_64 5.2 µs) — and only when a cell that needs it is entered.
+//! the Hessian) of each transducer at a node do not depend on it. Nodes can keep them (up to
+//! `memo_bytes`, off by default), so that after a new drive ([`ForceCache::invalidate`]) a node
+//! is brought up to date by recombining its stored terms with the new coefficients — the same
+//! sums in the same order as the direct evaluation, so the same bits, and only when a cell that
+//! needs it is entered. Recombining costs 0.20 µs a node against 1.07 µs for the direct sum
+//! (`cargo bench -p acoustics --bench bead -- field_`), but the terms take 10 KiB a node for 64
+//! transducers, and writing fresh memory (page faults, zeroing) costs more than the direct sum:
+//! in the shipped scenarios a node is revisited under a new drive 1.5–2 times on average, so
+//! the memo made them slower (whole runs 1.15–1.2× faster without it). It pays where a bead
+//! revisits the same nodes under many drives.
 
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
@@ -51,7 +55,8 @@ pub struct ForceCacheConfig {
     /// Nodes kept at most (~250 B each); the lattice is cleared when exceeded.
     pub max_nodes: usize,
     /// Bytes of per-transducer unit terms kept (160 B per transducer and node: 10 KiB a node
-    /// for an 8×8 board); nodes beyond it are evaluated directly after each new drive.
+    /// for an 8×8 board); nodes beyond it are evaluated directly after each new drive. Default 0
+    /// (see the module's notes on when it pays).
     pub memo_bytes: usize,
     /// A change of drive in at most this many transducers (a feedback re-solve that flips a
     /// few phase levels) keeps the cache in use; a larger one restarts the warm-up.
@@ -66,14 +71,14 @@ impl Default for ForceCacheConfig {
 
 impl ForceCacheConfig {
     /// Defaults scaled to a wavelength: spacing λ/48, `min_distance` λ/2, warm-up 6, 100 k
-    /// nodes, 32 MiB of unit terms, changes of up to 8 transducers keep the cache warm.
+    /// nodes, no unit terms kept, changes of up to 8 transducers keep the cache warm.
     pub fn for_wavelength(lambda: f64) -> Self {
         ForceCacheConfig {
             spacing: lambda / 48.0,
             min_distance: 0.5 * lambda,
             warmup_evals: 6,
             max_nodes: 100_000,
-            memo_bytes: 32 << 20,
+            memo_bytes: 0,
             keep_warm_changes: 8,
         }
     }

@@ -113,7 +113,16 @@ fn trajectory_over_one_second_matches_exact() {
 fn new_activations_recombine_the_stored_nodes() {
     let model = Acoustic::default();
     let bead = Particle::eps(0.001);
-    let (mut s, eq) = sim(0.02, BeadConfig::for_model(&model), [3e-4, 0.0, 0.0]);
+    // The unit terms are kept only when asked for (they are off by default).
+    let memo = ForceCacheConfig {
+        memo_bytes: 32 << 20,
+        ..ForceCacheConfig::for_wavelength(model.wavelength())
+    };
+    let config = BeadConfig {
+        force_eval: ForceEval::Cached(memo),
+        ..BeadConfig::for_model(&model)
+    };
+    let (mut s, eq) = sim(0.02, config, [3e-4, 0.0, 0.0]);
     let still = StaticArray(PoseState::at_rest(Vector3::zeros()));
     s.run_until(0.05, &still).unwrap();
     let before = s.cache_stats();
@@ -152,7 +161,7 @@ fn new_activations_recombine_the_stored_nodes() {
     // stored nodes are recombined for the new drive and the force is the new exact one.
     let (_b, _m, _p, trap2, _) = trap_at(0.021);
     s.set_activations(&trap2.activations).unwrap();
-    let cfg = ForceCacheConfig::default();
+    let cfg = memo;
     let r = [1e-4, 2e-4, eq];
     let mut worst = 0.0f64;
     for _ in 0..200 {
