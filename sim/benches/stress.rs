@@ -3,7 +3,7 @@
 //! scenarios/stress/collision-speed.toml (16 cells: 4 speeds × 4 heights, 6 s each, a bumper
 //! stop into the coast); each iteration runs every cell in a rayon pool of the given size (the
 //! trap planners are memoised per process, so after the first iteration a cell is its
-//! simulation only). Prints cells per second and the speed-up.
+//! simulation only). Prints cells per second (median of five sweeps) and the speed-up.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use sim::stress::Sweep;
@@ -24,12 +24,22 @@ fn stress(c: &mut Criterion) {
             .num_threads(threads)
             .build()
             .expect("a thread pool");
-        // Warm the planners, then one timed sweep for the headline figure.
-        pool.install(|| sweep.run(|_| {})).expect("the sweep runs");
-        let t0 = Instant::now();
-        pool.install(|| sweep.run(|_| {})).expect("the sweep runs");
-        let rate = cells as f64 / t0.elapsed().as_secs_f64();
-        println!("{cells} cells on {threads} thread(s): {rate:.1} cells/s");
+        // Warm the planners and each thread's allocator arena (the first sweeps on a new pool
+        // run slower), then the median of five timed sweeps for the headline figure (one sweep
+        // alone swings by a third on a shared two-core host).
+        for _ in 0..3 {
+            pool.install(|| sweep.run(|_| {})).expect("the sweep runs");
+        }
+        let mut times: Vec<f64> = (0..5)
+            .map(|_| {
+                let t0 = Instant::now();
+                pool.install(|| sweep.run(|_| {})).expect("the sweep runs");
+                t0.elapsed().as_secs_f64()
+            })
+            .collect();
+        times.sort_by(f64::total_cmp);
+        let rate = cells as f64 / times[2];
+        println!("{cells} cells on {threads} thread(s): {rate:.1} cells/s (median of 5 sweeps)");
         rates.push(rate);
         group.bench_function(format!("collision-speed, {threads} thread(s)"), |b| {
             b.iter(|| pool.install(|| sweep.run(|_| {})).map(|r| r.len()))
