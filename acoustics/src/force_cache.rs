@@ -38,6 +38,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::field::{ArrayField, FieldDerivs};
 use crate::gorkov::Gorkov;
+use crate::isa::Isa;
 
 /// Settings of the force cache.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -163,6 +164,12 @@ struct Cell<const N: usize> {
 /// f64 in a node's field as the interpolation sums it.
 const FLAT: usize = 2 * crate::field::UNIT_TERMS;
 
+// The interpolation compiled for the widest vector unit (it is most of a step's arithmetic: the
+// field's 20 values a node are 2½ AVX-512 vectors, or 10 of the baseline's two-lane ones); the
+// same operations in the same order, so the same bits on every instruction set.
+crate::isa::variants!(tricubic_force(v: &[[f64; 3]; 64], f: [f64; 3]) -> [f64; 3] => tricubic::<3>, tricubic::<3>);
+crate::isa::variants!(tricubic_field(v: &[[f64; FLAT]; 64], f: [f64; 3]) -> [f64; FLAT] => tricubic::<FLAT>, tricubic::<FLAT>);
+
 /// The tensor-product cubic through a cell's 4×4×4 node values at lattice fractions `f`
 /// (weights [`weights`]), component by component: z, then y, then x.
 #[inline(always)]
@@ -205,6 +212,7 @@ pub struct ForceCache {
     cell: Option<Cell<3>>,
     dcell: Option<Cell<FLAT>>,
     stats: ForceCacheStats,
+    isa: Isa,
 }
 
 /// Lagrange cubic weights on the nodes −1, 0, 1, 2 at f ∈ [0, 1).
@@ -235,6 +243,7 @@ impl ForceCache {
             cell: None,
             dcell: None,
             stats: ForceCacheStats::default(),
+            isa: Isa::current(),
         }
     }
 
@@ -292,7 +301,14 @@ impl ForceCache {
     /// Force at the array-frame point `r` (N): interpolated, or direct near a source.
     #[inline]
     pub fn force(&mut self, field: &ArrayField, gorkov: &Gorkov, r: [f64; 3]) -> [f64; 3] {
-        match self.interpolate(field, gorkov, r, |c| &mut c.cell, |n| n.force) {
+        match self.interpolate(
+            field,
+            gorkov,
+            r,
+            |c| &mut c.cell,
+            |n| n.force,
+            tricubic_force,
+        ) {
             Some(f) => f,
             None => gorkov.force(&field.derivs(r)),
         }
@@ -305,7 +321,7 @@ impl ForceCache {
     #[inline]
     pub fn derivs(&mut self, field: &ArrayField, gorkov: &Gorkov, r: [f64; 3]) -> FieldDerivs {
         let flat = |n: &Node| n.derivs.to_flat();
-        match self.interpolate(field, gorkov, r, |c| &mut c.dcell, flat) {
+        match self.interpolate(field, gorkov, r, |c| &mut c.dcell, flat, tricubic_field) {
             Some(v) => FieldDerivs::from_flat(&v),
             None => field.derivs(r),
         }
@@ -323,6 +339,7 @@ impl ForceCache {
         r: [f64; 3],
         slot: fn(&mut ForceCache) -> &mut Option<Cell<N>>,
         value: fn(&Node) -> [f64; N],
+        tricubic: fn(Isa, &[[f64; N]; 64], [f64; 3]) -> [f64; N],
     ) -> Option<[f64; N]> {
         let s = [r[0] * self.inv_h, r[1] * self.inv_h, r[2] * self.inv_h];
         let fl = [s[0].floor(), s[1].floor(), s[2].floor()];
@@ -344,12 +361,17 @@ impl ForceCache {
                 v,
             });
         }
+        let isa = self.isa;
         let cell = slot(self).as_ref().expect("cell just built");
         if cell.direct {
             self.stats.direct += 1;
             return None;
         }
-        let out = tricubic(&cell.v, [s[0] - fl[0], s[1] - fl[1], s[2] - fl[2]]);
+        let out = tricubic(
+            isa,
+            &cell.v,
+            [s[0] - fl[0], s[1] - fl[1], s[2] - fl[2]],
+        );
         self.stats.interpolated += 1;
         Some(out)
     }
@@ -435,5 +457,51 @@ impl ForceCache {
             }
         }
         false
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every instruction set interpolates to the same bits, and the interpolant reproduces a
+    /// cubic exactly (the weights are Lagrange's on the nodes −1, 0, 1, 2).
+    #[test]
+    fn tricubic_is_exact_for_cubics_and_the_same_on_every_instruction_set() {
+        let cubic = |x: f64, y: f64, z: f64, m: usize| {
+            let m = m as f64;
+            0.3 * m + x * x * x - 2.0 * x * y * z + m * y * y * z - 0.7 * z * z * z + x * y
+        };
+        let mut field = Box::new([[0.0; FLAT]; 64]);
+        let mut force = Box::new([[0.0; 3]; 64]);
+        for a in 0..4 {
+            for b in 0..4 {
+                for c in 0..4 {
+                    let (x, y, z) = ((a - 1) as f64, (b - 1) as f64, (c - 1) as f64);
+                    let k = ((a * 4 + b) * 4 + c) as usize;
+                    field[k] = std::array::from_fn(|m| cubic(x, y, z, m));
+                    force[k] = std::array::from_fn(|m| cubic(x, y, z, m));
+                }
+            }
+        }
+        for i in 0..50 {
+            let f = [
+                0.02 * i as f64,
+                0.5 - 0.01 * i as f64,
+                (i as f64 * 0.37) % 1.0,
+            ];
+            let got = tricubic_field(Isa::current(), &field, f);
+            assert_eq!(got, tricubic_field(Isa::portable(), &field, f));
+            let g3 = tricubic_force(Isa::current(), &force, f);
+            assert_eq!(g3, tricubic_force(Isa::portable(), &force, f));
+            for (m, v) in got.iter().enumerate() {
+                let want = cubic(f[0], f[1], f[2], m);
+                assert!(
+                    (v - want).abs() < 1e-13,
+                    "component {m} at {f:?}: {v} against {want}"
+                );
+            }
+            assert_eq!(g3[..], got[..3]);
+        }
     }
 }
