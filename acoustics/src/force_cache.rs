@@ -290,8 +290,8 @@ impl ForceCache {
         }
     }
 
-    /// The drive changed (same geometry): every node's field is stale and is recombined from
-    /// its unit terms when a cell needs it.
+    /// The drive changed (same geometry): every node's field is stale and is evaluated again
+    /// (or recombined from its kept unit terms) when a cell needs it.
     pub fn invalidate(&mut self) {
         self.gen += 1;
         self.stats.invalidations += 1;
@@ -367,11 +367,7 @@ impl ForceCache {
             self.stats.direct += 1;
             return None;
         }
-        let out = tricubic(
-            isa,
-            &cell.v,
-            [s[0] - fl[0], s[1] - fl[1], s[2] - fl[2]],
-        );
+        let out = tricubic(isa, &cell.v, [s[0] - fl[0], s[1] - fl[1], s[2] - fl[2]]);
         self.stats.interpolated += 1;
         Some(out)
     }
