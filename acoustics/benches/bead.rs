@@ -223,8 +223,9 @@ fn bench(c: &mut Criterion) {
         })
     });
     // A neighbour's share of the local expansion at a bead 0.25 m away: the field with its
-    // exact third derivatives (one pass) and far-field fourth, against what it cost before, the
-    // field plus central differences of six exact Hessians plus the far-field pass.
+    // exact third derivatives (one pass) and far-field fourth, against the way it was made
+    // before, the field plus central differences of six exact Hessians plus the far-field
+    // fourth (now one transducer at a time: its eight-lane pass went with its last user).
     let far = [0.0005, 0.25, s.eq];
     g.bench_function("field_expansion_share_64", |b| {
         b.iter(|| black_box(s.trap.field.expansion_terms(black_box(far))))
@@ -236,7 +237,7 @@ fn bench(c: &mut Criterion) {
             black_box((
                 f.derivs(r),
                 f.third_by_differences(r, 1e-5),
-                f.far_field_higher(r),
+                f.far_field_fourth(r),
             ))
         })
     });

@@ -612,7 +612,7 @@ impl ArrayField {
 
     /// What a local Taylor expansion of this field about `r` needs: p, ∇p and the Hessian (as
     /// [`ArrayField::derivs`] gives them, to the bit), the third derivatives ([`SYM3`] order)
-    /// and the far-field fourth ([`ArrayField::far_field_higher`], [`SYM4`] order). The third
+    /// and the far-field fourth ([`ArrayField::far_field_fourth`], [`SYM4`] order). The third
     /// derivatives are analytic, in the same pass, where the eight-lane path runs; for pistons
     /// too wide for it, central differences of exact Hessians (step 10 µm, O((k h)²) ≈ 1e-5).
     pub fn expansion_terms(&self, r: [f64; 3]) -> (FieldDerivs, [C64; 10], [C64; 15]) {
@@ -623,7 +623,7 @@ impl ArrayField {
         (
             self.derivs(r),
             self.third_by_differences(r, 1e-5),
-            self.far_field_higher(r).1,
+            self.far_field_fourth(r),
         )
     }
 
@@ -642,22 +642,14 @@ impl ArrayField {
         SYM3.map(|[i, j, l]| (hp[l][i][j] + hp[j][i][l] + hp[i][j][l]) * (1.0 / 3.0))
     }
 
-    /// Third and fourth derivatives of the field at `r` in the far-field (plane-wave) approximation
-    /// of each transducer: ∂³f_t ≈ (ik)³ n̂n̂n̂ f_t, ∂⁴f_t ≈ k⁴ n̂n̂n̂n̂ f_t (n̂ the unit vector from the
-    /// source to `r`), summed with the drive. Components in [`SYM3`] and [`SYM4`] order. The
-    /// relative error is O(1/(k d)) plus the directivity's angular variation: meant for the
-    /// higher-order terms of a local Taylor expansion about `r` of a field from distant sources.
-    pub fn far_field_higher(&self, r: [f64; 3]) -> ([C64; 10], [C64; 15]) {
-        match &self.lanes {
-            Some(l) => l.far_field_higher(r),
-            None => self.far_field_higher_reference(r),
-        }
-    }
-
-    /// [`ArrayField::far_field_higher`] one transducer at a time with libm (the reference).
-    pub fn far_field_higher_reference(&self, r: [f64; 3]) -> ([C64; 10], [C64; 15]) {
-        let k = self.k;
-        let mut t3 = [C64::new(0.0, 0.0); 10];
+    /// Fourth derivatives of the field at `r` in the far-field (plane-wave) approximation of
+    /// each transducer, ∂⁴f_t ≈ k⁴ n̂n̂n̂n̂ f_t (n̂ the unit vector from the source to `r`), summed
+    /// with the drive, in [`SYM4`] order, one transducer at a time. The relative error is
+    /// O(1/(k d)) plus the directivity's angular variation: meant for the highest-order terms of
+    /// a local Taylor expansion about `r` of a field from distant sources (the eight-lane
+    /// [`ArrayField::expansion_terms`] computes the same terms in its own pass).
+    pub fn far_field_fourth(&self, r: [f64; 3]) -> [C64; 15] {
+        let k4 = self.k.powi(4);
         let mut t4 = [C64::new(0.0, 0.0); 15];
         for t in 0..self.pos.len() {
             let p = self.pos[t];
@@ -666,18 +658,12 @@ impl ArrayField {
                 .max(self.min_d2)
                 .sqrt();
             let nh = [rv[0] / d, rv[1] / d, rv[2] / d];
-            let c = self.coef[t] * self.propagator(t, r);
-            // (ik)³ = −i k³, (ik)⁴ = k⁴
-            let c3 = C64::new(c.im, -c.re) * (k * k * k);
-            let c4 = c * (k * k * k * k);
-            for (m, &[i, j, l]) in SYM3.iter().enumerate() {
-                t3[m] += c3 * (nh[i] * nh[j] * nh[l]);
-            }
+            let c4 = self.coef[t] * self.propagator(t, r) * k4;
             for (m, &[i, j, l, q]) in SYM4.iter().enumerate() {
                 t4[m] += c4 * (nh[i] * nh[j] * nh[l] * nh[q]);
             }
         }
-        (t3, t4)
+        t4
     }
 
     /// Checks the point is not on a transducer and finite.

@@ -24,7 +24,6 @@ const ZERO_TERMS: Terms = ([V8([0.0; L]); UNIT_TERMS], [V8([0.0; L]); UNIT_TERMS
 crate::isa::variants!(derivs_in(s: &Lanes, r: [f64; 3]) -> [C64; UNIT_TERMS] => derivs_body, derivs_body);
 crate::isa::variants!(unit_terms_in(s: &Lanes, r: [f64; 3], out: &mut [f64]) -> [C64; UNIT_TERMS] => unit_terms_body, unit_terms_body);
 crate::isa::variants!(combine_in(s: &Lanes, units: &[f64]) -> [C64; UNIT_TERMS] => combine_body, combine_body);
-crate::isa::variants!(far_field_in(s: &Lanes, r: [f64; 3]) -> ([C64; 10], [C64; 15]) => far_field_body, far_field_body);
 crate::isa::variants!(expansion_in(s: &Lanes, r: [f64; 3]) -> ExpansionTerms => expansion_body, expansion_body);
 
 /// p, ∇p and the Hessian ([`UNIT_TERMS`], as `derivs` gives them), the exact third derivatives
@@ -96,12 +95,6 @@ impl Lanes {
         unit_terms_in(self.isa(), self, r, out)
     }
 
-    /// Third and fourth derivatives in the far-field approximation (see
-    /// `ArrayField::far_field_higher`), eight transducers at a time.
-    pub fn far_field_higher(&self, r: [f64; 3]) -> ([C64; 10], [C64; 15]) {
-        far_field_in(self.isa(), self, r)
-    }
-
     /// What a local Taylor expansion about `r` needs ([`ExpansionTerms`]) in one pass: the
     /// first ten exactly as [`Lanes::derivs`] gives them (same bits).
     pub fn expansion_terms(&self, r: [f64; 3]) -> ExpansionTerms {
@@ -171,38 +164,6 @@ fn combine_body(s: &Lanes, units: &[f64]) -> [C64; UNIT_TERMS] {
         accumulate(&mut acc, s, c, &u);
     }
     reduce(&acc)
-}
-
-#[inline(always)]
-fn far_field_body(s: &Lanes, r: [f64; 3]) -> ([C64; 10], [C64; 15]) {
-    let zero = V8::splat(0.0);
-    let (mut t3, mut t4) = ([(zero, zero); 10], [(zero, zero); 15]);
-    let (k3, k4) = (V8::splat(s.k.powi(3)), V8::splat(s.k.powi(4)));
-    for c in 0..s.px.len() / L {
-        let ch = Chunk::at(s, c, r);
-        let o = c * L;
-        let cf = mul(
-            (V8::load(&s.cr[o..o + L]), V8::load(&s.ci[o..o + L])),
-            scale(ch.e, ch.g),
-        );
-        let nh = ch.rh;
-        // (ik)³ = −i k³, (ik)⁴ = k⁴
-        let c3 = (cf.1 * k3, -(cf.0 * k3));
-        macro_rules! third {
-            ($($m:literal)*) => {$({
-                let [i, j, l] = crate::field::SYM3[$m];
-                t3[$m] = add(t3[$m], scale(c3, nh[i] * nh[j] * nh[l]));
-            })*};
-        }
-        third!(0 1 2 3 4 5 6 7 8 9);
-        let u4 = far_fourth(scale(cf, k4), &nh);
-        macro_rules! fourth {
-            ($($m:literal)*) => {$( t4[$m] = add(t4[$m], u4[$m]); )*};
-        }
-        fourth!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14);
-    }
-    let sum = |v: &Cx| C64::new(reduce_lanes(&v.0), reduce_lanes(&v.1));
-    (t3.map(|v| sum(&v)), t4.map(|v| sum(&v)))
 }
 
 /// The far-field fourth derivatives f·n̂n̂n̂n̂ ([`crate::field::SYM4`] order) of terms `f`

@@ -339,7 +339,7 @@ impl ForceCache {
         r: [f64; 3],
         slot: fn(&mut ForceCache) -> &mut Option<Cell<N>>,
         value: fn(&Node) -> [f64; N],
-        tricubic: fn(Isa, &[[f64; N]; 64], [f64; 3]) -> [f64; N],
+        interp: fn(Isa, &[[f64; N]; 64], [f64; 3]) -> [f64; N],
     ) -> Option<[f64; N]> {
         let s = [r[0] * self.inv_h, r[1] * self.inv_h, r[2] * self.inv_h];
         let fl = [s[0].floor(), s[1].floor(), s[2].floor()];
@@ -367,7 +367,7 @@ impl ForceCache {
             self.stats.direct += 1;
             return None;
         }
-        let out = tricubic(isa, &cell.v, [s[0] - fl[0], s[1] - fl[1], s[2] - fl[2]]);
+        let out = interp(isa, &cell.v, [s[0] - fl[0], s[1] - fl[1], s[2] - fl[2]]);
         self.stats.interpolated += 1;
         Some(out)
     }

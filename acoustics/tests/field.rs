@@ -157,29 +157,6 @@ fn eight_lane_field_matches_the_one_at_a_time_reference() {
             worst = worst.max(err);
         }
     }
-    // The far-field third and fourth derivatives likewise (the neighbours' expansion).
-    for b in [Board::acoustobots_8x8(), Board::openmpd_pair(0.2388)] {
-        let acts = vec![
-            Activation {
-                amplitude: 0.8,
-                phase: 0.3
-            };
-            b.len()
-        ];
-        let f = ArrayField::new(&b, &Acoustic::default(), &acts).unwrap();
-        for k in 0..50 {
-            let r = [0.3 - 0.012 * k as f64, 0.2, 0.02 + 0.002 * k as f64];
-            let ((a3, a4), (w3, w4)) = (f.far_field_higher(r), f.far_field_higher_reference(r));
-            let scale3 = w3.iter().map(|v| v.norm()).fold(1e-300, f64::max);
-            let scale4 = w4.iter().map(|v| v.norm()).fold(1e-300, f64::max);
-            for (x, y) in a3.iter().zip(&w3) {
-                worst = worst.max((x - y).norm() / scale3);
-            }
-            for (x, y) in a4.iter().zip(&w4) {
-                worst = worst.max((x - y).norm() / scale4);
-            }
-        }
-    }
     println!("eight lanes against the reference: worst relative error {worst:.2e}");
     assert!(worst < 1e-12, "{worst}");
 }
@@ -187,7 +164,8 @@ fn eight_lane_field_matches_the_one_at_a_time_reference() {
 /// The third derivatives of the neighbours' expansion, analytic in one pass, against
 /// differences of exact Hessians (central, Richardson-extrapolated from steps h and h/2: error
 /// O((k h)⁴) ≈ 1e-10 at h = 20 µm), near a board and at a neighbour's distances; the first ten
-/// terms are `derivs` to the bit and the fourth derivatives `far_field_higher`'s to rounding.
+/// terms are `derivs` to the bit and the fourth derivatives those of `far_field_fourth`, one
+/// transducer at a time with libm, to rounding.
 #[test]
 fn expansion_third_derivatives_match_differences_of_exact_hessians() {
     let (f, mut pts) = random_field(8);
@@ -201,7 +179,7 @@ fn expansion_third_derivatives_match_differences_of_exact_hessians() {
     for r in pts {
         let (d, t3, t4) = f.expansion_terms(r);
         assert_eq!(d, f.derivs(r), "at {r:?}");
-        let (_, w4) = f.far_field_higher(r);
+        let w4 = f.far_field_fourth(r);
         let scale4 = w4.iter().map(|v| v.norm()).fold(1e-300, f64::max);
         for (x, y) in t4.iter().zip(&w4) {
             assert!((x - y).norm() <= 1e-12 * scale4, "fourth at {r:?}");
