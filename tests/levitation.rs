@@ -409,3 +409,23 @@ fn bead_steps_divide_the_update_period() {
         assert!(got <= dt * (1.0 + 1e-9) || dt > period);
     }
 }
+
+/// The summary counts how the bead's force was evaluated: every step of a steady hold
+/// interpolated from the cache, its nodes evaluated (none recombined: the unit terms are kept
+/// only when `memo_bytes` asks for them).
+#[test]
+fn the_summary_reports_the_force_caches_counters() {
+    let out = bump_run(true);
+    let l = lev(&out);
+    assert!(l.survived, "the gated run keeps its bead");
+    let c = l.force_cache.expect("a simulated board reports its cache");
+    let steps = (out.summary.sim_time / l.bead_dt).round() as u64;
+    assert!(
+        c.interpolated as f64 > 0.9 * steps as f64 && c.interpolated <= steps + 1,
+        "{c:?} over {steps} bead steps"
+    );
+    assert!(c.node_evals >= 64 && c.cells >= 1, "{c:?}");
+    assert_eq!((c.recombined, c.clears), (0, 0), "{c:?}");
+    let json = serde_json::to_value(l).expect("the summary serialises");
+    assert_eq!(json["force_cache"]["interpolated"], c.interpolated);
+}

@@ -27,7 +27,7 @@
 //! needs it is entered. Recombining costs 0.20 µs a node against 1.07 µs for the direct sum
 //! (`cargo bench -p acoustics --bench bead -- field_`), but the terms take 10 KiB a node for 64
 //! transducers, and writing fresh memory (page faults, zeroing) costs more than the direct sum:
-//! in the shipped scenarios a node is revisited under a new drive 1.5–2 times on average, so
+//! in the shipped scenarios a node is evaluated again under 1.3–2.3 later drives on average, so
 //! the memo made them slower (whole runs 1.15–1.2× faster without it). It pays where a bead
 //! revisits the same nodes under many drives.
 
@@ -85,8 +85,8 @@ impl ForceCacheConfig {
     }
 }
 
-/// Counters, for benchmarks and tests.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+/// Counters of a run's force evaluations (reported in the run summary, for tuning the cache).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct ForceCacheStats {
     /// Interpolated evaluations.
     pub interpolated: u64,

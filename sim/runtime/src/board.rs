@@ -51,6 +51,8 @@ pub struct BoardReport {
     pub max_trap_offset: f64,
     /// False for a real board (no simulated bead).
     pub bead_simulated: bool,
+    /// The simulated bead's force-cache counters (None on a real board).
+    pub force_cache: Option<acoustics::ForceCacheStats>,
 }
 
 /// Everything the run loop may do to one robot's board.
@@ -257,6 +259,7 @@ impl Board for LinkedBoard {
             bead_dt: 0.0,
             max_trap_offset: 0.0,
             bead_simulated: false,
+            force_cache: None,
         }
     }
     fn node(&self) -> &BoardNode {

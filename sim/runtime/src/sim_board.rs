@@ -330,6 +330,7 @@ impl Board for SimBoard {
             bead_dt: self.bead.config.dt,
             max_trap_offset: s.max_trap_offset,
             bead_simulated: true,
+            force_cache: Some(self.bead.cache_stats()),
         }
     }
 

@@ -484,6 +484,11 @@ pub struct LevitationSummary {
     /// `survived` and `fidelity` say nothing).
     #[serde(default = "yes")]
     pub bead_simulated: bool,
+    /// How the simulated bead's force was evaluated: interpolations, lattice nodes evaluated
+    /// and recombined, cells entered, direct evaluations near a source, new drives, clears
+    /// (the force cache's counters; absent on a real board).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub force_cache: Option<acoustics::ForceCacheStats>,
 }
 
 fn yes() -> bool {
@@ -1059,6 +1064,7 @@ impl<'m> Twin<'m> {
                 bead_dt: rep.bead_dt,
                 max_trap_offset: rep.max_trap_offset,
                 bead_simulated: rep.bead_simulated,
+                force_cache: rep.force_cache,
             });
         RobotSummary {
             id: r.id.clone(),
