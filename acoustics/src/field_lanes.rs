@@ -1,13 +1,13 @@
-//! The field, its gradient and its Hessian summed over transducers eight at a time (f64 lanes of
-//! one AVX-512 register): what [`crate::field::ArrayField::derivs`], `unit_terms_into` and
-//! `combine` run when the piston's directivity is within its power series (k·a < 4, every
-//! shipped transducer).
+//! The field, its gradient and its Hessian summed over transducers in lanes of f64: what
+//! [`crate::field::ArrayField::derivs`], `unit_terms_into` and `combine` run when the piston's
+//! directivity is within its power series (k·a < 4, every shipped transducer).
 //!
-//! The transducers are held as structure of arrays padded to a multiple of 8 with silent ones;
-//! the propagator's sin/cos is a polynomial (no libm call), so each lane's terms are plain
+//! The transducers are held as structure of arrays in chunks of 8, padded with silent ones; the
+//! propagator's sin/cos is a polynomial (no libm call), so each lane's terms are plain
 //! arithmetic the compiler vectorises. The code is compiled for AVX-512, AVX2 and plain x86-64
-//! and chosen at run time ([`Isa`]); no multiply-add is fused and lanes are summed in one fixed
-//! order, so every variant gives the same bits: results do not depend on the machine.
+//! and chosen at run time ([`Isa`]); no multiply-add is fused and every lane of a chunk is summed
+//! in one fixed order, so every variant gives the same bits: results do not depend on the
+//! machine.
 
 use crate::directivity::{directivity_series, directivity_series_g3};
 use crate::field::{C64, SYM, UNIT_TERMS};
@@ -17,14 +17,26 @@ use crate::isa::Isa;
 pub(crate) const L: usize = 8;
 
 /// Re and im of the ten unit terms (f, ∇f, Hessian in [`SYM`] order), lane by lane.
-type Terms = ([V8; UNIT_TERMS], [V8; UNIT_TERMS]);
+type Terms<const N: usize> = ([V<N>; UNIT_TERMS], [V<N>; UNIT_TERMS]);
 
-const ZERO_TERMS: Terms = ([V8([0.0; L]); UNIT_TERMS], [V8([0.0; L]); UNIT_TERMS]);
+#[inline(always)]
+fn zero_terms<const N: usize>() -> Terms<N> {
+    let z = V::<N>::splat(0.0);
+    ([z; UNIT_TERMS], [z; UNIT_TERMS])
+}
 
-crate::isa::variants!(derivs_in(s: &Lanes, r: [f64; 3]) -> [C64; UNIT_TERMS] => derivs_body, derivs_body);
-crate::isa::variants!(unit_terms_in(s: &Lanes, r: [f64; 3], out: &mut [f64]) -> [C64; UNIT_TERMS] => unit_terms_body, unit_terms_body);
-crate::isa::variants!(combine_in(s: &Lanes, units: &[f64]) -> [C64; UNIT_TERMS] => combine_body, combine_body);
-crate::isa::variants!(expansion_in(s: &Lanes, r: [f64; 3]) -> ExpansionTerms => expansion_body, expansion_body);
+// Each body is generic in its vector width: N lanes at a time, G = 8/N groups of them per chunk.
+// Group h of a chunk is lanes h·N… of the 8-lane layout and is summed into accumulator h, so
+// every lane adds the same transducers in the same order whatever the width: the same bits.
+// AVX-512 and AVX2 take a chunk in halves of 4 lanes, the baseline (SSE2) in quarters of 2. A
+// whole chunk at once spilled AVX2's 16 registers (the expansion ran 3.5× slower than in
+// halves, acoustics' bench `field_expansion_share_64`), and built beside the halves the
+// compiler left much of AVX-512's copy unvectorised; in halves both are vector code throughout
+// (the halves' sums go to 512-bit registers where they can).
+crate::isa::variants!(derivs_in(s: &Lanes, r: [f64; 3]) -> [C64; UNIT_TERMS] => derivs_body::<4, 2>, derivs_body::<2, 4>);
+crate::isa::variants!(unit_terms_in(s: &Lanes, r: [f64; 3], out: &mut [f64]) -> [C64; UNIT_TERMS] => unit_terms_body::<4, 2>, unit_terms_body::<2, 4>);
+crate::isa::variants!(combine_in(s: &Lanes, units: &[f64]) -> [C64; UNIT_TERMS] => combine_body::<4, 2>, combine_body::<2, 4>);
+crate::isa::variants!(expansion_in(s: &Lanes, r: [f64; 3]) -> ExpansionTerms => expansion_body::<4, 2>, expansion_body::<2, 4>);
 
 /// p, ∇p and the Hessian ([`UNIT_TERMS`], as `derivs` gives them), the exact third derivatives
 /// ([`crate::field::SYM3`] order) and the far-field fourth ([`crate::field::SYM4`] order).
@@ -108,13 +120,26 @@ impl Lanes {
     }
 }
 
+/// For every group `h` of every chunk, `$body` with `$o` the group's first transducer.
+macro_rules! for_groups {
+    ($s:expr, $n:expr, $g:expr, |$o:ident, $h:ident| $body:block) => {
+        debug_assert_eq!($n * $g, L);
+        for c in 0..$s.px.len() / L {
+            for $h in 0..$g {
+                let $o = c * L + $h * $n;
+                $body
+            }
+        }
+    };
+}
+
 #[inline(always)]
-fn derivs_body(s: &Lanes, r: [f64; 3]) -> [C64; UNIT_TERMS] {
-    let mut acc = ZERO_TERMS;
-    for c in 0..s.px.len() / L {
-        let u = chunk_terms(s, &Chunk::at(s, c, r));
-        accumulate(&mut acc, s, c, &u);
-    }
+fn derivs_body<const N: usize, const G: usize>(s: &Lanes, r: [f64; 3]) -> [C64; UNIT_TERMS] {
+    let mut acc = [zero_terms::<N>(); G];
+    for_groups!(s, N, G, |o, h| {
+        let u = chunk_terms(s, &Chunk::at(s, o, r));
+        accumulate(&mut acc[h], s, o, &u);
+    });
     reduce(&acc)
 }
 
@@ -122,37 +147,40 @@ fn derivs_body(s: &Lanes, r: [f64; 3]) -> [C64; UNIT_TERMS] {
 /// term of the 8 lanes is one contiguous vector.
 const CHUNK_F64: usize = 2 * UNIT_TERMS * L;
 
+/// Where term `k` of the vector at transducer offset `o` lies in a store.
 #[inline(always)]
-fn unit_terms_body(s: &Lanes, r: [f64; 3], out: &mut [f64]) -> [C64; UNIT_TERMS] {
-    let mut acc = ZERO_TERMS;
-    for (c, store) in out
-        .chunks_exact_mut(CHUNK_F64)
-        .enumerate()
-        .take(s.px.len() / L)
-    {
-        let u = chunk_terms(s, &Chunk::at(s, c, r));
-        accumulate(&mut acc, s, c, &u);
+fn stored<const N: usize>(o: usize, k: usize) -> std::ops::Range<usize> {
+    let start = o / L * CHUNK_F64 + k * L + o % L;
+    start..start + N
+}
+
+#[inline(always)]
+fn unit_terms_body<const N: usize, const G: usize>(
+    s: &Lanes,
+    r: [f64; 3],
+    out: &mut [f64],
+) -> [C64; UNIT_TERMS] {
+    let mut acc = [zero_terms::<N>(); G];
+    for_groups!(s, N, G, |o, h| {
+        let u = chunk_terms(s, &Chunk::at(s, o, r));
+        accumulate(&mut acc[h], s, o, &u);
         macro_rules! store {
             ($($m:literal)*) => {$(
-                store[$m * L..($m + 1) * L].copy_from_slice(&u.0[$m].0);
-                store[(UNIT_TERMS + $m) * L..(UNIT_TERMS + $m + 1) * L].copy_from_slice(&u.1[$m].0);
+                out[stored::<N>(o, $m)].copy_from_slice(&u.0[$m].0);
+                out[stored::<N>(o, UNIT_TERMS + $m)].copy_from_slice(&u.1[$m].0);
             )*};
         }
         store!(0 1 2 3 4 5 6 7 8 9);
-    }
+    });
     reduce(&acc)
 }
 
 #[inline(always)]
-fn combine_body(s: &Lanes, units: &[f64]) -> [C64; UNIT_TERMS] {
-    let mut acc = ZERO_TERMS;
-    for (c, store) in units
-        .chunks_exact(CHUNK_F64)
-        .enumerate()
-        .take(s.px.len() / L)
-    {
-        let at = |k: usize| V8::load(&store[k * L..(k + 1) * L]);
-        let mut u = ZERO_TERMS;
+fn combine_body<const N: usize, const G: usize>(s: &Lanes, units: &[f64]) -> [C64; UNIT_TERMS] {
+    let mut acc = [zero_terms::<N>(); G];
+    for_groups!(s, N, G, |o, h| {
+        let at = |k: usize| V::<N>::load(&units[stored::<N>(o, k)]);
+        let mut u = zero_terms::<N>();
         // Written out (see `accumulate`).
         macro_rules! load {
             ($($m:literal)*) => {$(
@@ -161,16 +189,16 @@ fn combine_body(s: &Lanes, units: &[f64]) -> [C64; UNIT_TERMS] {
             )*};
         }
         load!(0 1 2 3 4 5 6 7 8 9);
-        accumulate(&mut acc, s, c, &u);
-    }
+        accumulate(&mut acc[h], s, o, &u);
+    });
     reduce(&acc)
 }
 
 /// The far-field fourth derivatives f·n̂n̂n̂n̂ ([`crate::field::SYM4`] order) of terms `f`
 /// (already multiplied by k⁴) arriving along `nh`.
 #[inline(always)]
-fn far_fourth(f: Cx, nh: &[V8; 3]) -> [Cx; 15] {
-    let zero = V8::splat(0.0);
+fn far_fourth<const N: usize>(f: Cx<N>, nh: &[V<N>; 3]) -> [Cx<N>; 15] {
+    let zero = V::<N>::splat(0.0);
     let mut t4 = [(zero, zero); 15];
     macro_rules! fourth {
         ($($m:literal)*) => {$({
@@ -183,17 +211,17 @@ fn far_fourth(f: Cx, nh: &[V8; 3]) -> [Cx; 15] {
 }
 
 #[inline(always)]
-fn expansion_body(s: &Lanes, r: [f64; 3]) -> ExpansionTerms {
-    let mut acc = ZERO_TERMS;
-    let zero = (V8::splat(0.0), V8::splat(0.0));
-    let (mut t3, mut t4) = ([zero; 10], [zero; 15]);
-    for c in 0..s.px.len() / L {
-        let ch = Chunk::at(s, c, r);
+fn expansion_body<const N: usize, const G: usize>(s: &Lanes, r: [f64; 3]) -> ExpansionTerms {
+    let mut acc = [zero_terms::<N>(); G];
+    let zero = (V::<N>::splat(0.0), V::<N>::splat(0.0));
+    let (mut t3, mut t4) = ([[zero; 10]; G], [[zero; 15]; G]);
+    for_groups!(s, N, G, |o, h| {
+        let ch = Chunk::at(s, o, r);
         let u = chunk_terms(s, &ch);
-        accumulate(&mut acc, s, c, &u);
+        accumulate(&mut acc[h], s, o, &u);
         let (u3, u4) = chunk_higher(s, &ch);
-        let o = c * L;
-        let cf = (V8::load(&s.cr[o..o + L]), V8::load(&s.ci[o..o + L]));
+        let cf = (V::<N>::load(&s.cr[o..o + N]), V::<N>::load(&s.ci[o..o + N]));
+        let (t3, t4) = (&mut t3[h], &mut t4[h]);
         // Written out (see `accumulate`).
         macro_rules! acc3 {
             ($($m:literal)*) => {$( t3[$m] = add(t3[$m], mul(cf, u3[$m])); )*};
@@ -203,19 +231,32 @@ fn expansion_body(s: &Lanes, r: [f64; 3]) -> ExpansionTerms {
             ($($m:literal)*) => {$( t4[$m] = add(t4[$m], mul(cf, u4[$m])); )*};
         }
         acc4!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14);
-    }
-    let sum = |v: &Cx| C64::new(reduce_lanes(&v.0), reduce_lanes(&v.1));
-    (reduce(&acc), t3.map(|v| sum(&v)), t4.map(|v| sum(&v)))
+    });
+    (
+        reduce(&acc),
+        std::array::from_fn(|m| {
+            C64::new(
+                reduce_lanes::<N, G>(|h| t3[h][m].0),
+                reduce_lanes::<N, G>(|h| t3[h][m].1),
+            )
+        }),
+        std::array::from_fn(|m| {
+            C64::new(
+                reduce_lanes::<N, G>(|h| t4[h][m].0),
+                reduce_lanes::<N, G>(|h| t4[h][m].1),
+            )
+        }),
+    )
 }
 
-/// Unit-drive third derivatives of the 8 transducers of a chunk at a point, exact, and fourth in
+/// Unit-drive third derivatives of the N transducers of a vector at a point, exact, and fourth in
 /// the far field (k⁴ n̂n̂n̂n̂ f). With f = G(q)·E(d) as in [`chunk_terms`]:
 /// ∂ᵢⱼₗf = Gᵢⱼₗ E + Σ₃ Gᵢⱼ Eₗ + Σ₃ Gᵢ Eⱼₗ + G Eᵢⱼₗ (Σ₃ over the three placements of the odd index
 /// out), Gᵢⱼₗ = G‴ qᵢqⱼqₗ + G″ Σ₃ qᵢⱼqₗ + G′ qᵢⱼₗ, and radially
 /// Eᵢⱼₗ = (E‴ − 3E″/d + 3E′/d²) r̂ᵢr̂ⱼr̂ₗ + (E″/d − E′/d²) Σ₃ δᵢⱼ r̂ₗ. Every index is a literal
 /// of the macros below, so each term is straight-line vector code.
 #[inline(always)]
-fn chunk_higher(s: &Lanes, ch: &Chunk) -> ([Cx; 10], [Cx; 15]) {
+fn chunk_higher<const N: usize>(s: &Lanes, ch: &Chunk<N>) -> ([Cx<N>; 10], [Cx<N>; 15]) {
     let Chunk {
         n,
         rv,
@@ -235,13 +276,13 @@ fn chunk_higher(s: &Lanes, ch: &Chunk) -> ([Cx; 10], [Cx; 15]) {
         w,
         ww,
     } = *ch;
-    let (zero, two, ka2) = (V8::splat(0.0), V8::splat(2.0), V8::splat(s.ka2));
+    let (zero, two, ka2) = (V::<N>::splat(0.0), V::<N>::splat(2.0), V::<N>::splat(s.ka2));
     let g3 = q.map(directivity_series_g3);
     let inv_d4 = inv_d2 * inv_d2;
     let inv_d6 = inv_d4 * inv_d2;
     // E‴ = E·(w³ + 3w/d² − 2/d³)
     let www = mul(ww, w);
-    let three_inv_d2 = V8::splat(3.0) * inv_d2;
+    let three_inv_d2 = V::<N>::splat(3.0) * inv_d2;
     let e3 = mul(
         e,
         (
@@ -250,21 +291,21 @@ fn chunk_higher(s: &Lanes, ch: &Chunk) -> ([Cx; 10], [Cx; 15]) {
         ),
     );
     let c_rrr = add(
-        add(e3, scale(e2, V8::splat(-3.0) * inv_d)),
+        add(e3, scale(e2, V::<N>::splat(-3.0) * inv_d)),
         scale(e1, three_inv_d2),
     );
     let c_dr = add(scale(e2, inv_d), scale(e1, -inv_d2));
     let a_rad = add(e2, scale(e1, -inv_d));
     let b_rad = scale(e1, inv_d);
     // u = 1/d² and its derivatives; q = ka²(1 − z²u), z = n·(r − p); G's and E's derivatives.
-    let ui = [0, 1, 2].map(|i| V8::splat(-2.0) * rv[i] * inv_d4);
+    let ui = [0, 1, 2].map(|i| V::<N>::splat(-2.0) * rv[i] * inv_d4);
     let gi = [0, 1, 2].map(|i| g1 * qi[i]);
     let el = [0, 1, 2].map(|i| scale(e1, rh[i]));
     let (mut uij, mut qij, mut gij) = ([[zero; 3]; 3], [[zero; 3]; 3], [[zero; 3]; 3]);
     let mut ejl = [[(zero, zero); 3]; 3];
     macro_rules! pair {
         ($($i:literal $j:literal)*) => {$({
-            let mut u = V8::splat(8.0) * rv[$i] * rv[$j] * inv_d6;
+            let mut u = V::<N>::splat(8.0) * rv[$i] * rv[$j] * inv_d6;
             let mut ee = scale(a_rad, rh[$i] * rh[$j]);
             if $i == $j {
                 u = u - two * inv_d4;
@@ -294,8 +335,8 @@ fn chunk_higher(s: &Lanes, ch: &Chunk) -> ([Cx; 10], [Cx; 15]) {
                     drh = drh + rh[x];
                 }
             }
-            let uijl = V8::splat(8.0) * drv * inv_d6
-                - V8::splat(48.0) * rv[i] * rv[j] * rv[l] * inv_d6 * inv_d2;
+            let uijl = V::<N>::splat(8.0) * drv * inv_d6
+                - V::<N>::splat(48.0) * rv[i] * rv[j] * rv[l] * inv_d6 * inv_d2;
             let qijl = -(ka2
                 * (two * (n[i] * n[j] * ui[l] + n[l] * n[i] * ui[j] + n[l] * n[j] * ui[i])
                     + two * z * (n[i] * uij[j][l] + n[j] * uij[i][l] + n[l] * uij[i][j])
@@ -311,22 +352,26 @@ fn chunk_higher(s: &Lanes, ch: &Chunk) -> ([Cx; 10], [Cx; 15]) {
         })*};
     }
     third!(0 1 2 3 4 5 6 7 8 9);
-    (t3, far_fourth(scale(e, g * V8::splat(s.k.powi(4))), &rh))
+    (
+        t3,
+        far_fourth(scale(e, g * V::<N>::splat(s.k.powi(4))), &rh),
+    )
 }
 
-/// The lanes of one vector summed in the fixed tree of [`reduce`].
+/// The eight lanes of one sum (group h's vector from `part(h)`) added in the fixed tree of
+/// [`reduce`].
 #[inline(always)]
-fn reduce_lanes(v: &V8) -> f64 {
-    let v = &v.0;
+fn reduce_lanes<const N: usize, const G: usize>(part: impl Fn(usize) -> V<N>) -> f64 {
+    let groups: [V<N>; G] = std::array::from_fn(part);
+    let v: [f64; L] = std::array::from_fn(|l| groups[l / N].0[l % N]);
     let a: [f64; 4] = std::array::from_fn(|i| v[i] + v[i + 4]);
     (a[0] + a[2]) + (a[1] + a[3])
 }
 
 /// acc += coef · u, lane by lane (the one place the drive meets the terms).
 #[inline(always)]
-fn accumulate(acc: &mut Terms, s: &Lanes, c: usize, u: &Terms) {
-    let o = c * L;
-    let (cr, ci) = (V8::load(&s.cr[o..o + L]), V8::load(&s.ci[o..o + L]));
+fn accumulate<const N: usize>(acc: &mut Terms<N>, s: &Lanes, o: usize, u: &Terms<N>) {
+    let (cr, ci) = (V::<N>::load(&s.cr[o..o + N]), V::<N>::load(&s.ci[o..o + N]));
     // Written out term by term: as a loop over the terms the compiler vectorises across them
     // (10, masked) instead of across the lanes.
     macro_rules! term {
@@ -340,62 +385,66 @@ fn accumulate(acc: &mut Terms, s: &Lanes, c: usize, u: &Terms) {
 
 /// The lanes summed in a fixed tree: (l, l+4), then (l, l+2), then (0, 1).
 #[inline(always)]
-fn reduce(acc: &Terms) -> [C64; UNIT_TERMS] {
-    std::array::from_fn(|m| C64::new(reduce_lanes(&acc.0[m]), reduce_lanes(&acc.1[m])))
+fn reduce<const N: usize, const G: usize>(acc: &[Terms<N>; G]) -> [C64; UNIT_TERMS] {
+    std::array::from_fn(|m| {
+        C64::new(
+            reduce_lanes::<N, G>(|h| acc[h].0[m]),
+            reduce_lanes::<N, G>(|h| acc[h].1[m]),
+        )
+    })
 }
 
-/// What every term of the 8 transducers of one chunk at a point starts from: the geometry, the
+/// What every term of the N transducers of one vector at a point starts from: the geometry, the
 /// directivity G(q) with two derivatives and the propagator E(d) = exp(ikd)/d with two
 /// (silenced behind the face), and w = ik − 1/d (E′ = E·w).
 #[derive(Clone, Copy)]
-struct Chunk {
-    n: [V8; 3],
-    rv: [V8; 3],
-    rh: [V8; 3],
-    inv_d: V8,
-    inv_d2: V8,
-    z: V8,
-    z2: V8,
-    q: V8,
+struct Chunk<const N: usize> {
+    n: [V<N>; 3],
+    rv: [V<N>; 3],
+    rh: [V<N>; 3],
+    inv_d: V<N>,
+    inv_d2: V<N>,
+    z: V<N>,
+    z2: V<N>,
+    q: V<N>,
     /// ∇q.
-    gq: [V8; 3],
-    g: V8,
-    g1: V8,
-    g2: V8,
-    e: Cx,
-    e1: Cx,
-    e2: Cx,
-    w: Cx,
-    ww: Cx,
+    gq: [V<N>; 3],
+    g: V<N>,
+    g1: V<N>,
+    g2: V<N>,
+    e: Cx<N>,
+    e1: Cx<N>,
+    e2: Cx<N>,
+    w: Cx<N>,
+    ww: Cx<N>,
 }
 
-impl Chunk {
-    /// Chunk `c` of `s` seen from `r`.
+impl<const N: usize> Chunk<N> {
+    /// The N transducers of `s` from `o` on, seen from `r`.
     #[inline(always)]
-    fn at(s: &Lanes, c: usize, r: [f64; 3]) -> Chunk {
-        let o = c * L;
-        let at = |v: &Vec<f64>| V8::load(&v[o..o + L]);
+    fn at(s: &Lanes, o: usize, r: [f64; 3]) -> Chunk<N> {
+        let at = |v: &Vec<f64>| V::<N>::load(&v[o..o + N]);
         let p = [at(&s.px), at(&s.py), at(&s.pz)];
         let n = [at(&s.nx), at(&s.ny), at(&s.nz)];
-        let (k, ka2) = (V8::splat(s.k), V8::splat(s.ka2));
+        let (k, ka2) = (V::<N>::splat(s.k), V::<N>::splat(s.ka2));
         let rv = [
-            V8::splat(r[0]) - p[0],
-            V8::splat(r[1]) - p[1],
-            V8::splat(r[2]) - p[2],
+            V::<N>::splat(r[0]) - p[0],
+            V::<N>::splat(r[1]) - p[1],
+            V::<N>::splat(r[2]) - p[2],
         ];
-        let d2 = (rv[0] * rv[0] + rv[1] * rv[1] + rv[2] * rv[2]).max(V8::splat(s.min_d2));
-        let one = V8::splat(1.0);
+        let d2 = (rv[0] * rv[0] + rv[1] * rv[1] + rv[2] * rv[2]).max(V::<N>::splat(s.min_d2));
+        let one = V::<N>::splat(1.0);
         let inv_d2 = one / d2;
         let d = d2.sqrt();
         let inv_d = one / d;
         let z = n[0] * rv[0] + n[1] * rv[1] + n[2] * rv[2];
-        let front = V8::select_gt(z, V8::splat(0.0), one, V8::splat(0.0));
+        let front = V::<N>::select_gt(z, V::<N>::splat(0.0), one, V::<N>::splat(0.0));
         let z2 = z * z;
         let q = ka2 * (one - z2 * inv_d2);
         let (g, g1, g2) = q.map3(directivity_series);
         let inv_d4 = inv_d2 * inv_d2;
-        let a1 = V8::splat(2.0) * z * inv_d2;
-        let a2 = V8::splat(2.0) * z2 * inv_d4;
+        let a1 = V::<N>::splat(2.0) * z * inv_d2;
+        let a2 = V::<N>::splat(2.0) * z2 * inv_d4;
         let gq = [0, 1, 2].map(|i| -(ka2 * (a1 * n[i] - a2 * rv[i])));
         let (sn, cs) = (k * d).map2(sin_cos);
         // Behind the face the whole transducer is silenced through E.
@@ -427,11 +476,11 @@ impl Chunk {
     }
 }
 
-/// Unit-drive terms of the 8 transducers of a chunk at a point (see `ArrayField::unit_terms`
+/// Unit-drive terms of the N transducers of a vector at a point (see `ArrayField::unit_terms`
 /// for the formulas: f = G·E with E = exp(ikd)/d, G the piston directivity in q = (ka sinθ)²),
 /// written in whole-vector operations so that each is one vector instruction.
 #[inline(always)]
-fn chunk_terms(s: &Lanes, ch: &Chunk) -> Terms {
+fn chunk_terms<const N: usize>(s: &Lanes, ch: &Chunk<N>) -> Terms<N> {
     let Chunk {
         n,
         rv,
@@ -449,19 +498,19 @@ fn chunk_terms(s: &Lanes, ch: &Chunk) -> Terms {
         rh,
         ..
     } = *ch;
-    let ka2 = V8::splat(s.ka2);
+    let ka2 = V::<N>::splat(s.ka2);
     let inv_d4 = inv_d2 * inv_d2;
-    let c_nn = V8::splat(2.0) * inv_d2;
-    let c_nr = V8::splat(-4.0) * z * inv_d4;
-    let c_id = V8::splat(-2.0) * z2 * inv_d4;
-    let c_rr = V8::splat(8.0) * z2 * inv_d4 * inv_d2;
+    let c_nn = V::<N>::splat(2.0) * inv_d2;
+    let c_nr = V::<N>::splat(-4.0) * z * inv_d4;
+    let c_id = V::<N>::splat(-2.0) * z2 * inv_d4;
+    let c_rr = V::<N>::splat(8.0) * z2 * inv_d4 * inv_d2;
     let gg = [g1 * gq[0], g1 * gq[1], g1 * gq[2]];
     let e1_over_d = scale(e1, inv_d);
     let alpha = scale((e2.0 - e1_over_d.0, e2.1 - e1_over_d.1), g);
     let beta = scale(e1_over_d, g);
     let g1_ka2 = g1 * ka2;
-    let mut out = ZERO_TERMS;
-    let mut put = |m: usize, v: Cx| {
+    let mut out = zero_terms();
+    let mut put = |m: usize, v: Cx<N>| {
         out.0[m] = v.0;
         out.1[m] = v.1;
     };
@@ -495,54 +544,54 @@ fn chunk_terms(s: &Lanes, ch: &Chunk) -> Terms {
     out
 }
 
-/// Eight f64 lanes; every operation is a loop over the lanes the compiler turns into one vector
+/// N f64 lanes; every operation is a loop over the lanes the compiler turns into one vector
 /// instruction (or two, or eight scalar ones, as the instruction set allows).
 #[derive(Debug, Clone, Copy)]
-struct V8([f64; L]);
+struct V<const N: usize>([f64; N]);
 
-impl V8 {
+impl<const N: usize> V<N> {
     #[inline(always)]
-    fn splat(x: f64) -> V8 {
-        V8([x; L])
+    fn splat(x: f64) -> V<N> {
+        V([x; N])
     }
     #[inline(always)]
-    fn load(s: &[f64]) -> V8 {
-        let mut v = [0.0; L];
+    fn load(s: &[f64]) -> V<N> {
+        let mut v = [0.0; N];
         v.copy_from_slice(s);
-        V8(v)
+        V(v)
     }
     #[inline(always)]
-    fn map(self, f: impl Fn(f64) -> f64) -> V8 {
-        V8(std::array::from_fn(|l| f(self.0[l])))
+    fn map(self, f: impl Fn(f64) -> f64) -> V<N> {
+        V(std::array::from_fn(|l| f(self.0[l])))
     }
     #[inline(always)]
-    fn map2(self, f: impl Fn(f64) -> (f64, f64)) -> (V8, V8) {
-        let (mut a, mut b) = ([0.0; L], [0.0; L]);
-        for l in 0..L {
+    fn map2(self, f: impl Fn(f64) -> (f64, f64)) -> (V<N>, V<N>) {
+        let (mut a, mut b) = ([0.0; N], [0.0; N]);
+        for l in 0..N {
             (a[l], b[l]) = f(self.0[l]);
         }
-        (V8(a), V8(b))
+        (V(a), V(b))
     }
     #[inline(always)]
-    fn map3(self, f: impl Fn(f64) -> (f64, f64, f64)) -> (V8, V8, V8) {
-        let (mut a, mut b, mut c) = ([0.0; L], [0.0; L], [0.0; L]);
-        for l in 0..L {
+    fn map3(self, f: impl Fn(f64) -> (f64, f64, f64)) -> (V<N>, V<N>, V<N>) {
+        let (mut a, mut b, mut c) = ([0.0; N], [0.0; N], [0.0; N]);
+        for l in 0..N {
             (a[l], b[l], c[l]) = f(self.0[l]);
         }
-        (V8(a), V8(b), V8(c))
+        (V(a), V(b), V(c))
     }
     #[inline(always)]
-    fn sqrt(self) -> V8 {
+    fn sqrt(self) -> V<N> {
         self.map(f64::sqrt)
     }
     #[inline(always)]
-    fn max(self, o: V8) -> V8 {
-        V8(std::array::from_fn(|l| self.0[l].max(o.0[l])))
+    fn max(self, o: V<N>) -> V<N> {
+        V(std::array::from_fn(|l| self.0[l].max(o.0[l])))
     }
     /// a > b ? x : y, lane by lane.
     #[inline(always)]
-    fn select_gt(a: V8, b: V8, x: V8, y: V8) -> V8 {
-        V8(std::array::from_fn(|l| {
+    fn select_gt(a: V<N>, b: V<N>, x: V<N>, y: V<N>) -> V<N> {
+        V(std::array::from_fn(|l| {
             if a.0[l] > b.0[l] {
                 x.0[l]
             } else {
@@ -554,11 +603,11 @@ impl V8 {
 
 macro_rules! lanewise {
     ($tr:ident, $f:ident, $op:tt) => {
-        impl std::ops::$tr for V8 {
-            type Output = V8;
+        impl<const N: usize> std::ops::$tr for V<N> {
+            type Output = V<N>;
             #[inline(always)]
-            fn $f(self, o: V8) -> V8 {
-                V8(std::array::from_fn(|l| self.0[l] $op o.0[l]))
+            fn $f(self, o: V<N>) -> V<N> {
+                V(std::array::from_fn(|l| self.0[l] $op o.0[l]))
             }
         }
     };
@@ -568,29 +617,29 @@ lanewise!(Sub, sub, -);
 lanewise!(Mul, mul, *);
 lanewise!(Div, div, /);
 
-impl std::ops::Neg for V8 {
-    type Output = V8;
+impl<const N: usize> std::ops::Neg for V<N> {
+    type Output = V<N>;
     #[inline(always)]
-    fn neg(self) -> V8 {
+    fn neg(self) -> V<N> {
         self.map(|x| -x)
     }
 }
 
 /// Complex numbers as (re, im) vectors, multiplied as `num_complex` does.
-type Cx = (V8, V8);
+type Cx<const N: usize> = (V<N>, V<N>);
 
 #[inline(always)]
-fn mul(a: Cx, b: Cx) -> Cx {
+fn mul<const N: usize>(a: Cx<N>, b: Cx<N>) -> Cx<N> {
     (a.0 * b.0 - a.1 * b.1, a.0 * b.1 + a.1 * b.0)
 }
 
 #[inline(always)]
-fn scale(a: Cx, x: V8) -> Cx {
+fn scale<const N: usize>(a: Cx<N>, x: V<N>) -> Cx<N> {
     (a.0 * x, a.1 * x)
 }
 
 #[inline(always)]
-fn add(a: Cx, b: Cx) -> Cx {
+fn add<const N: usize>(a: Cx<N>, b: Cx<N>) -> Cx<N> {
     (a.0 + b.0, a.1 + b.1)
 }
 
@@ -673,6 +722,45 @@ mod tests {
             assert_eq!(store.0, store.1);
             assert_eq!(fast.combine(&store.0), plain.combine(&store.0));
             assert_eq!(fast.expansion_terms(r), plain.expansion_terms(r));
+        }
+    }
+
+    /// Every vector width a variant may take (a chunk at once, in halves, in quarters) adds the
+    /// same transducers in the same order: the same bits, whichever instruction set this CPU has.
+    #[test]
+    fn every_vector_width_gives_the_same_bits() {
+        let b = crate::Board::openmpd_16x16();
+        let acts: Vec<crate::Activation> = (0..b.len())
+            .map(|t| crate::Activation {
+                amplitude: 0.2 + 0.8 * ((t * 53 % 97) as f64 / 97.0),
+                phase: t as f64 * 1.3,
+            })
+            .collect();
+        let f = crate::ArrayField::new(&b, &crate::Acoustic::default(), &acts).unwrap();
+        let s = f.lanes.clone().expect("within the series");
+        let n = s.store_len();
+        let (mut s8, mut s4, mut s2) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        for k in 0..40 {
+            let r = [
+                0.07 - 0.0035 * k as f64,
+                0.0021 * k as f64 - 0.04,
+                0.005 + 0.006 * k as f64,
+            ];
+            let d = derivs_body::<8, 1>(&s, r);
+            assert_eq!(d, derivs_body::<4, 2>(&s, r), "at {r:?}");
+            assert_eq!(d, derivs_body::<2, 4>(&s, r), "at {r:?}");
+            let e = expansion_body::<8, 1>(&s, r);
+            assert_eq!(e, expansion_body::<4, 2>(&s, r), "at {r:?}");
+            assert_eq!(e, expansion_body::<2, 4>(&s, r), "at {r:?}");
+            assert_eq!(e.0, d, "the expansion's first terms are the field's");
+            let u = unit_terms_body::<8, 1>(&s, r, &mut s8);
+            assert_eq!(u, unit_terms_body::<4, 2>(&s, r, &mut s4));
+            assert_eq!(u, unit_terms_body::<2, 4>(&s, r, &mut s2));
+            assert_eq!((&s8, &s8), (&s4, &s2), "stores in one layout");
+            let c = combine_body::<8, 1>(&s, &s8);
+            assert_eq!(c, d, "recombined terms are the field's");
+            assert_eq!(c, combine_body::<4, 2>(&s, &s8));
+            assert_eq!(c, combine_body::<2, 4>(&s, &s8));
         }
     }
 
