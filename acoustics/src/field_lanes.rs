@@ -13,7 +13,7 @@ use crate::directivity::{directivity_series, directivity_series_g3};
 use crate::field::{C64, SYM, UNIT_TERMS};
 use crate::isa::Isa;
 
-/// Transducers per vector.
+/// Transducers per chunk: the layout of the stores and of the sums' lanes.
 pub(crate) const L: usize = 8;
 
 /// Re and im of the ten unit terms (f, ∇f, Hessian in [`SYM`] order), lane by lane.
@@ -29,10 +29,10 @@ fn zero_terms<const N: usize>() -> Terms<N> {
 // Group h of a chunk is lanes h·N… of the 8-lane layout and is summed into accumulator h, so
 // every lane adds the same transducers in the same order whatever the width: the same bits.
 // AVX-512 and AVX2 take a chunk in halves of 4 lanes, the baseline (SSE2) in quarters of 2. A
-// whole chunk at once spilled AVX2's 16 registers (the expansion ran 3.5× slower than in
-// halves, acoustics' bench `field_expansion_share_64`), and built beside the halves the
-// compiler left much of AVX-512's copy unvectorised; in halves both are vector code throughout
-// (the halves' sums go to 512-bit registers where they can).
+// whole chunk at once spilled AVX2's 16 registers (in halves the ten-robot fleet, mostly
+// neighbours' expansions, runs 1.8× faster: docs/benchmarks.md), and built beside the halves
+// the compiler left much of AVX-512's copy unvectorised; in halves both are vector code
+// throughout.
 crate::isa::variants!(derivs_in(s: &Lanes, r: [f64; 3]) -> [C64; UNIT_TERMS] => derivs_body::<4, 2>, derivs_body::<2, 4>);
 crate::isa::variants!(unit_terms_in(s: &Lanes, r: [f64; 3], out: &mut [f64]) -> [C64; UNIT_TERMS] => unit_terms_body::<4, 2>, unit_terms_body::<2, 4>);
 crate::isa::variants!(combine_in(s: &Lanes, units: &[f64]) -> [C64; UNIT_TERMS] => combine_body::<4, 2>, combine_body::<2, 4>);
@@ -690,8 +690,8 @@ pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
 mod tests {
     use super::*;
 
-    #[test]
-    fn every_instruction_set_gives_the_same_bits() {
+    /// The 16×16 board's lanes under a drive of scattered amplitudes and phases.
+    fn scattered_drive() -> Lanes {
         let b = crate::Board::openmpd_16x16();
         let acts: Vec<crate::Activation> = (0..b.len())
             .map(|t| crate::Activation {
@@ -700,10 +700,12 @@ mod tests {
             })
             .collect();
         let f = crate::ArrayField::new(&b, &crate::Acoustic::default(), &acts).unwrap();
-        let fast = f
-            .lanes
-            .clone()
-            .expect("the shipped piston is within the series");
+        f.lanes.expect("the shipped piston is within the series")
+    }
+
+    #[test]
+    fn every_instruction_set_gives_the_same_bits() {
+        let fast = scattered_drive();
         let mut plain = fast.clone();
         plain.isa = Some(Isa::portable());
         assert_eq!(fast.isa(), Isa::current());
@@ -725,19 +727,11 @@ mod tests {
         }
     }
 
-    /// Every vector width a variant may take (a chunk at once, in halves, in quarters) adds the
-    /// same transducers in the same order: the same bits, whichever instruction set this CPU has.
+    /// Every vector width (a chunk at once, in halves, in quarters) adds the same transducers in
+    /// the same order: the same bits, whichever width an instruction set is given.
     #[test]
     fn every_vector_width_gives_the_same_bits() {
-        let b = crate::Board::openmpd_16x16();
-        let acts: Vec<crate::Activation> = (0..b.len())
-            .map(|t| crate::Activation {
-                amplitude: 0.2 + 0.8 * ((t * 53 % 97) as f64 / 97.0),
-                phase: t as f64 * 1.3,
-            })
-            .collect();
-        let f = crate::ArrayField::new(&b, &crate::Acoustic::default(), &acts).unwrap();
-        let s = f.lanes.clone().expect("within the series");
+        let s = scattered_drive();
         let n = s.store_len();
         let (mut s8, mut s4, mut s2) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
         for k in 0..40 {
