@@ -188,8 +188,8 @@ pub struct ArrayField {
     given_normal: Vec<[f64; 3]>,
     drive: Vec<Activation>,
     min_d2: f64,
-    /// The same transducers eight to a vector, when the directivity is within its series (then
-    /// `derivs`, `unit_terms_into` and `combine` run there).
+    /// The same transducers in lanes (chunks of eight), when the directivity is within its
+    /// series (then `derivs`, `unit_terms_into` and `combine` run there).
     pub(crate) lanes: Option<crate::field_lanes::Lanes>,
 }
 
@@ -540,7 +540,7 @@ impl ArrayField {
     }
 
     /// [`ArrayField::derivs`] one transducer at a time with libm's sin/cos: the reference the
-    /// eight-lane path is tested and benchmarked against (and the path for pistons too wide for
+    /// lane path is tested and benchmarked against (and the path for pistons too wide for
     /// the directivity's series).
     pub fn derivs_reference(&self, r: [f64; 3]) -> FieldDerivs {
         self.sum_terms(r, (0..self.pos.len()).map(|t| (t, self.coef[t])))
@@ -557,7 +557,7 @@ impl ArrayField {
     }
 
     /// How many f64 `unit_terms_into` fills: 20 per transducer (re and im of f, ∇f and the
-    /// Hessian), padded to whole vectors on the eight-lane path.
+    /// Hessian), padded to whole chunks of eight on the lane path.
     pub fn unit_terms_len(&self) -> usize {
         self.lanes
             .as_ref()
@@ -613,7 +613,7 @@ impl ArrayField {
     /// What a local Taylor expansion of this field about `r` needs: p, ∇p and the Hessian (as
     /// [`ArrayField::derivs`] gives them, to the bit), the third derivatives ([`SYM3`] order)
     /// and the far-field fourth ([`ArrayField::far_field_fourth`], [`SYM4`] order). The third
-    /// derivatives are analytic, in the same pass, where the eight-lane path runs; for pistons
+    /// derivatives are analytic, in the same pass, where the lane path runs; for pistons
     /// too wide for it, central differences of exact Hessians (step 10 µm, O((k h)²) ≈ 1e-5).
     pub fn expansion_terms(&self, r: [f64; 3]) -> (FieldDerivs, [C64; 10], [C64; 15]) {
         if let Some(l) = &self.lanes {
@@ -646,7 +646,7 @@ impl ArrayField {
     /// each transducer, ∂⁴f_t ≈ k⁴ n̂n̂n̂n̂ f_t (n̂ the unit vector from the source to `r`), summed
     /// with the drive, in [`SYM4`] order, one transducer at a time. The relative error is
     /// O(1/(k d)) plus the directivity's angular variation: meant for the highest-order terms of
-    /// a local Taylor expansion about `r` of a field from distant sources (the eight-lane
+    /// a local Taylor expansion about `r` of a field from distant sources (the lane
     /// [`ArrayField::expansion_terms`] computes the same terms in its own pass).
     pub fn far_field_fourth(&self, r: [f64; 3]) -> [C64; 15] {
         let k4 = self.k.powi(4);
