@@ -232,21 +232,18 @@ fn expansion_body<const N: usize, const G: usize>(s: &Lanes, r: [f64; 3]) -> Exp
         }
         acc4!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14);
     });
-    (
-        reduce(&acc),
-        std::array::from_fn(|m| {
-            C64::new(
-                reduce_lanes::<N, G>(|h| t3[h][m].0),
-                reduce_lanes::<N, G>(|h| t3[h][m].1),
-            )
-        }),
-        std::array::from_fn(|m| {
-            C64::new(
-                reduce_lanes::<N, G>(|h| t4[h][m].0),
-                reduce_lanes::<N, G>(|h| t4[h][m].1),
-            )
-        }),
-    )
+    (reduce(&acc), reduce_cx(&t3), reduce_cx(&t4))
+}
+
+/// Complex sums kept by group, `[h][m]`, each added in the fixed tree of [`reduce`].
+#[inline(always)]
+fn reduce_cx<const N: usize, const G: usize, const M: usize>(t: &[[Cx<N>; M]; G]) -> [C64; M] {
+    std::array::from_fn(|m| {
+        C64::new(
+            reduce_lanes::<N, G>(|h| t[h][m].0),
+            reduce_lanes::<N, G>(|h| t[h][m].1),
+        )
+    })
 }
 
 /// Unit-drive third derivatives of the N transducers of a vector at a point, exact, and fourth in
@@ -545,7 +542,7 @@ fn chunk_terms<const N: usize>(s: &Lanes, ch: &Chunk<N>) -> Terms<N> {
 }
 
 /// N f64 lanes; every operation is a loop over the lanes the compiler turns into one vector
-/// instruction (or two, or eight scalar ones, as the instruction set allows).
+/// instruction (or two, or N scalar ones, as the instruction set allows).
 #[derive(Debug, Clone, Copy)]
 struct V<const N: usize>([f64; N]);
 
