@@ -23,6 +23,7 @@
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 use crate::board::Board;
 use crate::error::{positive, AcousticsError, Result};
@@ -77,11 +78,12 @@ impl Default for ControllerConfig {
 pub struct PhaseUpdate {
     pub t: f64,
     pub focus: [f64; 3],
-    /// What the board emits (quantised, calibration included).
-    pub activations: Vec<Activation>,
-    pub quantised: Quantised,
+    /// What the board emits (quantised, calibration included). Shared with the controller's
+    /// last solution: a focus that did not move hands out the same drive without copying it.
+    pub activations: Arc<[Activation]>,
+    pub quantised: Arc<Quantised>,
     /// Wire frame, when the board has a format.
-    pub frame: Option<Vec<u8>>,
+    pub frame: Option<Arc<[u8]>>,
     /// The measured height used for this update, if any.
     pub measured_height: Option<f64>,
 }
@@ -130,7 +132,7 @@ fn interpolate(t: &[(f64, f64)], x: f64) -> f64 {
 }
 
 /// A solved focus height and what it emits: activations, quantised bytes, wire frame.
-type Solved = (f64, Vec<Activation>, Quantised, Option<Vec<u8>>);
+type Solved = (f64, Arc<[Activation]>, Arc<Quantised>, Option<Arc<[u8]>>);
 
 /// Focus moves below this (m) reuse the last solution: one phase level (2π/128) is a path
 /// difference of λ/128 ≈ 67 µm, so a 20 µm move shifts no channel's phase by more than
@@ -418,7 +420,11 @@ impl AcousticController {
                 let quantised = quantise(&self.planner.board, &emitted_ideal, q_opts)?;
                 let activations =
                     crate::frame::dequantise(&self.planner.board, &quantised, q_opts)?;
-                let frame = wire_frame(&self.planner.board, &quantised).ok();
+                let frame: Option<Arc<[u8]>> = wire_frame(&self.planner.board, &quantised)
+                    .ok()
+                    .map(Into::into);
+                let (activations, quantised): (Arc<[Activation]>, _) =
+                    (activations.into(), Arc::new(quantised));
                 self.last = Some((
                     self.focus_z,
                     activations.clone(),

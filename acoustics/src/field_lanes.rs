@@ -63,17 +63,18 @@ pub(crate) struct Lanes {
 impl Lanes {
     pub fn set_geometry(&mut self, pos: &[[f64; 3]], normal: &[[f64; 3]]) {
         let mp = pos.len().div_ceil(L) * L;
-        let fill = |v: &mut Vec<f64>, it: &mut dyn Iterator<Item = f64>, pad: f64| {
+        // Generic, not `dyn Iterator`: a moving neighbour's board is set again every refresh.
+        fn fill(v: &mut Vec<f64>, from: &[[f64; 3]], axis: usize, pad: f64, len: usize) {
             v.clear();
-            v.extend(it);
-            v.resize(mp, pad);
-        };
-        fill(&mut self.px, &mut pos.iter().map(|p| p[0]), 0.0);
-        fill(&mut self.py, &mut pos.iter().map(|p| p[1]), 0.0);
-        fill(&mut self.pz, &mut pos.iter().map(|p| p[2]), -1.0);
-        fill(&mut self.nx, &mut normal.iter().map(|n| n[0]), 0.0);
-        fill(&mut self.ny, &mut normal.iter().map(|n| n[1]), 0.0);
-        fill(&mut self.nz, &mut normal.iter().map(|n| n[2]), 1.0);
+            v.extend(from.iter().map(|p| p[axis]));
+            v.resize(len, pad);
+        }
+        fill(&mut self.px, pos, 0, 0.0, mp);
+        fill(&mut self.py, pos, 1, 0.0, mp);
+        fill(&mut self.pz, pos, 2, -1.0, mp);
+        fill(&mut self.nx, normal, 0, 0.0, mp);
+        fill(&mut self.ny, normal, 1, 0.0, mp);
+        fill(&mut self.nz, normal, 2, 1.0, mp);
         self.isa.get_or_insert_with(Isa::current);
     }
 
@@ -238,12 +239,15 @@ fn expansion_body<const N: usize, const G: usize>(s: &Lanes, r: [f64; 3]) -> Exp
 /// Complex sums kept by group, `[h][m]`, each added in the fixed tree of [`reduce`].
 #[inline(always)]
 fn reduce_cx<const N: usize, const G: usize, const M: usize>(t: &[[Cx<N>; M]; G]) -> [C64; M] {
-    std::array::from_fn(|m| {
-        C64::new(
+    // A loop, not `from_fn`, which was left out of line (a call per pass).
+    let mut out = [C64::new(0.0, 0.0); M];
+    for (m, o) in out.iter_mut().enumerate() {
+        *o = C64::new(
             reduce_lanes::<N, G>(|h| t[h][m].0),
             reduce_lanes::<N, G>(|h| t[h][m].1),
-        )
-    })
+        );
+    }
+    out
 }
 
 /// Unit-drive third derivatives of the N transducers of a vector at a point, exact, and fourth in
@@ -295,9 +299,9 @@ fn chunk_higher<const N: usize>(s: &Lanes, ch: &Chunk<N>) -> ([Cx<N>; 10], [Cx<N
     let a_rad = add(e2, scale(e1, -inv_d));
     let b_rad = scale(e1, inv_d);
     // u = 1/d² and its derivatives; q = ka²(1 − z²u), z = n·(r − p); G's and E's derivatives.
-    let ui = [0, 1, 2].map(|i| V::<N>::splat(-2.0) * rv[i] * inv_d4);
-    let gi = [0, 1, 2].map(|i| g1 * qi[i]);
-    let el = [0, 1, 2].map(|i| scale(e1, rh[i]));
+    let ui = xyz(|i| V::<N>::splat(-2.0) * rv[i] * inv_d4);
+    let gi = xyz(|i| g1 * qi[i]);
+    let el = xyz(|i| scale(e1, rh[i]));
     let (mut uij, mut qij, mut gij) = ([[zero; 3]; 3], [[zero; 3]; 3], [[zero; 3]; 3]);
     let mut ejl = [[(zero, zero); 3]; 3];
     macro_rules! pair {
@@ -383,12 +387,14 @@ fn accumulate<const N: usize>(acc: &mut Terms<N>, s: &Lanes, o: usize, u: &Terms
 /// The lanes summed in a fixed tree: (l, l+4), then (l, l+2), then (0, 1).
 #[inline(always)]
 fn reduce<const N: usize, const G: usize>(acc: &[Terms<N>; G]) -> [C64; UNIT_TERMS] {
-    std::array::from_fn(|m| {
-        C64::new(
+    let mut out = [C64::new(0.0, 0.0); UNIT_TERMS];
+    for (m, o) in out.iter_mut().enumerate() {
+        *o = C64::new(
             reduce_lanes::<N, G>(|h| acc[h].0[m]),
             reduce_lanes::<N, G>(|h| acc[h].1[m]),
-        )
-    })
+        );
+    }
+    out
 }
 
 /// What every term of the N transducers of one vector at a point starts from: the geometry, the
@@ -442,7 +448,7 @@ impl<const N: usize> Chunk<N> {
         let inv_d4 = inv_d2 * inv_d2;
         let a1 = V::<N>::splat(2.0) * z * inv_d2;
         let a2 = V::<N>::splat(2.0) * z2 * inv_d4;
-        let gq = [0, 1, 2].map(|i| -(ka2 * (a1 * n[i] - a2 * rv[i])));
+        let gq = xyz(|i| -(ka2 * (a1 * n[i] - a2 * rv[i])));
         let (sn, cs) = (k * d).map2(sin_cos);
         // Behind the face the whole transducer is silenced through E.
         let e = (cs * inv_d * front, sn * inv_d * front);
@@ -620,6 +626,13 @@ impl<const N: usize> std::ops::Neg for V<N> {
     fn neg(self) -> V<N> {
         self.map(|x| -x)
     }
+}
+
+/// `[f(0), f(1), f(2)]`, written out: `[0, 1, 2].map(f)` left its closure out of line (48
+/// calls a field evaluation, 3 % of the main job's instructions).
+#[inline(always)]
+fn xyz<T>(f: impl Fn(usize) -> T) -> [T; 3] {
+    [f(0), f(1), f(2)]
 }
 
 /// Complex numbers as (re, im) vectors, multiplied as `num_complex` does.

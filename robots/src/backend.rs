@@ -46,6 +46,10 @@ impl Pose2 {
     }
     /// The pose after driving at constant (v, w) for `dt` seconds: the exact arc of a unicycle.
     pub fn advanced(&self, t: Twist, dt: f64) -> Pose2 {
+        self.advanced_from(self.theta.sin_cos(), t, dt)
+    }
+    /// [`Pose2::advanced`] given the sin and cos of this pose's heading.
+    pub(crate) fn advanced_from(&self, (sin, cos): (f64, f64), t: Twist, dt: f64) -> Pose2 {
         let dth = t.w * dt;
         // sin(x)/x and (1-cos x)/x, with their series near 0 so straight lines stay exact.
         let (s, c) = if dth.abs() < 1e-6 {
@@ -54,7 +58,6 @@ impl Pose2 {
             (dth.sin() / dth, (1.0 - dth.cos()) / dth)
         };
         let d = t.v * dt;
-        let (sin, cos) = self.theta.sin_cos();
         Pose2 {
             x: self.x + d * (cos * s - sin * c),
             y: self.y + d * (sin * s + cos * c),
@@ -65,6 +68,10 @@ impl Pose2 {
 
 /// Wraps an angle to (−π, π].
 pub fn wrap_angle(a: f64) -> f64 {
+    if a > -std::f64::consts::PI && a <= std::f64::consts::PI {
+        // Already wrapped (the usual case): skip the remainder, a library call.
+        return a;
+    }
     let mut a = a % std::f64::consts::TAU;
     if a > std::f64::consts::PI {
         a -= std::f64::consts::TAU;

@@ -108,17 +108,25 @@ pub struct StepMotion {
     pub start: Pose2,
     pub v0: Twist,
     pub v1: Twist,
+    /// sin and cos of the start's heading: every pose within the step starts from them (the bead
+    /// asks for some fifty a step).
+    start_sin_cos: (f64, f64),
 }
 
 impl StepMotion {
-    fn at_rest(t0: f64, dt: f64, start: Pose2) -> Self {
+    /// The step from `start` at `t0`, its twist going linearly from `v0` to `v1` over `dt`.
+    pub fn new(t0: f64, dt: f64, start: Pose2, v0: Twist, v1: Twist) -> Self {
         Self {
             t0,
             dt,
             start,
-            v0: Twist::default(),
-            v1: Twist::default(),
+            v0,
+            v1,
+            start_sin_cos: start.theta.sin_cos(),
         }
+    }
+    fn at_rest(t0: f64, dt: f64, start: Pose2) -> Self {
+        Self::new(t0, dt, start, Twist::default(), Twist::default())
     }
     fn fraction(&self, t: f64) -> f64 {
         if self.dt > 0.0 {
@@ -135,7 +143,8 @@ impl StepMotion {
             v: self.v0.v + 0.5 * u * (self.v1.v - self.v0.v),
             w: self.v0.w + 0.5 * u * (self.v1.w - self.v0.w),
         };
-        self.start.advanced(mean, u * self.dt)
+        self.start
+            .advanced_from(self.start_sin_cos, mean, u * self.dt)
     }
     /// Body velocity at time `t` within the step.
     pub fn velocity_at(&self, t: f64) -> Twist {
@@ -445,13 +454,7 @@ impl SimWorld {
         for r in &mut self.robots {
             let v0 = r.vel;
             r.vel = r.base.update(dt);
-            r.motion = StepMotion {
-                t0,
-                dt,
-                start: r.pose,
-                v0,
-                v1: r.vel,
-            };
+            r.motion = StepMotion::new(t0, dt, r.pose, v0, r.vel);
             let next = r.motion.end();
             if let Some(b) = self.physics.bodies.get_mut(r.body) {
                 b.set_position(rapier_pose(next), true);

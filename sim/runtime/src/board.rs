@@ -11,6 +11,7 @@ use crate::safety_supervisor::{Capped, PressureCap};
 use acoustics::bead::PoseState;
 use acoustics::{AcousticController, Activation, BoardLink, PhaseUpdate};
 use robots::StepMotion;
+use std::sync::Arc;
 
 /// One base step as a board sees it.
 #[derive(Debug, Clone, Copy)]
@@ -78,7 +79,7 @@ pub struct BoardNode {
     pub link: Box<dyn BoardLink>,
     pub level: usize,
     /// Latest emitted activations (after the pressure cap).
-    pub activations: Vec<Activation>,
+    pub activations: Arc<[Activation]>,
     /// The safety supervisor's pressure cap, applied to every frame before it is sent.
     pub cap: Option<PressureCap>,
     /// Probe pressure of the last frame and the peak over every frame sent (Pa).
@@ -89,7 +90,7 @@ pub struct BoardNode {
     capping: bool,
     /// The controller's last frame and what the cap made of it (the controller reuses a
     /// solution while its focus moves less than 20 µm: no need to check it again).
-    last: Option<(Vec<Activation>, Capped)>,
+    last: Option<(Arc<[Activation]>, Capped)>,
     /// Frames sent, and the first link error (reported once, as a link-down event).
     pub frames_sent: u64,
     pub link_error: Option<String>,
@@ -107,7 +108,7 @@ impl BoardNode {
             controller,
             link,
             level,
-            activations: Vec::new(),
+            activations: Arc::from([]),
             cap,
             last_pressure: 0.0,
             peak_pressure: 0.0,
@@ -131,7 +132,10 @@ impl BoardNode {
     /// its activations are what the board emits.
     pub fn apply(&mut self, u: PhaseUpdate) {
         let capped = match (&self.cap, &self.last) {
-            (_, Some((raw, c))) if *raw == u.activations => c.clone(),
+            // The same drive again (shared with the controller's last solution, or equal).
+            (_, Some((raw, c))) if Arc::ptr_eq(raw, &u.activations) || *raw == u.activations => {
+                c.clone()
+            }
             (Some(cap), _) => {
                 let board = &self.controller.planner().board;
                 cap.apply(board, u.activations.clone(), u.frame)
@@ -168,7 +172,7 @@ impl BoardNode {
                 }
             }
         }
-        self.activations.clone_from(&capped.activations);
+        self.activations = capped.activations.clone();
         self.last = Some((u.activations, capped));
     }
 

@@ -15,6 +15,7 @@ use acoustics::{
 use robots::{Pose2, Twist};
 use scenario::floor::{Floor, Vibration};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 pub use scenario::supervisor::SupervisorConfig;
 
@@ -243,8 +244,8 @@ pub struct PressureCap {
 /// scale of the frame as the controller made it when the cap changed it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Capped {
-    pub activations: Vec<Activation>,
-    pub frame: Option<Vec<u8>>,
+    pub activations: Arc<[Activation]>,
+    pub frame: Option<Arc<[u8]>>,
     pub pressure: f64,
     pub scaled: Option<(f64, f64)>,
 }
@@ -292,8 +293,8 @@ impl PressureCap {
     pub fn apply(
         &self,
         board: &Board,
-        activations: Vec<Activation>,
-        frame: Option<Vec<u8>>,
+        activations: Arc<[Activation]>,
+        frame: Option<Arc<[u8]>>,
     ) -> Capped {
         let p = self.pressure(&activations);
         if p <= self.limit {
@@ -322,8 +323,8 @@ impl PressureCap {
                 let pq = self.pressure(&acts);
                 if pq <= self.limit {
                     return Capped {
-                        activations: acts,
-                        frame,
+                        activations: acts.into(),
+                        frame: frame.map(Into::into),
                         pressure: pq,
                         scaled: Some((p, scale)),
                     };
@@ -343,8 +344,8 @@ impl PressureCap {
             .ok()
             .and_then(|q| wire_frame(board, &q).ok());
         Capped {
-            activations: off,
-            frame,
+            activations: off.into(),
+            frame: frame.map(Into::into),
             pressure: 0.0,
             scaled: Some((p, 0.0)),
         }

@@ -50,7 +50,7 @@ fn emitted_equilibrium(node: &BoardNode, c: [f64; 3]) -> Option<f64> {
         acoustics::ArrayField::new(&planner.board, &planner.model, &node.activations).ok()?;
     let trap = acoustics::Trap {
         focus: [c[0], c[1], node.controller.focus_z()],
-        activations: node.activations.clone(),
+        activations: node.activations.to_vec(),
         field,
     };
     planner.equilibrium(&trap, [c[0], c[1]]).ok().flatten()
@@ -191,10 +191,14 @@ impl SimBoard {
             // is now, not of the level it is heading for.
             let c = &self.node.controller;
             self.bead.capture_centre[2] = c.equilibrium_for_focus(c.focus_z());
+            let before = self.node.activations.clone();
             self.node.apply(u);
-            self.bead
-                .set_activations(&self.node.activations)
-                .map_err(|e| e.to_string())?;
+            // Most updates hand on the same shared drive: nothing to compare or set.
+            if !std::sync::Arc::ptr_eq(&before, &self.node.activations) {
+                self.bead
+                    .set_activations(&self.node.activations)
+                    .map_err(|e| e.to_string())?;
+            }
         }
         let dropped = self.bead.step(m).map_err(|e| e.to_string())?;
         Ok(dropped.map(|d| DropRecord {
