@@ -193,6 +193,26 @@ pub struct ArrayField {
     pub(crate) lanes: Option<crate::field_lanes::Lanes>,
 }
 
+/// Whether two slices hold the same bits. No early exit, so the loop vectorises: a neighbour's
+/// board is compared with what it was every refresh, and most of the time it is the same.
+fn same_bits(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len()
+        && a.iter()
+            .zip(b)
+            .fold(0, |d, (x, y)| d | (x.to_bits() ^ y.to_bits()))
+            == 0
+}
+
+/// [`same_bits`] for drives.
+fn same_drive_bits(a: &[Activation], b: &[Activation]) -> bool {
+    let bits = |x: &Activation| (x.amplitude.to_bits(), x.phase.to_bits());
+    a.len() == b.len()
+        && a.iter().zip(b).fold(0, |d, (x, y)| {
+            let ((xa, xp), (ya, yp)) = (bits(x), bits(y));
+            d | (xa ^ ya) | (xp ^ yp)
+        }) == 0
+}
+
 impl ArrayField {
     /// Builds the field of `board` under `model` for `activations` (one per transducer).
     pub fn new(board: &Board, model: &Acoustic, activations: &[Activation]) -> Result<Self> {
@@ -271,8 +291,10 @@ impl ArrayField {
                 });
             }
         }
+        let all_finite = |v: &[f64]| v.iter().fold(true, |ok, x| ok & x.is_finite());
+        let finite = all_finite(positions.as_flattened()) && all_finite(normals.as_flattened());
         for (i, (p, nv)) in positions.iter().zip(normals).enumerate() {
-            if !p.iter().chain(nv.iter()).all(|v| v.is_finite()) {
+            if !finite && !p.iter().chain(nv.iter()).all(|v| v.is_finite()) {
                 return Err(AcousticsError::NonFinite {
                     context: format!("source {i} position/normal"),
                 });
@@ -296,10 +318,12 @@ impl ArrayField {
             }
         }
         // A board that only moved keeps its coefficients (no sin/cos per transducer).
-        let same_drive = self.coef.len() == n && self.gains_are(gains) && activations == self.drive;
+        let same_drive = self.coef.len() == n
+            && self.gains_are(gains)
+            && same_drive_bits(activations, &self.drive);
         self.pos.clear();
         self.pos.extend_from_slice(positions);
-        if normals != self.given_normal.as_slice() {
+        if !same_bits(normals.as_flattened(), self.given_normal.as_flattened()) {
             self.given_normal.clear();
             self.given_normal.extend_from_slice(normals);
             self.normal.clear();
@@ -356,9 +380,9 @@ impl ArrayField {
         if positions.len() != n || normals.len() != n || activations.len() != n {
             return false;
         }
-        positions == self.pos.as_slice()
-            && activations == self.drive.as_slice()
-            && normals == self.given_normal.as_slice()
+        same_bits(positions.as_flattened(), self.pos.as_flattened())
+            && same_drive_bits(activations, &self.drive)
+            && same_bits(normals.as_flattened(), self.given_normal.as_flattened())
             && self.gains_are(gains)
     }
 
