@@ -44,6 +44,37 @@ fn rate_is_capped_by_the_board_link_and_steps_are_rate_limited() {
     assert!(c.command_height(f64::NAN).is_err());
 }
 
+/// Once the focus has arrived, every update hands on the drive it last solved, shared rather than
+/// copied (1300 updates a second, most of them with the focus still); a move solves anew.
+#[test]
+fn a_still_focus_hands_on_its_drive_shared_and_a_move_solves_anew() {
+    use std::sync::Arc;
+    let mut c = controller(ControllerConfig::default());
+    c.command_height(0.015).unwrap();
+    let mut t = 0.0;
+    let mut last: Option<PhaseUpdate> = None;
+    while t < 0.2 {
+        if let Some(u) = c.update(t, None).unwrap() {
+            last = Some(u);
+        }
+        t += 1e-4;
+    }
+    let a = last.unwrap();
+    let b = c.update(t + 0.01, None).unwrap().unwrap();
+    assert_eq!(a.focus, b.focus);
+    assert!(Arc::ptr_eq(&a.activations, &b.activations));
+    assert!(Arc::ptr_eq(&a.quantised, &b.quantised));
+    assert!(Arc::ptr_eq(
+        a.frame.as_ref().unwrap(),
+        b.frame.as_ref().unwrap()
+    ));
+    c.command_height(0.02).unwrap();
+    let moved = c.update(t + 0.02, None).unwrap().unwrap();
+    assert!(moved.focus[2] > b.focus[2]);
+    assert!(!Arc::ptr_eq(&b.activations, &moved.activations));
+    assert_ne!(*b.activations, *moved.activations);
+}
+
 /// Closed loop: bead sim + controller; the height command steps from 1.5 cm to 2.5 cm; the bead
 /// follows without dropping and the noisy feedback brings ĥ to h*.
 #[test]

@@ -514,4 +514,15 @@ fn a_field_knows_when_it_is_given_the_sources_it_has() {
     assert!(!f.has_sources(&pos, &nor, None, &redriven));
     assert!(!f.has_sources(&pos, &nor, Some(&vec![0.9; 64]), &acts));
     assert!(!f.has_sources(&pos[1..], &nor[1..], None, &acts[1..]));
+    // One ulp anywhere in any of them counts, the first and last entries included (the
+    // compare runs over whole slices without early exit).
+    let mut last = pos.clone();
+    last[63][2] = last[63][2].next_up();
+    assert!(!f.has_sources(&last, &nor, None, &acts));
+    let mut turned = nor.clone();
+    turned[63][1] = turned[63][1].next_up();
+    assert!(!f.has_sources(&pos, &turned, None, &acts));
+    let mut louder = acts.clone();
+    louder[0].amplitude = louder[0].amplitude.next_up();
+    assert!(!f.has_sources(&pos, &nor, None, &louder));
 }
