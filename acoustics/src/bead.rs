@@ -147,6 +147,67 @@ pub struct NeighbourBoard<'a> {
     pub activations: &'a [Activation],
 }
 
+/// A neighbouring board over a span of time (a robot step, [`BeadSim::set_neighbours_over`]):
+/// where it is at the span's start and end (its drive as it emits it, the same at both), and
+/// the complex factor its field carries at each end (a fade with distance, its clock's phase).
+#[derive(Debug, Clone, Copy)]
+pub struct NeighbourSpan<'a> {
+    pub start: NeighbourBoard<'a>,
+    pub end: NeighbourBoard<'a>,
+    pub scale: [C64; 2],
+}
+
+/// The neighbours' span in force: its times, and per neighbour the factors and board centres
+/// (the mean of its transducers' positions) at both ends, and whether the ends are the same.
+#[derive(Debug, Clone, Default)]
+struct SpanState {
+    t: [f64; 2],
+    scale: Vec<[C64; 2]>,
+    centre: Vec<[[f64; 3]; 2]>,
+    still: Vec<bool>,
+}
+
+impl SpanState {
+    /// Where `t` falls in the span, 0 at its start and 1 at its end (clamped).
+    fn fraction(&self, t: f64) -> f64 {
+        let [t0, t1] = self.t;
+        if t1 > t0 {
+            ((t - t0) / (t1 - t0)).clamp(0.0, 1.0)
+        } else {
+            1.0
+        }
+    }
+}
+
+/// The mean of `positions`.
+fn centroid(positions: &[[f64; 3]]) -> [f64; 3] {
+    let n = positions.len().max(1) as f64;
+    let mut c = [0.0; 3];
+    for p in positions {
+        for k in 0..3 {
+            c[k] += p[k];
+        }
+    }
+    c.map(|v| v / n)
+}
+
+/// `d` times `w`.
+fn scaled(d: &FieldDerivs, w: C64) -> FieldDerivs {
+    let mut o = *d;
+    o.p *= w;
+    for i in 0..3 {
+        o.grad[i] *= w;
+        for j in 0..3 {
+            o.hess[i][j] *= w;
+        }
+    }
+    o
+}
+
+fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
 /// Bead simulation settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct BeadConfig {
@@ -332,6 +393,34 @@ impl Shares {
 }
 
 impl NeighbourExpansion {
+    /// No field, about `centre`.
+    fn zero(centre: [f64; 3]) -> Self {
+        let z = C64::new(0.0, 0.0);
+        NeighbourExpansion {
+            centre,
+            d: FieldDerivs::default(),
+            s3: [z; 10],
+            s4: [z; 15],
+        }
+    }
+
+    /// Adds `w` times a share.
+    fn add_scaled(&mut self, part: &ExpansionPart, w: C64) {
+        self.d.p += part.d.p * w;
+        for i in 0..3 {
+            self.d.grad[i] += part.d.grad[i] * w;
+            for j in 0..3 {
+                self.d.hess[i][j] += part.d.hess[i][j] * w;
+            }
+        }
+        for (x, y) in self.s3.iter_mut().zip(part.s3) {
+            *x += y * w;
+        }
+        for (x, y) in self.s4.iter_mut().zip(part.s4) {
+            *x += y * w;
+        }
+    }
+
     /// The expansion about `centre` from every neighbour's share there.
     fn from_parts<'a>(
         centre: [f64; 3],
@@ -443,8 +532,36 @@ pub struct BeadSim {
     expansion_stale: bool,
     /// Each active neighbour's shares, by lattice node.
     shares: Vec<Shares>,
+    /// With a span of neighbours ([`BeadSim::set_neighbours_over`]): `neighbours` and `shares`
+    /// hold them at its start, these at its end.
+    far: Vec<ArrayField>,
+    far_shares: Vec<Shares>,
+    span: Option<SpanState>,
+    /// The time of the force evaluation in progress (the step sets it), within the span.
+    now: f64,
     /// The lattice's spacing, m.
     expansion_spacing: f64,
+}
+
+/// Sets `fields[i]` to board `b` (pushing it when `i` is new). Returns whether it changed: a
+/// board that neither moved nor changed its drive is kept when `keep` allows.
+fn set_board(
+    fields: &mut Vec<ArrayField>,
+    i: usize,
+    model: &Acoustic,
+    b: &NeighbourBoard<'_>,
+    keep: bool,
+) -> Result<bool> {
+    if let Some(f) = fields.get_mut(i) {
+        if keep && f.has_sources(b.positions, b.normals, b.gains, b.activations) {
+            return Ok(false);
+        }
+        f.set_sources(b.positions, b.normals, b.gains, b.activations)?;
+    } else {
+        let f = ArrayField::from_sources(model, b.positions, b.normals, b.gains, b.activations)?;
+        fields.push(f);
+    }
+    Ok(true)
 }
 
 impl BeadSim {
@@ -501,6 +618,10 @@ impl BeadSim {
             expansion: None,
             expansion_stale: false,
             shares: Vec::new(),
+            far: Vec::new(),
+            far_shares: Vec::new(),
+            span: None,
+            now: state.t,
             expansion_spacing: 2.0 / 3f64.sqrt()
                 * NEIGHBOUR_RECENTRE_WAVELENGTHS
                 * model.wavelength(),
@@ -551,35 +672,94 @@ impl BeadSim {
     /// Storage is reused: no allocation once the sizes have been seen. While any neighbour is set
     /// the force is evaluated directly (the cache of the own field is kept for later).
     pub fn set_neighbours(&mut self, boards: &[NeighbourBoard<'_>]) -> Result<()> {
-        let same_count = boards.len() == self.n_neighbours;
+        let same_count = boards.len() == self.n_neighbours && self.span.is_none();
         if !same_count {
             // Another set of neighbours: the expansion starts again.
             self.expansion = None;
             self.shares.clear();
         }
+        self.span = None;
         self.shares.resize_with(boards.len(), Shares::default);
         for (i, b) in boards.iter().enumerate() {
             // A board that neither moved nor changed its drive keeps its shares of the expansion.
-            if same_count
-                && self.neighbours[i].has_sources(b.positions, b.normals, b.gains, b.activations)
-            {
-                continue;
+            if set_board(&mut self.neighbours, i, &self.model, b, same_count)? {
+                self.shares[i].0.clear();
+                self.expansion_stale = true;
             }
-            if i < self.neighbours.len() {
-                self.neighbours[i].set_sources(b.positions, b.normals, b.gains, b.activations)?;
-            } else {
-                self.neighbours.push(ArrayField::from_sources(
-                    &self.model,
-                    b.positions,
-                    b.normals,
-                    b.gains,
-                    b.activations,
-                )?);
-            }
-            self.shares[i].0.clear();
-            self.expansion_stale = true;
         }
         self.n_neighbours = boards.len();
+        Ok(())
+    }
+
+    /// Sets the neighbouring boards over the span of time `t` (a robot step; positions and
+    /// normals in this bead's array frame at both ends). A force evaluated at a time within it
+    /// feels each neighbour's field interpolated between the two ends: the shares of the
+    /// expansion at both ends, demodulated by the phase k·R of the distance R from the bead's
+    /// expansion centre to the neighbour's board centre, linearly interpolated, and modulated
+    /// again by k·R at that time. A board passing at 0.44 m/s 0.25 m away changes the field's
+    /// phase at the bead by up to 3 rad in a 10 ms step; what is left after the demodulation
+    /// varies slowly enough that the interpolation is within 2e-2 of the bead's weight of the
+    /// field at the board's true position (tests/neighbour_fast.rs). The start of a span that
+    /// continues the last one (the same boards where it ended) keeps its shares.
+    pub fn set_neighbours_over(&mut self, t: [f64; 2], spans: &[NeighbourSpan<'_>]) -> Result<()> {
+        if !(t[0].is_finite() && t[1].is_finite() && t[1] >= t[0]) {
+            return Err(AcousticsError::InvalidParameter {
+                name: "neighbour span",
+                value: t[1] - t[0],
+                reason: "its times must be finite and in order",
+            });
+        }
+        let same_count = spans.len() == self.n_neighbours && self.span.is_some();
+        if !same_count {
+            self.expansion = None;
+            self.shares.clear();
+            self.far_shares.clear();
+        }
+        self.shares.resize_with(spans.len(), Shares::default);
+        self.far_shares.resize_with(spans.len(), Shares::default);
+        let mut state = self.span.take().unwrap_or_default();
+        state.t = t;
+        (
+            state.scale.clear(),
+            state.centre.clear(),
+            state.still.clear(),
+        );
+        for (i, sp) in spans.iter().enumerate() {
+            self.set_span_ends(i, sp, same_count)?;
+            state.scale.push(sp.scale);
+            state
+                .centre
+                .push([centroid(sp.start.positions), centroid(sp.end.positions)]);
+            let end = &sp.end;
+            state.still.push(self.neighbours[i].has_sources(
+                end.positions,
+                end.normals,
+                end.gains,
+                end.activations,
+            ));
+        }
+        self.span = Some(state);
+        self.n_neighbours = spans.len();
+        self.expansion_stale = true;
+        Ok(())
+    }
+
+    /// Neighbour `i`'s two ends: the last span's end becomes this one's start when it is where
+    /// this one starts (a board driving on), with its shares.
+    fn set_span_ends(&mut self, i: usize, sp: &NeighbourSpan<'_>, same_count: bool) -> Result<()> {
+        let a = &sp.start;
+        let continues =
+            same_count && self.far[i].has_sources(a.positions, a.normals, a.gains, a.activations);
+        if continues {
+            std::mem::swap(&mut self.neighbours[i], &mut self.far[i]);
+            std::mem::swap(&mut self.shares[i], &mut self.far_shares[i]);
+        }
+        if set_board(&mut self.neighbours, i, &self.model, a, same_count)? {
+            self.shares[i].0.clear();
+        }
+        if set_board(&mut self.far, i, &self.model, &sp.end, same_count)? {
+            self.far_shares[i].0.clear();
+        }
         Ok(())
     }
 
@@ -613,10 +793,82 @@ impl BeadSim {
     /// p, ∇p and Hessian of the total field (own board + neighbours) at an array-frame point.
     pub fn total_derivs(&self, r: [f64; 3]) -> FieldDerivs {
         let mut d = self.field.derivs(r);
-        for n in self.neighbours() {
-            d += n.derivs(r);
+        match &self.span {
+            None => {
+                for n in self.neighbours() {
+                    d += n.derivs(r);
+                }
+            }
+            Some(span) => {
+                let s = span.fraction(self.now);
+                for i in 0..self.n_neighbours {
+                    d += self.exact_span_derivs(span, i, s, r);
+                }
+            }
         }
         d
+    }
+
+    /// Neighbour `i`'s field at `r` with its board where it is at fraction `s` of the span
+    /// (positions linear between the ends, as the robots' motion within a step is taken) and
+    /// its factor interpolated: the direct sum that the span's interpolation stands in for.
+    fn exact_span_derivs(&self, span: &SpanState, i: usize, s: f64, r: [f64; 3]) -> FieldDerivs {
+        let (a, b) = (&self.neighbours[i], &self.far[i]);
+        let pos: Vec<[f64; 3]> = a
+            .positions()
+            .iter()
+            .zip(b.positions())
+            .map(|(p, q)| std::array::from_fn(|k| p[k] + s * (q[k] - p[k])))
+            .collect();
+        let [ca, cb] = span.scale[i];
+        let mut g = b.clone();
+        match g.set_sources(&pos, b.given_normals(), None, b.drive()) {
+            Ok(()) => scaled(&g.derivs(r), ca * (1.0 - s) + cb * s),
+            // Only a non-finite position gets here: let the NaN reach the step's guard.
+            Err(_) => FieldDerivs {
+                p: C64::new(f64::NAN, f64::NAN),
+                ..FieldDerivs::default()
+            },
+        }
+    }
+
+    /// The time at which forces evaluated outside [`BeadSim::step`] are taken, within the span
+    /// of [`BeadSim::set_neighbours_over`] (the step sets it for its own evaluations).
+    pub fn set_evaluation_time(&mut self, t: f64) {
+        self.now = t;
+    }
+
+    /// The neighbours' expansion about `centre` at the time of the evaluation in progress:
+    /// each neighbour's shares at the span's two ends, demodulated by e^{ik·R} (R from the centre
+    /// to its board's centre then), interpolated linearly and modulated by e^{ik·R} now.
+    fn span_expansion(&mut self, key: [i32; 3], centre: [f64; 3]) -> NeighbourExpansion {
+        let span = self.span.as_ref().expect("a span is set");
+        let s = span.fraction(self.now);
+        let k = self.model.wavenumber();
+        let mut e = NeighbourExpansion::zero(centre);
+        for i in 0..self.n_neighbours {
+            let [oa, ob] = span.centre[i];
+            let o: [f64; 3] = std::array::from_fn(|m| oa[m] + s * (ob[m] - oa[m]));
+            let now = distance(centre, o);
+            let turn = |end: [f64; 3]| C64::from_polar(1.0, k * (now - distance(centre, end)));
+            let [ca, cb] = span.scale[i];
+            let (wa, wb) = (ca * turn(oa) * (1.0 - s), cb * turn(ob) * s);
+            if span.still[i] {
+                // The same board at both ends: one share.
+                e.add_scaled(
+                    self.shares[i].about(key, centre, &self.neighbours[i]),
+                    wa + wb,
+                );
+                continue;
+            }
+            if s < 1.0 {
+                e.add_scaled(self.shares[i].about(key, centre, &self.neighbours[i]), wa);
+            }
+            if s > 0.0 {
+                e.add_scaled(self.far_shares[i].about(key, centre, &self.far[i]), wb);
+            }
+        }
+        e
     }
 
     /// Radiation force (array frame) at `r` as the step uses it (cache when enabled and warm).
@@ -662,7 +914,11 @@ impl BeadSim {
             return self.gorkov.force(&self.total_derivs(r));
         };
         let current = matches!(&self.expansion, Some((k, _)) if *k == key);
-        if !current || self.expansion_stale {
+        if self.span.is_some() {
+            // Interpolated in time: summed again at every evaluation from the kept shares.
+            let e = self.span_expansion(key, centre);
+            self.expansion = Some((key, e));
+        } else if !current || self.expansion_stale {
             let fields = &self.neighbours[..self.n_neighbours];
             let parts = self
                 .shares
@@ -772,10 +1028,12 @@ impl BeadSim {
         let mut ra1 = None;
         let (x1, v1) = match self.config.integrator {
             Integrator::VelocityVerlet => {
+                self.now = t;
                 let a0 = match self.acc {
                     Some(a) => a,
                     None => self.accel(&motion.pose_at(t), x, v),
                 };
+                self.now = t + dt;
                 let vh = v + 0.5 * dt * a0;
                 let x1 = x + dt * vh;
                 let v_pred = v + dt * a0;
@@ -789,12 +1047,15 @@ impl BeadSim {
                 let p0 = motion.pose_at(t);
                 let ph = motion.pose_at(t + 0.5 * dt);
                 let p1 = motion.pose_at(t + dt);
+                self.now = t;
                 let k1v = self.accel(&p0, x, v);
                 let k1x = v;
+                self.now = t + 0.5 * dt;
                 let k2v = self.accel(&ph, x + 0.5 * dt * k1x, v + 0.5 * dt * k1v);
                 let k2x = v + 0.5 * dt * k1v;
                 let k3v = self.accel(&ph, x + 0.5 * dt * k2x, v + 0.5 * dt * k2v);
                 let k3x = v + 0.5 * dt * k2v;
+                self.now = t + dt;
                 let k4v = self.accel(&p1, x + dt * k3x, v + dt * k3v);
                 let k4x = v + dt * k3v;
                 (

@@ -391,6 +391,16 @@ impl ArrayField {
         &self.pos
     }
 
+    /// The normals as they were given (before normalising).
+    pub fn given_normals(&self) -> &[[f64; 3]] {
+        &self.given_normal
+    }
+
+    /// What each transducer emits.
+    pub fn drive(&self) -> &[Activation] {
+        &self.drive
+    }
+
     /// Replaces the activations (no allocation).
     pub fn set_activations(&mut self, activations: &[Activation]) -> Result<()> {
         if activations.len() != self.pos.len() {

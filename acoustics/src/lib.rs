@@ -34,7 +34,7 @@ pub mod udp_link;
 
 pub use bead::{
     ArrayMotion, BeadConfig, BeadSim, BeadState, DropCause, Dropped, ForceEval, Integrator,
-    NeighbourBoard, PoseState, StaticArray, NEIGHBOUR_RECENTRE_WAVELENGTHS,
+    NeighbourBoard, NeighbourSpan, PoseState, StaticArray, NEIGHBOUR_RECENTRE_WAVELENGTHS,
 };
 pub use board::{Board, FrameFormat, Transducer};
 pub use controller::{AcousticController, ControllerConfig, ControllerPlan, PhaseUpdate};

@@ -5,11 +5,12 @@
 //! through the physics alone.
 
 use acoustics::bead::{BeadConfig, DropCause, PoseState};
-use acoustics::{Activation, Board, HeightReport, TrapModel};
+use acoustics::{Activation, Board, HeightReport, TrapModel, C64};
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 use robots::StepMotion;
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 use world::mapper::FloorMap;
 
 pub use scenario::floor::{Bump, Floor, Vibration};
@@ -278,13 +279,17 @@ pub struct Fidelity {
 /// Another board near a bead, in that bead's array frame.
 #[derive(Debug, Clone)]
 pub struct Neighbour {
-    /// Transducer positions at the start and at the end of the step (the bead's array frame
-    /// then), and normals at the end.
+    /// Transducer positions and normals at the start and at the end of the step (the bead's
+    /// array frame then).
     pub positions_start: Vec<[f64; 3]>,
     pub positions: Vec<[f64; 3]>,
+    pub normals_start: Vec<[f64; 3]>,
     pub normals: Vec<[f64; 3]>,
-    /// Its drive, amplitudes scaled by [`neighbour_weight`].
-    pub activations: Vec<Activation>,
+    /// Its drive, as its board emits it.
+    pub activations: Arc<[Activation]>,
+    /// The factor its field carries at the step's start and end: [`neighbour_weight`] and
+    /// the fade-in, turned by its clock's phase against the bead's board.
+    pub scale: [C64; 2],
 }
 
 /// How much of another board's field a bead feels, by centre distance `d`: all of it within
@@ -298,17 +303,16 @@ pub fn neighbour_weight(d: f64, range: f64) -> f64 {
 }
 
 /// Board `board` emitting `activations`, as another robot's bead sees it over a step:
-/// transducer positions in the bead's array frame at the step's start (`mine0`, `theirs0`: the
-/// bead's array and this board's, then) and end (`mine1`, `theirs1`), normals at the end, and
-/// the drive scaled by `weight` and turned by `phase` (rad: its clock's lead on the bead's
-/// board's, −2π·Δf·t for a carrier Δf above).
+/// transducer positions and normals in the bead's array frame at the step's start (`mine0`,
+/// `theirs0`: the bead's array and this board's, then) and end (`mine1`, `theirs1`), and the
+/// factor `scale` its field carries at each (a weight, turned by its clock's lead on the bead's
+/// board's: −2π·Δf·t for a carrier Δf above).
 pub fn neighbour_of(
     board: &Board,
-    activations: &[Activation],
+    activations: &Arc<[Activation]>,
     (mine0, theirs0): (&PoseState, &PoseState),
     (mine1, theirs1): (&PoseState, &PoseState),
-    weight: f64,
-    phase: f64,
+    scale: [C64; 2],
 ) -> Neighbour {
     // One rigid map from `mine`'s frame to `theirs`' per instant (a matrix and a shift), not
     // two quaternion rotations per transducer.
@@ -322,31 +326,20 @@ pub fn neighbour_of(
         let p = rot * Vector3::from(r) + shift;
         [p.x, p.y, p.z]
     };
+    let turned = |(rot, _): &(Rotation3<f64>, Vector3<f64>), n: [f64; 3]| {
+        let n = rot * Vector3::from(n);
+        [n.x, n.y, n.z]
+    };
     let tr = &board.transducers;
     Neighbour {
         positions_start: tr.iter().map(|t| seen(&m0, t.position)).collect(),
         positions: tr.iter().map(|t| seen(&m1, t.position)).collect(),
-        normals: tr
-            .iter()
-            .map(|t| {
-                let n = m1.0 * Vector3::from(t.normal);
-                [n.x, n.y, n.z]
-            })
-            .collect(),
-        activations: activations
-            .iter()
-            .map(|a| Activation {
-                amplitude: a.amplitude * weight,
-                phase: a.phase + phase,
-            })
-            .collect(),
+        normals_start: tr.iter().map(|t| turned(&m0, t.normal)).collect(),
+        normals: tr.iter().map(|t| turned(&m1, t.normal)).collect(),
+        activations: activations.clone(),
+        scale,
     }
 }
-
-/// Seconds between refreshes of the neighbours' positions within a step (linear between the
-/// step's ends): a board passing at 0.22 m/s turns its field's phase at the bead by k·v·Δt,
-/// 0.3 rad in 2 ms, where holding it for the whole 10 ms step would jump 1.6 rad at a time.
-pub const NEIGHBOUR_REFRESH_S: f64 = 2e-3;
 
 /// Largest bead step chosen automatically, s.
 pub const MAX_AUTO_BEAD_DT: f64 = 2.5e-4;

@@ -19,6 +19,7 @@ use crate::policy_node::{Policy, TeamView};
 use crate::referee::{mark_covered, Judged, RobotRecord};
 use crate::safety_supervisor::GateInput;
 use crate::telemetry_logger::TelemetryRow;
+use acoustics::C64;
 use robots::{BackendError, Fleet, FleetEvent, Pose2, RobotView, Truth};
 use scenario::{Scenario, TaskKind};
 use world::mapper::{Coverage, FieldLayer, FloorMap};
@@ -341,7 +342,6 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
     /// it needs both robots' true motion).
     fn neighbours(&self, t: f64, dt: f64, truths: &[Option<Truth>]) -> Vec<Vec<Neighbour>> {
         let boards = &self.team.boards;
-        let range = self.spec.neighbour_range;
         let t0 = t - dt;
         (0..boards.len())
             .map(|i| {
@@ -353,26 +353,44 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
                     .filter(|&j| j != i)
                     .filter_map(|j| {
                         let their = truths[j].as_ref()?;
-                        let w = neighbour_weight(their.pose.distance_to(my.pose.xy()), range)
-                            * fade_in(t).0;
-                        let o = boards[j].as_deref().filter(|_| w > 0.0)?;
+                        let scale = self.neighbour_scale((i, my), (j, their), t0, t);
+                        let o = boards[j]
+                            .as_deref()
+                            .filter(|_| scale != [C64::default(); 2])?;
                         let theirs0 = o.array_pose(&their.motion, t0);
                         let theirs1 = o.array_pose(&their.motion, t);
                         let geometry = &o.node().controller.planner().board;
                         let act = &o.node().activations;
-                        let phase = self.clock_phase(i, j, t);
                         Some(neighbour_of(
                             geometry,
                             act,
                             (&theirs0, &mine0),
                             (&theirs1, &mine1),
-                            w,
-                            phase,
+                            scale,
                         ))
                     })
                     .collect()
             })
             .collect()
+    }
+
+    /// The factor board `j`'s field carries at board `i`'s bead at the step's start `t0` and end
+    /// `t`: the weight by the robots' distance then, the fade-in, and the clocks' phase.
+    fn neighbour_scale(
+        &self,
+        (i, my): (usize, &Truth),
+        (j, their): (usize, &Truth),
+        t0: f64,
+        t: f64,
+    ) -> [C64; 2] {
+        let range = self.spec.neighbour_range;
+        let at = |tt: f64, d: f64| {
+            let w = neighbour_weight(d, range) * fade_in(tt).0;
+            C64::from_polar(w, self.clock_phase(i, j, tt))
+        };
+        let d0 = their.motion.start.distance_to(my.motion.start.xy());
+        let d1 = their.pose.distance_to(my.pose.xy());
+        [at(t0, d0), at(t, d1)]
     }
 
     /// The phase (rad) board `j`'s field has turned through against board `i`'s by `t`: their

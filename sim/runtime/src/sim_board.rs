@@ -6,7 +6,7 @@
 use crate::board::{Board, BoardNode, BoardReport, BoardState, BoardStep};
 use crate::levitation::{
     aligned_step, array_pose, auto_bead_dt, DropRecord, Fidelity, Floor, LevelTable,
-    LevitationSpec, Neighbour, Shake, NEIGHBOUR_REFRESH_S,
+    LevitationSpec, Neighbour, Shake,
 };
 use crate::safety_supervisor::PressureCap;
 use acoustics::bead::{ArrayMotion, BeadConfig, BeadSim, BeadState, PoseState};
@@ -141,32 +141,34 @@ impl SimBoard {
         })
     }
 
-    /// Moves the neighbouring boards to where they are at the end of the coming stretch of
-    /// [`NEIGHBOUR_REFRESH_S`] (linear across the step; the bead's step asks for them there).
-    fn refresh_neighbours(
+    /// The neighbouring boards over the step, at both its ends: the bead feels each one's field
+    /// interpolated between them ([`BeadSim::set_neighbours_over`]).
+    fn set_neighbours(
         &mut self,
-        t: f64,
         motion: &StepMotion,
         neighbours: &[Neighbour],
-        moved: &mut [Vec<[f64; 3]>],
     ) -> Result<(), String> {
-        let u = ((t + NEIGHBOUR_REFRESH_S - motion.t0) / motion.dt).clamp(0.0, 1.0);
-        for (nb, out) in neighbours.iter().zip(moved.iter_mut()) {
-            for ((o, a), b) in out.iter_mut().zip(&nb.positions_start).zip(&nb.positions) {
-                *o = std::array::from_fn(|k| a[k] + u * (b[k] - a[k]));
-            }
-        }
-        let boards: Vec<acoustics::NeighbourBoard<'_>> = neighbours
+        let spans: Vec<acoustics::NeighbourSpan<'_>> = neighbours
             .iter()
-            .zip(moved.iter())
-            .map(|(nb, pos)| acoustics::NeighbourBoard {
-                positions: pos,
-                normals: &nb.normals,
-                gains: None,
-                activations: &nb.activations,
+            .map(|nb| acoustics::NeighbourSpan {
+                start: acoustics::NeighbourBoard {
+                    positions: &nb.positions_start,
+                    normals: &nb.normals_start,
+                    gains: None,
+                    activations: &nb.activations,
+                },
+                end: acoustics::NeighbourBoard {
+                    positions: &nb.positions,
+                    normals: &nb.normals,
+                    gains: None,
+                    activations: &nb.activations,
+                },
+                scale: nb.scale,
             })
             .collect();
-        self.bead.set_neighbours(&boards).map_err(|e| e.to_string())
+        self.bead
+            .set_neighbours_over([motion.t0, motion.t0 + motion.dt], &spans)
+            .map_err(|e| e.to_string())
     }
 
     /// One bead step from `t`: the controller (fed by the sensor) when due, then the bead.
@@ -226,17 +228,16 @@ impl SimBoard {
         s.time_at_level[self.shown[self.node.level]] += dt;
     }
 
-    /// Integrates the bead over the step, the neighbours moved every [`NEIGHBOUR_REFRESH_S`].
+    /// Integrates the bead over the step, the neighbours' fields interpolated across it.
     fn integrate(
         &mut self,
         motion: &StepMotion,
         target: f64,
         neighbours: &[Neighbour],
     ) -> Result<(), String> {
-        let mut moved: Vec<Vec<[f64; 3]>> =
-            neighbours.iter().map(|nb| nb.positions.clone()).collect();
-        let mut next_refresh = f64::NEG_INFINITY;
-        if neighbours.is_empty() && !self.bead.neighbours().is_empty() {
+        if !neighbours.is_empty() {
+            self.set_neighbours(motion, neighbours)?;
+        } else if !self.bead.neighbours().is_empty() {
             self.bead.set_neighbours(&[]).map_err(|e| e.to_string())?;
         }
         let t1 = motion.t0 + motion.dt;
@@ -260,13 +261,6 @@ impl SimBoard {
         let mut result = Ok(());
         while self.bead.state.t + 0.5 * dt < t1 {
             let t = self.bead.state.t;
-            if !neighbours.is_empty() && t + 0.5 * dt >= next_refresh {
-                if let Err(e) = self.refresh_neighbours(t, motion, neighbours, &mut moved) {
-                    result = Err(e);
-                    break;
-                }
-                next_refresh = t + NEIGHBOUR_REFRESH_S;
-            }
             match self.bead_step(t, motion, &m) {
                 Ok(None) => self.record(&m, target, dt),
                 Ok(Some(d)) => {
