@@ -34,7 +34,11 @@ fn scaled(d: &FieldDerivs, z: C64) -> FieldDerivs {
 
 fn main() -> Result<()> {
     let (offset, vrel, turn) = (arg(1, 0.25), arg(2, 0.44).max(0.01), arg(3, 0.0));
-    let (board, model, bead) = (Board::acoustobots_8x8(), Acoustic::default(), Particle::eps(0.001));
+    let (board, model, bead) = (
+        Board::acoustobots_8x8(),
+        Acoustic::default(),
+        Particle::eps(0.001),
+    );
     let mut tm = TrapModel::new(board.clone(), model, bead, Signature::default())?;
     let (trap, eq) = tm.plan(0.02)?;
     let gorkov = Gorkov::new(&bead, &model)?;
@@ -52,7 +56,11 @@ fn main() -> Result<()> {
             .iter()
             .map(|tr| {
                 let d = [tr.position[0] - c[0], tr.position[1] - c[1]];
-                [o[0] + co * d[0] - s * d[1], o[1] + s * d[0] + co * d[1], tr.position[2]]
+                [
+                    o[0] + co * d[0] - s * d[1],
+                    o[1] + s * d[0] + co * d[1],
+                    tr.position[2],
+                ]
             })
             .collect();
         let nor: Vec<[f64; 3]> = board.transducers.iter().map(|tr| tr.normal).collect();
@@ -91,7 +99,11 @@ fn main() -> Result<()> {
     println!("  the neighbour changes the force by up to {effect:.2e} of the weight");
     println!("  held 2 ms at the window's end (the twin today): worst error {hold:.2e}");
     for (q, &p) in periods.iter().enumerate() {
-        println!("  interpolated over {:>2.0} ms, demodulated: worst error {:.2e}", p * 1e3, interp[q]);
+        println!(
+            "  interpolated over {:>2.0} ms, demodulated: worst error {:.2e}",
+            p * 1e3,
+            interp[q]
+        );
     }
     Ok(())
 }

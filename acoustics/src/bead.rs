@@ -179,6 +179,12 @@ impl SpanState {
     }
 }
 
+/// Spacing of the expansion centres' lattice for radius ρ = `rho` wavelengths: 2ρ/√3, so that
+/// no point is farther than ρ from its nearest node.
+fn lattice_spacing(rho: f64, model: &Acoustic) -> f64 {
+    2.0 / 3f64.sqrt() * rho * model.wavelength()
+}
+
 /// The mean of `positions`.
 fn centroid(positions: &[[f64; 3]]) -> [f64; 3] {
     let n = positions.len().max(1) as f64;
@@ -364,6 +370,36 @@ impl ExpansionPart {
         let (d, s3, s4) = f.expansion_terms(centre);
         ExpansionPart { d, s3, s4 }
     }
+
+    fn zero() -> Self {
+        let z = C64::new(0.0, 0.0);
+        ExpansionPart {
+            d: FieldDerivs::default(),
+            s3: [z; 10],
+            s4: [z; 15],
+        }
+    }
+}
+
+/// (d, s3, s4) += w · part.
+fn add_scaled(
+    (d, s3, s4): (&mut FieldDerivs, &mut [C64; 10], &mut [C64; 15]),
+    part: &ExpansionPart,
+    w: C64,
+) {
+    d.p += part.d.p * w;
+    for i in 0..3 {
+        d.grad[i] += part.d.grad[i] * w;
+        for j in 0..3 {
+            d.hess[i][j] += part.d.hess[i][j] * w;
+        }
+    }
+    for (x, y) in s3.iter_mut().zip(part.s3) {
+        *x += y * w;
+    }
+    for (x, y) in s4.iter_mut().zip(part.s4) {
+        *x += y * w;
+    }
 }
 
 /// Shares of one neighbour kept at most: the lattice centres a bead in its trap keeps coming back
@@ -406,19 +442,7 @@ impl NeighbourExpansion {
 
     /// Adds `w` times a share.
     fn add_scaled(&mut self, part: &ExpansionPart, w: C64) {
-        self.d.p += part.d.p * w;
-        for i in 0..3 {
-            self.d.grad[i] += part.d.grad[i] * w;
-            for j in 0..3 {
-                self.d.hess[i][j] += part.d.hess[i][j] * w;
-            }
-        }
-        for (x, y) in self.s3.iter_mut().zip(part.s3) {
-            *x += y * w;
-        }
-        for (x, y) in self.s4.iter_mut().zip(part.s4) {
-            *x += y * w;
-        }
+        add_scaled((&mut self.d, &mut self.s3, &mut self.s4), part, w);
     }
 
     /// The expansion about `centre` from every neighbour's share there.
@@ -499,6 +523,14 @@ impl NeighbourExpansion {
 /// point is farther than ρ from its centre ([`BeadSim::neighbour_expansion_centre`]).
 pub const NEIGHBOUR_RECENTRE_WAVELENGTHS: f64 = 1.0 / 80.0;
 
+/// ρ, in wavelengths, when every neighbouring board's centre is at least [`FAR_NEIGHBOUR_M`]
+/// from this board's: the field of a board that far is locally near a plane wave, and the
+/// expansion's error stays that of the λ/80 one (2.7e-4 of the bead's weight beside a board
+/// 0.25 m away, tests/neighbour_fast.rs) while a ringing bead recentres half as often.
+pub const FAR_NEIGHBOUR_RECENTRE_WAVELENGTHS: f64 = 1.0 / 40.0;
+/// The distance (m) between board centres beyond which neighbours count as far.
+pub const FAR_NEIGHBOUR_M: f64 = 0.15;
+
 /// A bead in the field of one board.
 #[derive(Debug, Clone)]
 pub struct BeadSim {
@@ -537,10 +569,15 @@ pub struct BeadSim {
     far: Vec<ArrayField>,
     far_shares: Vec<Shares>,
     span: Option<SpanState>,
+    /// The still neighbours' shares summed about one centre, weighted for the span's start and
+    /// end.
+    still_sums: Option<([i32; 3], [ExpansionPart; 2])>,
     /// The time of the force evaluation in progress (the step sets it), within the span.
     now: f64,
-    /// The lattice's spacing, m.
+    /// The lattice's spacing, m (by how near the nearest neighbour is).
     expansion_spacing: f64,
+    /// This board's centre (the mean of its transducers' positions), array frame.
+    own_centre: [f64; 3],
 }
 
 /// Sets `fields[i]` to board `b` (pushing it when `i` is new). Returns whether it changed: a
@@ -589,6 +626,7 @@ impl BeadSim {
                 context: "initial bead state".into(),
             });
         }
+        let own_centre = centroid(field.positions());
         Ok(BeadSim {
             field,
             gorkov,
@@ -621,10 +659,10 @@ impl BeadSim {
             far: Vec::new(),
             far_shares: Vec::new(),
             span: None,
+            still_sums: None,
             now: state.t,
-            expansion_spacing: 2.0 / 3f64.sqrt()
-                * NEIGHBOUR_RECENTRE_WAVELENGTHS
-                * model.wavelength(),
+            expansion_spacing: lattice_spacing(NEIGHBOUR_RECENTRE_WAVELENGTHS, model),
+            own_centre,
         })
     }
 
@@ -688,7 +726,36 @@ impl BeadSim {
             }
         }
         self.n_neighbours = boards.len();
+        let centres: Vec<[f64; 3]> = boards.iter().map(|b| centroid(b.positions)).collect();
+        self.choose_lattice(&centres);
         Ok(())
+    }
+
+    /// The expansion's lattice for neighbours whose board centres are at `centres`: the wider
+    /// one when all are far ([`FAR_NEIGHBOUR_M`]). A change of lattice drops the shares.
+    fn choose_lattice(&mut self, centres: &[[f64; 3]]) {
+        let far = centres
+            .iter()
+            .all(|&c| distance(c, self.own_centre) >= FAR_NEIGHBOUR_M);
+        let rho = if far {
+            FAR_NEIGHBOUR_RECENTRE_WAVELENGTHS
+        } else {
+            NEIGHBOUR_RECENTRE_WAVELENGTHS
+        };
+        let spacing = lattice_spacing(rho, &self.model);
+        if spacing != self.expansion_spacing {
+            self.expansion_spacing = spacing;
+            self.expansion = None;
+            self.still_sums = None;
+            self.shares.iter_mut().for_each(|s| s.0.clear());
+            self.far_shares.iter_mut().for_each(|s| s.0.clear());
+        }
+    }
+
+    /// The radius (m) within which the neighbours' expansion serves a bead: no point is farther
+    /// from the centre that serves it.
+    pub fn neighbour_expansion_radius(&self) -> f64 {
+        0.5 * 3f64.sqrt() * self.expansion_spacing
     }
 
     /// Sets the neighbouring boards over the span of time `t` (a robot step; positions and
@@ -738,9 +805,12 @@ impl BeadSim {
                 end.activations,
             ));
         }
+        let centres: Vec<[f64; 3]> = state.centre.iter().flatten().copied().collect();
         self.span = Some(state);
+        self.still_sums = None;
         self.n_neighbours = spans.len();
         self.expansion_stale = true;
+        self.choose_lattice(&centres);
         Ok(())
     }
 
@@ -846,21 +916,29 @@ impl BeadSim {
         let s = span.fraction(self.now);
         let k = self.model.wavenumber();
         let mut e = NeighbourExpansion::zero(centre);
-        for i in 0..self.n_neighbours {
+        // The boards that stand still, summed once per centre at each end: their weights are
+        // linear in s and carry no phase turn.
+        if !matches!(&self.still_sums, Some((k, _)) if *k == key) {
+            let mut sums = [ExpansionPart::zero(), ExpansionPart::zero()];
+            for i in (0..self.n_neighbours).filter(|&i| span.still[i]) {
+                let part = self.shares[i].about(key, centre, &self.neighbours[i]);
+                for (sum, c) in sums.iter_mut().zip(span.scale[i]) {
+                    add_scaled((&mut sum.d, &mut sum.s3, &mut sum.s4), part, c);
+                }
+            }
+            self.still_sums = Some((key, sums));
+        }
+        if let Some((_, [a, b])) = &self.still_sums {
+            e.add_scaled(a, C64::new(1.0 - s, 0.0));
+            e.add_scaled(b, C64::new(s, 0.0));
+        }
+        for i in (0..self.n_neighbours).filter(|&i| !span.still[i]) {
             let [oa, ob] = span.centre[i];
             let o: [f64; 3] = std::array::from_fn(|m| oa[m] + s * (ob[m] - oa[m]));
             let now = distance(centre, o);
             let turn = |end: [f64; 3]| C64::from_polar(1.0, k * (now - distance(centre, end)));
             let [ca, cb] = span.scale[i];
             let (wa, wb) = (ca * turn(oa) * (1.0 - s), cb * turn(ob) * s);
-            if span.still[i] {
-                // The same board at both ends: one share.
-                e.add_scaled(
-                    self.shares[i].about(key, centre, &self.neighbours[i]),
-                    wa + wb,
-                );
-                continue;
-            }
             if s < 1.0 {
                 e.add_scaled(self.shares[i].about(key, centre, &self.neighbours[i]), wa);
             }

@@ -34,7 +34,8 @@ pub mod udp_link;
 
 pub use bead::{
     ArrayMotion, BeadConfig, BeadSim, BeadState, DropCause, Dropped, ForceEval, Integrator,
-    NeighbourBoard, NeighbourSpan, PoseState, StaticArray, NEIGHBOUR_RECENTRE_WAVELENGTHS,
+    NeighbourBoard, NeighbourSpan, PoseState, StaticArray, FAR_NEIGHBOUR_M,
+    FAR_NEIGHBOUR_RECENTRE_WAVELENGTHS, NEIGHBOUR_RECENTRE_WAVELENGTHS,
 };
 pub use board::{Board, FrameFormat, Transducer};
 pub use controller::{AcousticController, ControllerConfig, ControllerPlan, PhaseUpdate};

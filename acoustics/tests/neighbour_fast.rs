@@ -85,7 +85,6 @@ fn fast_neighbour_force_matches_exact_total_within_0_5_percent_of_weight() {
     let (board, model, bead, trap, eq) = trap_at(0.02);
     let w = weight(&bead);
     let lambda = model.wavelength();
-    let radius = NEIGHBOUR_RECENTRE_WAVELENGTHS * lambda;
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     for (name, l) in layouts(&board, &trap) {
         let st = BeadState {
@@ -103,6 +102,8 @@ fn fast_neighbour_force_matches_exact_total_within_0_5_percent_of_weight() {
         };
         let nb = boards(&l);
         fast.set_neighbours(&nb).unwrap();
+        // λ/40 beside a far board, λ/80 with one 6 cm away.
+        let radius = fast.neighbour_expansion_radius();
         // past the warm-up (own field exact for the first evaluations)
         for _ in 0..100 {
             fast.radiation_force_fast([0.0, 0.0, eq]);
@@ -139,9 +140,12 @@ fn fast_neighbour_force_matches_exact_total_within_0_5_percent_of_weight() {
         }
         println!(
             "{name}: worst |F_fast − F_exact| / mg = {worst:.2e} over ±2 mm (expansion radius λ/{:.0}); neighbours change the force by up to {change:.3} mg",
-            1.0 / NEIGHBOUR_RECENTRE_WAVELENGTHS
+            lambda / radius
         );
-        assert!(worst < 5e-3, "{name}: {worst}");
+        // The bounds the docs state: 2.7e-4 beside the board 0.25 m away, 2.0e-3 with the
+        // facing one (mostly the own field's interpolation).
+        let bound = if l.len() == 1 { 3e-4 } else { 2.5e-3 };
+        assert!(worst < bound, "{name}: {worst}");
     }
 }
 
@@ -193,4 +197,102 @@ fn fast_neighbour_trajectory_matches_exact_over_one_second() {
         );
         assert!(gap < 1e-5 && gap < 0.02 * amp, "{name}: gap {gap} of {amp}");
     }
+}
+
+/// A board passing 0.25 m abreast at 0.44 m/s relative (both robots at full speed), set over
+/// 10 ms spans as the twin sets it each robot step: at any time within a span the force is that
+/// with the board where it really is then, to 2.5e-2 of the weight (the interpolation between
+/// the span's ends; holding the board 2 ms at a time was up to 0.71 off: the example
+/// `neighbour_hold_error`), and a board that stands still is felt as with `set_neighbours`.
+#[test]
+fn a_passing_board_is_interpolated_across_the_step() {
+    let (board, model, bead, trap, eq) = trap_at(0.02);
+    let w = weight(&bead);
+    let gorkov = Gorkov::new(&bead, &model).unwrap();
+    let st = BeadState {
+        t: 0.0,
+        position: Vector3::new(0.0, 0.0, eq),
+        velocity: Vector3::zeros(),
+    };
+    let cfg = BeadConfig::for_model(&model);
+    let mut fast = BeadSim::new(&board, &model, &bead, &trap.activations, cfg, st).unwrap();
+    let mut exact =
+        BeadSim::new(&board, &model, &bead, &trap.activations, cfg.exact(), st).unwrap();
+    let at = |t: f64| placed(&board, 0.0, [0.44 * t, 0.25, 0.0]);
+    let normals = at(0.0).1;
+    let r = [0.0, 0.0, eq];
+    let (mut worst, mut worst_exact, mut effect) = (0.0f64, 0.0f64, 0.0f64);
+    let (dt, scale) = (0.01, [C64::new(1.0, 0.0); 2]);
+    for step in -30..30 {
+        let (t0, t1) = (step as f64 * dt, (step + 1) as f64 * dt);
+        let (p0, p1) = (at(t0).0, at(t1).0);
+        let span = [NeighbourSpan {
+            start: NeighbourBoard {
+                positions: &p0,
+                normals: &normals,
+                gains: None,
+                activations: &trap.activations,
+            },
+            end: NeighbourBoard {
+                positions: &p1,
+                normals: &normals,
+                gains: None,
+                activations: &trap.activations,
+            },
+            scale,
+        }];
+        fast.set_neighbours_over([t0, t1], &span).unwrap();
+        exact.set_neighbours_over([t0, t1], &span).unwrap();
+        for q in 0..=10 {
+            let t = t0 + q as f64 * 1e-3;
+            let p = at(t).0;
+            let truth =
+                ArrayField::from_sources(&model, &p, &normals, None, &trap.activations).unwrap();
+            let mut d = trap.field.derivs(r);
+            d += truth.derivs(r);
+            let ft = gorkov.force(&d);
+            fast.set_evaluation_time(t);
+            exact.set_evaluation_time(t);
+            let gap = |f: [f64; 3]| (0..3).map(|i| (f[i] - ft[i]).powi(2)).sum::<f64>().sqrt() / w;
+            worst = worst.max(gap(fast.radiation_force_fast(r)));
+            worst_exact = worst_exact.max(gap(exact.radiation_force(r).unwrap()));
+            let alone = gorkov.force(&trap.field.derivs(r));
+            effect = effect.max(gap(alone));
+        }
+    }
+    println!(
+        "passing board: worst |F − F_true| / mg = {worst:.2e} (direct sums at positions between the ends {worst_exact:.2e}); the board changes the force by up to {effect:.2} mg"
+    );
+    assert!(effect > 0.5, "the passing board must matter here: {effect}");
+    assert!(worst < 2.5e-2, "{worst}");
+    // The direct sums take the board at its true position: only rounding is left.
+    assert!(worst_exact < 1e-9, "{worst_exact}");
+    // A board standing still over the span: as set with `set_neighbours`.
+    let (p, _) = at(0.0);
+    let still = NeighbourBoard {
+        positions: &p,
+        normals: &normals,
+        gains: None,
+        activations: &trap.activations,
+    };
+    let mut held = BeadSim::new(&board, &model, &bead, &trap.activations, cfg, st).unwrap();
+    held.set_neighbours(&[still]).unwrap();
+    let mut spanned = BeadSim::new(&board, &model, &bead, &trap.activations, cfg, st).unwrap();
+    spanned
+        .set_neighbours_over(
+            [1.0, 1.01],
+            &[NeighbourSpan {
+                start: still,
+                end: still,
+                scale,
+            }],
+        )
+        .unwrap();
+    spanned.set_evaluation_time(1.005);
+    let (a, b) = (
+        held.radiation_force_fast(r),
+        spanned.radiation_force_fast(r),
+    );
+    let gap = (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt() / w;
+    assert!(gap < 1e-12, "{gap}");
 }
