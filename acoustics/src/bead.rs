@@ -918,7 +918,8 @@ impl BeadSim {
         let mut e = NeighbourExpansion::zero(centre);
         // The boards that stand still, summed once per centre at each end: their weights are
         // linear in s and carry no phase turn.
-        if !matches!(&self.still_sums, Some((k, _)) if *k == key) {
+        let any_still = span.still[..self.n_neighbours].iter().any(|&b| b);
+        if any_still && !matches!(&self.still_sums, Some((k, _)) if *k == key) {
             let mut sums = [ExpansionPart::zero(), ExpansionPart::zero()];
             for i in (0..self.n_neighbours).filter(|&i| span.still[i]) {
                 let part = self.shares[i].about(key, centre, &self.neighbours[i]);
@@ -928,7 +929,7 @@ impl BeadSim {
             }
             self.still_sums = Some((key, sums));
         }
-        if let Some((_, [a, b])) = &self.still_sums {
+        if let Some((_, [a, b])) = self.still_sums.as_ref().filter(|_| any_still) {
             e.add_scaled(a, C64::new(1.0 - s, 0.0));
             e.add_scaled(b, C64::new(s, 0.0));
         }
