@@ -1,7 +1,8 @@
-//! How far the twin's way of holding a passing neighbour's field (its board frozen, for 2 ms at
-//! a time, where it will be at the window's end) puts the force on a bead from the force with the
-//! board where it really is; and, beside it, the field interpolated in time between exact ends
-//! after demodulating by e^{ik·R} (R from the bead to the neighbour's board centre).
+//! How far holding a passing neighbour's field (its board frozen, for 2 ms at a time, where it
+//! will be at the window's end: the twin's releases before the spans) puts the force on a bead
+//! from the force with the board where it really is; and the field interpolated in time between
+//! exact ends after demodulating by e^{ik·R} (R from the bead to the neighbour's board centre),
+//! as `BeadSim::set_neighbours_over` does, over spans of 2 to 20 ms (the twin's step: 10 ms).
 //!
 //! `cargo run --release -p acoustics --example neighbour_hold_error -- [OFFSET_M] [V_REL] [TURN]`
 //! (defaults 0.25 m abreast, 0.44 m/s relative, no turn): a bead in its 2 cm trap on a board at
@@ -97,7 +98,7 @@ fn main() -> Result<()> {
     }
     println!("board {offset} m abreast, {vrel} m/s relative, turning {turn} rad/s:");
     println!("  the neighbour changes the force by up to {effect:.2e} of the weight");
-    println!("  held 2 ms at the window's end (the twin today): worst error {hold:.2e}");
+    println!("  held 2 ms at the window's end (the releases before): worst error {hold:.2e}");
     for (q, &p) in periods.iter().enumerate() {
         println!(
             "  interpolated over {:>2.0} ms, demodulated: worst error {:.2e}",
