@@ -786,11 +786,9 @@ impl BeadSim {
         self.far_shares.resize_with(spans.len(), Shares::default);
         let mut state = self.span.take().unwrap_or_default();
         state.t = t;
-        (
-            state.scale.clear(),
-            state.centre.clear(),
-            state.still.clear(),
-        );
+        state.scale.clear();
+        state.centre.clear();
+        state.still.clear();
         for (i, sp) in spans.iter().enumerate() {
             self.set_span_ends(i, sp, same_count)?;
             state.scale.push(sp.scale);
