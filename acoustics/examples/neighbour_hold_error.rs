@@ -21,18 +21,6 @@ fn arg(k: usize, default: f64) -> f64 {
     }
 }
 
-fn scaled(d: &FieldDerivs, z: C64) -> FieldDerivs {
-    let mut o = *d;
-    o.p *= z;
-    for i in 0..3 {
-        o.grad[i] *= z;
-        for j in 0..3 {
-            o.hess[i][j] *= z;
-        }
-    }
-    o
-}
-
 fn main() -> Result<()> {
     let (offset, vrel, turn) = (arg(1, 0.25), arg(2, 0.44).max(0.01), arg(3, 0.0));
     let (board, model, bead) = (
@@ -91,8 +79,8 @@ fn main() -> Result<()> {
             let ta = t0 + ((t - t0) / p).floor() * p;
             let s = (t - ta) / p;
             let ((da, ra), (db, rb)) = (neighbour(ta)?, neighbour(ta + p)?);
-            let mut d = scaled(&da, C64::from_polar(1.0 - s, k * (dist - ra)));
-            d += scaled(&db, C64::from_polar(s, k * (dist - rb)));
+            let mut d = da * C64::from_polar(1.0 - s, k * (dist - ra));
+            d += db * C64::from_polar(s, k * (dist - rb));
             interp[q] = interp[q].max(gap(force(d), fe));
         }
     }

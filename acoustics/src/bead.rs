@@ -197,19 +197,6 @@ fn centroid(positions: &[[f64; 3]]) -> [f64; 3] {
     c.map(|v| v / n)
 }
 
-/// `d` times `w`.
-fn scaled(d: &FieldDerivs, w: C64) -> FieldDerivs {
-    let mut o = *d;
-    o.p *= w;
-    for i in 0..3 {
-        o.grad[i] *= w;
-        for j in 0..3 {
-            o.hess[i][j] *= w;
-        }
-    }
-    o
-}
-
 fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
@@ -387,13 +374,7 @@ fn add_scaled(
     part: &ExpansionPart,
     w: C64,
 ) {
-    d.p += part.d.p * w;
-    for i in 0..3 {
-        d.grad[i] += part.d.grad[i] * w;
-        for j in 0..3 {
-            d.hess[i][j] += part.d.hess[i][j] * w;
-        }
-    }
+    *d += part.d * w;
     for (x, y) in s3.iter_mut().zip(part.s3) {
         *x += y * w;
     }
@@ -891,7 +872,7 @@ impl BeadSim {
         let [ca, cb] = span.scale[i];
         let mut g = b.clone();
         match g.set_sources(&pos, b.given_normals(), None, b.drive()) {
-            Ok(()) => scaled(&g.derivs(r), ca * (1.0 - s) + cb * s),
+            Ok(()) => g.derivs(r) * (ca * (1.0 - s) + cb * s),
             // Only a non-finite position gets here: let the NaN reach the step's guard.
             Err(_) => FieldDerivs {
                 p: C64::new(f64::NAN, f64::NAN),

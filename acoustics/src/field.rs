@@ -121,6 +121,21 @@ impl std::ops::Add for FieldDerivs {
     }
 }
 
+impl std::ops::Mul<C64> for FieldDerivs {
+    type Output = FieldDerivs;
+    /// The field of a drive scaled (and turned) by `w`: p, ∇p and the Hessian scale alike.
+    fn mul(mut self, w: C64) -> FieldDerivs {
+        self.p *= w;
+        for i in 0..3 {
+            self.grad[i] *= w;
+            for j in 0..3 {
+                self.hess[i][j] *= w;
+            }
+        }
+        self
+    }
+}
+
 /// Complex values per transducer in [`UnitTerms`]: f, ∇f (3) and the Hessian (6, [`SYM`] order).
 pub const UNIT_TERMS: usize = 10;
 
