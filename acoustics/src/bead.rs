@@ -871,7 +871,7 @@ impl BeadSim {
             .collect();
         let [ca, cb] = span.scale[i];
         let mut g = b.clone();
-        match g.set_sources(&pos, b.given_normals(), None, b.drive()) {
+        match g.set_sources(&pos, b.given_normals(), Some(b.gains()), b.drive()) {
             Ok(()) => g.derivs(r) * (ca * (1.0 - s) + cb * s),
             // Only a non-finite position gets here: let the NaN reach the step's guard.
             Err(_) => FieldDerivs {

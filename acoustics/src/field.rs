@@ -416,6 +416,11 @@ impl ArrayField {
         &self.drive
     }
 
+    /// Each transducer's channel gain (1 when none was given).
+    pub fn gains(&self) -> &[f64] {
+        &self.gain
+    }
+
     /// Replaces the activations (no allocation).
     pub fn set_activations(&mut self, activations: &[Activation]) -> Result<()> {
         if activations.len() != self.pos.len() {
