@@ -33,6 +33,15 @@ fn layouts(board: &Board, trap: &Trap) -> Vec<(&'static str, Layout)> {
     ]
 }
 
+/// A bead at rest at height `eq` on the board's axis.
+fn at_rest(eq: f64) -> BeadState {
+    BeadState {
+        t: 0.0,
+        position: Vector3::new(0.0, 0.0, eq),
+        velocity: Vector3::zeros(),
+    }
+}
+
 fn boards(l: &Layout) -> Vec<NeighbourBoard<'_>> {
     l.iter()
         .map(|(p, n, a)| NeighbourBoard {
@@ -50,11 +59,7 @@ fn boards(l: &Layout) -> Vec<NeighbourBoard<'_>> {
 #[test]
 fn a_changed_neighbour_is_expanded_again_and_the_others_are_kept() {
     let (board, model, bead, trap, eq) = trap_at(0.02);
-    let st = BeadState {
-        t: 0.0,
-        position: Vector3::new(0.0, 0.0, eq),
-        velocity: Vector3::zeros(),
-    };
+    let st = at_rest(eq);
     let cfg = BeadConfig::for_model(&model);
     let (_, l) = layouts(&board, &trap).pop().expect("two-neighbour layout");
     let mut changed = l.clone();
@@ -87,11 +92,7 @@ fn fast_neighbour_force_matches_exact_total_within_0_5_percent_of_weight() {
     let lambda = model.wavelength();
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     for (name, l) in layouts(&board, &trap) {
-        let st = BeadState {
-            t: 0.0,
-            position: Vector3::new(0.0, 0.0, eq),
-            velocity: Vector3::zeros(),
-        };
+        let st = at_rest(eq);
         let cfg = BeadConfig::for_model(&model);
         let mut fast = BeadSim::new(&board, &model, &bead, &trap.activations, cfg, st).unwrap();
         let exact = {
@@ -209,11 +210,7 @@ fn a_passing_board_is_interpolated_across_the_step() {
     let (board, model, bead, trap, eq) = trap_at(0.02);
     let w = weight(&bead);
     let gorkov = Gorkov::new(&bead, &model).unwrap();
-    let st = BeadState {
-        t: 0.0,
-        position: Vector3::new(0.0, 0.0, eq),
-        velocity: Vector3::zeros(),
-    };
+    let st = at_rest(eq);
     let cfg = BeadConfig::for_model(&model);
     let mut fast = BeadSim::new(&board, &model, &bead, &trap.activations, cfg, st).unwrap();
     let mut exact =
