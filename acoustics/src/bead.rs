@@ -800,10 +800,10 @@ impl BeadSim {
         let continues =
             same_count && self.far[i].has_sources(a.positions, a.normals, a.gains, a.activations);
         if continues {
+            // Already compared: the start is where the last span ended.
             std::mem::swap(&mut self.neighbours[i], &mut self.far[i]);
             std::mem::swap(&mut self.shares[i], &mut self.far_shares[i]);
-        }
-        if set_board(&mut self.neighbours, i, &self.model, a, same_count)? {
+        } else if set_board(&mut self.neighbours, i, &self.model, a, same_count)? {
             self.shares[i].0.clear();
         }
         if set_board(&mut self.far, i, &self.model, &sp.end, same_count)? {
