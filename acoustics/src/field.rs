@@ -208,24 +208,19 @@ pub struct ArrayField {
     pub(crate) lanes: Option<crate::field_lanes::Lanes>,
 }
 
-/// Whether two slices hold the same bits. No early exit, so the loop vectorises: a neighbour's
-/// board is compared with what it was every refresh, and most of the time it is the same.
-fn same_bits(a: &[f64], b: &[f64]) -> bool {
-    a.len() == b.len()
-        && a.iter()
-            .zip(b)
-            .fold(0, |d, (x, y)| d | (x.to_bits() ^ y.to_bits()))
-            == 0
+/// Whether two slices hold the same bits, `xor` giving each pair's differing bits. No early
+/// exit, so the loop vectorises: a neighbour's board is compared with what it was every step,
+/// and most of the time it is the same.
+fn same_bits<T>(a: &[T], b: &[T], xor: impl Fn(&T, &T) -> u64) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0, |d, (x, y)| d | xor(x, y)) == 0
 }
 
-/// [`same_bits`] for drives.
-fn same_drive_bits(a: &[Activation], b: &[Activation]) -> bool {
-    let bits = |x: &Activation| (x.amplitude.to_bits(), x.phase.to_bits());
-    a.len() == b.len()
-        && a.iter().zip(b).fold(0, |d, (x, y)| {
-            let ((xa, xp), (ya, yp)) = (bits(x), bits(y));
-            d | (xa ^ ya) | (xp ^ yp)
-        }) == 0
+fn f64_xor(x: &f64, y: &f64) -> u64 {
+    x.to_bits() ^ y.to_bits()
+}
+
+fn drive_xor(x: &Activation, y: &Activation) -> u64 {
+    f64_xor(&x.amplitude, &y.amplitude) | f64_xor(&x.phase, &y.phase)
 }
 
 impl ArrayField {
@@ -335,10 +330,14 @@ impl ArrayField {
         // A board that only moved keeps its coefficients (no sin/cos per transducer).
         let same_drive = self.coef.len() == n
             && self.gains_are(gains)
-            && same_drive_bits(activations, &self.drive);
+            && same_bits(activations, &self.drive, drive_xor);
         self.pos.clear();
         self.pos.extend_from_slice(positions);
-        if !same_bits(normals.as_flattened(), self.given_normal.as_flattened()) {
+        if !same_bits(
+            normals.as_flattened(),
+            self.given_normal.as_flattened(),
+            f64_xor,
+        ) {
             self.given_normal.clear();
             self.given_normal.extend_from_slice(normals);
             self.normal.clear();
@@ -395,9 +394,13 @@ impl ArrayField {
         if positions.len() != n || normals.len() != n || activations.len() != n {
             return false;
         }
-        same_bits(positions.as_flattened(), self.pos.as_flattened())
-            && same_drive_bits(activations, &self.drive)
-            && same_bits(normals.as_flattened(), self.given_normal.as_flattened())
+        same_bits(positions.as_flattened(), self.pos.as_flattened(), f64_xor)
+            && same_bits(activations, &self.drive, drive_xor)
+            && same_bits(
+                normals.as_flattened(),
+                self.given_normal.as_flattened(),
+                f64_xor,
+            )
             && self.gains_are(gains)
     }
 

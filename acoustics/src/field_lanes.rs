@@ -239,12 +239,20 @@ fn expansion_body<const N: usize, const G: usize>(s: &Lanes, r: [f64; 3]) -> Exp
 /// Complex sums kept by group, `[h][m]`, each added in the fixed tree of [`reduce`].
 #[inline(always)]
 fn reduce_cx<const N: usize, const G: usize, const M: usize>(t: &[[Cx<N>; M]; G]) -> [C64; M] {
-    // A loop, not `from_fn`, which was left out of line (a call per pass).
+    reduce_parts::<N, G, M>(|h, m| t[h][m])
+}
+
+/// M complex sums, sum m of group h being `part(h, m)` (re, im), each added in the fixed tree
+/// of [`reduce_lanes`]. A loop, not `from_fn`, which was left out of line (a call per pass).
+#[inline(always)]
+fn reduce_parts<const N: usize, const G: usize, const M: usize>(
+    part: impl Fn(usize, usize) -> Cx<N>,
+) -> [C64; M] {
     let mut out = [C64::new(0.0, 0.0); M];
     for (m, o) in out.iter_mut().enumerate() {
         *o = C64::new(
-            reduce_lanes::<N, G>(|h| t[h][m].0),
-            reduce_lanes::<N, G>(|h| t[h][m].1),
+            reduce_lanes::<N, G>(|h| part(h, m).0),
+            reduce_lanes::<N, G>(|h| part(h, m).1),
         );
     }
     out
@@ -387,14 +395,7 @@ fn accumulate<const N: usize>(acc: &mut Terms<N>, s: &Lanes, o: usize, u: &Terms
 /// The lanes summed in a fixed tree: (l, l+4), then (l, l+2), then (0, 1).
 #[inline(always)]
 fn reduce<const N: usize, const G: usize>(acc: &[Terms<N>; G]) -> [C64; UNIT_TERMS] {
-    let mut out = [C64::new(0.0, 0.0); UNIT_TERMS];
-    for (m, o) in out.iter_mut().enumerate() {
-        *o = C64::new(
-            reduce_lanes::<N, G>(|h| acc[h].0[m]),
-            reduce_lanes::<N, G>(|h| acc[h].1[m]),
-        );
-    }
-    out
+    reduce_parts::<N, G, UNIT_TERMS>(|h, m| (acc[h].0[m], acc[h].1[m]))
 }
 
 /// What every term of the N transducers of one vector at a point starts from: the geometry, the

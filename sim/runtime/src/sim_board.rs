@@ -193,6 +193,7 @@ impl SimBoard {
             // is now, not of the level it is heading for.
             let c = &self.node.controller;
             self.bead.capture_centre[2] = c.equilibrium_for_focus(c.focus_z());
+            // Held, not just its address: a freed drive's memory could come back as the new one.
             let before = self.node.activations.clone();
             self.node.apply(u);
             // Most updates hand on the same shared drive: nothing to compare or set.
