@@ -40,6 +40,7 @@ use crate::error::{AcousticsError, Result};
 use crate::field::{Activation, ArrayField, FieldDerivs, C64, SYM3, SYM4};
 use crate::force_cache::{ForceCache, ForceCacheConfig, ForceCacheStats};
 use crate::gorkov::{Gorkov, Particle};
+use crate::isa::Isa;
 use crate::medium::Acoustic;
 use crate::trap::G0;
 
@@ -273,15 +274,94 @@ pub struct Dropped {
     pub position_array: [f64; 3],
 }
 
+/// The expansion's complex terms: p, ∇p and the Hessian row by row ([`D_TERMS`]), the exact
+/// third derivatives ([`SYM3`] order) and the far-field fourth ([`SYM4`] order).
+const TERMS: usize = D_TERMS + 10 + 15;
+const D_TERMS: usize = 13;
+const S3_AT: usize = D_TERMS;
+const S4_AT: usize = D_TERMS + 10;
+
+/// The terms of an expansion, or of one neighbour's share of it, re and im apart: the sums of
+/// weighted shares that every force evaluation with moving neighbours makes are then plain
+/// vector arithmetic.
+#[derive(Debug, Clone, PartialEq)]
+struct Terms {
+    re: [f64; TERMS],
+    im: [f64; TERMS],
+}
+
+impl Terms {
+    fn zero() -> Self {
+        Terms {
+            re: [0.0; TERMS],
+            im: [0.0; TERMS],
+        }
+    }
+
+    /// Packs what [`ArrayField::expansion_terms`] gives.
+    fn new((d, s3, s4): (FieldDerivs, [C64; 10], [C64; 15])) -> Self {
+        let mut t = Terms::zero();
+        let hess = d.hess.iter().flatten();
+        let all = std::iter::once(&d.p)
+            .chain(&d.grad)
+            .chain(hess)
+            .chain(&s3)
+            .chain(&s4);
+        for (m, c) in all.enumerate() {
+            (t.re[m], t.im[m]) = (c.re, c.im);
+        }
+        t
+    }
+
+    #[inline(always)]
+    fn at(&self, m: usize) -> C64 {
+        C64::new(self.re[m], self.im[m])
+    }
+
+    /// p, ∇p and the Hessian.
+    #[inline(always)]
+    fn derivs(&self) -> FieldDerivs {
+        FieldDerivs {
+            p: self.at(0),
+            grad: [self.at(1), self.at(2), self.at(3)],
+            hess: [0, 1, 2].map(|i| [0, 1, 2].map(|j| self.at(4 + 3 * i + j))),
+        }
+    }
+
+    /// += w · part: the same products and sums as the complex arithmetic term by term, so the
+    /// same bits.
+    #[inline]
+    fn add_scaled(&mut self, part: &Terms, w: C64) {
+        add_scaled_in(Isa::current(), self, part, w);
+    }
+
+    /// += part.
+    fn add(&mut self, part: &Terms) {
+        for m in 0..TERMS {
+            self.re[m] += part.re[m];
+            self.im[m] += part.im[m];
+        }
+    }
+}
+
+crate::isa::variants!(add_scaled_in(acc: &mut Terms, part: &Terms, w: C64) -> () => add_scaled_body, add_scaled_body);
+
+#[inline(always)]
+fn add_scaled_body(acc: &mut Terms, part: &Terms, w: C64) {
+    for m in 0..TERMS {
+        let (a, b) = (part.re[m], part.im[m]);
+        acc.re[m] += a * w.re - b * w.im;
+        acc.im[m] += a * w.im + b * w.re;
+    }
+}
+
 /// Local Taylor expansion of the neighbours' summed field about `centre` (array frame): exact p,
 /// ∇p, Hessian and third derivatives there, far-field fourth derivatives (their independent
 /// components, [`SYM3`] and [`SYM4`] order).
 #[derive(Debug, Clone)]
 struct NeighbourExpansion {
     centre: [f64; 3],
-    d: FieldDerivs,
-    s3: [C64; 10],
-    s4: [C64; 15],
+    t: Terms,
 }
 
 /// Where component (i, j, l) of a symmetric three-index tensor sits in [`SYM3`] order, and
@@ -341,46 +421,10 @@ const AT4: [[[[usize; 3]; 3]; 3]; 3] = {
 };
 
 /// One neighbour's share of a [`NeighbourExpansion`] about a centre: the expansion is a sum of
-/// these, so a neighbour that has not changed keeps its share.
-#[derive(Debug, Clone)]
-struct ExpansionPart {
-    d: FieldDerivs,
-    /// Third derivatives, exact ([`SYM3`] order).
-    s3: [C64; 10],
-    /// Far-field fourth derivatives (their O(1/(k d)) error enters only at second order in the
-    /// offset).
-    s4: [C64; 15],
-}
-
-impl ExpansionPart {
-    fn new(centre: [f64; 3], f: &ArrayField) -> Self {
-        let (d, s3, s4) = f.expansion_terms(centre);
-        ExpansionPart { d, s3, s4 }
-    }
-
-    fn zero() -> Self {
-        let z = C64::new(0.0, 0.0);
-        ExpansionPart {
-            d: FieldDerivs::default(),
-            s3: [z; 10],
-            s4: [z; 15],
-        }
-    }
-}
-
-/// (d, s3, s4) += w · part.
-fn add_scaled(
-    (d, s3, s4): (&mut FieldDerivs, &mut [C64; 10], &mut [C64; 15]),
-    part: &ExpansionPart,
-    w: C64,
-) {
-    *d += part.d * w;
-    for (x, y) in s3.iter_mut().zip(part.s3) {
-        *x += y * w;
-    }
-    for (x, y) in s4.iter_mut().zip(part.s4) {
-        *x += y * w;
-    }
+/// these, so a neighbour that has not changed keeps its share. Its fourth derivatives are the
+/// far field's (their O(1/(k d)) error enters only at second order in the offset).
+fn share(centre: [f64; 3], f: &ArrayField) -> Terms {
+    Terms::new(f.expansion_terms(centre))
 }
 
 /// Shares of one neighbour kept at most: the lattice centres a bead in its trap keeps coming back
@@ -390,18 +434,18 @@ const SHARES_KEPT: usize = 32;
 /// One neighbour's shares about the lattice centres the bead has been near since the neighbour
 /// last moved or changed its drive (then they are dropped).
 #[derive(Debug, Clone, Default)]
-struct Shares(Vec<([i32; 3], ExpansionPart)>);
+struct Shares(Vec<([i32; 3], Terms)>);
 
 impl Shares {
     /// The share about the centre `key` (at `centre`), made if it is not kept.
-    fn about(&mut self, key: [i32; 3], centre: [f64; 3], f: &ArrayField) -> &ExpansionPart {
+    fn about(&mut self, key: [i32; 3], centre: [f64; 3], f: &ArrayField) -> &Terms {
         let at = match self.0.iter().position(|(k, _)| *k == key) {
             Some(at) => at,
             None => {
                 if self.0.len() >= SHARES_KEPT {
                     self.0.clear();
                 }
-                self.0.push((key, ExpansionPart::new(centre, f)));
+                self.0.push((key, share(centre, f)));
                 self.0.len() - 1
             }
         };
@@ -412,39 +456,19 @@ impl Shares {
 impl NeighbourExpansion {
     /// No field, about `centre`.
     fn zero(centre: [f64; 3]) -> Self {
-        let z = C64::new(0.0, 0.0);
         NeighbourExpansion {
             centre,
-            d: FieldDerivs::default(),
-            s3: [z; 10],
-            s4: [z; 15],
+            t: Terms::zero(),
         }
-    }
-
-    /// Adds `w` times a share.
-    fn add_scaled(&mut self, part: &ExpansionPart, w: C64) {
-        add_scaled((&mut self.d, &mut self.s3, &mut self.s4), part, w);
     }
 
     /// The expansion about `centre` from every neighbour's share there.
-    fn from_parts<'a>(
-        centre: [f64; 3],
-        parts: impl IntoIterator<Item = &'a ExpansionPart>,
-    ) -> Self {
-        let z = C64::new(0.0, 0.0);
-        let mut d = FieldDerivs::default();
-        let mut s3 = [z; 10];
-        let mut s4 = [z; 15];
+    fn from_parts<'a>(centre: [f64; 3], parts: impl IntoIterator<Item = &'a Terms>) -> Self {
+        let mut e = NeighbourExpansion::zero(centre);
         for part in parts {
-            d += part.d;
-            for (x, y) in s3.iter_mut().zip(part.s3) {
-                *x += y;
-            }
-            for (x, y) in s4.iter_mut().zip(part.s4) {
-                *x += y;
-            }
+            e.t.add(part);
         }
-        NeighbourExpansion { centre, d, s3, s4 }
+        e
     }
 
     /// The expanded field at `r` (to fourth order in p, third in ∇p, second in the Hessian).
@@ -464,10 +488,10 @@ impl NeighbourExpansion {
                 let mut acc2 = z;
                 let mut acc1 = z;
                 for k in 0..3 {
-                    let q = |l: usize| self.s4[AT4[i][j][k][l]];
+                    let q = |l: usize| self.t.at(S4_AT + AT4[i][j][k][l]);
                     let q1 = q(0) * dl[0] + q(1) * dl[1] + q(2) * dl[2];
                     acc2 += q1 * dl[k];
-                    acc1 += self.s3[AT3[i][j][k]] * dl[k];
+                    acc1 += self.t.at(S3_AT + AT3[i][j][k]) * dl[k];
                 }
                 q2[i][j] = acc2;
                 q2[j][i] = acc2;
@@ -475,7 +499,8 @@ impl NeighbourExpansion {
                 t1[j][i] = acc1;
             }
         }
-        let h = &self.d.hess;
+        let d = self.t.derivs();
+        let h = &d.hess;
         let mut out = FieldDerivs::default();
         let mut q3 = [z; 3];
         let mut t2 = [z; 3];
@@ -487,12 +512,11 @@ impl NeighbourExpansion {
                 h1[i] += h[i][j] * dl[j];
                 out.hess[i][j] = h[i][j] + t1[i][j] + q2[i][j] * 0.5;
             }
-            out.grad[i] = self.d.grad[i] + h1[i] + t2[i] * 0.5 + q3[i] * (1.0 / 6.0);
+            out.grad[i] = d.grad[i] + h1[i] + t2[i] * 0.5 + q3[i] * (1.0 / 6.0);
         }
-        let mut p = self.d.p;
+        let mut p = d.p;
         for i in 0..3 {
-            p +=
-                (self.d.grad[i] + h1[i] * 0.5 + t2[i] * (1.0 / 6.0) + q3[i] * (1.0 / 24.0)) * dl[i];
+            p += (d.grad[i] + h1[i] * 0.5 + t2[i] * (1.0 / 6.0) + q3[i] * (1.0 / 24.0)) * dl[i];
         }
         out.p = p;
         out
@@ -541,7 +565,7 @@ pub struct BeadSim {
     /// The neighbours' field expanded about the lattice node nearest the bead (fast path),
     /// with the node's index; summed again from `shares` when the bead is nearer another node
     /// or `expansion_stale` (a neighbour changed).
-    expansion: Option<([i32; 3], NeighbourExpansion)>,
+    expansion: Option<([i32; 3], Box<NeighbourExpansion>)>,
     expansion_stale: bool,
     /// Each active neighbour's shares, by lattice node.
     shares: Vec<Shares>,
@@ -552,7 +576,7 @@ pub struct BeadSim {
     span: Option<SpanState>,
     /// The still neighbours' shares summed about one centre, weighted for the span's start and
     /// end.
-    still_sums: Option<([i32; 3], [ExpansionPart; 2])>,
+    still_sums: Option<([i32; 3], [Terms; 2])>,
     /// The time of the force evaluation in progress (the step sets it), within the span.
     now: f64,
     /// The lattice's spacing, m (by how near the nearest neighbour is).
@@ -887,30 +911,32 @@ impl BeadSim {
         self.now = t;
     }
 
-    /// The neighbours' expansion about `centre` at the time of the evaluation in progress:
-    /// each neighbour's shares at the span's two ends, demodulated by e^{ik·R} (R from the centre
-    /// to its board's centre then), interpolated linearly and modulated by e^{ik·R} now.
-    fn span_expansion(&mut self, key: [i32; 3], centre: [f64; 3]) -> NeighbourExpansion {
+    /// The neighbours' expansion about `centre` at the time of the evaluation in progress,
+    /// into `e`: each neighbour's shares at the span's two ends, demodulated by e^{ik·R} (R from
+    /// the centre to its board's centre then), interpolated linearly and modulated by e^{ik·R}
+    /// now.
+    fn span_expansion(&mut self, e: &mut NeighbourExpansion, key: [i32; 3], centre: [f64; 3]) {
         let span = self.span.as_ref().expect("a span is set");
         let s = span.fraction(self.now);
         let k = self.model.wavenumber();
-        let mut e = NeighbourExpansion::zero(centre);
+        e.centre = centre;
+        e.t = Terms::zero();
         // The boards that stand still, summed once per centre at each end: their weights are
         // linear in s and carry no phase turn.
         let any_still = span.still[..self.n_neighbours].iter().any(|&b| b);
         if any_still && !matches!(&self.still_sums, Some((k, _)) if *k == key) {
-            let mut sums = [ExpansionPart::zero(), ExpansionPart::zero()];
+            let mut sums = [Terms::zero(), Terms::zero()];
             for i in (0..self.n_neighbours).filter(|&i| span.still[i]) {
                 let part = self.shares[i].about(key, centre, &self.neighbours[i]);
                 for (sum, c) in sums.iter_mut().zip(span.scale[i]) {
-                    add_scaled((&mut sum.d, &mut sum.s3, &mut sum.s4), part, c);
+                    sum.add_scaled(part, c);
                 }
             }
             self.still_sums = Some((key, sums));
         }
         if let Some((_, [a, b])) = self.still_sums.as_ref().filter(|_| any_still) {
-            e.add_scaled(a, C64::new(1.0 - s, 0.0));
-            e.add_scaled(b, C64::new(s, 0.0));
+            e.t.add_scaled(a, C64::new(1.0 - s, 0.0));
+            e.t.add_scaled(b, C64::new(s, 0.0));
         }
         for i in (0..self.n_neighbours).filter(|&i| !span.still[i]) {
             let [oa, ob] = span.centre[i];
@@ -920,13 +946,12 @@ impl BeadSim {
             let [ca, cb] = span.scale[i];
             let (wa, wb) = (ca * turn(oa) * (1.0 - s), cb * turn(ob) * s);
             if s < 1.0 {
-                e.add_scaled(self.shares[i].about(key, centre, &self.neighbours[i]), wa);
+                e.t.add_scaled(self.shares[i].about(key, centre, &self.neighbours[i]), wa);
             }
             if s > 0.0 {
-                e.add_scaled(self.far_shares[i].about(key, centre, &self.far[i]), wb);
+                e.t.add_scaled(self.far_shares[i].about(key, centre, &self.far[i]), wb);
             }
         }
-        e
     }
 
     /// Radiation force (array frame) at `r` as the step uses it (cache when enabled and warm).
@@ -973,8 +998,13 @@ impl BeadSim {
         };
         let current = matches!(&self.expansion, Some((k, _)) if *k == key);
         if self.span.is_some() {
-            // Interpolated in time: summed again at every evaluation from the kept shares.
-            let e = self.span_expansion(key, centre);
+            // Interpolated in time: summed again at every evaluation from the kept shares, in
+            // the storage of the last (boxed: no copy of its terms).
+            let mut e = match self.expansion.take() {
+                Some((_, e)) => e,
+                None => Box::new(NeighbourExpansion::zero(centre)),
+            };
+            self.span_expansion(&mut e, key, centre);
             self.expansion = Some((key, e));
         } else if !current || self.expansion_stale {
             let fields = &self.neighbours[..self.n_neighbours];
@@ -982,8 +1012,9 @@ impl BeadSim {
                 .shares
                 .iter_mut()
                 .zip(fields)
-                .map(|(s, f)| s.about(key, centre, f));
-            self.expansion = Some((key, NeighbourExpansion::from_parts(centre, parts)));
+                .map(|(s, f)| &*s.about(key, centre, f));
+            let e = NeighbourExpansion::from_parts(centre, parts);
+            self.expansion = Some((key, Box::new(e)));
             self.expansion_stale = false;
         }
         let mut d = if self.warming_up() {
