@@ -37,10 +37,12 @@ use serde::{Deserialize, Serialize};
 
 use crate::board::Board;
 use crate::error::{AcousticsError, Result};
-use crate::field::{Activation, ArrayField, FieldDerivs, C64, SYM3, SYM4};
+use crate::expansion::{
+    envelope_at, envelope_terms, plain_at, plain_terms, AddScaled, Envelope, Plain, Shares,
+};
+use crate::field::{Activation, ArrayField, FieldDerivs, C64};
 use crate::force_cache::{ForceCache, ForceCacheConfig, ForceCacheStats};
 use crate::gorkov::{Gorkov, Particle};
-use crate::isa::Isa;
 use crate::medium::Acoustic;
 use crate::trap::G0;
 
@@ -274,258 +276,11 @@ pub struct Dropped {
     pub position_array: [f64; 3],
 }
 
-/// The expansion's complex terms: p, ∇p and the Hessian row by row ([`D_TERMS`]), the exact
-/// third derivatives ([`SYM3`] order) and the far-field fourth ([`SYM4`] order).
-const TERMS: usize = D_TERMS + 10 + 15;
-const D_TERMS: usize = 13;
-const S3_AT: usize = D_TERMS;
-const S4_AT: usize = D_TERMS + 10;
-
-/// The terms of an expansion, or of one neighbour's share of it, re and im apart: the sums of
-/// weighted shares that every force evaluation with moving neighbours makes are then plain
-/// vector arithmetic.
-#[derive(Debug, Clone, PartialEq)]
-struct Terms {
-    re: [f64; TERMS],
-    im: [f64; TERMS],
-}
-
-impl Terms {
-    fn zero() -> Self {
-        Terms {
-            re: [0.0; TERMS],
-            im: [0.0; TERMS],
-        }
-    }
-
-    /// Packs what [`ArrayField::expansion_terms`] gives.
-    fn new((d, s3, s4): (FieldDerivs, [C64; 10], [C64; 15])) -> Self {
-        let mut t = Terms::zero();
-        let hess = d.hess.iter().flatten();
-        let all = std::iter::once(&d.p)
-            .chain(&d.grad)
-            .chain(hess)
-            .chain(&s3)
-            .chain(&s4);
-        for (m, c) in all.enumerate() {
-            (t.re[m], t.im[m]) = (c.re, c.im);
-        }
-        t
-    }
-
-    #[inline(always)]
-    fn at(&self, m: usize) -> C64 {
-        C64::new(self.re[m], self.im[m])
-    }
-
-    /// p, ∇p and the Hessian.
-    #[inline(always)]
-    fn derivs(&self) -> FieldDerivs {
-        FieldDerivs {
-            p: self.at(0),
-            grad: [self.at(1), self.at(2), self.at(3)],
-            hess: [0, 1, 2].map(|i| [0, 1, 2].map(|j| self.at(4 + 3 * i + j))),
-        }
-    }
-
-    /// += w · part: the same products and sums as the complex arithmetic term by term, so the
-    /// same bits.
-    #[inline]
-    fn add_scaled(&mut self, part: &Terms, w: C64) {
-        add_scaled_in(Isa::current(), self, part, w);
-    }
-
-    /// += part.
-    fn add(&mut self, part: &Terms) {
-        for m in 0..TERMS {
-            self.re[m] += part.re[m];
-            self.im[m] += part.im[m];
-        }
-    }
-}
-
-crate::isa::variants!(add_scaled_in(acc: &mut Terms, part: &Terms, w: C64) -> () => add_scaled_body, add_scaled_body);
-
-#[inline(always)]
-fn add_scaled_body(acc: &mut Terms, part: &Terms, w: C64) {
-    for m in 0..TERMS {
-        let (a, b) = (part.re[m], part.im[m]);
-        acc.re[m] += a * w.re - b * w.im;
-        acc.im[m] += a * w.im + b * w.re;
-    }
-}
-
-/// Local Taylor expansion of the neighbours' summed field about `centre` (array frame): exact p,
-/// ∇p, Hessian and third derivatives there, far-field fourth derivatives (their independent
-/// components, [`SYM3`] and [`SYM4`] order).
-#[derive(Debug, Clone)]
-struct NeighbourExpansion {
-    centre: [f64; 3],
-    t: Terms,
-}
-
-/// Where component (i, j, l) of a symmetric three-index tensor sits in [`SYM3`] order, and
-/// (i, j, l, q) of a four-index one in [`SYM4`] order.
-const AT3: [[[usize; 3]; 3]; 3] = {
-    let mut t = [[[0; 3]; 3]; 3];
-    let mut m = 0;
-    while m < SYM3.len() {
-        let [a, b, c] = SYM3[m];
-        let perms = [
-            [a, b, c],
-            [a, c, b],
-            [b, a, c],
-            [b, c, a],
-            [c, a, b],
-            [c, b, a],
-        ];
-        let mut p = 0;
-        while p < perms.len() {
-            let [i, j, l] = perms[p];
-            t[i][j][l] = m;
-            p += 1;
-        }
-        m += 1;
-    }
-    t
-};
-const AT4: [[[[usize; 3]; 3]; 3]; 3] = {
-    let mut t = [[[[0; 3]; 3]; 3]; 3];
-    let mut code = 0;
-    while code < 81 {
-        let idx = [code / 27, code / 9 % 3, code / 3 % 3, code % 3];
-        // sorted, by counting how many of each index there are
-        let mut count = [0; 3];
-        let mut n = 0;
-        while n < 4 {
-            count[idx[n]] += 1;
-            n += 1;
-        }
-        let mut m = 0;
-        while m < SYM4.len() {
-            let s = SYM4[m];
-            let mut c = [0; 3];
-            let mut n = 0;
-            while n < 4 {
-                c[s[n]] += 1;
-                n += 1;
-            }
-            if c[0] == count[0] && c[1] == count[1] && c[2] == count[2] {
-                t[idx[0]][idx[1]][idx[2]][idx[3]] = m;
-            }
-            m += 1;
-        }
-        code += 1;
-    }
-    t
-};
-
-/// One neighbour's share of a [`NeighbourExpansion`] about a centre: the expansion is a sum of
-/// these, so a neighbour that has not changed keeps its share. Its fourth derivatives are the
-/// far field's (their O(1/(k d)) error enters only at second order in the offset).
-fn share(centre: [f64; 3], f: &ArrayField) -> Terms {
-    Terms::new(f.expansion_terms(centre))
-}
-
-/// Shares of one neighbour kept at most: the lattice centres a bead in its trap keeps coming back
-/// to while that neighbour stands still.
-const SHARES_KEPT: usize = 32;
-
-/// One neighbour's shares about the lattice centres the bead has been near since the neighbour
-/// last moved or changed its drive (then they are dropped).
-#[derive(Debug, Clone, Default)]
-struct Shares(Vec<([i32; 3], Terms)>);
-
-impl Shares {
-    /// The share about the centre `key` (at `centre`), made if it is not kept.
-    fn about(&mut self, key: [i32; 3], centre: [f64; 3], f: &ArrayField) -> &Terms {
-        let at = match self.0.iter().position(|(k, _)| *k == key) {
-            Some(at) => at,
-            None => {
-                if self.0.len() >= SHARES_KEPT {
-                    self.0.clear();
-                }
-                self.0.push((key, share(centre, f)));
-                self.0.len() - 1
-            }
-        };
-        &self.0[at].1
-    }
-}
-
-impl NeighbourExpansion {
-    /// No field, about `centre`.
-    fn zero(centre: [f64; 3]) -> Self {
-        NeighbourExpansion {
-            centre,
-            t: Terms::zero(),
-        }
-    }
-
-    /// The expansion about `centre` from every neighbour's share there.
-    fn from_parts<'a>(centre: [f64; 3], parts: impl IntoIterator<Item = &'a Terms>) -> Self {
-        let mut e = NeighbourExpansion::zero(centre);
-        for part in parts {
-            e.t.add(part);
-        }
-        e
-    }
-
-    /// The expanded field at `r` (to fourth order in p, third in ∇p, second in the Hessian).
-    #[inline]
-    fn eval(&self, r: [f64; 3]) -> FieldDerivs {
-        let dl = [
-            r[0] - self.centre[0],
-            r[1] - self.centre[1],
-            r[2] - self.centre[2],
-        ];
-        let z = C64::new(0.0, 0.0);
-        // Contractions with δ: q1 = Q·δ, q2 = Q·δδ, q3 = Q·δδδ; t1 = T·δ, t2 = T·δδ.
-        let mut q2 = [[z; 3]; 3];
-        let mut t1 = [[z; 3]; 3];
-        for i in 0..3 {
-            for j in i..3 {
-                let mut acc2 = z;
-                let mut acc1 = z;
-                for k in 0..3 {
-                    let q = |l: usize| self.t.at(S4_AT + AT4[i][j][k][l]);
-                    let q1 = q(0) * dl[0] + q(1) * dl[1] + q(2) * dl[2];
-                    acc2 += q1 * dl[k];
-                    acc1 += self.t.at(S3_AT + AT3[i][j][k]) * dl[k];
-                }
-                q2[i][j] = acc2;
-                q2[j][i] = acc2;
-                t1[i][j] = acc1;
-                t1[j][i] = acc1;
-            }
-        }
-        let d = self.t.derivs();
-        let h = &d.hess;
-        let mut out = FieldDerivs::default();
-        let mut q3 = [z; 3];
-        let mut t2 = [z; 3];
-        let mut h1 = [z; 3];
-        for i in 0..3 {
-            for j in 0..3 {
-                q3[i] += q2[i][j] * dl[j];
-                t2[i] += t1[i][j] * dl[j];
-                h1[i] += h[i][j] * dl[j];
-                out.hess[i][j] = h[i][j] + t1[i][j] + q2[i][j] * 0.5;
-            }
-            out.grad[i] = d.grad[i] + h1[i] + t2[i] * 0.5 + q3[i] * (1.0 / 6.0);
-        }
-        let mut p = d.p;
-        for i in 0..3 {
-            p += (d.grad[i] + h1[i] * 0.5 + t2[i] * (1.0 / 6.0) + q3[i] * (1.0 / 24.0)) * dl[i];
-        }
-        out.p = p;
-        out
-    }
-}
-
-/// Radius ρ, in wavelengths, of the neighbours' Taylor expansions (fast path): they are taken
-/// about the nodes of a lattice of spacing 2ρ/√3, each point about its nearest node, so no
-/// point is farther than ρ from its centre ([`BeadSim::neighbour_expansion_centre`]).
+/// Radius ρ, in wavelengths, of the neighbours' expansions (fast path, [`crate::expansion`]):
+/// they are taken about the nodes of a lattice of spacing 2ρ/√3, each point about its nearest
+/// node, so no point is farther than ρ from its centre
+/// ([`BeadSim::neighbour_expansion_centre`]). This one serves boards that stand still, summed
+/// into one expansion of p.
 pub const NEIGHBOUR_RECENTRE_WAVELENGTHS: f64 = 1.0 / 80.0;
 
 /// ρ, in wavelengths, when every neighbouring board's centre is at least [`FAR_NEIGHBOUR_M`]
@@ -533,8 +288,50 @@ pub const NEIGHBOUR_RECENTRE_WAVELENGTHS: f64 = 1.0 / 80.0;
 /// expansion's error stays that of the λ/80 one (2.7e-4 of the bead's weight beside a board
 /// 0.25 m away, tests/neighbour_fast.rs) while a ringing bead recentres half as often.
 pub const FAR_NEIGHBOUR_RECENTRE_WAVELENGTHS: f64 = 1.0 / 40.0;
+
+/// ρ, in wavelengths, of a moving board's envelope expansion ([`crate::expansion`]) while some
+/// neighbour is nearer than [`FAR_NEIGHBOUR_M`]: a board that near subtends a wide angle, and
+/// its envelope varies nearly as fast as p (at λ/100 it is as accurate as p at λ/80).
+pub const MOVING_NEIGHBOUR_RECENTRE_WAVELENGTHS: f64 = 1.0 / 100.0;
+
+/// ρ, in wavelengths, of a moving board's envelope expansion while every neighbour is far: as
+/// accurate as p expanded itself at λ/40, in p, ∇p and the Hessian alike.
+pub const FAR_MOVING_NEIGHBOUR_RECENTRE_WAVELENGTHS: f64 = 1.0 / 20.0;
+
 /// The distance (m) between board centres beyond which neighbours count as far.
 pub const FAR_NEIGHBOUR_M: f64 = 0.15;
+
+/// One board's shares of the neighbours' expansions, by lattice node: of p (while it stands
+/// still) and of its envelope (while it moves).
+#[derive(Debug, Clone, Default)]
+struct BoardShares {
+    still: Shares<Plain>,
+    moving: Shares<Envelope>,
+}
+
+impl BoardShares {
+    fn clear(&mut self) {
+        self.still.clear();
+        self.moving.clear();
+    }
+}
+
+/// The lattice node of spacing `s` nearest `r`, with its index; None for a point no lattice
+/// reaches (non-finite or absurdly far).
+fn lattice_node(r: [f64; 3], s: f64) -> Option<([i32; 3], [f64; 3])> {
+    let u = r.map(|x| (x / s).round());
+    u.iter().all(|v| v.abs() < 1e9).then(|| {
+        let key = u.map(|v| v as i32);
+        (key, key.map(|i| i as f64 * s))
+    })
+}
+
+/// Board `f`'s share of a moving board's expansion about `centre`: its envelope's terms there,
+/// demodulated from its centre `o`.
+fn envelope_share(f: &ArrayField, centre: [f64; 3], o: [f64; 3], k: f64) -> Envelope {
+    let (d, s3) = f.third_terms(centre);
+    envelope_terms((&d, &s3), centre, o, k)
+}
 
 /// A bead in the field of one board.
 #[derive(Debug, Clone)]
@@ -562,25 +359,22 @@ pub struct BeadSim {
     /// Neighbour fields; the first `n_neighbours` are active (storage is reused).
     neighbours: Vec<ArrayField>,
     n_neighbours: usize,
-    /// The neighbours' field expanded about the lattice node nearest the bead (fast path),
-    /// with the node's index; summed again from `shares` when the bead is nearer another node
-    /// or `expansion_stale` (a neighbour changed).
-    expansion: Option<([i32; 3], Box<NeighbourExpansion>)>,
-    expansion_stale: bool,
     /// Each active neighbour's shares, by lattice node.
-    shares: Vec<Shares>,
+    shares: Vec<BoardShares>,
     /// With a span of neighbours ([`BeadSim::set_neighbours_over`]): `neighbours` and `shares`
     /// hold them at its start, these at its end.
     far: Vec<ArrayField>,
-    far_shares: Vec<Shares>,
-    span: Option<SpanState>,
-    /// The still neighbours' shares summed about one centre, weighted for the span's start and
+    far_shares: Vec<BoardShares>,
+    /// The still neighbours' shares summed about one node, weighted for the span's start and
     /// end.
-    still_sums: Option<([i32; 3], [Terms; 2])>,
+    still_sums: Option<([i32; 3], [Plain; 2])>,
+    span: Option<SpanState>,
     /// The time of the force evaluation in progress (the step sets it), within the span.
     now: f64,
-    /// The lattice's spacing, m (by how near the nearest neighbour is).
+    /// The lattices' spacings, m, for still and moving boards (by how near the nearest
+    /// neighbour is).
     expansion_spacing: f64,
+    moving_spacing: f64,
     /// This board's centre (the mean of its transducers' positions), array frame.
     own_centre: [f64; 3],
 }
@@ -658,15 +452,14 @@ impl BeadSim {
             },
             neighbours: Vec::new(),
             n_neighbours: 0,
-            expansion: None,
-            expansion_stale: false,
             shares: Vec::new(),
             far: Vec::new(),
             far_shares: Vec::new(),
             span: None,
-            still_sums: None,
             now: state.t,
+            still_sums: None,
             expansion_spacing: lattice_spacing(NEIGHBOUR_RECENTRE_WAVELENGTHS, model),
+            moving_spacing: lattice_spacing(MOVING_NEIGHBOUR_RECENTRE_WAVELENGTHS, model),
             own_centre,
         })
     }
@@ -715,25 +508,17 @@ impl BeadSim {
     /// Storage is reused: no allocation once the sizes have been seen. While any neighbour is set
     /// the force is evaluated directly (the cache of the own field is kept for later).
     pub fn set_neighbours(&mut self, boards: &[NeighbourBoard<'_>]) -> Result<()> {
-        let same_count = boards.len() == self.n_neighbours && self.span.is_none();
-        if !same_count {
-            // Another set of neighbours: the expansion starts again.
-            self.expansion = None;
-            self.shares.clear();
-        }
-        self.span = None;
-        self.shares.resize_with(boards.len(), Shares::default);
-        for (i, b) in boards.iter().enumerate() {
-            // A board that neither moved nor changed its drive keeps its shares of the expansion.
-            if set_board(&mut self.neighbours, i, &self.model, b, same_count)? {
-                self.shares[i].0.clear();
-                self.expansion_stale = true;
-            }
-        }
-        self.n_neighbours = boards.len();
-        let centres: Vec<[f64; 3]> = boards.iter().map(|b| centroid(b.positions)).collect();
-        self.choose_lattice(&centres);
-        Ok(())
+        // Boards that stand still: a span that starts and ends where they are, now.
+        let spans: Vec<NeighbourSpan<'_>> = boards
+            .iter()
+            .map(|&b| NeighbourSpan {
+                start: b,
+                end: b,
+                scale: [C64::new(1.0, 0.0); 2],
+            })
+            .collect();
+        let t = self.state.t;
+        self.set_neighbours_over([t, t], &spans)
     }
 
     /// The expansion's lattice for neighbours whose board centres are at `centres`: the wider
@@ -742,25 +527,36 @@ impl BeadSim {
         let far = centres
             .iter()
             .all(|&c| distance(c, self.own_centre) >= FAR_NEIGHBOUR_M);
-        let rho = if far {
-            FAR_NEIGHBOUR_RECENTRE_WAVELENGTHS
+        let (still, moving) = if far {
+            (
+                FAR_NEIGHBOUR_RECENTRE_WAVELENGTHS,
+                FAR_MOVING_NEIGHBOUR_RECENTRE_WAVELENGTHS,
+            )
         } else {
-            NEIGHBOUR_RECENTRE_WAVELENGTHS
+            (
+                NEIGHBOUR_RECENTRE_WAVELENGTHS,
+                MOVING_NEIGHBOUR_RECENTRE_WAVELENGTHS,
+            )
         };
-        let spacing = lattice_spacing(rho, &self.model);
+        let spacing = lattice_spacing(still, &self.model);
         if spacing != self.expansion_spacing {
             self.expansion_spacing = spacing;
-            self.expansion = None;
+            self.moving_spacing = lattice_spacing(moving, &self.model);
             self.still_sums = None;
-            self.shares.iter_mut().for_each(|s| s.0.clear());
-            self.far_shares.iter_mut().for_each(|s| s.0.clear());
+            self.shares.iter_mut().for_each(BoardShares::clear);
+            self.far_shares.iter_mut().for_each(BoardShares::clear);
         }
     }
 
-    /// The radius (m) within which the neighbours' expansion serves a bead: no point is farther
-    /// from the centre that serves it.
+    /// The radius (m) within which the still neighbours' expansion serves a bead: no point is
+    /// farther from the centre that serves it.
     pub fn neighbour_expansion_radius(&self) -> f64 {
         0.5 * 3f64.sqrt() * self.expansion_spacing
+    }
+
+    /// The same for the moving neighbours' envelopes.
+    pub fn moving_neighbour_expansion_radius(&self) -> f64 {
+        0.5 * 3f64.sqrt() * self.moving_spacing
     }
 
     /// Sets the neighbouring boards over the span of time `t` (a robot step; positions and
@@ -783,12 +579,12 @@ impl BeadSim {
         }
         let same_count = spans.len() == self.n_neighbours && self.span.is_some();
         if !same_count {
-            self.expansion = None;
             self.shares.clear();
             self.far_shares.clear();
         }
-        self.shares.resize_with(spans.len(), Shares::default);
-        self.far_shares.resize_with(spans.len(), Shares::default);
+        self.shares.resize_with(spans.len(), BoardShares::default);
+        self.far_shares
+            .resize_with(spans.len(), BoardShares::default);
         let mut state = self.span.take().unwrap_or_default();
         state.t = t;
         state.scale.clear();
@@ -812,7 +608,6 @@ impl BeadSim {
         self.span = Some(state);
         self.still_sums = None;
         self.n_neighbours = spans.len();
-        self.expansion_stale = true;
         self.choose_lattice(&centres);
         Ok(())
     }
@@ -828,29 +623,18 @@ impl BeadSim {
             std::mem::swap(&mut self.neighbours[i], &mut self.far[i]);
             std::mem::swap(&mut self.shares[i], &mut self.far_shares[i]);
         } else if set_board(&mut self.neighbours, i, &self.model, a, same_count)? {
-            self.shares[i].0.clear();
+            self.shares[i].clear();
         }
         if set_board(&mut self.far, i, &self.model, &sp.end, same_count)? {
-            self.far_shares[i].0.clear();
+            self.far_shares[i].clear();
         }
         Ok(())
     }
 
-    /// The lattice node the neighbours' field is expanded about for a bead at `r` (array
-    /// frame), with its index; None for a point no lattice reaches (non-finite or absurdly far).
-    fn expansion_node(&self, r: [f64; 3]) -> Option<([i32; 3], [f64; 3])> {
-        let s = self.expansion_spacing;
-        let u = r.map(|x| (x / s).round());
-        u.iter().all(|v| v.abs() < 1e9).then(|| {
-            let key = u.map(|v| v as i32);
-            (key, key.map(|i| i as f64 * s))
-        })
-    }
-
-    /// The centre of the neighbours' expansion that serves a bead at `r` (array frame): the
-    /// nearest node of the lattice (within ρ = [`NEIGHBOUR_RECENTRE_WAVELENGTHS`]·λ of `r`).
+    /// The centre of the still neighbours' expansion that serves a bead at `r` (array frame):
+    /// the nearest node of the lattice (within ρ = [`NEIGHBOUR_RECENTRE_WAVELENGTHS`]·λ of `r`).
     pub fn neighbour_expansion_centre(&self, r: [f64; 3]) -> Option<[f64; 3]> {
-        self.expansion_node(r).map(|(_, c)| c)
+        lattice_node(r, self.expansion_spacing).map(|(_, c)| c)
     }
 
     /// The active neighbour fields.
@@ -866,17 +650,15 @@ impl BeadSim {
     /// p, ∇p and Hessian of the total field (own board + neighbours) at an array-frame point.
     pub fn total_derivs(&self, r: [f64; 3]) -> FieldDerivs {
         let mut d = self.field.derivs(r);
-        match &self.span {
-            None => {
-                for n in self.neighbours() {
-                    d += n.derivs(r);
-                }
-            }
-            Some(span) => {
-                let s = span.fraction(self.now);
-                for i in 0..self.n_neighbours {
-                    d += self.exact_span_derivs(span, i, s, r);
-                }
+        if let Some(span) = &self.span {
+            let s = span.fraction(self.now);
+            for i in 0..self.n_neighbours {
+                d += if span.still[i] {
+                    let [ca, cb] = span.scale[i];
+                    self.neighbours[i].derivs(r) * (ca * (1.0 - s) + cb * s)
+                } else {
+                    self.exact_span_derivs(span, i, s, r)
+                };
             }
         }
         d
@@ -911,47 +693,85 @@ impl BeadSim {
         self.now = t;
     }
 
-    /// The neighbours' expansion about `centre` at the time of the evaluation in progress,
-    /// into `e`: each neighbour's shares at the span's two ends, demodulated by e^{ik·R} (R from
-    /// the centre to its board's centre then), interpolated linearly and modulated by e^{ik·R}
-    /// now.
-    fn span_expansion(&mut self, e: &mut NeighbourExpansion, key: [i32; 3], centre: [f64; 3]) {
+    /// The neighbours' field at `r` at the time of the evaluation in progress: the still ones
+    /// summed in one expansion of p, each moving one by its envelope; None for a point no
+    /// lattice reaches.
+    fn neighbours_expanded(&mut self, r: [f64; 3]) -> Option<FieldDerivs> {
         let span = self.span.as_ref().expect("a span is set");
         let s = span.fraction(self.now);
-        let k = self.model.wavenumber();
-        e.centre = centre;
-        e.t = Terms::zero();
-        // The boards that stand still, summed once per centre at each end: their weights are
-        // linear in s and carry no phase turn.
-        let any_still = span.still[..self.n_neighbours].iter().any(|&b| b);
-        if any_still && !matches!(&self.still_sums, Some((k, _)) if *k == key) {
-            let mut sums = [Terms::zero(), Terms::zero()];
+        let still = &span.still[..self.n_neighbours];
+        let (any_still, any_moving) = (still.contains(&true), still.contains(&false));
+        let mut total = FieldDerivs::default();
+        if any_still {
+            let (key, centre) = lattice_node(r, self.expansion_spacing)?;
+            let [a, b] = self.still_sums_about(key, centre);
+            let mut e = Plain::zero();
+            e.add_scaled(a, C64::new(1.0 - s, 0.0));
+            e.add_scaled(b, C64::new(s, 0.0));
+            total += plain_at(&e, centre, r);
+        }
+        if any_moving {
+            let node = lattice_node(r, self.moving_spacing)?;
+            for i in 0..self.n_neighbours {
+                if !self.span.as_ref().is_some_and(|sp| sp.still[i]) {
+                    total += self.moving_expanded(i, node, s, r);
+                }
+            }
+        }
+        Some(total)
+    }
+
+    /// The still neighbours' shares about the node `key` (at `centre`), summed with the factors
+    /// of the span's start and end: made once per node and span.
+    fn still_sums_about(&mut self, key: [i32; 3], centre: [f64; 3]) -> &[Plain; 2] {
+        if !matches!(&self.still_sums, Some((k, _)) if *k == key) {
+            let span = self.span.as_ref().expect("a span is set");
+            let mut sums = [Plain::zero(), Plain::zero()];
             for i in (0..self.n_neighbours).filter(|&i| span.still[i]) {
-                let part = self.shares[i].about(key, centre, &self.neighbours[i]);
+                let f = &self.neighbours[i];
+                let part = self.shares[i]
+                    .still
+                    .about(key, || plain_terms(f.expansion_terms(centre)));
                 for (sum, c) in sums.iter_mut().zip(span.scale[i]) {
                     sum.add_scaled(part, c);
                 }
             }
             self.still_sums = Some((key, sums));
         }
-        if let Some((_, [a, b])) = self.still_sums.as_ref().filter(|_| any_still) {
-            e.t.add_scaled(a, C64::new(1.0 - s, 0.0));
-            e.t.add_scaled(b, C64::new(s, 0.0));
+        &self.still_sums.as_ref().expect("just summed").1
+    }
+
+    /// Moving neighbour `i`'s field at `r`, at fraction `s` of the span, from its envelopes
+    /// about the node (`key`, `centre`) at the span's two ends (each demodulated from its board's
+    /// centre then), interpolated linearly with the ends' factors and modulated from its board's
+    /// centre now.
+    fn moving_expanded(
+        &mut self,
+        i: usize,
+        (key, centre): ([i32; 3], [f64; 3]),
+        s: f64,
+        r: [f64; 3],
+    ) -> FieldDerivs {
+        let span = self.span.as_ref().expect("a span is set");
+        let k = self.model.wavenumber();
+        let [ca, cb] = span.scale[i];
+        let [oa, ob] = span.centre[i];
+        let (near, far) = (&self.neighbours[i], &self.far[i]);
+        let mut a = Envelope::zero();
+        if s < 1.0 {
+            let part = self.shares[i]
+                .moving
+                .about(key, || envelope_share(near, centre, oa, k));
+            a.add_scaled(part, ca * (1.0 - s));
         }
-        for i in (0..self.n_neighbours).filter(|&i| !span.still[i]) {
-            let [oa, ob] = span.centre[i];
-            let o: [f64; 3] = std::array::from_fn(|m| oa[m] + s * (ob[m] - oa[m]));
-            let now = distance(centre, o);
-            let turn = |end: [f64; 3]| C64::from_polar(1.0, k * (now - distance(centre, end)));
-            let [ca, cb] = span.scale[i];
-            let (wa, wb) = (ca * turn(oa) * (1.0 - s), cb * turn(ob) * s);
-            if s < 1.0 {
-                e.t.add_scaled(self.shares[i].about(key, centre, &self.neighbours[i]), wa);
-            }
-            if s > 0.0 {
-                e.t.add_scaled(self.far_shares[i].about(key, centre, &self.far[i]), wb);
-            }
+        if s > 0.0 {
+            let part = self.far_shares[i]
+                .moving
+                .about(key, || envelope_share(far, centre, ob, k));
+            a.add_scaled(part, cb * s);
         }
+        let o = std::array::from_fn(|m| oa[m] + s * (ob[m] - oa[m]));
+        envelope_at(&a, centre, o, k, r)
     }
 
     /// Radiation force (array frame) at `r` as the step uses it (cache when enabled and warm).
@@ -992,42 +812,16 @@ impl BeadSim {
         if *self.cache.config() != cfg {
             self.cache = ForceCache::new(cfg);
         }
-        let Some((key, centre)) = self.expansion_node(r) else {
+        let Some(near) = self.neighbours_expanded(r) else {
             // Far outside any lattice (or NaN): the direct sum says what is there.
             return self.gorkov.force(&self.total_derivs(r));
         };
-        let current = matches!(&self.expansion, Some((k, _)) if *k == key);
-        if self.span.is_some() {
-            // Interpolated in time: summed again at every evaluation from the kept shares, in
-            // the storage of the last (boxed: no copy of its terms).
-            let mut e = match self.expansion.take() {
-                Some((_, e)) => e,
-                None => Box::new(NeighbourExpansion::zero(centre)),
-            };
-            self.span_expansion(&mut e, key, centre);
-            self.expansion = Some((key, e));
-        } else if !current || self.expansion_stale {
-            let fields = &self.neighbours[..self.n_neighbours];
-            let parts = self
-                .shares
-                .iter_mut()
-                .zip(fields)
-                .map(|(s, f)| &*s.about(key, centre, f));
-            let e = NeighbourExpansion::from_parts(centre, parts);
-            self.expansion = Some((key, Box::new(e)));
-            self.expansion_stale = false;
-        }
         let mut d = if self.warming_up() {
             self.field.derivs(r)
         } else {
             self.cache.derivs(&self.field, &self.gorkov, r)
         };
-        d += self
-            .expansion
-            .as_ref()
-            .expect("expansion just built")
-            .1
-            .eval(r);
+        d += near;
         self.gorkov.force(&d)
     }
 
@@ -1217,29 +1011,5 @@ impl BeadSim {
     /// Array-frame position of the bead now.
     pub fn position_in_array(&self, motion: &impl ArrayMotion) -> Vector3<f64> {
         motion.pose_at(self.state.t).to_array(self.state.position)
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// Every component of the full index tensors finds its independent one: the sorted indices.
-    #[test]
-    fn symmetric_tensor_tables_point_at_the_sorted_indices() {
-        for i in 0..3 {
-            for j in 0..3 {
-                for l in 0..3 {
-                    let mut s = [i, j, l];
-                    s.sort_unstable();
-                    assert_eq!(SYM3[AT3[i][j][l]], s);
-                    for q in 0..3 {
-                        let mut s = [i, j, l, q];
-                        s.sort_unstable();
-                        assert_eq!(SYM4[AT4[i][j][l][q]], s);
-                    }
-                }
-            }
-        }
     }
 }

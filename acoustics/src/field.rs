@@ -684,6 +684,16 @@ impl ArrayField {
         )
     }
 
+    /// [`ArrayField::expansion_terms`] without the fourth derivatives (to the bit, in a
+    /// shorter pass).
+    pub fn third_terms(&self, r: [f64; 3]) -> (FieldDerivs, [C64; 10]) {
+        if let Some(l) = &self.lanes {
+            let (d, t3) = l.third_terms(r);
+            return (from_terms(&d), t3);
+        }
+        (self.derivs(r), self.third_by_differences(r, 1e-5))
+    }
+
     /// Third derivatives at `r` ([`SYM3`] order) by central differences of exact Hessians with
     /// step `h` (the three differences that give a component averaged).
     pub fn third_by_differences(&self, r: [f64; 3], h: f64) -> [C64; 10] {

@@ -37,6 +37,7 @@ crate::isa::variants!(derivs_in(s: &Lanes, r: [f64; 3]) -> [C64; UNIT_TERMS] => 
 crate::isa::variants!(unit_terms_in(s: &Lanes, r: [f64; 3], out: &mut [f64]) -> [C64; UNIT_TERMS] => unit_terms_body::<4, 2>, unit_terms_body::<2, 4>);
 crate::isa::variants!(combine_in(s: &Lanes, units: &[f64]) -> [C64; UNIT_TERMS] => combine_body::<4, 2>, combine_body::<2, 4>);
 crate::isa::variants!(expansion_in(s: &Lanes, r: [f64; 3]) -> ExpansionTerms => expansion_body::<4, 2>, expansion_body::<2, 4>);
+crate::isa::variants!(third_in(s: &Lanes, r: [f64; 3]) -> ([C64; UNIT_TERMS], [C64; 10]) => third_body::<4, 2>, third_body::<2, 4>);
 
 /// p, ∇p and the Hessian ([`UNIT_TERMS`], as `derivs` gives them), the exact third derivatives
 /// ([`crate::field::SYM3`] order) and the far-field fourth ([`crate::field::SYM4`] order).
@@ -112,6 +113,12 @@ impl Lanes {
     /// first ten exactly as [`Lanes::derivs`] gives them (same bits).
     pub fn expansion_terms(&self, r: [f64; 3]) -> ExpansionTerms {
         expansion_in(self.isa(), self, r)
+    }
+
+    /// The same without the fourth derivatives (their arithmetic is left out of the pass): the
+    /// first ten and the third derivatives to the bit.
+    pub fn third_terms(&self, r: [f64; 3]) -> ([C64; UNIT_TERMS], [C64; 10]) {
+        third_in(self.isa(), self, r)
     }
 
     /// The sum of the current drive over stored unit terms: the same products and sums as
@@ -234,6 +241,30 @@ fn expansion_body<const N: usize, const G: usize>(s: &Lanes, r: [f64; 3]) -> Exp
         acc4!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14);
     });
     (reduce(&acc), reduce_cx(&t3), reduce_cx(&t4))
+}
+
+#[inline(always)]
+fn third_body<const N: usize, const G: usize>(
+    s: &Lanes,
+    r: [f64; 3],
+) -> ([C64; UNIT_TERMS], [C64; 10]) {
+    let mut acc = [zero_terms::<N>(); G];
+    let zero = (V::<N>::splat(0.0), V::<N>::splat(0.0));
+    let mut t3 = [[zero; 10]; G];
+    for_groups!(s, N, G, |o, h| {
+        let ch = Chunk::at(s, o, r);
+        let u = chunk_terms(s, &ch);
+        accumulate(&mut acc[h], s, o, &u);
+        // The fourth derivatives are not summed: the compiler leaves their arithmetic out.
+        let (u3, _) = chunk_higher(s, &ch);
+        let cf = (V::<N>::load(&s.cr[o..o + N]), V::<N>::load(&s.ci[o..o + N]));
+        let t3 = &mut t3[h];
+        macro_rules! acc3 {
+            ($($m:literal)*) => {$( t3[$m] = add(t3[$m], mul(cf, u3[$m])); )*};
+        }
+        acc3!(0 1 2 3 4 5 6 7 8 9);
+    });
+    (reduce(&acc), reduce_cx(&t3))
 }
 
 /// Complex sums kept by group, `[h][m]`, each added in the fixed tree of [`reduce`].
@@ -735,6 +766,7 @@ mod tests {
             assert_eq!(store.0, store.1);
             assert_eq!(fast.combine(&store.0), plain.combine(&store.0));
             assert_eq!(fast.expansion_terms(r), plain.expansion_terms(r));
+            assert_eq!(fast.third_terms(r), plain.third_terms(r));
         }
     }
 
@@ -758,6 +790,13 @@ mod tests {
             assert_eq!(e, expansion_body::<4, 2>(&s, r), "at {r:?}");
             assert_eq!(e, expansion_body::<2, 4>(&s, r), "at {r:?}");
             assert_eq!(e.0, d, "the expansion's first terms are the field's");
+            let third = third_body::<4, 2>(&s, r);
+            assert_eq!(
+                third,
+                (e.0, e.1),
+                "the third-order pass is the expansion's to the bit"
+            );
+            assert_eq!(third, third_body::<2, 4>(&s, r), "at {r:?}");
             let u = unit_terms_body::<8, 1>(&s, r, &mut s8);
             assert_eq!(u, unit_terms_body::<4, 2>(&s, r, &mut s4));
             assert_eq!(u, unit_terms_body::<2, 4>(&s, r, &mut s2));

@@ -17,6 +17,7 @@ pub mod board;
 pub mod controller;
 pub mod directivity;
 pub mod error;
+mod expansion;
 pub mod field;
 mod field_lanes;
 pub mod force_cache;

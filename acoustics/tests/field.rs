@@ -179,6 +179,7 @@ fn expansion_third_derivatives_match_differences_of_exact_hessians() {
     for r in pts {
         let (d, t3, t4) = f.expansion_terms(r);
         assert_eq!(d, f.derivs(r), "at {r:?}");
+        assert_eq!(f.third_terms(r), (d, t3), "the third-order pass at {r:?}");
         let w4 = f.far_field_fourth(r);
         let scale4 = w4.iter().map(|v| v.norm()).fold(1e-300, f64::max);
         for (x, y) in t4.iter().zip(&w4) {

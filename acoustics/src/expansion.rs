@@ -1,0 +1,543 @@
+//! Local expansions of a neighbouring board's field near a bead, about the nodes of a lattice
+//! (the bead is never farther than a radius ρ from the node that serves it).
+//!
+//! Boards that stand still over a robot step are summed into one expansion of p itself, to
+//! fourth order with far-field fourth derivatives ([`Plain`], [`plain_at`]): one evaluation a
+//! force, however many there are.
+//!
+//! A board that moves is taken between its places at the step's two ends, each with its own
+//! phase, so it is evaluated alone: as an expansion of its envelope ([`Envelope`],
+//! [`envelope_at`]). A board a few decimetres away sends the bead nearly one spherical wave:
+//! p(r) = A(r)·e^{ik|r − o|}, o the board's centre, with an envelope A that varies on the scale
+//! 1/(k·sin α), α the half-angle the board subtends (≈ 9 mm for an 8 cm board 0.25 m away),
+//! not on 1/k (1.4 mm). A is expanded to third order about the node, from the field's exact p,
+//! ∇p, Hessian and third derivatives there (Leibniz with the derivatives of e^{−ik|r − o|}), and
+//! at r the phase e^{ik|r − o|} is put back exactly. It is as accurate at λ/20 as p expanded
+//! itself at λ/40 (the unit tests below), so a ringing bead moves on to another node, which
+//! costs a new share of every transducer's terms, half as often.
+
+use crate::field::{FieldDerivs, C64, SYM, SYM3, SYM4};
+use crate::isa::Isa;
+
+/// Terms of p, ∇p and the Hessian row by row (or of A's), before the third derivatives
+/// ([`SYM3`] order) and, in a [`Plain`] expansion, the far-field fourth ([`SYM4`] order).
+const D_TERMS: usize = 13;
+const S3_AT: usize = D_TERMS;
+const S4_AT: usize = D_TERMS + 10;
+
+/// Where component (i, j, l) of a symmetric three-index tensor sits in [`SYM3`] order, and
+/// (i, j, l, q) of a four-index one in [`SYM4`] order.
+const AT3: [[[usize; 3]; 3]; 3] = {
+    let mut t = [[[0; 3]; 3]; 3];
+    let mut m = 0;
+    while m < SYM3.len() {
+        let [a, b, c] = SYM3[m];
+        let perms = [
+            [a, b, c],
+            [a, c, b],
+            [b, a, c],
+            [b, c, a],
+            [c, a, b],
+            [c, b, a],
+        ];
+        let mut p = 0;
+        while p < perms.len() {
+            let [i, j, l] = perms[p];
+            t[i][j][l] = m;
+            p += 1;
+        }
+        m += 1;
+    }
+    t
+};
+const AT4: [[[[usize; 3]; 3]; 3]; 3] = {
+    let mut t = [[[[0; 3]; 3]; 3]; 3];
+    let mut code = 0;
+    while code < 81 {
+        let idx = [code / 27, code / 9 % 3, code / 3 % 3, code % 3];
+        // sorted, by counting how many of each index there are
+        let mut count = [0; 3];
+        let mut n = 0;
+        while n < 4 {
+            count[idx[n]] += 1;
+            n += 1;
+        }
+        let mut m = 0;
+        while m < SYM4.len() {
+            let s = SYM4[m];
+            let mut c = [0; 3];
+            let mut n = 0;
+            while n < 4 {
+                c[s[n]] += 1;
+                n += 1;
+            }
+            if c[0] == count[0] && c[1] == count[1] && c[2] == count[2] {
+                t[idx[0]][idx[1]][idx[2]][idx[3]] = m;
+            }
+            m += 1;
+        }
+        code += 1;
+    }
+    t
+};
+
+/// The complex terms of an expansion, or of one board's share of it, re and im apart: the
+/// weighted sums of shares that force evaluations make are then plain vector arithmetic.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Terms<const N: usize> {
+    re: [f64; N],
+    im: [f64; N],
+}
+
+/// p, ∇p, the Hessian, the third derivatives and the far-field fourth.
+pub(crate) type Plain = Terms<{ D_TERMS + 10 + 15 }>;
+/// The envelope A, ∇A, its Hessian and third derivatives.
+pub(crate) type Envelope = Terms<{ D_TERMS + 10 }>;
+
+impl<const N: usize> Terms<N> {
+    pub fn zero() -> Self {
+        Terms {
+            re: [0.0; N],
+            im: [0.0; N],
+        }
+    }
+
+    #[inline(always)]
+    fn at(&self, m: usize) -> C64 {
+        C64::new(self.re[m], self.im[m])
+    }
+
+    #[inline(always)]
+    fn set(&mut self, m: usize, c: C64) {
+        (self.re[m], self.im[m]) = (c.re, c.im);
+    }
+
+    /// p, ∇p and the Hessian (or A's).
+    #[inline(always)]
+    fn derivs(&self) -> FieldDerivs {
+        FieldDerivs {
+            p: self.at(0),
+            grad: [self.at(1), self.at(2), self.at(3)],
+            hess: [0, 1, 2].map(|i| [0, 1, 2].map(|j| self.at(4 + 3 * i + j))),
+        }
+    }
+}
+
+/// += w · part: the same products and sums as complex arithmetic term by term.
+pub(crate) trait AddScaled {
+    fn add_scaled(&mut self, part: &Self, w: C64);
+}
+
+impl AddScaled for Plain {
+    #[inline]
+    fn add_scaled(&mut self, part: &Plain, w: C64) {
+        add_scaled_plain(Isa::current(), self, part, w);
+    }
+}
+
+impl AddScaled for Envelope {
+    #[inline]
+    fn add_scaled(&mut self, part: &Envelope, w: C64) {
+        add_scaled_envelope(Isa::current(), self, part, w);
+    }
+}
+
+// Of a known length each, so that the loops vectorise whole.
+crate::isa::variants!(add_scaled_plain(acc: &mut Plain, part: &Plain, w: C64) -> () => add_scaled_body, add_scaled_body);
+crate::isa::variants!(add_scaled_envelope(acc: &mut Envelope, part: &Envelope, w: C64) -> () => add_scaled_body, add_scaled_body);
+
+#[inline(always)]
+fn add_scaled_body<const N: usize>(acc: &mut Terms<N>, part: &Terms<N>, w: C64) {
+    for m in 0..N {
+        let (a, b) = (part.re[m], part.im[m]);
+        acc.re[m] += a * w.re - b * w.im;
+        acc.im[m] += a * w.im + b * w.re;
+    }
+}
+
+/// Packs what [`crate::field::ArrayField::expansion_terms`] gives.
+pub(crate) fn plain_terms((d, s3, s4): (FieldDerivs, [C64; 10], [C64; 15])) -> Plain {
+    let mut t = Plain::zero();
+    let hess = d.hess.iter().flatten();
+    let all = std::iter::once(&d.p)
+        .chain(&d.grad)
+        .chain(hess)
+        .chain(&s3)
+        .chain(&s4);
+    for (m, c) in all.enumerate() {
+        t.set(m, *c);
+    }
+    t
+}
+
+/// The field at `r` of a [`Plain`] expansion about `c`: p to fourth order in r − c, ∇p to third
+/// and the Hessian to second.
+pub(crate) fn plain_at(t: &Plain, c: [f64; 3], r: [f64; 3]) -> FieldDerivs {
+    let dl = [r[0] - c[0], r[1] - c[1], r[2] - c[2]];
+    let z = C64::new(0.0, 0.0);
+    // Contractions with δ: q1 = Q·δ, q2 = Q·δδ, q3 = Q·δδδ; t1 = T·δ, t2 = T·δδ.
+    let mut q2 = [[z; 3]; 3];
+    let mut t1 = [[z; 3]; 3];
+    for i in 0..3 {
+        for j in i..3 {
+            let mut acc2 = z;
+            let mut acc1 = z;
+            for k in 0..3 {
+                let q = |l: usize| t.at(S4_AT + AT4[i][j][k][l]);
+                let q1 = q(0) * dl[0] + q(1) * dl[1] + q(2) * dl[2];
+                acc2 += q1 * dl[k];
+                acc1 += t.at(S3_AT + AT3[i][j][k]) * dl[k];
+            }
+            (q2[i][j], q2[j][i]) = (acc2, acc2);
+            (t1[i][j], t1[j][i]) = (acc1, acc1);
+        }
+    }
+    let d = t.derivs();
+    let h = &d.hess;
+    let mut out = FieldDerivs::default();
+    let mut q3 = [z; 3];
+    let mut t2 = [z; 3];
+    let mut h1 = [z; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            q3[i] += q2[i][j] * dl[j];
+            t2[i] += t1[i][j] * dl[j];
+            h1[i] += h[i][j] * dl[j];
+            out.hess[i][j] = h[i][j] + t1[i][j] + q2[i][j] * 0.5;
+        }
+        out.grad[i] = d.grad[i] + h1[i] + t2[i] * 0.5 + q3[i] * (1.0 / 6.0);
+    }
+    let mut p = d.p;
+    for i in 0..3 {
+        p += (d.grad[i] + h1[i] * 0.5 + t2[i] * (1.0 / 6.0) + q3[i] * (1.0 / 24.0)) * dl[i];
+    }
+    out.p = p;
+    out
+}
+
+/// The phase φ = k|r − o| at r: its gradient, Hessian and third derivatives, and |r − o|.
+struct Phase {
+    d1: [f64; 3],
+    d2: [[f64; 3]; 3],
+    u: [f64; 3],
+    dist: f64,
+    k: f64,
+}
+
+impl Phase {
+    fn at(r: [f64; 3], o: [f64; 3], k: f64) -> Phase {
+        let v = [r[0] - o[0], r[1] - o[1], r[2] - o[2]];
+        let dist = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        let u = v.map(|x| x / dist);
+        let d2 = [0, 1, 2]
+            .map(|i| [0, 1, 2].map(|j| k * (f64::from(u8::from(i == j)) - u[i] * u[j]) / dist));
+        Phase {
+            d1: u.map(|x| k * x),
+            d2,
+            u,
+            dist,
+            k,
+        }
+    }
+
+    /// ∂ᵢⱼₗφ = −(k/R²)(δᵢⱼuₗ + δᵢₗuⱼ + δⱼₗuᵢ − 3uᵢuⱼuₗ).
+    fn d3(&self, [i, j, l]: [usize; 3]) -> f64 {
+        let u = &self.u;
+        let delta = |a: usize, b: usize| f64::from(u8::from(a == b));
+        let s =
+            delta(i, j) * u[l] + delta(i, l) * u[j] + delta(j, l) * u[i] - 3.0 * u[i] * u[j] * u[l];
+        -self.k / (self.dist * self.dist) * s
+    }
+}
+
+/// The envelope's terms about `c` of a field with p, ∇p, Hessian `d` and third derivatives `s3`
+/// ([`SYM3`] order) there, for a board centred at `o` (wavenumber `k`): the derivatives of
+/// A = p·e^{−iφ} by Leibniz, e^{−iφ}'s being e^{−iφ} times
+/// e₁ = −iφᵢ, e₂ = −iφᵢⱼ − φᵢφⱼ, e₃ = −iφᵢⱼₗ − Σ₃φᵢⱼφₗ + iφᵢφⱼφₗ.
+pub(crate) fn envelope_terms(
+    (d, s3): (&FieldDerivs, &[C64; 10]),
+    c: [f64; 3],
+    o: [f64; 3],
+    k: f64,
+) -> Envelope {
+    let ph = Phase::at(c, o, k);
+    let (f1, f2) = (&ph.d1, &ph.d2);
+    let e1 = f1.map(|x| C64::new(0.0, -x));
+    let e2 = |i: usize, j: usize| C64::new(-f1[i] * f1[j], -f2[i][j]);
+    let back = C64::from_polar(1.0, -k * ph.dist);
+    let mut t = Envelope::zero();
+    t.set(0, d.p * back);
+    for i in 0..3 {
+        t.set(1 + i, (d.grad[i] + d.p * e1[i]) * back);
+        for j in 0..3 {
+            let a = d.hess[i][j] + d.grad[i] * e1[j] + d.grad[j] * e1[i] + d.p * e2(i, j);
+            t.set(4 + 3 * i + j, a * back);
+        }
+    }
+    for (m, &[i, j, l]) in SYM3.iter().enumerate() {
+        let sum3 = f2[i][j] * f1[l] + f2[i][l] * f1[j] + f2[j][l] * f1[i];
+        let e3 = C64::new(-sum3, -ph.d3([i, j, l]) + f1[i] * f1[j] * f1[l]);
+        let h = &d.hess;
+        let a = s3[m]
+            + h[i][j] * e1[l]
+            + h[i][l] * e1[j]
+            + h[j][l] * e1[i]
+            + d.grad[i] * e2(j, l)
+            + d.grad[j] * e2(i, l)
+            + d.grad[l] * e2(i, j)
+            + d.p * e3;
+        t.set(S3_AT + m, a * back);
+    }
+    t
+}
+
+/// The field at `r` (p, ∇p, Hessian) of a board centred at `o` whose envelope about `c` has the
+/// terms `a`: the envelope to third order in r − c, its gradient to second and its Hessian to
+/// first, times the exact phase e^{ik|r − o|} and its derivatives.
+pub(crate) fn envelope_at(
+    a: &Envelope,
+    c: [f64; 3],
+    o: [f64; 3],
+    k: f64,
+    r: [f64; 3],
+) -> FieldDerivs {
+    let dl = [r[0] - c[0], r[1] - c[1], r[2] - c[2]];
+    let z = C64::new(0.0, 0.0);
+    // t1 = T·δ (the third derivatives contracted once), t2 = T·δδ, h1 = H·δ.
+    let mut t1 = [[z; 3]; 3];
+    for &(i, j) in &SYM {
+        let t = |l: usize| a.at(S3_AT + AT3[i][j][l]);
+        let v = t(0) * dl[0] + t(1) * dl[1] + t(2) * dl[2];
+        (t1[i][j], t1[j][i]) = (v, v);
+    }
+    let hess = |i: usize, j: usize| a.at(4 + 3 * i + j);
+    let (mut t2, mut h1) = ([z; 3], [z; 3]);
+    for i in 0..3 {
+        for j in 0..3 {
+            t2[i] += t1[i][j] * dl[j];
+            h1[i] += hess(i, j) * dl[j];
+        }
+    }
+    let mut grad = [z; 3];
+    let mut env = a.at(0);
+    for i in 0..3 {
+        grad[i] = a.at(1 + i) + h1[i] + t2[i] * 0.5;
+        env += (a.at(1 + i) + h1[i] * 0.5 + t2[i] * (1.0 / 6.0)) * dl[i];
+    }
+    // The phase k|r − o|: ∇φ = k·u, ∂ᵢⱼφ = k(δᵢⱼ − uᵢuⱼ)/R.
+    let v = [r[0] - o[0], r[1] - o[1], r[2] - o[2]];
+    let dist = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    let inv = 1.0 / dist;
+    let u = [v[0] * inv, v[1] * inv, v[2] * inv];
+    let f1 = [k * u[0], k * u[1], k * u[2]];
+    let kr = k * inv;
+    let turn = C64::from_polar(1.0, k * dist);
+    let i_env = C64::new(-env.im, env.re);
+    let mut out = FieldDerivs {
+        p: env * turn,
+        ..FieldDerivs::default()
+    };
+    for i in 0..3 {
+        out.grad[i] = (grad[i] + i_env * f1[i]) * turn;
+    }
+    for &(i, j) in &SYM {
+        let f2 = kr * (if i == j { 1.0 } else { 0.0 } - u[i] * u[j]);
+        let cross = grad[i] * f1[j] + grad[j] * f1[i];
+        let h = hess(i, j) + t1[i][j] + C64::new(-cross.im, cross.re) + i_env * f2
+            - env * (f1[i] * f1[j]);
+        let h = h * turn;
+        (out.hess[i][j], out.hess[j][i]) = (h, h);
+    }
+    out
+}
+
+/// Shares of one board kept at most: the lattice centres a bead in its trap keeps coming back
+/// to while that board stands still.
+const SHARES_KEPT: usize = 32;
+
+/// One board's shares about the lattice nodes the bead has been near since the board last
+/// moved or changed its drive (then they are dropped).
+#[derive(Debug, Clone)]
+pub(crate) struct Shares<T>(Vec<([i32; 3], T)>);
+
+impl<T> Default for Shares<T> {
+    fn default() -> Self {
+        Shares(Vec::new())
+    }
+}
+
+impl<T> Shares<T> {
+    /// The share about the lattice node `key`, made by `make` if it is not kept.
+    pub fn about(&mut self, key: [i32; 3], make: impl FnOnce() -> T) -> &T {
+        let at = match self.0.iter().position(|(k, _)| *k == key) {
+            Some(at) => at,
+            None => {
+                if self.0.len() >= SHARES_KEPT {
+                    self.0.clear();
+                }
+                self.0.push((key, make()));
+                self.0.len() - 1
+            }
+        };
+        &self.0[at].1
+    }
+
+    pub fn clear(&mut self) {
+        self.0.clear();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::board::Board;
+    use crate::field::{Activation, ArrayField};
+    use crate::medium::Acoustic;
+
+    /// Every component of the full index tensors finds its independent one: the sorted indices.
+    #[test]
+    fn symmetric_tensor_tables_point_at_the_sorted_indices() {
+        for i in 0..3 {
+            for j in 0..3 {
+                for l in 0..3 {
+                    let mut s = [i, j, l];
+                    s.sort_unstable();
+                    assert_eq!(SYM3[AT3[i][j][l]], s);
+                    for q in 0..3 {
+                        let mut s = [i, j, l, q];
+                        s.sort_unstable();
+                        assert_eq!(SYM4[AT4[i][j][l][q]], s);
+                    }
+                }
+            }
+        }
+    }
+
+    /// An 8×8 board centred at `o`, facing `up` or down, focused at `focus`.
+    fn board_at(model: &Acoustic, o: [f64; 3], up: bool, focus: [f64; 3]) -> ArrayField {
+        let b = Board::acoustobots_8x8();
+        let flip = if up { 1.0 } else { -1.0 };
+        let pos: Vec<[f64; 3]> = b
+            .transducers
+            .iter()
+            .map(|t| [o[0] + t.position[0], o[1] + flip * t.position[1], o[2]])
+            .collect();
+        let normals = vec![[0.0, 0.0, flip]; pos.len()];
+        let k = model.wavenumber();
+        let drive: Vec<Activation> = pos
+            .iter()
+            .map(|p| Activation {
+                amplitude: 1.0,
+                phase: -k * dist(*p, focus),
+            })
+            .collect();
+        ArrayField::from_sources(model, &pos, &normals, None, &drive).unwrap()
+    }
+
+    fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+        ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+    }
+
+    /// Worst relative errors of p, ∇p (against k|p|) and the Hessian (against k²|p|) over
+    /// points at distance `rho` from `c` in 26 directions (the faces, edges and corners of a
+    /// cube about c).
+    fn worst(
+        f: &ArrayField,
+        c: [f64; 3],
+        rho: f64,
+        k: f64,
+        approx: impl Fn([f64; 3]) -> FieldDerivs,
+    ) -> [f64; 3] {
+        let mut w = [0.0f64; 3];
+        for code in 0..27 {
+            let d = [code / 9, code / 3 % 3, code % 3].map(|v| v as f64 - 1.0);
+            let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            if n == 0.0 {
+                continue;
+            }
+            let r = [0, 1, 2].map(|i| c[i] + rho * d[i] / n);
+            let (a, e) = (approx(r), f.derivs(r));
+            let scale = e.p.norm();
+            w[0] = w[0].max((a.p - e.p).norm() / scale);
+            let g = (0..3)
+                .map(|i| (a.grad[i] - e.grad[i]).norm_sqr())
+                .sum::<f64>();
+            w[1] = w[1].max(g.sqrt() / (k * scale));
+            let h = (0..9)
+                .map(|m| (a.hess[m / 3][m % 3] - e.hess[m / 3][m % 3]).norm_sqr())
+                .sum::<f64>();
+            w[2] = w[2].max(h.sqrt() / (k * k * scale));
+        }
+        w
+    }
+
+    /// At its own centre the envelope gives the field back (the Leibniz terms and the
+    /// modulation undo each other), and its error falls as the fourth power of the radius for p
+    /// (a third-order expansion): a wrong derivative would leave a lower power.
+    #[test]
+    fn the_envelope_gives_the_field_back_and_converges_at_fourth_order() {
+        let model = Acoustic::default();
+        let k = model.wavenumber();
+        let o = [0.0, 0.25, 0.0];
+        let f = board_at(&model, o, true, [0.0, 0.25, 0.05]);
+        let c = [0.0, 0.0, 0.05];
+        let (d, s3, _) = f.expansion_terms(c);
+        let t = envelope_terms((&d, &s3), c, o, k);
+        let back = worst(&f, c, 0.0, k, |_| envelope_at(&t, c, o, k, c));
+        assert!(back.iter().all(|&e| e < 1e-12), "{back:?}");
+        let lambda = model.wavelength();
+        let err = |rho: f64| worst(&f, c, rho, k, |r| envelope_at(&t, c, o, k, r));
+        let (e1, e2) = (err(lambda / 8.0), err(lambda / 16.0));
+        // p to third order, ∇p to second, the Hessian to first: ratios 16, 8, 4 as ρ halves.
+        for (m, want) in [16.0, 8.0, 4.0].into_iter().enumerate() {
+            let ratio = e1[m] / e2[m];
+            assert!(
+                ratio > 0.8 * want && ratio < 1.25 * want,
+                "term {m}: ratio {ratio}"
+            );
+        }
+    }
+
+    /// The radii the bead uses: for a board 0.15 m or 0.25 m away the envelope at λ/20 is at
+    /// least as accurate, in p, ∇p and the Hessian alike, as p expanded itself at λ/40 (the
+    /// radius used before); for a board facing the bead 6 cm above, at λ/100 as p at λ/80.
+    #[test]
+    fn the_envelope_at_the_wider_radius_is_as_accurate_as_the_plain_expansion_was() {
+        let model = Acoustic::default();
+        let (k, lambda) = (model.wavenumber(), model.wavelength());
+        let cases = [
+            ("0.25 m abreast", [0.0, 0.25, 0.0], true, 0.05, 20.0, 40.0),
+            ("0.15 m abreast", [0.0, 0.15, 0.0], true, 0.01, 20.0, 40.0),
+            (
+                "facing 6 cm above",
+                [0.0, 0.0, 0.11],
+                false,
+                0.05,
+                100.0,
+                80.0,
+            ),
+        ];
+        for (name, o, up, h, env_div, plain_div) in cases {
+            let focus = if up { [o[0], o[1], h] } else { [0.0, 0.0, h] };
+            let f = board_at(&model, o, up, focus);
+            let c = [0.0, 0.0, h];
+            let (d, s3, _) = f.expansion_terms(c);
+            let t = envelope_terms((&d, &s3), c, o, k);
+            let env = worst(&f, c, lambda / env_div, k, |r| envelope_at(&t, c, o, k, r));
+            let p = plain_terms(f.expansion_terms(c));
+            let plain = worst(&f, c, lambda / plain_div, k, |r| plain_at(&p, c, r));
+            let show = |e: [f64; 3]| e.map(|x| format!("{x:.1e}")).join(", ");
+            println!(
+                "{name}: envelope at λ/{env_div}: {}; p itself at λ/{plain_div}: {} (p, ∇p, H)",
+                show(env),
+                show(plain)
+            );
+            for m in 0..3 {
+                assert!(
+                    env[m] <= plain[m],
+                    "{name}: term {m}: {env:?} against {plain:?}"
+                );
+            }
+        }
+    }
+}
