@@ -27,7 +27,7 @@
 //! Neighbouring boards ([`BeadSim::set_neighbours`]): their transducers, already expressed in this
 //! bead's array frame, add coherently to the field (same frequency); the Gor'kov force uses the
 //! total p, ∇p and Hessian (fast path: the own field interpolated from the cache, the
-//! neighbours' as a local Taylor expansion; see [`BeadSim::radiation_force_fast`]).
+//! neighbours' as local expansions, [`crate::expansion`]; see [`BeadSim::radiation_force_fast`]).
 //!
 //! The bead is "dropped" when it touches the board (array-frame z ≤ radius) or leaves the capture
 //! region around the trap centre (defaults: λ/2 laterally and axially), with the time and cause.
@@ -561,14 +561,15 @@ impl BeadSim {
 
     /// Sets the neighbouring boards over the span of time `t` (a robot step; positions and
     /// normals in this bead's array frame at both ends). A force evaluated at a time within it
-    /// feels each neighbour's field interpolated between the two ends: the shares of the
-    /// expansion at both ends, demodulated by the phase k·R of the distance R from the bead's
-    /// expansion centre to the neighbour's board centre, linearly interpolated, and modulated
-    /// again by k·R at that time. A board passing at 0.44 m/s 0.25 m away changes the field's
-    /// phase at the bead by up to 3 rad in a 10 ms step; what is left after the demodulation
-    /// varies slowly enough that the interpolation is within 2e-2 of the bead's weight of the
-    /// field at the board's true position (tests/neighbour_fast.rs). The start of a span that
-    /// continues the last one (the same boards where it ended) keeps its shares.
+    /// feels each moving neighbour's field interpolated between the two ends: its envelopes
+    /// there (the phase k|r − o| from its board's centre o taken out,
+    /// [`crate::expansion`]), linearly interpolated, and the phase put back from where the centre
+    /// is at that time. A board passing at 0.44 m/s 0.25 m away changes the field's phase at the
+    /// bead by up to 3 rad in a 10 ms step; its envelope varies slowly enough that the
+    /// interpolation is within 2e-2 of the bead's weight of the field at the board's true
+    /// position (tests/neighbour_fast.rs). Boards that stand still over the span are summed into
+    /// one expansion. The start of a span that continues the last one (the same boards where it
+    /// ended) keeps its shares.
     pub fn set_neighbours_over(&mut self, t: [f64; 2], spans: &[NeighbourSpan<'_>]) -> Result<()> {
         if !(t[0].is_finite() && t[1].is_finite() && t[1] >= t[0]) {
             return Err(AcousticsError::InvalidParameter {
@@ -806,8 +807,7 @@ impl BeadSim {
     }
 
     /// Fast path with neighbours: the own field from the cache (interpolated p, ∇p, Hessian; exact
-    /// during the warm-up), plus the neighbours' Taylor expansion, then the Gor'kov force of the
-    /// sum.
+    /// during the warm-up), plus the neighbours' expansions, then the Gor'kov force of the sum.
     fn force_with_neighbours_fast(&mut self, cfg: ForceCacheConfig, r: [f64; 3]) -> [f64; 3] {
         if *self.cache.config() != cfg {
             self.cache = ForceCache::new(cfg);

@@ -203,7 +203,7 @@ fn fast_neighbour_trajectory_matches_exact_over_one_second() {
 /// A board passing 0.25 m abreast at 0.44 m/s relative (both robots at full speed), set over
 /// 10 ms spans as the twin sets it each robot step: at any time within a span the force is that
 /// with the board where it really is then, to 2.5e-2 of the weight (the interpolation between
-/// the span's ends; holding the board 2 ms at a time was up to 0.71 off: the example
+/// the span's ends, 1.8e-2 measured; holding the board 2 ms at a time was up to 0.71 off: the example
 /// `neighbour_hold_error`), and a board that stands still is felt as with `set_neighbours`.
 #[test]
 fn a_passing_board_is_interpolated_across_the_step() {
@@ -257,6 +257,14 @@ fn a_passing_board_is_interpolated_across_the_step() {
             effect = effect.max(gap(alone));
         }
     }
+    // A board that moves is served by its envelope, on the wider lattice.
+    let lambda = model.wavelength();
+    let radius = fast.moving_neighbour_expansion_radius();
+    assert!(
+        (lambda / radius - 20.0).abs() < 1e-9,
+        "λ/{}",
+        lambda / radius
+    );
     println!(
         "passing board: worst |F − F_true| / mg = {worst:.2e} (direct sums at positions between the ends {worst_exact:.2e}); the board changes the force by up to {effect:.2} mg"
     );
