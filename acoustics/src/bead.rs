@@ -298,8 +298,14 @@ pub const MOVING_NEIGHBOUR_RECENTRE_WAVELENGTHS: f64 = 1.0 / 100.0;
 /// accurate as p expanded itself at λ/40, in p, ∇p and the Hessian alike.
 pub const FAR_MOVING_NEIGHBOUR_RECENTRE_WAVELENGTHS: f64 = 1.0 / 20.0;
 
+/// ρ, in wavelengths, of a moving board's envelope expansion while every neighbour is at least
+/// [`DISTANT_NEIGHBOUR_M`] away: as accurate there as p itself at λ/40.
+pub const DISTANT_MOVING_NEIGHBOUR_RECENTRE_WAVELENGTHS: f64 = 1.0 / 12.0;
+
 /// The distance (m) between board centres beyond which neighbours count as far.
 pub const FAR_NEIGHBOUR_M: f64 = 0.15;
+/// The distance (m) between board centres beyond which neighbours count as distant.
+pub const DISTANT_NEIGHBOUR_M: f64 = 0.25;
 
 /// One board's shares of the neighbours' expansions, by lattice node: of p (while it stands
 /// still) and of its envelope (while it moves).
@@ -521,13 +527,20 @@ impl BeadSim {
         self.set_neighbours_over([t, t], &spans)
     }
 
-    /// The expansion's lattice for neighbours whose board centres are at `centres`: the wider
-    /// one when all are far ([`FAR_NEIGHBOUR_M`]). A change of lattice drops the shares.
+    /// The expansions' lattices for neighbours whose board centres are at `centres`: the wider
+    /// the farther the nearest is ([`FAR_NEIGHBOUR_M`], [`DISTANT_NEIGHBOUR_M`]). A change of
+    /// lattice drops the shares.
     fn choose_lattice(&mut self, centres: &[[f64; 3]]) {
-        let far = centres
+        let nearest = centres
             .iter()
-            .all(|&c| distance(c, self.own_centre) >= FAR_NEIGHBOUR_M);
-        let (still, moving) = if far {
+            .map(|&c| distance(c, self.own_centre))
+            .fold(f64::INFINITY, f64::min);
+        let (still, moving) = if nearest >= DISTANT_NEIGHBOUR_M {
+            (
+                FAR_NEIGHBOUR_RECENTRE_WAVELENGTHS,
+                DISTANT_MOVING_NEIGHBOUR_RECENTRE_WAVELENGTHS,
+            )
+        } else if nearest >= FAR_NEIGHBOUR_M {
             (
                 FAR_NEIGHBOUR_RECENTRE_WAVELENGTHS,
                 FAR_MOVING_NEIGHBOUR_RECENTRE_WAVELENGTHS,
@@ -538,10 +551,9 @@ impl BeadSim {
                 MOVING_NEIGHBOUR_RECENTRE_WAVELENGTHS,
             )
         };
-        let spacing = lattice_spacing(still, &self.model);
-        if spacing != self.expansion_spacing {
-            self.expansion_spacing = spacing;
-            self.moving_spacing = lattice_spacing(moving, &self.model);
+        let spacing = [still, moving].map(|rho| lattice_spacing(rho, &self.model));
+        if spacing != [self.expansion_spacing, self.moving_spacing] {
+            [self.expansion_spacing, self.moving_spacing] = spacing;
             self.still_sums = None;
             self.shares.iter_mut().for_each(BoardShares::clear);
             self.far_shares.iter_mut().for_each(BoardShares::clear);

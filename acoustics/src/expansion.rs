@@ -506,8 +506,32 @@ mod tests {
         let model = Acoustic::default();
         let (k, lambda) = (model.wavenumber(), model.wavelength());
         let cases = [
-            ("0.25 m abreast", [0.0, 0.25, 0.0], true, 0.05, 20.0, 40.0),
+            ("0.25 m abreast", [0.0, 0.25, 0.0], true, 0.05, 12.0, 40.0),
+            (
+                "0.25 m abreast, bead at 1 cm",
+                [0.0, 0.25, 0.0],
+                true,
+                0.01,
+                12.0,
+                40.0,
+            ),
+            (
+                "0.25 m on the diagonal",
+                [0.177, 0.177, 0.0],
+                true,
+                0.03,
+                12.0,
+                40.0,
+            ),
             ("0.15 m abreast", [0.0, 0.15, 0.0], true, 0.01, 20.0, 40.0),
+            (
+                "0.15 m abreast, bead at 5 cm",
+                [0.0, 0.15, 0.0],
+                true,
+                0.05,
+                20.0,
+                40.0,
+            ),
             (
                 "facing 6 cm above",
                 [0.0, 0.0, 0.11],

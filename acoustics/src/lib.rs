@@ -35,8 +35,10 @@ pub mod udp_link;
 
 pub use bead::{
     ArrayMotion, BeadConfig, BeadSim, BeadState, DropCause, Dropped, ForceEval, Integrator,
-    NeighbourBoard, NeighbourSpan, PoseState, StaticArray, FAR_NEIGHBOUR_M,
-    FAR_NEIGHBOUR_RECENTRE_WAVELENGTHS, NEIGHBOUR_RECENTRE_WAVELENGTHS,
+    NeighbourBoard, NeighbourSpan, PoseState, StaticArray,
+    DISTANT_MOVING_NEIGHBOUR_RECENTRE_WAVELENGTHS, DISTANT_NEIGHBOUR_M,
+    FAR_MOVING_NEIGHBOUR_RECENTRE_WAVELENGTHS, FAR_NEIGHBOUR_M, FAR_NEIGHBOUR_RECENTRE_WAVELENGTHS,
+    MOVING_NEIGHBOUR_RECENTRE_WAVELENGTHS, NEIGHBOUR_RECENTRE_WAVELENGTHS,
 };
 pub use board::{Board, FrameFormat, Transducer};
 pub use controller::{AcousticController, ControllerConfig, ControllerPlan, PhaseUpdate};

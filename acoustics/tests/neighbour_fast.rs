@@ -218,6 +218,18 @@ fn a_passing_board_is_interpolated_across_the_step() {
     let at = |t: f64| placed(&board, 0.0, [0.44 * t, 0.25, 0.0]);
     let normals = at(0.0).1;
     let r = [0.0, 0.0, eq];
+    // And a corner of the moving board's lattice cell about r, just inside its radius from the
+    // node: where its envelope is farthest from its centre.
+    let corner = {
+        let rho = DISTANT_MOVING_NEIGHBOUR_RECENTRE_WAVELENGTHS * model.wavelength();
+        let spacing = 2.0 * rho / 3f64.sqrt();
+        let c = r.map(|x| (x / spacing).round() * spacing);
+        [
+            c[0] + 0.999 * rho / 3f64.sqrt(),
+            c[1] - 0.999 * rho / 3f64.sqrt(),
+            c[2] + 0.999 * rho / 3f64.sqrt(),
+        ]
+    };
     let (mut worst, mut worst_exact, mut effect) = (0.0f64, 0.0f64, 0.0f64);
     let (dt, scale) = (0.01, [C64::new(1.0, 0.0); 2]);
     for step in -30..30 {
@@ -240,7 +252,7 @@ fn a_passing_board_is_interpolated_across_the_step() {
         }];
         fast.set_neighbours_over([t0, t1], &span).unwrap();
         exact.set_neighbours_over([t0, t1], &span).unwrap();
-        for q in 0..=10 {
+        for (q, r) in (0..=10).flat_map(|q| [(q, r), (q, corner)]) {
             let t = t0 + q as f64 * 1e-3;
             let p = at(t).0;
             let truth =
@@ -257,11 +269,13 @@ fn a_passing_board_is_interpolated_across_the_step() {
             effect = effect.max(gap(alone));
         }
     }
-    // A board that moves is served by its envelope, on the wider lattice.
+    // A board that moves is served by its envelope, on the wider lattice (0.25 m away and
+    // more: distant).
     let lambda = model.wavelength();
     let radius = fast.moving_neighbour_expansion_radius();
+    let want = 1.0 / DISTANT_MOVING_NEIGHBOUR_RECENTRE_WAVELENGTHS;
     assert!(
-        (lambda / radius - 20.0).abs() < 1e-9,
+        (lambda / radius - want).abs() < 1e-9,
         "λ/{}",
         lambda / radius
     );
