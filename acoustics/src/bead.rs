@@ -41,7 +41,7 @@ use crate::expansion::{
     envelope_at, envelope_terms, plain_at, plain_terms, AddScaled, Envelope, Plain, Shares,
 };
 use crate::field::{Activation, ArrayField, FieldDerivs, C64};
-use crate::force_cache::{ForceCache, ForceCacheConfig, ForceCacheStats};
+use crate::force_cache::{floor_small, ForceCache, ForceCacheConfig, ForceCacheStats};
 use crate::gorkov::{Gorkov, Particle};
 use crate::medium::Acoustic;
 use crate::trap::G0;
@@ -325,9 +325,9 @@ impl BoardShares {
 /// The lattice node of spacing `s` nearest `r`, with its index; None for a point no lattice
 /// reaches (non-finite or absurdly far).
 fn lattice_node(r: [f64; 3], s: f64) -> Option<([i32; 3], [f64; 3])> {
-    let u = r.map(|x| (x / s).round());
+    let u = r.map(|x| x / s);
     u.iter().all(|v| v.abs() < 1e9).then(|| {
-        let key = u.map(|v| v as i32);
+        let key = u.map(|v| floor_small(v + 0.5) as i32);
         (key, key.map(|i| i as f64 * s))
     })
 }
@@ -602,20 +602,23 @@ impl BeadSim {
         state.t = t;
         state.scale.clear();
         state.centre.clear();
-        state.still.clear();
+        let was_still = std::mem::take(&mut state.still);
         for (i, sp) in spans.iter().enumerate() {
-            self.set_span_ends(i, sp, same_count)?;
+            let kept = self.set_span_ends(i, sp, same_count)?;
             state.scale.push(sp.scale);
             state
                 .centre
                 .push([centroid(sp.start.positions), centroid(sp.end.positions)]);
+            // Still where it was still and where the last span ended: no compare needed.
             let end = &sp.end;
-            state.still.push(self.neighbours[i].has_sources(
-                end.positions,
-                end.normals,
-                end.gains,
-                end.activations,
-            ));
+            let still = (kept && was_still.get(i) == Some(&true))
+                || self.neighbours[i].has_sources(
+                    end.positions,
+                    end.normals,
+                    end.gains,
+                    end.activations,
+                );
+            state.still.push(still);
         }
         let centres: Vec<[f64; 3]> = state.centre.iter().flatten().copied().collect();
         self.span = Some(state);
@@ -626,8 +629,14 @@ impl BeadSim {
     }
 
     /// Neighbour `i`'s two ends: the last span's end becomes this one's start when it is where
-    /// this one starts (a board driving on), with its shares.
-    fn set_span_ends(&mut self, i: usize, sp: &NeighbourSpan<'_>, same_count: bool) -> Result<()> {
+    /// this one starts (a board driving on), with its shares. True when both ends are as they
+    /// were: the start where the last span ended, the end where it started.
+    fn set_span_ends(
+        &mut self,
+        i: usize,
+        sp: &NeighbourSpan<'_>,
+        same_count: bool,
+    ) -> Result<bool> {
         let a = &sp.start;
         let continues =
             same_count && self.far[i].has_sources(a.positions, a.normals, a.gains, a.activations);
@@ -638,10 +647,11 @@ impl BeadSim {
         } else if set_board(&mut self.neighbours, i, &self.model, a, same_count)? {
             self.shares[i].clear();
         }
-        if set_board(&mut self.far, i, &self.model, &sp.end, same_count)? {
+        let far_changed = set_board(&mut self.far, i, &self.model, &sp.end, same_count)?;
+        if far_changed {
             self.far_shares[i].clear();
         }
-        Ok(())
+        Ok(continues && !far_changed)
     }
 
     /// The centre of the still neighbours' expansion that serves a bead at `r` (array frame):

@@ -104,6 +104,18 @@ pub struct ForceCacheStats {
     pub clears: u64,
 }
 
+/// ⌊x⌋ for |x| < 1e9 (the caller checks; NaN is not): the same value as `f64::floor` but
+/// without the library call that plain x86-64 (no SSE4.1) makes for it at every evaluation.
+#[inline(always)]
+pub(crate) fn floor_small(x: f64) -> f64 {
+    let t = x as i64 as f64;
+    if t > x {
+        t - 1.0
+    } else {
+        t
+    }
+}
+
 /// FxHash-style hasher for lattice keys (three i32): one multiply per word.
 #[derive(Default, Clone, Copy)]
 pub struct NodeHasher(u64);
@@ -342,11 +354,11 @@ impl ForceCache {
         interp: fn(Isa, &[[f64; N]; 64], [f64; 3]) -> [f64; N],
     ) -> Option<[f64; N]> {
         let s = [r[0] * self.inv_h, r[1] * self.inv_h, r[2] * self.inv_h];
-        let fl = [s[0].floor(), s[1].floor(), s[2].floor()];
-        if !fl.iter().all(|v| v.abs() < 1e9) {
+        if !s.iter().all(|v| v.abs() < 1e9) {
             self.stats.direct += 1;
             return None;
         }
+        let fl = s.map(floor_small);
         let idx = [fl[0] as i32, fl[1] as i32, fl[2] as i32];
         if !matches!(slot(self), Some(c) if c.live && c.idx == idx) {
             let mut v = match slot(self).take() {
@@ -459,6 +471,20 @@ impl ForceCache {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The cast floor equals the library's, at integers, just beside them and on both sides of 0.
+    #[test]
+    fn floor_small_is_floor() {
+        let mut x = -3.0;
+        while x < 3.0 {
+            for v in [x, x + 1e-12, x - 1e-12, -x, 1e9 - 0.5, -1e9 + 0.5] {
+                assert_eq!(floor_small(v), v.floor(), "{v}");
+            }
+            x += 0.125;
+        }
+        assert_eq!(floor_small(0.49999999999999994), 0.0);
+        assert_eq!(floor_small(-0.49999999999999994), -1.0);
+    }
 
     /// Every instruction set interpolates to the same bits, and the interpolant reproduces a
     /// cubic exactly (the weights are Lagrange's on the nodes −1, 0, 1, 2).
