@@ -159,8 +159,13 @@ const NO_MEMO: u32 = u32::MAX;
 
 type NodeMap = HashMap<[i32; 3], Node, BuildHasherDefault<NodeHasher>>;
 
-/// The current cell of an interpolation: the 4×4×4 node values around it, N per node (the
-/// force's 3, or the field's [`FLAT`]).
+/// Cells kept with their node values gathered: a bead ringing in its trap goes back and forth
+/// between a few, and gathering a cell's 64 nodes from the lattice costs about one node's
+/// evaluation.
+const RECENT_CELLS: usize = 8;
+
+/// A cell of an interpolation: the 4×4×4 node values around it, N per node (the force's 3, or
+/// the field's [`FLAT`]).
 #[derive(Debug, Clone)]
 struct Cell<const N: usize> {
     idx: [i32; 3],
@@ -209,7 +214,7 @@ fn tricubic<const N: usize>(v: &[[f64; N]; 64], f: [f64; 3]) -> [f64; N] {
     out
 }
 
-/// The lattice and the current cell.
+/// The lattice and the cells last entered.
 #[derive(Debug, Clone)]
 pub struct ForceCache {
     config: ForceCacheConfig,
@@ -221,8 +226,8 @@ pub struct ForceCache {
     n_sources: usize,
     /// Drive generation: nodes of another generation are stale.
     gen: u64,
-    cell: Option<Cell<3>>,
-    dcell: Option<Cell<FLAT>>,
+    cell: Vec<Cell<3>>,
+    dcell: Vec<Cell<FLAT>>,
     stats: ForceCacheStats,
     isa: Isa,
 }
@@ -252,8 +257,8 @@ impl ForceCache {
             units: Vec::new(),
             n_sources: 0,
             gen: 0,
-            cell: None,
-            dcell: None,
+            cell: Vec::new(),
+            dcell: Vec::new(),
             stats: ForceCacheStats::default(),
             isa: Isa::current(),
         }
@@ -282,8 +287,7 @@ impl ForceCache {
     /// Forgets every node and its unit terms (keeps the memory). Call when the geometry changes
     /// (another board, or transducers moved); for a new drive call [`ForceCache::invalidate`].
     pub fn clear(&mut self) {
-        let live = self.cell.as_ref().is_some_and(|c| c.live)
-            || self.dcell.as_ref().is_some_and(|c| c.live);
+        let live = self.cell.iter().any(|c| c.live) || self.dcell.iter().any(|c| c.live);
         if !self.nodes.is_empty() || live {
             self.stats.clears += 1;
         }
@@ -294,12 +298,8 @@ impl ForceCache {
 
     /// The current cells are stale; their storage is kept for the next ones.
     fn retire_cells(&mut self) {
-        if let Some(c) = self.cell.as_mut() {
-            c.live = false;
-        }
-        if let Some(c) = self.dcell.as_mut() {
-            c.live = false;
-        }
+        self.cell.iter_mut().for_each(|c| c.live = false);
+        self.dcell.iter_mut().for_each(|c| c.live = false);
     }
 
     /// The drive changed (same geometry): every node's field is stale and is evaluated again
@@ -349,7 +349,7 @@ impl ForceCache {
         field: &ArrayField,
         gorkov: &Gorkov,
         r: [f64; 3],
-        slot: fn(&mut ForceCache) -> &mut Option<Cell<N>>,
+        slot: fn(&mut ForceCache) -> &mut Vec<Cell<N>>,
         value: fn(&Node) -> [f64; N],
         interp: fn(Isa, &[[f64; N]; 64], [f64; 3]) -> [f64; N],
     ) -> Option<[f64; N]> {
@@ -360,21 +360,29 @@ impl ForceCache {
         }
         let fl = s.map(floor_small);
         let idx = [fl[0] as i32, fl[1] as i32, fl[2] as i32];
-        if !matches!(slot(self), Some(c) if c.live && c.idx == idx) {
-            let mut v = match slot(self).take() {
-                Some(c) => c.v,
-                None => Box::new([[0.0; N]; 64]),
-            };
-            let direct = self.fill_nodes(field, gorkov, idx, |k, node| v[k] = value(node));
-            *slot(self) = Some(Cell {
-                idx,
-                live: true,
-                direct,
-                v,
-            });
-        }
+        let cells = slot(self);
+        let at = match cells.iter().position(|c| c.live && c.idx == idx) {
+            Some(at) => at,
+            None => {
+                // The storage of a stale cell, else of the one entered longest ago.
+                let mut v = match cells.iter().position(|c| !c.live) {
+                    Some(at) => cells.swap_remove(at).v,
+                    None if cells.len() >= RECENT_CELLS => cells.remove(0).v,
+                    None => Box::new([[0.0; N]; 64]),
+                };
+                let direct = self.fill_nodes(field, gorkov, idx, |k, node| v[k] = value(node));
+                let cells = slot(self);
+                cells.push(Cell {
+                    idx,
+                    live: true,
+                    direct,
+                    v,
+                });
+                cells.len() - 1
+            }
+        };
         let isa = self.isa;
-        let cell = slot(self).as_ref().expect("cell just built");
+        let cell = &slot(self)[at];
         if cell.direct {
             self.stats.direct += 1;
             return None;
