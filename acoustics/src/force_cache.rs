@@ -480,6 +480,53 @@ impl ForceCache {
 mod tests {
     use super::*;
 
+    /// A cell entered again is served from the kept ones as a cache filled afresh serves it,
+    /// and after a new drive none of them is: to the bit.
+    #[test]
+    fn kept_cells_give_what_a_fresh_cache_gives_and_go_stale_with_the_drive() {
+        use crate::{Acoustic, Activation, ArrayField, Board, Gorkov, Particle};
+        let model = Acoustic::default();
+        let board = Board::acoustobots_8x8();
+        let drive = |phase: f64| -> Vec<Activation> {
+            (0..board.len())
+                .map(|t| Activation {
+                    amplitude: 1.0,
+                    phase: phase * t as f64,
+                })
+                .collect()
+        };
+        let mut field = ArrayField::new(&board, &model, &drive(0.3)).unwrap();
+        let gorkov = Gorkov::new(&Particle::eps(0.001), &model).unwrap();
+        let cfg = ForceCacheConfig::for_wavelength(model.wavelength());
+        let h = cfg.spacing;
+        // Cells 0..10 along x and back: every one entered twice, the second time kept.
+        let points: Vec<[f64; 3]> = (0..10)
+            .chain((0..10).rev())
+            .map(|i| [(i as f64 + 0.3) * h, 0.4 * h, 0.02])
+            .collect();
+        let mut kept = ForceCache::new(cfg);
+        for drive_phase in [0.3, 0.7] {
+            field.set_activations(&drive(drive_phase)).unwrap();
+            kept.invalidate();
+            for &r in &points {
+                let mut fresh = ForceCache::new(cfg);
+                assert_eq!(
+                    kept.force(&field, &gorkov, r),
+                    fresh.force(&field, &gorkov, r)
+                );
+                assert_eq!(
+                    kept.derivs(&field, &gorkov, r),
+                    fresh.derivs(&field, &gorkov, r)
+                );
+            }
+        }
+        assert!(
+            kept.stats().cells < 2 * 2 * points.len() as u64,
+            "{:?}",
+            kept.stats()
+        );
+    }
+
     /// The cast floor equals the library's, at integers, just beside them and on both sides of 0.
     #[test]
     fn floor_small_is_floor() {
