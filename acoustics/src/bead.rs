@@ -511,8 +511,9 @@ impl BeadSim {
     /// Sets the neighbouring boards whose fields this bead also feels (replacing the previous
     /// set; `&[]` removes them). Positions and normals must be in this bead's array frame; call
     /// it each step with the neighbours as they are at the *end* of the coming step (t + dt).
-    /// Storage is reused: no allocation once the sizes have been seen. While any neighbour is set
-    /// the force is evaluated directly (the cache of the own field is kept for later).
+    /// They stand still: a span of [`BeadSim::set_neighbours_over`] that starts and ends there.
+    /// The fields' storage is reused once the sizes have been seen, and a board that neither
+    /// moved nor changed its drive keeps its shares of the expansion.
     pub fn set_neighbours(&mut self, boards: &[NeighbourBoard<'_>]) -> Result<()> {
         // Boards that stand still: a span that starts and ends where they are, now.
         let spans: Vec<NeighbourSpan<'_>> = boards
