@@ -36,7 +36,7 @@ fn zero_terms<const N: usize>() -> Terms<N> {
 crate::isa::variants!(derivs_in(s: &Lanes, r: [f64; 3]) -> [C64; UNIT_TERMS] => derivs_body::<4, 2>, derivs_body::<2, 4>);
 crate::isa::variants!(unit_terms_in(s: &Lanes, r: [f64; 3], out: &mut [f64]) -> [C64; UNIT_TERMS] => unit_terms_body::<4, 2>, unit_terms_body::<2, 4>);
 crate::isa::variants!(combine_in(s: &Lanes, units: &[f64]) -> [C64; UNIT_TERMS] => combine_body::<4, 2>, combine_body::<2, 4>);
-crate::isa::variants!(expansion_in(s: &Lanes, r: [f64; 3]) -> ExpansionTerms => expansion_body::<4, 2>, expansion_body::<2, 4>);
+crate::isa::variants!(expansion_in(s: &Lanes, r: [f64; 3]) -> ExpansionTerms => expansion_body::<4, 2, true>, expansion_body::<2, 4, true>);
 crate::isa::variants!(third_in(s: &Lanes, r: [f64; 3]) -> ([C64; UNIT_TERMS], [C64; 10]) => third_body::<4, 2>, third_body::<2, 4>);
 
 /// p, ∇p and the Hessian ([`UNIT_TERMS`], as `derivs` gives them), the exact third derivatives
@@ -218,8 +218,13 @@ fn far_fourth<const N: usize>(f: Cx<N>, nh: &[V<N>; 3]) -> [Cx<N>; 15] {
     t4
 }
 
+/// With `FOURTH` false the fourth derivatives are not summed (and come back zero): the compiler
+/// leaves their arithmetic out of the pass.
 #[inline(always)]
-fn expansion_body<const N: usize, const G: usize>(s: &Lanes, r: [f64; 3]) -> ExpansionTerms {
+fn expansion_body<const N: usize, const G: usize, const FOURTH: bool>(
+    s: &Lanes,
+    r: [f64; 3],
+) -> ExpansionTerms {
     let mut acc = [zero_terms::<N>(); G];
     let zero = (V::<N>::splat(0.0), V::<N>::splat(0.0));
     let (mut t3, mut t4) = ([[zero; 10]; G], [[zero; 15]; G]);
@@ -238,33 +243,26 @@ fn expansion_body<const N: usize, const G: usize>(s: &Lanes, r: [f64; 3]) -> Exp
         macro_rules! acc4 {
             ($($m:literal)*) => {$( t4[$m] = add(t4[$m], mul(cf, u4[$m])); )*};
         }
-        acc4!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14);
+        if FOURTH {
+            acc4!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14);
+        }
     });
-    (reduce(&acc), reduce_cx(&t3), reduce_cx(&t4))
+    let t4 = if FOURTH {
+        reduce_cx(&t4)
+    } else {
+        [C64::new(0.0, 0.0); 15]
+    };
+    (reduce(&acc), reduce_cx(&t3), t4)
 }
 
+/// [`expansion_body`] without the fourth derivatives.
 #[inline(always)]
 fn third_body<const N: usize, const G: usize>(
     s: &Lanes,
     r: [f64; 3],
 ) -> ([C64; UNIT_TERMS], [C64; 10]) {
-    let mut acc = [zero_terms::<N>(); G];
-    let zero = (V::<N>::splat(0.0), V::<N>::splat(0.0));
-    let mut t3 = [[zero; 10]; G];
-    for_groups!(s, N, G, |o, h| {
-        let ch = Chunk::at(s, o, r);
-        let u = chunk_terms(s, &ch);
-        accumulate(&mut acc[h], s, o, &u);
-        // The fourth derivatives are not summed: the compiler leaves their arithmetic out.
-        let (u3, _) = chunk_higher(s, &ch);
-        let cf = (V::<N>::load(&s.cr[o..o + N]), V::<N>::load(&s.ci[o..o + N]));
-        let t3 = &mut t3[h];
-        macro_rules! acc3 {
-            ($($m:literal)*) => {$( t3[$m] = add(t3[$m], mul(cf, u3[$m])); )*};
-        }
-        acc3!(0 1 2 3 4 5 6 7 8 9);
-    });
-    (reduce(&acc), reduce_cx(&t3))
+    let (d, t3, _) = expansion_body::<N, G, false>(s, r);
+    (d, t3)
 }
 
 /// Complex sums kept by group, `[h][m]`, each added in the fixed tree of [`reduce`].
@@ -786,9 +784,9 @@ mod tests {
             let d = derivs_body::<8, 1>(&s, r);
             assert_eq!(d, derivs_body::<4, 2>(&s, r), "at {r:?}");
             assert_eq!(d, derivs_body::<2, 4>(&s, r), "at {r:?}");
-            let e = expansion_body::<8, 1>(&s, r);
-            assert_eq!(e, expansion_body::<4, 2>(&s, r), "at {r:?}");
-            assert_eq!(e, expansion_body::<2, 4>(&s, r), "at {r:?}");
+            let e = expansion_body::<8, 1, true>(&s, r);
+            assert_eq!(e, expansion_body::<4, 2, true>(&s, r), "at {r:?}");
+            assert_eq!(e, expansion_body::<2, 4, true>(&s, r), "at {r:?}");
             assert_eq!(e.0, d, "the expansion's first terms are the field's");
             let third = third_body::<4, 2>(&s, r);
             assert_eq!(
