@@ -12,9 +12,10 @@
 //! 1/(k·sin α), α the half-angle the board subtends (≈ 9 mm for an 8 cm board 0.25 m away),
 //! not on 1/k (1.4 mm). A is expanded to third order about the node, from the field's exact p,
 //! ∇p, Hessian and third derivatives there (Leibniz with the derivatives of e^{−ik|r − o|}), and
-//! at r the phase e^{ik|r − o|} is put back exactly. It is as accurate at λ/20 as p expanded
-//! itself at λ/40 (the unit tests below), so a ringing bead moves on to another node, which
-//! costs a new share of every transducer's terms, half as often.
+//! at r the phase e^{ik|r − o|} is put back exactly. It is as accurate at λ/20 for a board
+//! 0.15 m away, and at λ/12 for one 0.25 m away, as p expanded itself at λ/40 (the unit tests
+//! below), so a ringing bead moves on to another node, which costs a new share of every
+//! transducer's terms, far less often.
 
 use crate::field::{FieldDerivs, C64, SYM, SYM3, SYM4};
 use crate::isa::Isa;
@@ -498,9 +499,10 @@ mod tests {
         }
     }
 
-    /// The radii the bead uses: for a board 0.15 m or 0.25 m away the envelope at λ/20 is at
-    /// least as accurate, in p, ∇p and the Hessian alike, as p expanded itself at λ/40 (the
-    /// radius used before); for a board facing the bead 6 cm above, at λ/100 as p at λ/80.
+    /// The radii the bead uses: for a board 0.25 m away the envelope at λ/12, and for one
+    /// 0.15 m away at λ/20, is at least as accurate, in p, ∇p and the Hessian alike, as p
+    /// expanded itself at λ/40 (the radius used before); for a board facing the bead 6 cm
+    /// above, at λ/100 as p at λ/80.
     #[test]
     fn the_envelope_at_the_wider_radius_is_as_accurate_as_the_plain_expansion_was() {
         let model = Acoustic::default();
