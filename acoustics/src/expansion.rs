@@ -226,14 +226,22 @@ struct Phase {
 }
 
 impl Phase {
+    /// ∇φ = k·u, ∂ᵢⱼφ = k(δᵢⱼ − uᵢuⱼ)/R, u the unit vector from o (written out: it is taken
+    /// at every evaluation of a moving board).
+    #[inline(always)]
     fn at(r: [f64; 3], o: [f64; 3], k: f64) -> Phase {
         let v = [r[0] - o[0], r[1] - o[1], r[2] - o[2]];
         let dist = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-        let u = v.map(|x| x / dist);
-        let d2 = [0, 1, 2]
-            .map(|i| [0, 1, 2].map(|j| k * (f64::from(u8::from(i == j)) - u[i] * u[j]) / dist));
+        let inv = 1.0 / dist;
+        let u = [v[0] * inv, v[1] * inv, v[2] * inv];
+        let kr = k * inv;
+        let mut d2 = [[0.0; 3]; 3];
+        for &(i, j) in &SYM {
+            let x = kr * (if i == j { 1.0 } else { 0.0 } - u[i] * u[j]);
+            (d2[i][j], d2[j][i]) = (x, x);
+        }
         Phase {
-            d1: u.map(|x| k * x),
+            d1: [k * u[0], k * u[1], k * u[2]],
             d2,
             u,
             dist,
@@ -325,14 +333,9 @@ pub(crate) fn envelope_at(
         grad[i] = a.at(1 + i) + h1[i] + t2[i] * 0.5;
         env += (a.at(1 + i) + h1[i] * 0.5 + t2[i] * (1.0 / 6.0)) * dl[i];
     }
-    // The phase k|r − o|: ∇φ = k·u, ∂ᵢⱼφ = k(δᵢⱼ − uᵢuⱼ)/R.
-    let v = [r[0] - o[0], r[1] - o[1], r[2] - o[2]];
-    let dist = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-    let inv = 1.0 / dist;
-    let u = [v[0] * inv, v[1] * inv, v[2] * inv];
-    let f1 = [k * u[0], k * u[1], k * u[2]];
-    let kr = k * inv;
-    let turn = C64::from_polar(1.0, k * dist);
+    let ph = Phase::at(r, o, k);
+    let (f1, f2) = (&ph.d1, &ph.d2);
+    let turn = C64::from_polar(1.0, k * ph.dist);
     let i_env = C64::new(-env.im, env.re);
     let mut out = FieldDerivs {
         p: env * turn,
@@ -342,9 +345,8 @@ pub(crate) fn envelope_at(
         out.grad[i] = (grad[i] + i_env * f1[i]) * turn;
     }
     for &(i, j) in &SYM {
-        let f2 = kr * (if i == j { 1.0 } else { 0.0 } - u[i] * u[j]);
         let cross = grad[i] * f1[j] + grad[j] * f1[i];
-        let h = hess(i, j) + t1[i][j] + C64::new(-cross.im, cross.re) + i_env * f2
+        let h = hess(i, j) + t1[i][j] + C64::new(-cross.im, cross.re) + i_env * f2[i][j]
             - env * (f1[i] * f1[j]);
         let h = h * turn;
         (out.hess[i][j], out.hess[j][i]) = (h, h);
