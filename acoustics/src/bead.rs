@@ -729,9 +729,7 @@ impl BeadSim {
         if any_still {
             let (key, centre) = lattice_node(r, self.expansion_spacing)?;
             let [a, b] = self.still_sums_about(key, centre);
-            let mut e = Plain::zero();
-            e.add_scaled(a, C64::new(1.0 - s, 0.0));
-            e.add_scaled(b, C64::new(s, 0.0));
+            let e = Plain::mix((a, C64::new(1.0 - s, 0.0)), (b, C64::new(s, 0.0)));
             total += plain_at(&e, centre, r);
         }
         if any_moving {
@@ -781,19 +779,32 @@ impl BeadSim {
         let [ca, cb] = span.scale[i];
         let [oa, ob] = span.centre[i];
         let (near, far) = (&self.neighbours[i], &self.far[i]);
-        let mut a = Envelope::zero();
-        if s < 1.0 {
+        // Each end's share only where it has weight (s = 0 or 1 at the span's ends).
+        let start = if s < 1.0 {
             let part = self.shares[i]
                 .moving
                 .about(key, || envelope_share(near, centre, oa, k));
-            a.add_scaled(part, ca * (1.0 - s));
-        }
-        if s > 0.0 {
+            Some((part, ca * (1.0 - s)))
+        } else {
+            None
+        };
+        let end = if s > 0.0 {
             let part = self.far_shares[i]
                 .moving
                 .about(key, || envelope_share(far, centre, ob, k));
-            a.add_scaled(part, cb * s);
-        }
+            Some((part, cb * s))
+        } else {
+            None
+        };
+        let a = match (start, end) {
+            (Some(a), Some(b)) => Envelope::mix(a, b),
+            (Some((part, w)), None) | (None, Some((part, w))) => {
+                let mut a = Envelope::zero();
+                a.add_scaled(part, w);
+                a
+            }
+            (None, None) => Envelope::zero(),
+        };
         let o = std::array::from_fn(|m| oa[m] + s * (ob[m] - oa[m]));
         envelope_at(&a, centre, o, k, r)
     }

@@ -124,15 +124,22 @@ impl<const N: usize> Terms<N> {
     }
 }
 
-/// += w · part: the same products and sums as complex arithmetic term by term.
-pub(crate) trait AddScaled {
+/// Weighted sums of terms, with the products and sums of complex arithmetic term by term.
+pub(crate) trait AddScaled: Sized {
+    /// += w · part.
     fn add_scaled(&mut self, part: &Self, w: C64);
+    /// wa · a + wb · b, in one pass (a span's two ends).
+    fn mix(a: (&Self, C64), b: (&Self, C64)) -> Self;
 }
 
 impl AddScaled for Plain {
     #[inline]
     fn add_scaled(&mut self, part: &Plain, w: C64) {
         add_scaled_plain(Isa::current(), self, part, w);
+    }
+    #[inline]
+    fn mix(a: (&Plain, C64), b: (&Plain, C64)) -> Plain {
+        mix_plain(Isa::current(), a, b)
     }
 }
 
@@ -141,11 +148,17 @@ impl AddScaled for Envelope {
     fn add_scaled(&mut self, part: &Envelope, w: C64) {
         add_scaled_envelope(Isa::current(), self, part, w);
     }
+    #[inline]
+    fn mix(a: (&Envelope, C64), b: (&Envelope, C64)) -> Envelope {
+        mix_envelope(Isa::current(), a, b)
+    }
 }
 
 // Of a known length each, so that the loops vectorise whole.
 crate::isa::variants!(add_scaled_plain(acc: &mut Plain, part: &Plain, w: C64) -> () => add_scaled_body, add_scaled_body);
 crate::isa::variants!(add_scaled_envelope(acc: &mut Envelope, part: &Envelope, w: C64) -> () => add_scaled_body, add_scaled_body);
+crate::isa::variants!(mix_plain(a: (&Plain, C64), b: (&Plain, C64)) -> Plain => mix_body, mix_body);
+crate::isa::variants!(mix_envelope(a: (&Envelope, C64), b: (&Envelope, C64)) -> Envelope => mix_body, mix_body);
 
 #[inline(always)]
 fn add_scaled_body<const N: usize>(acc: &mut Terms<N>, part: &Terms<N>, w: C64) {
@@ -154,6 +167,17 @@ fn add_scaled_body<const N: usize>(acc: &mut Terms<N>, part: &Terms<N>, w: C64) 
         acc.re[m] += a * w.re - b * w.im;
         acc.im[m] += a * w.im + b * w.re;
     }
+}
+
+#[inline(always)]
+fn mix_body<const N: usize>((a, wa): (&Terms<N>, C64), (b, wb): (&Terms<N>, C64)) -> Terms<N> {
+    let mut out = Terms::zero();
+    for m in 0..N {
+        let (ar, ai, br, bi) = (a.re[m], a.im[m], b.re[m], b.im[m]);
+        out.re[m] = (ar * wa.re - ai * wa.im) + (br * wb.re - bi * wb.im);
+        out.im[m] = (ar * wa.im + ai * wa.re) + (br * wb.im + bi * wb.re);
+    }
+    out
 }
 
 /// Packs what [`crate::field::ArrayField::expansion_terms`] gives.
