@@ -132,33 +132,27 @@ pub(crate) trait AddScaled: Sized {
     fn mix(a: (&Self, C64), b: (&Self, C64)) -> Self;
 }
 
-impl AddScaled for Plain {
-    #[inline]
-    fn add_scaled(&mut self, part: &Plain, w: C64) {
-        add_scaled_plain(Isa::current(), self, part, w);
-    }
-    #[inline]
-    fn mix(a: (&Plain, C64), b: (&Plain, C64)) -> Plain {
-        mix_plain(Isa::current(), a, b)
-    }
-}
+/// [`AddScaled`] for terms of one length, by instruction-set variants of their own (of a known
+/// length, so that the loops vectorise whole).
+macro_rules! add_scaled_for {
+    ($t:ty, $add:ident, $mix:ident) => {
+        crate::isa::variants!($add(acc: &mut $t, part: &$t, w: C64) -> () => add_scaled_body, add_scaled_body);
+        crate::isa::variants!($mix(a: (&$t, C64), b: (&$t, C64)) -> $t => mix_body, mix_body);
 
-impl AddScaled for Envelope {
-    #[inline]
-    fn add_scaled(&mut self, part: &Envelope, w: C64) {
-        add_scaled_envelope(Isa::current(), self, part, w);
-    }
-    #[inline]
-    fn mix(a: (&Envelope, C64), b: (&Envelope, C64)) -> Envelope {
-        mix_envelope(Isa::current(), a, b)
-    }
+        impl AddScaled for $t {
+            #[inline]
+            fn add_scaled(&mut self, part: &$t, w: C64) {
+                $add(Isa::current(), self, part, w);
+            }
+            #[inline]
+            fn mix(a: (&$t, C64), b: (&$t, C64)) -> $t {
+                $mix(Isa::current(), a, b)
+            }
+        }
+    };
 }
-
-// Of a known length each, so that the loops vectorise whole.
-crate::isa::variants!(add_scaled_plain(acc: &mut Plain, part: &Plain, w: C64) -> () => add_scaled_body, add_scaled_body);
-crate::isa::variants!(add_scaled_envelope(acc: &mut Envelope, part: &Envelope, w: C64) -> () => add_scaled_body, add_scaled_body);
-crate::isa::variants!(mix_plain(a: (&Plain, C64), b: (&Plain, C64)) -> Plain => mix_body, mix_body);
-crate::isa::variants!(mix_envelope(a: (&Envelope, C64), b: (&Envelope, C64)) -> Envelope => mix_body, mix_body);
+add_scaled_for!(Plain, add_scaled_plain, mix_plain);
+add_scaled_for!(Envelope, add_scaled_envelope, mix_envelope);
 
 #[inline(always)]
 fn add_scaled_body<const N: usize>(acc: &mut Terms<N>, part: &Terms<N>, w: C64) {
