@@ -803,6 +803,7 @@ impl BeadSim {
                 a.add_scaled(part, w);
                 a
             }
+            // Only a NaN time gets here: no field, and the step's guard reports the NaN.
             (None, None) => Envelope::zero(),
         };
         let o = std::array::from_fn(|m| oa[m] + s * (ob[m] - oa[m]));
