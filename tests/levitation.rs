@@ -347,34 +347,80 @@ fn route_with(levitation: &str) -> RunOutput {
     run(&text.replace("[rates]", &format!("[levitation]\n{levitation}\n\n[rates]")))
 }
 
-/// The bead step chosen when the scenario gives none (0.2/ω of the stiffest trap, at most
-/// 0.25 ms, dividing the 1300 Hz update period: 0.192 ms here) against one eight times smaller,
-/// over the paper's route with every level change: the same bead to a few µm.
+/// The bead's height at every telemetry row.
+fn heights(out: &RunOutput) -> Vec<f64> {
+    out.telemetry
+        .iter()
+        .map(|r| r.bead_h.expect("the bead is held"))
+        .collect()
+}
+
+/// The largest and the mean gap between two runs' bead heights, m.
+fn height_gap(a: &RunOutput, b: &RunOutput) -> (f64, f64) {
+    let (ha, hb) = (heights(a), heights(b));
+    assert_eq!(ha.len(), hb.len());
+    let gaps: Vec<f64> = ha.iter().zip(&hb).map(|(x, y)| (x - y).abs()).collect();
+    let max = gaps.iter().copied().fold(0.0, f64::max);
+    (max, gaps.iter().sum::<f64>() / gaps.len() as f64)
+}
+
+/// The bead step chosen when the scenario gives none: 0.2/ω of the stiffest trap (116 Hz at
+/// 1 cm), dividing the 1300 Hz update period: a third of it, 0.256 ms. Over the paper's route,
+/// every level change included, run open loop (no height feedback, no sensor noise) so that
+/// only the integration differs: within 2 µm of a run at a step 16 times smaller, and halving
+/// the step divides the error by about four. Velocity Verlet is second order; a drive switched
+/// in mid-step, or a force taken at the wrong instant, would show first order.
 #[test]
-fn the_automatic_bead_step_agrees_with_one_eight_times_smaller() {
-    let auto = route_with("");
-    let fine = route_with("bead_dt = 2.5e-5");
-    let (la, lf) = (lev(&auto), lev(&fine));
+fn the_automatic_bead_step_is_within_micrometres_and_second_order() {
+    let open = "feedback_gain = 0.0\nheight_noise = 0.0";
+    let auto = route_with(open);
+    let half = route_with(&format!("{open}\nbead_dt = 1.29e-4"));
+    let fine = route_with(&format!("{open}\nbead_dt = 1.61e-5"));
     let period = 1.0 / 1300.0;
-    assert!((la.bead_dt - period / 4.0).abs() < 1e-12, "{}", la.bead_dt);
-    assert!((lf.bead_dt - period / 31.0).abs() < 1e-12, "{}", lf.bead_dt);
+    for (out, n) in [(&auto, 3.0), (&half, 6.0), (&fine, 48.0)] {
+        let l = lev(out);
+        assert!((l.bead_dt - period / n).abs() < 1e-12, "{}", l.bead_dt);
+        assert!(l.survived);
+    }
+    let (e_auto, mean_auto) = height_gap(&auto, &fine);
+    let (e_half, mean_half) = height_gap(&half, &fine);
+    println!(
+        "open loop, against 0.016 ms steps: 0.256 ms largest {:.2} µm (mean {:.3}), \
+         0.128 ms {:.2} µm (mean {:.3})",
+        e_auto * 1e6,
+        mean_auto * 1e6,
+        e_half * 1e6,
+        mean_half * 1e6
+    );
+    assert!(e_auto < 2e-6, "{e_auto}");
+    let order = (e_auto / e_half).log2();
+    assert!((1.6..2.5).contains(&order), "error ratio 2^{order:.2}");
+    assert!((1.6..2.5).contains(&(mean_auto / mean_half).log2()));
+}
+
+/// Closed loop the height feedback reaches the bead through the quantised trap, a relay, and
+/// a relay can turn any difference (the step, the last bit of a sum) into another switching
+/// sequence: in a pressure-limited turn at 9.2 s single samples of runs at 0.256 and 0.025 ms
+/// steps were seen 0.22 mm apart (at 0.192 against 0.025 ms, 13 µm; at 0.256 against 0.016 ms,
+/// 1.1 µm). The run's outcome and statistics must not depend on the step.
+#[test]
+fn closed_loop_the_automatic_step_keeps_the_routes_statistics() {
+    let auto = route_with("");
+    let fine = route_with("bead_dt = 1.61e-5");
+    let (la, lf) = (lev(&auto), lev(&fine));
     assert!(la.survived && lf.survived);
     assert_eq!(auto.telemetry.len(), fine.telemetry.len());
-    let gap = auto
-        .telemetry
-        .iter()
-        .zip(&fine.telemetry)
-        .map(|(a, b)| (a.bead_h.unwrap() - b.bead_h.unwrap()).abs())
-        .fold(0.0, f64::max);
+    let (max, mean) = height_gap(&auto, &fine);
     println!(
-        "bead height, {:.3} ms against {:.4} ms steps: largest gap {:.2} µm; mean error {:.4} vs {:.4} mm",
-        la.bead_dt * 1e3,
-        lf.bead_dt * 1e3,
-        gap * 1e6,
+        "closed loop, 0.256 against 0.016 ms: largest gap {:.1} µm, mean {:.2} µm; mean error \
+         {:.4} against {:.4} mm",
+        max * 1e6,
+        mean * 1e6,
         la.fidelity.mean_error * 1e3,
         lf.fidelity.mean_error * 1e3
     );
-    assert!(gap < 50e-6, "{gap}");
+    assert!(mean < 2e-5, "{mean}");
+    assert!(max < 1e-3, "{max}");
     assert!((la.fidelity.mean_error - lf.fidelity.mean_error).abs() < 5e-6);
     assert!((la.fidelity.within_5mm - lf.fidelity.within_5mm).abs() < 1e-3);
 }

@@ -341,10 +341,16 @@ pub fn neighbour_of(
     }
 }
 
-/// Largest bead step chosen automatically, s.
-pub const MAX_AUTO_BEAD_DT: f64 = 2.5e-4;
-/// ω·dt of the stiffest trap that the automatic step allows: velocity Verlet's phase error is
-/// (ω·dt)²/24 ≈ 0.2 % of a period.
+/// Largest bead step chosen automatically, s: a neighbour passing at the fastest relative
+/// speed two TurtleBot3s reach (0.44 m/s) turns its field's phase at the bead by k·v ≈ 320 rad/s,
+/// 0.3 rad a millisecond.
+pub const MAX_AUTO_BEAD_DT: f64 = 1e-3;
+/// ω·dt of the stiffest trap that the automatic step allows: velocity Verlet's frequency comes
+/// out (ω·dt)²/24 ≈ 0.2 % high. Measured on the paper's route run open loop
+/// (tests/levitation.rs): the bead's height within 1 µm of a run at a step 16 times smaller, the
+/// error falling as dt². At ω·dt = 0.3 it is 2.2 µm, but a bead shaken out of a trap moved too
+/// fast (scenarios/stress/trap-move-rate.toml) then leaves at the swing after the one a fine
+/// step shows: Verlet's amplitude error is enough where the bead barely escapes.
 pub const AUTO_OMEGA_DT: f64 = 0.2;
 /// ω·dt above which a scenario's own `bead_dt` is refused.
 pub const MAX_OMEGA_DT: f64 = 1.0;
@@ -353,8 +359,8 @@ pub const STEPS_PER_VIBRATION_PERIOD: f64 = 20.0;
 
 /// The bead step when the scenario gives none: at most [`MAX_AUTO_BEAD_DT`], ω_max·dt ≤
 /// [`AUTO_OMEGA_DT`] for the stiffest trap (ω_max rad/s), and [`STEPS_PER_VIBRATION_PERIOD`]
-/// steps per period of the floor's highest vibration tone. (tests/levitation.rs compares a run
-/// at this step with one at an eighth of it.)
+/// steps per period of the floor's highest vibration tone. (tests/levitation.rs measures the
+/// error of a run at this step against runs at smaller ones.)
 pub fn auto_bead_dt(omega_max: f64, floor: &Floor) -> f64 {
     let mut dt = MAX_AUTO_BEAD_DT;
     if omega_max > 0.0 {

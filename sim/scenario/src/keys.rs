@@ -289,6 +289,13 @@ pub const SCENARIO_KEYS: &[KeyRange] = &[
         "a height sensor's noise; stress sweeps go far beyond any sensor",
     ),
     k(
+        "levitation.feedback_gain",
+        0.0,
+        100.0,
+        "1/s",
+        "an integral correction of the focus; above ~1/(10 ms) it would chase the bead's ringing",
+    ),
+    k(
         "levitation.bead_dt",
         1e-6,
         2e-3,

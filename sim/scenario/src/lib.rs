@@ -165,6 +165,8 @@ pub struct LevitationSection {
     pub max_focus_step: f64,
     /// Height-sensor noise (m, standard deviation).
     pub height_noise: f64,
+    /// Integral gain of the height feedback on the focus (1/s); 0 runs the trap open loop.
+    pub feedback_gain: f64,
     /// Largest bead integration step (s); absent: chosen from the stiffest trap and the floor's
     /// vibration (`levitation::auto_bead_dt`).
     pub bead_dt: Option<f64>,
@@ -195,6 +197,7 @@ impl Default for LevitationSection {
             update_rate_hz: 1300.0,
             max_focus_step: 1e-4,
             height_noise: 2e-4,
+            feedback_gain: 2.0,
             bead_dt: None,
             exact_force: false,
             fixed_height: None,

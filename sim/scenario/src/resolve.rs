@@ -533,6 +533,7 @@ fn resolve_levitation(
     let controller = ControllerConfig {
         update_rate_hz: l.update_rate_hz,
         max_focus_step: l.max_focus_step,
+        feedback_gain: l.feedback_gain,
         ..ControllerConfig::default()
     };
     Ok(Some(LevitationSpec {

@@ -135,6 +135,7 @@ struct ShownBoard {
     update_rate_hz: f64,
     max_focus_step: f64,
     height_noise: f64,
+    feedback_gain: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
     bead_dt: Option<f64>,
     exact_force: bool,
@@ -265,6 +266,7 @@ fn shown_board(l: &LevitationSpec) -> ShownBoard {
         update_rate_hz: l.controller.update_rate_hz,
         max_focus_step: l.controller.max_focus_step,
         height_noise: l.height_noise,
+        feedback_gain: l.controller.feedback_gain,
         bead_dt: l.bead_dt,
         exact_force: l.bead.force_eval == acoustics::bead::ForceEval::Exact,
         fixed_height: l.fixed_height,
