@@ -176,6 +176,7 @@ fn neighbour_report(s: &Setup) {
                     normals: &nor,
                     gains: None,
                     activations: &s.trap.activations,
+                    stamp: None,
                 }])
                 .unwrap();
                 for _ in 0..100 {

@@ -148,6 +148,10 @@ pub struct NeighbourBoard<'a> {
     pub normals: &'a [[f64; 3]],
     pub gains: Option<&'a [f64]>,
     pub activations: &'a [Activation],
+    /// A promise from the caller: boards given with the same stamp have the same positions,
+    /// normals and gains (a board placed once and handed on while it does not move), so the
+    /// bead compares only their drives. `None`: everything is compared.
+    pub stamp: Option<u64>,
 }
 
 /// A neighbouring board over a span of time (a robot step, [`BeadSim::set_neighbours_over`]):
@@ -371,6 +375,9 @@ pub struct BeadSim {
     /// hold them at its start, these at its end.
     far: Vec<ArrayField>,
     far_shares: Vec<BoardShares>,
+    /// The stamps `neighbours` and `far` were set with ([`NeighbourBoard::stamp`]).
+    stamps: Vec<Option<u64>>,
+    far_stamps: Vec<Option<u64>>,
     /// The still neighbours' shares summed about one node, weighted for the span's start and
     /// end.
     still_sums: Option<([i32; 3], [Plain; 2])>,
@@ -385,24 +392,37 @@ pub struct BeadSim {
     own_centre: [f64; 3],
 }
 
-/// Sets `fields[i]` to board `b` (pushing it when `i` is new). Returns whether it changed: a
-/// board that neither moved nor changed its drive is kept when `keep` allows.
+/// Whether `f`, set with `stamp`, is board `b`: by the stamps and the drive when both have a
+/// stamp and they agree, else by comparing everything.
+fn is_board(f: &ArrayField, stamp: Option<u64>, b: &NeighbourBoard<'_>) -> bool {
+    match (stamp, b.stamp) {
+        (Some(x), Some(y)) if x == y => f.has_drive(b.activations),
+        _ => f.has_sources(b.positions, b.normals, b.gains, b.activations),
+    }
+}
+
+/// Sets `fields[i]` (set with `stamps[i]`) to board `b`, pushing it when `i` is new. Returns
+/// whether it changed: a board that neither moved nor changed its drive is kept when `keep`
+/// allows.
 fn set_board(
-    fields: &mut Vec<ArrayField>,
+    (fields, stamps): (&mut Vec<ArrayField>, &mut Vec<Option<u64>>),
     i: usize,
     model: &Acoustic,
     b: &NeighbourBoard<'_>,
     keep: bool,
 ) -> Result<bool> {
+    stamps.resize(fields.len(), None);
     if let Some(f) = fields.get_mut(i) {
-        if keep && f.has_sources(b.positions, b.normals, b.gains, b.activations) {
+        if keep && is_board(f, stamps[i], b) {
             return Ok(false);
         }
         f.set_sources(b.positions, b.normals, b.gains, b.activations)?;
     } else {
         let f = ArrayField::from_sources(model, b.positions, b.normals, b.gains, b.activations)?;
         fields.push(f);
+        stamps.push(None);
     }
+    stamps[i] = b.stamp;
     Ok(true)
 }
 
@@ -461,6 +481,8 @@ impl BeadSim {
             shares: Vec::new(),
             far: Vec::new(),
             far_shares: Vec::new(),
+            stamps: Vec::new(),
+            far_stamps: Vec::new(),
             span: None,
             now: state.t,
             still_sums: None,
@@ -599,6 +621,8 @@ impl BeadSim {
         self.shares.resize_with(spans.len(), BoardShares::default);
         self.far_shares
             .resize_with(spans.len(), BoardShares::default);
+        self.stamps.resize(self.neighbours.len(), None);
+        self.far_stamps.resize(self.far.len(), None);
         let mut state = self.span.take().unwrap_or_default();
         state.t = t;
         state.scale.clear();
@@ -611,14 +635,8 @@ impl BeadSim {
                 .centre
                 .push([centroid(sp.start.positions), centroid(sp.end.positions)]);
             // Still where it was still and where the last span ended: no compare needed.
-            let end = &sp.end;
             let still = (kept && was_still.get(i) == Some(&true))
-                || self.neighbours[i].has_sources(
-                    end.positions,
-                    end.normals,
-                    end.gains,
-                    end.activations,
-                );
+                || is_board(&self.neighbours[i], self.stamps[i], &sp.end);
             state.still.push(still);
         }
         let centres: Vec<[f64; 3]> = state.centre.iter().flatten().copied().collect();
@@ -639,16 +657,23 @@ impl BeadSim {
         same_count: bool,
     ) -> Result<bool> {
         let a = &sp.start;
-        let continues =
-            same_count && self.far[i].has_sources(a.positions, a.normals, a.gains, a.activations);
+        let continues = same_count && is_board(&self.far[i], self.far_stamps[i], a);
         if continues {
             // Already compared: the start is where the last span ended.
             std::mem::swap(&mut self.neighbours[i], &mut self.far[i]);
             std::mem::swap(&mut self.shares[i], &mut self.far_shares[i]);
-        } else if set_board(&mut self.neighbours, i, &self.model, a, same_count)? {
+            std::mem::swap(&mut self.stamps[i], &mut self.far_stamps[i]);
+        } else if set_board(
+            (&mut self.neighbours, &mut self.stamps),
+            i,
+            &self.model,
+            a,
+            same_count,
+        )? {
             self.shares[i].clear();
         }
-        let far_changed = set_board(&mut self.far, i, &self.model, &sp.end, same_count)?;
+        let far = (&mut self.far, &mut self.far_stamps);
+        let far_changed = set_board(far, i, &self.model, &sp.end, same_count)?;
         if far_changed {
             self.far_shares[i].clear();
         }

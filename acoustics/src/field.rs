@@ -394,6 +394,10 @@ impl ArrayField {
         if positions.len() != n || normals.len() != n || activations.len() != n {
             return false;
         }
+        // A board that moved differs at its first transducer: no need to look further.
+        if n > 0 && !same_bits(&positions[0], &self.pos[0], f64_xor) {
+            return false;
+        }
         same_bits(positions.as_flattened(), self.pos.as_flattened(), f64_xor)
             && same_bits(activations, &self.drive, drive_xor)
             && same_bits(
@@ -402,6 +406,11 @@ impl ArrayField {
                 f64_xor,
             )
             && self.gains_are(gains)
+    }
+
+    /// True when `activations` are this field's drive, bit for bit.
+    pub fn has_drive(&self, activations: &[Activation]) -> bool {
+        same_bits(activations, &self.drive, drive_xor)
     }
 
     /// Transducer positions (this field's frame), m.

@@ -281,6 +281,7 @@ fn neighbours_sum_coherently_like_one_array_over_the_union() {
             normals: &nor,
             gains: None,
             activations: &acts,
+            stamp: None,
         }])
         .unwrap();
         let ub = union_board(&board, &pos, &nor);
@@ -355,6 +356,7 @@ fn a_far_neighbour_changes_nothing_measurable() {
         normals: &nor,
         gains: None,
         activations: &trap.activations,
+        stamp: None,
     }])
     .unwrap();
     let f1 = s.radiation_force([2e-4, 0.0, eq]).unwrap();

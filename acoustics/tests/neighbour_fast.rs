@@ -49,6 +49,7 @@ fn boards(l: &Layout) -> Vec<NeighbourBoard<'_>> {
             normals: n,
             gains: None,
             activations: a,
+            stamp: None,
         })
         .collect()
 }
@@ -241,12 +242,14 @@ fn a_passing_board_is_interpolated_across_the_step() {
                 normals: &normals,
                 gains: None,
                 activations: &trap.activations,
+                stamp: None,
             },
             end: NeighbourBoard {
                 positions: &p1,
                 normals: &normals,
                 gains: None,
                 activations: &trap.activations,
+                stamp: None,
             },
             scale,
         }];
@@ -293,6 +296,7 @@ fn a_passing_board_is_interpolated_across_the_step() {
         normals: &normals,
         gains: None,
         activations: &trap.activations,
+        stamp: None,
     };
     let mut held = BeadSim::new(&board, &model, &bead, &trap.activations, cfg, st).unwrap();
     held.set_neighbours(&[still]).unwrap();
@@ -314,4 +318,82 @@ fn a_passing_board_is_interpolated_across_the_step() {
     );
     let gap = (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt() / w;
     assert!(gap < 1e-12, "{gap}");
+}
+
+/// Boards handed on with stamps (the same stamp for the same placing, as the twin's run loop
+/// gives them) are felt exactly as boards compared in full: a board that drives past, stops,
+/// changes its drive while it stands (the same stamp, a new drive) and drives on gives the same
+/// forces to the bit at every instant.
+#[test]
+fn stamped_boards_are_felt_as_boards_compared_in_full() {
+    let (board, model, bead, trap, eq) = trap_at(0.02);
+    let st = at_rest(eq);
+    let cfg = BeadConfig::for_model(&model);
+    let mut stamped = BeadSim::new(&board, &model, &bead, &trap.activations, cfg, st).unwrap();
+    let mut compared = BeadSim::new(&board, &model, &bead, &trap.activations, cfg, st).unwrap();
+    // Where the board is at the end of each 10 ms step: moving, standing for four steps, moving.
+    let x_at = |step: i32| 0.0044 * f64::from(step.clamp(-8, 0) + (step - 4).max(0));
+    let turned: Vec<Activation> = trap
+        .activations
+        .iter()
+        .map(|a| Activation {
+            amplitude: a.amplitude,
+            phase: a.phase + 0.3,
+        })
+        .collect();
+    let normals = placed(&board, 0.0, [0.0, 0.25, 0.0]).1;
+    let r = [2e-5, -1e-5, eq];
+    for step in -8..8 {
+        let (t0, t1) = (f64::from(step) * 0.01, f64::from(step + 1) * 0.01);
+        let (x0, x1) = (x_at(step), x_at(step + 1));
+        let (p0, p1) = (
+            placed(&board, 0.0, [x0, 0.25, 0.0]).0,
+            placed(&board, 0.0, [x1, 0.25, 0.0]).0,
+        );
+        // The drive turns while the board stands (steps 2 and 3).
+        let acts = if step == 2 || step == 3 {
+            &turned
+        } else {
+            &trap.activations
+        };
+        // One stamp per placing: by where the board is (the twin hands on what did not move).
+        let stamp = |x: f64| Some(x.to_bits());
+        let span = |s0: Option<u64>, s1: Option<u64>| NeighbourSpan {
+            start: NeighbourBoard {
+                positions: &p0,
+                normals: &normals,
+                gains: None,
+                activations: acts,
+                stamp: s0,
+            },
+            end: NeighbourBoard {
+                positions: &p1,
+                normals: &normals,
+                gains: None,
+                activations: acts,
+                stamp: s1,
+            },
+            scale: [C64::new(1.0, 0.0); 2],
+        };
+        stamped
+            .set_neighbours_over([t0, t1], &[span(stamp(x0), stamp(x1))])
+            .unwrap();
+        compared
+            .set_neighbours_over([t0, t1], &[span(None, None)])
+            .unwrap();
+        for q in 0..=4 {
+            let t = t0 + f64::from(q) * 2.5e-3;
+            stamped.set_evaluation_time(t);
+            compared.set_evaluation_time(t);
+            let (a, b) = (
+                stamped.radiation_force_fast(r),
+                compared.radiation_force_fast(r),
+            );
+            assert_eq!(
+                a.map(f64::to_bits),
+                b.map(f64::to_bits),
+                "step {step}, t {t}"
+            );
+        }
+    }
 }

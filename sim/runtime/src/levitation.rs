@@ -279,17 +279,25 @@ pub struct Fidelity {
 /// Another board near a bead, in that bead's array frame.
 #[derive(Debug, Clone)]
 pub struct Neighbour {
-    /// Transducer positions and normals at the start and at the end of the step (the bead's
-    /// array frame then).
-    pub positions_start: Vec<[f64; 3]>,
-    pub positions: Vec<[f64; 3]>,
-    pub normals_start: Vec<[f64; 3]>,
-    pub normals: Vec<[f64; 3]>,
+    /// Where its transducers are at the start and at the end of the step (the bead's array
+    /// frame then).
+    pub start: Placed,
+    pub end: Placed,
     /// Its drive, as its board emits it.
     pub activations: Arc<[Activation]>,
     /// The factor its field carries at the step's start and end: [`neighbour_weight`] and
     /// the fade-in, turned by its clock's phase against the bead's board.
     pub scale: [C64; 2],
+}
+
+/// A board's transducer positions and normals placed in another board's array frame.
+#[derive(Debug, Clone)]
+pub struct Placed {
+    pub positions: Arc<[[f64; 3]]>,
+    pub normals: Arc<[[f64; 3]]>,
+    /// Unique to one placing: what has the same stamp has the same positions and normals
+    /// ([`acoustics::NeighbourBoard::stamp`]).
+    pub stamp: u64,
 }
 
 /// How much of another board's field a bead feels, by centre distance `d`: all of it within
@@ -302,42 +310,82 @@ pub fn neighbour_weight(d: f64, range: f64) -> f64 {
     0.5 * (1.0 + (std::f64::consts::PI * u).cos())
 }
 
-/// Board `board` emitting `activations`, as another robot's bead sees it over a step:
-/// transducer positions and normals in the bead's array frame at the step's start (`mine0`,
-/// `theirs0`: the bead's array and this board's, then) and end (`mine1`, `theirs1`), and the
-/// factor `scale` its field carries at each (a weight, turned by its clock's lead on the bead's
-/// board's: −2π·Δf·t for a carrier Δf above).
-pub fn neighbour_of(
-    board: &Board,
-    activations: &Arc<[Activation]>,
-    (mine0, theirs0): (&PoseState, &PoseState),
-    (mine1, theirs1): (&PoseState, &PoseState),
-    scale: [C64; 2],
-) -> Neighbour {
-    // One rigid map from `mine`'s frame to `theirs`' per instant (a matrix and a shift), not
-    // two quaternion rotations per transducer.
-    let map = |mine: &PoseState, theirs: &PoseState| {
-        let inv = theirs.orientation.inverse();
-        let rot = (inv * mine.orientation).to_rotation_matrix();
-        (rot, inv * (mine.position - theirs.position))
-    };
-    let (m0, m1) = (map(mine0, theirs0), map(mine1, theirs1));
-    let seen = |(rot, shift): &(Rotation3<f64>, Vector3<f64>), r: [f64; 3]| {
-        let p = rot * Vector3::from(r) + shift;
-        [p.x, p.y, p.z]
-    };
-    let turned = |(rot, _): &(Rotation3<f64>, Vector3<f64>), n: [f64; 3]| {
-        let n = rot * Vector3::from(n);
-        [n.x, n.y, n.z]
-    };
-    let tr = &board.transducers;
-    Neighbour {
-        positions_start: tr.iter().map(|t| seen(&m0, t.position)).collect(),
-        positions: tr.iter().map(|t| seen(&m1, t.position)).collect(),
-        normals_start: tr.iter().map(|t| turned(&m0, t.normal)).collect(),
-        normals: tr.iter().map(|t| turned(&m1, t.normal)).collect(),
-        activations: activations.clone(),
-        scale,
+/// One rigid map from one board's array frame to another's: a matrix and a shift (not two
+/// quaternion rotations per transducer).
+type FrameMap = (Rotation3<f64>, Vector3<f64>);
+
+/// The map from `theirs`' array frame into `mine`'s at one instant.
+fn frame_map(theirs: &PoseState, mine: &PoseState) -> FrameMap {
+    let inv = mine.orientation.inverse();
+    let rot = (inv * theirs.orientation).to_rotation_matrix();
+    (rot, inv * (theirs.position - mine.position))
+}
+
+/// Every bit of a map, to tell whether a board moved.
+fn map_bits((rot, shift): &FrameMap) -> [u64; 12] {
+    let m = rot.matrix();
+    std::array::from_fn(|k| if k < 9 { m[k] } else { shift[k - 9] }.to_bits())
+}
+
+/// Stamps of placings, unique in the process (a bead may outlive a run).
+static NEXT_STAMP: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+
+/// Where each board was last placed in each other board's frame, by (bead's board, board):
+/// a board that did not move against a bead is handed on as it was, stamp and all, and the
+/// start of a step is where the last step ended.
+#[derive(Debug, Default)]
+pub struct Placements(std::collections::HashMap<(usize, usize), ([u64; 12], Placed)>);
+
+impl Placements {
+    /// Board `j` (`board`, emitting `activations`) as board `i`'s bead sees it over a step:
+    /// placed at the step's start (`theirs0` and `mine0`: its array's pose and the bead's
+    /// array's, then) and end (`theirs1`, `mine1`), its field carrying the factor `scale` at
+    /// each (a weight, turned by its clock's lead on the bead's board's: −2π·Δf·t for a
+    /// carrier Δf above).
+    pub fn neighbour(
+        &mut self,
+        (i, j): (usize, usize),
+        (board, activations): (&Board, &Arc<[Activation]>),
+        (theirs0, mine0): (&PoseState, &PoseState),
+        (theirs1, mine1): (&PoseState, &PoseState),
+        scale: [C64; 2],
+    ) -> Neighbour {
+        let start = self.place((i, j), board, &frame_map(theirs0, mine0));
+        let end = self.place((i, j), board, &frame_map(theirs1, mine1));
+        Neighbour {
+            start,
+            end,
+            activations: activations.clone(),
+            scale,
+        }
+    }
+
+    /// `board` mapped by `map` into pair `pair`'s bead frame: as last placed if the map is the
+    /// same to the bit, else placed afresh (and kept).
+    fn place(&mut self, pair: (usize, usize), board: &Board, map: &FrameMap) -> Placed {
+        let bits = map_bits(map);
+        if let Some((b, placed)) = self.0.get(&pair) {
+            if *b == bits {
+                return placed.clone();
+            }
+        }
+        let (rot, shift) = map;
+        let tr = &board.transducers;
+        let seen = |r: [f64; 3]| {
+            let p = rot * Vector3::from(r) + shift;
+            [p.x, p.y, p.z]
+        };
+        let turned = |n: [f64; 3]| {
+            let n = rot * Vector3::from(n);
+            [n.x, n.y, n.z]
+        };
+        let placed = Placed {
+            positions: tr.iter().map(|t| seen(t.position)).collect(),
+            normals: tr.iter().map(|t| turned(t.normal)).collect(),
+            stamp: NEXT_STAMP.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
+        };
+        self.0.insert(pair, (bits, placed.clone()));
+        placed
     }
 }
 
@@ -454,6 +502,41 @@ pub fn array_pose(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A board that did not move against a bead is handed on as it was placed, stamp and all;
+    /// one that moved is placed afresh with a new stamp, where the map puts it; and the start
+    /// of a step is the end of the last.
+    #[test]
+    fn a_board_is_placed_again_only_when_it_moved() {
+        let board = Board::acoustobots_8x8();
+        let acts: Arc<[Activation]> = vec![Activation::default(); board.len()].into();
+        let mine = PoseState::at_rest(Vector3::new(1.0, 1.0, 0.2));
+        let at = |x: f64| PoseState::at_rest(Vector3::new(x, 1.25, 0.2));
+        let mut places = Placements::default();
+        let scale = [C64::new(1.0, 0.0); 2];
+        let mut step = |a: f64, b: f64| {
+            places.neighbour(
+                (0, 1),
+                (&board, &acts),
+                (&at(a), &mine),
+                (&at(b), &mine),
+                scale,
+            )
+        };
+        let still = step(1.0, 1.0);
+        assert_eq!(still.start.stamp, still.end.stamp);
+        assert!(Arc::ptr_eq(&still.start.positions, &still.end.positions));
+        let moving = step(1.0, 1.004);
+        assert_eq!(moving.start.stamp, still.end.stamp);
+        assert_ne!(moving.end.stamp, moving.start.stamp);
+        let on = step(1.004, 1.008);
+        assert_eq!(on.start.stamp, moving.end.stamp);
+        // Placed where the map puts it: shifted by 1.004 − 1 along x from where it stood.
+        for (p, q) in moving.end.positions.iter().zip(still.end.positions.iter()) {
+            assert!((p[0] - q[0] - 0.004).abs() < 1e-12 && p[1] == q[1] && p[2] == q[2]);
+        }
+        assert_eq!(moving.end.normals[0], board.transducers[0].normal);
+    }
 
     #[test]
     fn the_level_moves_only_once_phi_is_well_inside_the_next_band() {

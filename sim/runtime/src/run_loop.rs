@@ -14,7 +14,7 @@
 
 use crate::board::{Board, BoardStep};
 use crate::events::{Event, EventKind};
-use crate::levitation::{fade_in, neighbour_of, neighbour_weight, LevelTable, Neighbour};
+use crate::levitation::{fade_in, neighbour_weight, LevelTable, Neighbour, Placements};
 use crate::policy_node::{Policy, TeamView};
 use crate::referee::{mark_covered, Judged, RobotRecord};
 use crate::safety_supervisor::GateInput;
@@ -89,6 +89,8 @@ struct Run<'s, 't, 'o> {
     step: u64,
     /// Where the referee put each robot at the end of the last step.
     judged_before: Vec<Pose2>,
+    /// Where each board was last placed in each other's frame (simulated fields only).
+    placements: Placements,
 }
 
 /// Runs `team` for the scenario's duration, or until every robot is done.
@@ -199,6 +201,7 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
             .collect();
         Self {
             judged_before,
+            placements: Placements::default(),
             spec,
             team,
             observer,
@@ -340,8 +343,9 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
 
     /// What each board's bead feels of the other boards over the step (simulated fields only:
     /// it needs both robots' true motion).
-    fn neighbours(&self, t: f64, dt: f64, truths: &[Option<Truth>]) -> Vec<Vec<Neighbour>> {
+    fn neighbours(&mut self, t: f64, dt: f64, truths: &[Option<Truth>]) -> Vec<Vec<Neighbour>> {
         let boards = &self.team.boards;
+        let placements = &mut self.placements;
         let t0 = t - dt;
         (0..boards.len())
             .map(|i| {
@@ -353,7 +357,7 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
                     .filter(|&j| j != i)
                     .filter_map(|j| {
                         let their = truths[j].as_ref()?;
-                        let scale = self.neighbour_scale((i, my), (j, their), t0, t);
+                        let scale = neighbour_scale(self.spec, (i, my), (j, their), t0, t);
                         let o = boards[j]
                             .as_deref()
                             .filter(|_| scale != [C64::default(); 2])?;
@@ -361,9 +365,9 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
                         let theirs1 = o.array_pose(&their.motion, t);
                         let geometry = &o.node().controller.planner().board;
                         let act = &o.node().activations;
-                        Some(neighbour_of(
-                            geometry,
-                            act,
+                        Some(placements.neighbour(
+                            (i, j),
+                            (geometry, act),
                             (&theirs0, &mine0),
                             (&theirs1, &mine1),
                             scale,
@@ -372,33 +376,6 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
                     .collect()
             })
             .collect()
-    }
-
-    /// The factor board `j`'s field carries at board `i`'s bead at the step's start `t0` and end
-    /// `t`: the weight by the robots' distance then, the fade-in, and the clocks' phase.
-    fn neighbour_scale(
-        &self,
-        (i, my): (usize, &Truth),
-        (j, their): (usize, &Truth),
-        t0: f64,
-        t: f64,
-    ) -> [C64; 2] {
-        let range = self.spec.neighbour_range;
-        let at = |tt: f64, d: f64| {
-            let w = neighbour_weight(d, range) * fade_in(tt).0;
-            C64::from_polar(w, self.clock_phase(i, j, tt))
-        };
-        let d0 = their.motion.start.distance_to(my.motion.start.xy());
-        let d1 = their.pose.distance_to(my.pose.xy());
-        [at(t0, d0), at(t, d1)]
-    }
-
-    /// The phase (rad) board `j`'s field has turned through against board `i`'s by `t`: their
-    /// carriers differ by the clocks' offsets, so their fields beat at the difference.
-    fn clock_phase(&self, i: usize, j: usize, t: f64) -> f64 {
-        let robots = &self.spec.scenario.robots;
-        let dppm = robots[j].board_clock_ppm - robots[i].board_clock_ppm;
-        -std::f64::consts::TAU * self.spec.carrier_hz * dppm * 1e-6 * t
     }
 
     /// Boards: each takes its level from φ at its robot's estimate and advances over the step
@@ -572,4 +549,31 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
         }
         self.observed = self.out.events.len();
     }
+}
+
+/// The factor board `j`'s field carries at board `i`'s bead at the step's start `t0` and end
+/// `t`: the weight by the robots' distance then, the fade-in, and the clocks' phase.
+fn neighbour_scale(
+    spec: &RunSpec<'_>,
+    (i, my): (usize, &Truth),
+    (j, their): (usize, &Truth),
+    t0: f64,
+    t: f64,
+) -> [C64; 2] {
+    let range = spec.neighbour_range;
+    let at = |tt: f64, d: f64| {
+        let w = neighbour_weight(d, range) * fade_in(tt).0;
+        C64::from_polar(w, clock_phase(spec, i, j, tt))
+    };
+    let d0 = their.motion.start.distance_to(my.motion.start.xy());
+    let d1 = their.pose.distance_to(my.pose.xy());
+    [at(t0, d0), at(t, d1)]
+}
+
+/// The phase (rad) board `j`'s field has turned through against board `i`'s by `t`: their
+/// carriers differ by the clocks' offsets, so their fields beat at the difference.
+fn clock_phase(spec: &RunSpec<'_>, i: usize, j: usize, t: f64) -> f64 {
+    let robots = &spec.scenario.robots;
+    let dppm = robots[j].board_clock_ppm - robots[i].board_clock_ppm;
+    -std::f64::consts::TAU * spec.carrier_hz * dppm * 1e-6 * t
 }

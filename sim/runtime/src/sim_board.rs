@@ -6,7 +6,7 @@
 use crate::board::{Board, BoardNode, BoardReport, BoardState, BoardStep};
 use crate::levitation::{
     aligned_step, array_pose, auto_bead_dt, DropRecord, Fidelity, Floor, LevelTable,
-    LevitationSpec, Neighbour, Shake,
+    LevitationSpec, Neighbour, Placed, Shake,
 };
 use crate::safety_supervisor::PressureCap;
 use acoustics::bead::{ArrayMotion, BeadConfig, BeadSim, BeadState, PoseState};
@@ -148,21 +148,20 @@ impl SimBoard {
         motion: &StepMotion,
         neighbours: &[Neighbour],
     ) -> Result<(), String> {
+        fn board<'a>(at: &'a Placed, nb: &'a Neighbour) -> acoustics::NeighbourBoard<'a> {
+            acoustics::NeighbourBoard {
+                positions: &at.positions,
+                normals: &at.normals,
+                gains: None,
+                activations: &nb.activations,
+                stamp: Some(at.stamp),
+            }
+        }
         let spans: Vec<acoustics::NeighbourSpan<'_>> = neighbours
             .iter()
             .map(|nb| acoustics::NeighbourSpan {
-                start: acoustics::NeighbourBoard {
-                    positions: &nb.positions_start,
-                    normals: &nb.normals_start,
-                    gains: None,
-                    activations: &nb.activations,
-                },
-                end: acoustics::NeighbourBoard {
-                    positions: &nb.positions,
-                    normals: &nb.normals,
-                    gains: None,
-                    activations: &nb.activations,
-                },
+                start: board(&nb.start, nb),
+                end: board(&nb.end, nb),
                 scale: nb.scale,
             })
             .collect();
