@@ -148,9 +148,11 @@ pub struct NeighbourBoard<'a> {
     pub normals: &'a [[f64; 3]],
     pub gains: Option<&'a [f64]>,
     pub activations: &'a [Activation],
-    /// A promise from the caller: boards given with the same stamp have the same positions,
-    /// normals and gains (a board placed once and handed on while it does not move), so the
-    /// bead compares only their drives. `None`: everything is compared.
+    /// A promise from the caller, for the bead's whole life: boards given with the same stamp
+    /// have the same positions, normals and gains (a board placed once and handed on while it
+    /// does not move), so the bead compares only their drives. A stamp reused for another
+    /// placing would leave the bead feeling the old one, unchecked. `None`: everything is
+    /// compared.
     pub stamp: Option<u64>,
 }
 

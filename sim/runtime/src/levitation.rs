@@ -395,8 +395,8 @@ impl Placements {
 pub const MAX_AUTO_BEAD_DT: f64 = 1e-3;
 /// ω·dt of the stiffest trap that the automatic step allows: velocity Verlet's frequency comes
 /// out (ω·dt)²/24 ≈ 0.2 % high. Measured on the paper's route run open loop
-/// (tests/levitation.rs): the bead's height within 1 µm of a run at a step 16 times smaller, the
-/// error falling as dt². At ω·dt = 0.3 it is 2.2 µm, but a bead shaken out of a trap moved too
+/// (tests/levitation.rs): the bead's height within 1 µm (0.97; the test allows 2) of a run at a
+/// step 16 times smaller, the error falling as dt². At ω·dt = 0.3 it is 2.2 µm, but a bead shaken out of a trap moved too
 /// fast (scenarios/stress/trap-move-rate.toml) then leaves at the swing after the one a fine
 /// step shows: Verlet's amplitude error is enough where the bead barely escapes.
 pub const AUTO_OMEGA_DT: f64 = 0.2;

@@ -293,7 +293,7 @@ pub const SCENARIO_KEYS: &[KeyRange] = &[
         0.0,
         100.0,
         "1/s",
-        "an integral correction of the focus; above ~1/(10 ms) it would chase the bead's ringing",
+        "an integral correction of the focus; beyond 1/(10 ms) it would chase the bead's ringing",
     ),
     k(
         "levitation.bead_dt",
