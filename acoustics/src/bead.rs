@@ -369,17 +369,14 @@ pub struct BeadSim {
     steady_evals: u32,
     warmup: u32,
     /// Neighbour fields; the first `n_neighbours` are active (storage is reused).
-    neighbours: Vec<ArrayField>,
+    neighbours: Vec<Held>,
     n_neighbours: usize,
     /// Each active neighbour's shares, by lattice node.
     shares: Vec<BoardShares>,
     /// With a span of neighbours ([`BeadSim::set_neighbours_over`]): `neighbours` and `shares`
     /// hold them at its start, these at its end.
-    far: Vec<ArrayField>,
+    far: Vec<Held>,
     far_shares: Vec<BoardShares>,
-    /// The stamps `neighbours` and `far` were set with ([`NeighbourBoard::stamp`]).
-    stamps: Vec<Option<u64>>,
-    far_stamps: Vec<Option<u64>>,
     /// The still neighbours' shares summed about one node, weighted for the span's start and
     /// end.
     still_sums: Option<([i32; 3], [Plain; 2])>,
@@ -394,37 +391,52 @@ pub struct BeadSim {
     own_centre: [f64; 3],
 }
 
-/// Whether `f`, set with `stamp`, is board `b`: by the stamps and the drive when both have a
-/// stamp and they agree, else by comparing everything.
-fn is_board(f: &ArrayField, stamp: Option<u64>, b: &NeighbourBoard<'_>) -> bool {
-    match (stamp, b.stamp) {
-        (Some(x), Some(y)) if x == y => f.has_drive(b.activations),
-        _ => f.has_sources(b.positions, b.normals, b.gains, b.activations),
+/// A neighbour's field and the stamp it was set with ([`NeighbourBoard::stamp`]).
+#[derive(Debug, Clone)]
+struct Held {
+    field: ArrayField,
+    stamp: Option<u64>,
+}
+
+impl Held {
+    /// Whether this is board `b`: by the stamps and the drive when both have a stamp and they
+    /// agree, else by comparing everything.
+    fn is(&self, b: &NeighbourBoard<'_>) -> bool {
+        match (self.stamp, b.stamp) {
+            (Some(x), Some(y)) if x == y => self.field.has_drive(b.activations),
+            _ => self
+                .field
+                .has_sources(b.positions, b.normals, b.gains, b.activations),
+        }
     }
 }
 
-/// Sets `fields[i]` (set with `stamps[i]`) to board `b`, pushing it when `i` is new. Returns
-/// whether it changed: a board that neither moved nor changed its drive is kept when `keep`
-/// allows.
+/// Sets `fields[i]` to board `b`, pushing it when `i` is new. Returns whether it changed: a
+/// board that neither moved nor changed its drive is kept when `keep` allows.
 fn set_board(
-    (fields, stamps): (&mut Vec<ArrayField>, &mut Vec<Option<u64>>),
+    fields: &mut Vec<Held>,
     i: usize,
     model: &Acoustic,
     b: &NeighbourBoard<'_>,
     keep: bool,
 ) -> Result<bool> {
-    stamps.resize(fields.len(), None);
-    if let Some(f) = fields.get_mut(i) {
-        if keep && is_board(f, stamps[i], b) {
+    if let Some(h) = fields.get_mut(i) {
+        if keep && h.is(b) {
             return Ok(false);
         }
-        f.set_sources(b.positions, b.normals, b.gains, b.activations)?;
+        // No stamp while the sources are half set (a refused board leaves them so).
+        h.stamp = None;
+        h.field
+            .set_sources(b.positions, b.normals, b.gains, b.activations)?;
+        h.stamp = b.stamp;
     } else {
-        let f = ArrayField::from_sources(model, b.positions, b.normals, b.gains, b.activations)?;
-        fields.push(f);
-        stamps.push(None);
+        let field =
+            ArrayField::from_sources(model, b.positions, b.normals, b.gains, b.activations)?;
+        fields.push(Held {
+            field,
+            stamp: b.stamp,
+        });
     }
-    stamps[i] = b.stamp;
     Ok(true)
 }
 
@@ -483,8 +495,6 @@ impl BeadSim {
             shares: Vec::new(),
             far: Vec::new(),
             far_shares: Vec::new(),
-            stamps: Vec::new(),
-            far_stamps: Vec::new(),
             span: None,
             now: state.t,
             still_sums: None,
@@ -623,8 +633,6 @@ impl BeadSim {
         self.shares.resize_with(spans.len(), BoardShares::default);
         self.far_shares
             .resize_with(spans.len(), BoardShares::default);
-        self.stamps.resize(self.neighbours.len(), None);
-        self.far_stamps.resize(self.far.len(), None);
         let mut state = self.span.take().unwrap_or_default();
         state.t = t;
         state.scale.clear();
@@ -637,8 +645,7 @@ impl BeadSim {
                 .centre
                 .push([centroid(sp.start.positions), centroid(sp.end.positions)]);
             // Still where it was still and where the last span ended: no compare needed.
-            let still = (kept && was_still.get(i) == Some(&true))
-                || is_board(&self.neighbours[i], self.stamps[i], &sp.end);
+            let still = (kept && was_still.get(i) == Some(&true)) || self.neighbours[i].is(&sp.end);
             state.still.push(still);
         }
         let centres: Vec<[f64; 3]> = state.centre.iter().flatten().copied().collect();
@@ -659,23 +666,15 @@ impl BeadSim {
         same_count: bool,
     ) -> Result<bool> {
         let a = &sp.start;
-        let continues = same_count && is_board(&self.far[i], self.far_stamps[i], a);
+        let continues = same_count && self.far[i].is(a);
         if continues {
             // Already compared: the start is where the last span ended.
             std::mem::swap(&mut self.neighbours[i], &mut self.far[i]);
             std::mem::swap(&mut self.shares[i], &mut self.far_shares[i]);
-            std::mem::swap(&mut self.stamps[i], &mut self.far_stamps[i]);
-        } else if set_board(
-            (&mut self.neighbours, &mut self.stamps),
-            i,
-            &self.model,
-            a,
-            same_count,
-        )? {
+        } else if set_board(&mut self.neighbours, i, &self.model, a, same_count)? {
             self.shares[i].clear();
         }
-        let far = (&mut self.far, &mut self.far_stamps);
-        let far_changed = set_board(far, i, &self.model, &sp.end, same_count)?;
+        let far_changed = set_board(&mut self.far, i, &self.model, &sp.end, same_count)?;
         if far_changed {
             self.far_shares[i].clear();
         }
@@ -689,8 +688,10 @@ impl BeadSim {
     }
 
     /// The active neighbour fields.
-    pub fn neighbours(&self) -> &[ArrayField] {
-        &self.neighbours[..self.n_neighbours]
+    pub fn neighbours(&self) -> impl ExactSizeIterator<Item = &ArrayField> {
+        self.neighbours[..self.n_neighbours]
+            .iter()
+            .map(|h| &h.field)
     }
 
     /// Force-cache counters (interpolations, node evaluations, …).
@@ -706,7 +707,7 @@ impl BeadSim {
             for i in 0..self.n_neighbours {
                 d += if span.still[i] {
                     let [ca, cb] = span.scale[i];
-                    self.neighbours[i].derivs(r) * (ca * (1.0 - s) + cb * s)
+                    self.neighbours[i].field.derivs(r) * (ca * (1.0 - s) + cb * s)
                 } else {
                     self.exact_span_derivs(span, i, s, r)
                 };
@@ -719,7 +720,7 @@ impl BeadSim {
     /// (positions linear between the ends, as the robots' motion within a step is taken) and
     /// its factor interpolated: the direct sum that the span's interpolation stands in for.
     fn exact_span_derivs(&self, span: &SpanState, i: usize, s: f64, r: [f64; 3]) -> FieldDerivs {
-        let (a, b) = (&self.neighbours[i], &self.far[i]);
+        let (a, b) = (&self.neighbours[i].field, &self.far[i].field);
         let pos: Vec<[f64; 3]> = a
             .positions()
             .iter()
@@ -777,7 +778,7 @@ impl BeadSim {
             let span = self.span.as_ref().expect("a span is set");
             let mut sums = [Plain::zero(), Plain::zero()];
             for i in (0..self.n_neighbours).filter(|&i| span.still[i]) {
-                let f = &self.neighbours[i];
+                let f = &self.neighbours[i].field;
                 let part = self.shares[i]
                     .still
                     .about(key, || plain_terms(f.expansion_terms(centre)));
@@ -805,7 +806,7 @@ impl BeadSim {
         let k = self.model.wavenumber();
         let [ca, cb] = span.scale[i];
         let [oa, ob] = span.centre[i];
-        let (near, far) = (&self.neighbours[i], &self.far[i]);
+        let (near, far) = (&self.neighbours[i].field, &self.far[i].field);
         // Each end's share only where it has weight (s = 0 or 1 at the span's ends).
         let start = if s < 1.0 {
             let part = self.shares[i]

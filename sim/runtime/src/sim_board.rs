@@ -237,7 +237,7 @@ impl SimBoard {
     ) -> Result<(), String> {
         if !neighbours.is_empty() {
             self.set_neighbours(motion, neighbours)?;
-        } else if !self.bead.neighbours().is_empty() {
+        } else if self.bead.neighbours().next().is_some() {
             self.bead.set_neighbours(&[]).map_err(|e| e.to_string())?;
         }
         let t1 = motion.t0 + motion.dt;
