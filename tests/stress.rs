@@ -1,6 +1,6 @@
 //! `acoustobots stress` end to end: a tiny sweep (2 × 2 cells, 1 s each) gives a CSV with one row
-//! per cell, PNGs that decode, and the same CSV on one thread and on two; `acoustobots run --out`
-//! writes run.png.
+//! per cell, PNGs that decode, and the same CSV on one thread and on two; the worst cell's trace
+//! kept from its run is what a second run of it gives; `acoustobots run --out` writes run.png.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -138,6 +138,34 @@ fn tiny_sweep_csv_pngs_and_thread_independence() {
     }
     let two = run_tiny(&dir, "2");
     assert_eq!(one, two, "the CSV depends on the thread count");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The sweep keeps the worst cell's telemetry from that cell's own run, so worst.png needs no
+/// second run of it: the same rows as running the cell again, on one thread and on two.
+#[test]
+fn the_kept_worst_trace_is_that_cells_own_telemetry() {
+    let dir = tmp("kept");
+    let file = dir.join("tiny.toml");
+    let base = root().join("scenarios/stress/base.toml");
+    std::fs::write(&file, TINY.replace("BASE", &base.display().to_string())).unwrap();
+    let sweep = sim::stress::Sweep::load(&file).unwrap();
+    for threads in [1, 2] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let (results, trace) = pool
+            .install(|| sweep.run_cells_traced(&sweep.cells(), |_| {}))
+            .unwrap();
+        let worst = sweep.worst(&results).expect("a simulated cell");
+        let trace = trace.expect("the worst cell's trace is kept");
+        assert_eq!(trace.cell, worst.cell.index);
+        let (_, again) = sweep.run_cell(&worst.cell, true).unwrap();
+        assert!(!again.is_empty());
+        // Debug strings: exact digits, and a NaN equals itself.
+        assert_eq!(format!("{:?}", trace.rows), format!("{again:?}"));
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 

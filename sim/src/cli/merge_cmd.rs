@@ -116,6 +116,12 @@ fn merge_stress(found: &[shard::Found], source: &Path, out: &Path, a: &MergeArgs
         .iter()
         .map(|f| f.manifest.wall_seconds)
         .fold(0.0, f64::max);
-    super::stress_cmd::finish(&sweep, &results, wall, Some(out), a.rrd.as_deref(), a.json)
-        .with_context(|| format!("writing the merged sweep in {}", out.display()))
+    super::stress_cmd::finish(
+        (&sweep, &results, None),
+        wall,
+        Some(out),
+        a.rrd.as_deref(),
+        a.json,
+    )
+    .with_context(|| format!("writing the merged sweep in {}", out.display()))
 }

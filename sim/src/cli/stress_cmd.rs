@@ -4,7 +4,7 @@
 use super::run_cmd::num;
 use crate::figure::{survival_map, time_trace, Trace};
 use crate::shard;
-use crate::stress::{exact, Cell, CellResult, Sweep};
+use crate::stress::{exact, Cell, CellResult, Sweep, WorstTrace};
 use anyhow::{Context, Result};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -92,10 +92,9 @@ pub fn run(args: &StressArgs) -> Result<()> {
     if let Some(rrd) = &args.rrd {
         crate::cli::run_cmd::prepare_file(rrd, "--rrd")?;
     }
-    let (results, wall) = run_cells(&sweep, &sweep.cells(), args.out.as_deref(), args)?;
+    let (results, wall, trace) = run_cells(&sweep, &sweep.cells(), args.out.as_deref(), args)?;
     finish(
-        &sweep,
-        &results,
+        (&sweep, &results, trace),
         wall,
         args.out.as_deref(),
         args.rrd.as_deref(),
@@ -104,10 +103,10 @@ pub fn run(args: &StressArgs) -> Result<()> {
 }
 
 /// The whole sweep's outputs from its results: the worst cell's recording, cells.csv and the
-/// figures, then the summary (also what `merge` gives a sweep run as shards).
+/// figures, then the summary (also what `merge` gives a sweep run as shards). The worst cell's
+/// trace is drawn from `trace` when it holds that cell, else from a second run of it.
 pub fn finish(
-    sweep: &Sweep,
-    results: &[CellResult],
+    (sweep, results, trace): (&Sweep, &[CellResult], Option<WorstTrace>),
     wall: f64,
     out: Option<&Path>,
     rrd: Option<&Path>,
@@ -118,7 +117,7 @@ pub fn finish(
         record_cell(sweep, &w.cell, rrd)?;
     }
     if let Some(dir) = out {
-        write_outputs(sweep, results, dir)?;
+        write_outputs(sweep, (results, trace), dir)?;
     }
     if json {
         let j = stress_json(sweep, results, wall);
@@ -130,20 +129,21 @@ pub fn finish(
 }
 
 /// Runs `cells` with a progress bar, each finished cell going to `dir`/cells.partial.csv at
-/// once (a sweep cut short keeps them); the results in cell order and the wall time.
+/// once (a sweep cut short keeps them); the results in cell order, the wall time and the worst
+/// cell's trace.
 fn run_cells(
     sweep: &Sweep,
     cells: &[Cell],
     dir: Option<&Path>,
     args: &StressArgs,
-) -> Result<(Vec<CellResult>, f64)> {
+) -> Result<(Vec<CellResult>, f64, Option<WorstTrace>)> {
     let pb = super::run_cmd::bar(cells.len() as u64, args.quiet || args.json, "cells");
     let started = std::time::Instant::now();
     let partial = match dir {
         Some(dir) => Some(std::sync::Mutex::new(PartialCells::create(sweep, dir)?)),
         None => None,
     };
-    let results = sweep.run_cells(cells, |r| {
+    let (results, trace) = sweep.run_cells_traced(cells, |r| {
         if let Some(p) = &partial {
             if let Ok(mut p) = p.lock() {
                 p.push(sweep, r);
@@ -158,7 +158,7 @@ fn run_cells(
         p.finish()?;
     }
     pb.finish_and_clear();
-    Ok((results, started.elapsed().as_secs_f64()))
+    Ok((results, started.elapsed().as_secs_f64(), trace))
 }
 
 /// One shard's cells into `--out`/shard-I-of-N: results.csv (exact) and shard.json, for
@@ -192,7 +192,7 @@ fn run_shard(args: &StressArgs, sweep: &Sweep, r: &shard::Resolved) -> Result<()
             dir.display()
         );
     }
-    let (results, wall) = run_cells(sweep, &cells, Some(&dir), args)?;
+    let (results, wall, _) = run_cells(sweep, &cells, Some(&dir), args)?;
     exact::write(&dir.join("results.csv"), &results)
         .with_context(|| format!("writing {}", dir.join("results.csv").display()))?;
     std::fs::remove_file(dir.join("cells.partial.csv"))?;
@@ -215,15 +215,24 @@ fn run_shard(args: &StressArgs, sweep: &Sweep, r: &shard::Resolved) -> Result<()
 }
 
 /// cells.csv (in cell order, replacing cells.partial.csv), survival.png and worst.png.
-fn write_outputs(sweep: &Sweep, results: &[CellResult], dir: &Path) -> Result<()> {
+fn write_outputs(
+    sweep: &Sweep,
+    (results, trace): (&[CellResult], Option<WorstTrace>),
+    dir: &Path,
+) -> Result<()> {
     sweep.write_csv(&dir.join("cells.csv"), results)?;
     // A merged sweep had no partial file here.
     let _ = std::fs::remove_file(dir.join("cells.partial.csv"));
-    survival_map(&dir.join("survival.png"), &sweep.survival_grid(results))?;
-    if let Some(w) = sweep.worst(results) {
-        write_trace(sweep, w, &dir.join("worst.png"))?;
-    }
-    Ok(())
+    // The two figures side by side: after the cells, they are what is left to wait for.
+    let (map, worst) = rayon::join(
+        || survival_map(&dir.join("survival.png"), &sweep.survival_grid(results)),
+        || match sweep.worst(results) {
+            Some(w) => write_trace(sweep, (w, trace), &dir.join("worst.png")),
+            None => Ok(()),
+        },
+    );
+    map?;
+    worst
 }
 
 fn stress_json<'a>(sweep: &'a Sweep, results: &'a [CellResult], wall: f64) -> StressJson<'a> {
@@ -312,8 +321,15 @@ fn describe_outcome(r: &CellResult) -> String {
 }
 
 /// Reruns the worst cell with its telemetry and draws the trace.
-fn write_trace(sweep: &Sweep, w: &CellResult, path: &std::path::Path) -> Result<()> {
-    let (_, rows) = sweep.run_cell(&w.cell, true)?;
+fn write_trace(
+    sweep: &Sweep,
+    (w, trace): (&CellResult, Option<WorstTrace>),
+    path: &std::path::Path,
+) -> Result<()> {
+    let rows = match trace.filter(|t| t.cell == w.cell.index) {
+        Some(t) => t.rows,
+        None => sweep.run_cell(&w.cell, true)?.1,
+    };
     let trace = Trace {
         title: format!(
             "worst cell {}: {} (seed {}) — {}",

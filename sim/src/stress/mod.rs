@@ -813,6 +813,16 @@ impl Sweep {
         cells: &[Cell],
         on_done: impl Fn(&CellResult) + Sync,
     ) -> Result<Vec<CellResult>, StressError> {
+        self.run_cells_traced(cells, on_done).map(|(r, _)| r)
+    }
+
+    /// [`Sweep::run_cells`], keeping the telemetry of the worst of `cells` ([`Sweep::worst`])
+    /// as its run recorded it.
+    pub fn run_cells_traced(
+        &self,
+        cells: &[Cell],
+        on_done: impl Fn(&CellResult) + Sync,
+    ) -> Result<(Vec<CellResult>, Option<WorstTrace>), StressError> {
         // Build each distinct trap planner once, before the parallel part, so threads do not
         // race to build the same one (the twin memoises them per process).
         // Distinct ones are built in parallel with each other.
@@ -834,43 +844,38 @@ impl Sweep {
                 let _ = Twin::new(sc, &map);
             }
         });
+        // The worst so far: a total order, so the same cell whatever order the cells end in.
+        let worst = std::sync::Mutex::new(None::<(CellResult, Vec<TelemetryRow>)>);
         let mut out: Vec<CellResult> = cells
             .par_iter()
             .map(|c| {
-                let r = self.run_cell(c, false).map(|(r, _)| r);
-                if let Ok(r) = &r {
-                    on_done(r);
+                let (r, rows) = self.run_cell(c, true)?;
+                on_done(&r);
+                if let Ok(mut w) = worst.lock() {
+                    let beaten = |(k, _): &(CellResult, _)| worse(&r, k).is_gt();
+                    if !r.not_holdable && w.as_ref().is_none_or(beaten) {
+                        *w = Some((r.clone(), rows));
+                    }
                 }
-                r
+                Ok(r)
             })
-            .collect::<Result<_, _>>()?;
+            .collect::<Result<_, StressError>>()?;
         out.sort_by_key(|r| r.cell.index);
-        Ok(out)
+        let trace = worst.into_inner().ok().flatten();
+        let trace = trace.map(|(r, rows)| WorstTrace {
+            cell: r.cell.index,
+            rows,
+        });
+        Ok((out, trace))
     }
 
     /// The worst cell: the earliest drop among simulated cells, else the largest deviation from
     /// the target height.
     pub fn worst<'a>(&self, results: &'a [CellResult]) -> Option<&'a CellResult> {
-        let sim: Vec<&CellResult> = results.iter().filter(|r| !r.not_holdable).collect();
-        let dropped = sim
+        results
             .iter()
-            .filter(|r| !r.survived)
-            .min_by(|a, b| {
-                a.time_to_drop
-                    .unwrap_or(f64::INFINITY)
-                    .total_cmp(&b.time_to_drop.unwrap_or(f64::INFINITY))
-                    .then(a.cell.index.cmp(&b.cell.index))
-            })
-            .copied();
-        dropped.or_else(|| {
-            sim.iter()
-                .max_by(|a, b| {
-                    a.max_dev_target
-                        .total_cmp(&b.max_dev_target)
-                        .then(b.cell.index.cmp(&a.cell.index))
-                })
-                .copied()
-        })
+            .filter(|r| !r.not_holdable)
+            .max_by(|a, b| worse(a, b))
     }
 
     /// Writes the CSV of every cell.
@@ -1071,4 +1076,25 @@ impl Sweep {
             parts.join("; ")
         )
     }
+}
+
+/// The judged robot's telemetry in the worst cell, as the cell's run recorded it.
+#[derive(Debug, Clone)]
+pub struct WorstTrace {
+    pub cell: usize,
+    pub rows: Vec<TelemetryRow>,
+}
+
+/// Whether simulated cell `a` is worse than `b` (`Greater`): a drop is worse than none, an
+/// earlier drop worse than a later one, a larger deviation from the target height worse than a
+/// smaller; of two alike the lower index. A total order: no two cells share an index.
+fn worse(a: &CellResult, b: &CellResult) -> std::cmp::Ordering {
+    let drop = |r: &CellResult| r.time_to_drop.unwrap_or(f64::INFINITY);
+    let by = match (a.survived, b.survived) {
+        (false, true) => std::cmp::Ordering::Greater,
+        (true, false) => std::cmp::Ordering::Less,
+        (false, false) => drop(b).total_cmp(&drop(a)),
+        (true, true) => a.max_dev_target.total_cmp(&b.max_dev_target),
+    };
+    by.then(b.cell.index.cmp(&a.cell.index))
 }
