@@ -320,7 +320,8 @@ fn describe_outcome(r: &CellResult) -> String {
     }
 }
 
-/// Reruns the worst cell with its telemetry and draws the trace.
+/// Draws the worst cell's trace: from its run's telemetry when `trace` kept it, else from a
+/// second run of the cell (a merged sweep: no shard knew which cell was the worst).
 fn write_trace(
     sweep: &Sweep,
     (w, trace): (&CellResult, Option<WorstTrace>),
