@@ -211,6 +211,19 @@ pub struct ArrayField {
 /// Whether two slices hold the same bits, `xor` giving each pair's differing bits. No early
 /// exit, so the loop vectorises: a neighbour's board is compared with what it was every step,
 /// and most of the time it is the same.
+/// `a` wrapped to (−π, π], as `atan2` gives an angle.
+pub fn wrap_pi(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    let w = a - TAU * (a / TAU).round();
+    if w <= -PI {
+        w + TAU
+    } else if w > PI {
+        w - TAU
+    } else {
+        w
+    }
+}
+
 fn same_bits<T>(a: &[T], b: &[T], xor: impl Fn(&T, &T) -> u64) -> bool {
     a.len() == b.len() && a.iter().zip(b).fold(0, |d, (x, y)| d | xor(x, y)) == 0
 }
@@ -485,6 +498,24 @@ impl ArrayField {
     /// Unit-drive propagator of transducer `t` to point `r`: D(θ)/d · exp(i k d) (1/m).
     #[inline]
     pub fn propagator(&self, t: usize, r: [f64; 3]) -> C64 {
+        let (m, kd) = self.propagator_polar(t, r);
+        C64::from_polar(m, kd)
+    }
+
+    /// The propagator's argument, arg(D(θ)/d · exp(i k d)) in (−π, π] (None where it is 0),
+    /// without its sin/cos and atan2: k·d, and π more where the directivity is negative.
+    pub fn propagator_arg(&self, t: usize, r: [f64; 3]) -> Option<f64> {
+        let (m, kd) = self.propagator_polar(t, r);
+        match m {
+            m if m > 0.0 => Some(wrap_pi(kd)),
+            m if m < 0.0 => Some(wrap_pi(kd + std::f64::consts::PI)),
+            _ => None,
+        }
+    }
+
+    /// D(θ)/d and k·d of transducer `t` at `r` (0 and 0 behind its face).
+    #[inline(always)]
+    fn propagator_polar(&self, t: usize, r: [f64; 3]) -> (f64, f64) {
         let p = self.pos[t];
         let n = self.normal[t];
         let (rx, ry, rz) = (r[0] - p[0], r[1] - p[1], r[2] - p[2]);
@@ -493,11 +524,11 @@ impl ArrayField {
         let z = n[0] * rx + n[1] * ry + n[2] * rz;
         if z <= 0.0 {
             // Behind its face: a transducer in a baffle does not radiate backwards.
-            return C64::new(0.0, 0.0);
+            return (0.0, 0.0);
         }
         let q = self.ka2 * (1.0 - z * z / d2);
         let g = directivity_g(q);
-        C64::from_polar(g / d, self.k * d)
+        (g / d, self.k * d)
     }
 
     /// Complex pressure at `r` (Pa).

@@ -38,9 +38,45 @@ impl Default for QuantiseOptions {
 }
 
 fn wrap_level(v: f64, levels: u32) -> u32 {
+    if v.abs() < 1e15 {
+        // The same integer as below, without the two library calls plain x86-64 makes.
+        return (round_small(v) as i64).rem_euclid(levels as i64) as u32 % levels;
+    }
     let l = levels as f64;
     let r = v.round().rem_euclid(l);
     (r as u32) % levels
+}
+
+/// `x.round()` (half away from zero) for |x| < 2⁵², which x86-64 without SSE4.1 calls the
+/// library for: x − trunc(x) is exact there, so the tie test is too.
+fn round_small(x: f64) -> f64 {
+    let t = x as i64 as f64;
+    let r = if (x - t).abs() >= 0.5 {
+        t + x.signum()
+    } else {
+        t
+    };
+    r.copysign(x)
+}
+
+/// asin(A)/π, the PWM duty of amplitude A ∈ [0, 1]; ½ exactly at full drive (asin(1) and π
+/// are the doubles nearest π/2 and π), without the library call most transducers would make.
+fn duty(amp: f64) -> f64 {
+    if amp == 1.0 {
+        0.5
+    } else {
+        amp.asin() / PI
+    }
+}
+
+/// sin(π·ab/L_A), the amplitude of duty byte `ab`: 1 exactly at full duty (sin is 1 to the
+/// last bit within 1e-8 of π/2), without the library call.
+fn amplitude_of(ab: f64, la: f64) -> f64 {
+    if 2.0 * ab == la {
+        1.0
+    } else {
+        (PI * ab / la).sin().clamp(0.0, 1.0)
+    }
 }
 
 /// Quantises emitted activations for `board`.
@@ -70,8 +106,7 @@ pub fn quantise(board: &Board, emitted: &[Activation], opts: QuantiseOptions) ->
             });
         }
         let amp = a.amplitude.clamp(0.0, 1.0);
-        let duty = amp.asin() / PI;
-        let ab = (la * duty).round().clamp(0.0, la / 2.0);
+        let ab = round_small(la * duty(amp)).clamp(0.0, la / 2.0);
         let mut level = (a.phase - t.phase_offset) / (2.0 * PI) * lp;
         if opts.duty_phase_compensation {
             level += (la / 2.0 - ab) / 2.0 * lp / la;
@@ -104,7 +139,7 @@ pub fn dequantise(board: &Board, q: &Quantised, opts: QuantiseOptions) -> Result
                 level -= (la / 2.0 - ab) / 2.0 * lp / la;
             }
             Activation {
-                amplitude: (PI * ab / la).sin().clamp(0.0, 1.0),
+                amplitude: amplitude_of(ab, la),
                 phase: level / lp * 2.0 * PI + t.phase_offset,
             }
         })
@@ -154,4 +189,50 @@ pub fn off_frame(board: &Board) -> Result<Vec<u8>> {
 /// Lower-case hex of a frame.
 pub fn to_hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// The shortcuts give the library's bits: round half away from zero (ties, signs, zeros,
+    /// the edge of the exact range), the wrapped level, full duty and full amplitude.
+    #[test]
+    fn the_shortcuts_give_the_library_calls_bits() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut xs = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.5,
+            -2.5,
+            0.49999999999999994,
+            -0.3,
+            1e15 - 0.5,
+        ];
+        xs.extend((0..20_000).map(|_| rng.random_range(-3000.0..3000.0)));
+        xs.extend((0..2_000).map(|_| rng.random_range(-1e14..1e14)));
+        xs.extend((-600..600).map(|i| i as f64 * 0.5));
+        for &x in &xs {
+            assert_eq!(
+                round_small(x).to_bits(),
+                x.round().to_bits(),
+                "round({x:e})"
+            );
+            for levels in [128, 100, 256, 7] {
+                let l = levels as f64;
+                let old = (x.round().rem_euclid(l) as u32) % levels;
+                assert_eq!(wrap_level(x, levels), old, "wrap_level({x:e}, {levels})");
+            }
+        }
+        assert_eq!(duty(1.0).to_bits(), (1.0f64.asin() / PI).to_bits());
+        for la in (2..=510).step_by(2) {
+            let la = la as f64;
+            let ab = la / 2.0;
+            let sin = (PI * ab / la).sin().clamp(0.0, 1.0);
+            assert_eq!(amplitude_of(ab, la).to_bits(), sin.to_bits(), "levels {la}");
+        }
+    }
 }

@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::board::Board;
 use crate::error::{AcousticsError, Result};
-use crate::field::{Activation, ArrayField, C64};
+use crate::field::{wrap_pi, Activation, ArrayField, C64};
 use crate::medium::Acoustic;
 
 /// How the transducer amplitudes are chosen.
@@ -115,10 +115,7 @@ impl GsPat {
                 self.f.push(v);
             }
             if s == 0.0 {
-                return Err(AcousticsError::NoSolution(format!(
-                    "point {p:?} is behind every transducer's face: a board in a baffle radiates \
-                     only in front of it"
-                )));
+                return Err(behind_every_face(*p));
             }
             if !s.is_finite() {
                 return Err(AcousticsError::NonFinite {
@@ -256,13 +253,40 @@ impl GsPat {
         Ok(out)
     }
 
-    /// The naive single focus: φ_t = −arg F_t (= −k d_t), full amplitude.
-    pub fn naive_focus(&self, focus: [f64; 3]) -> Result<Vec<Activation>> {
+    /// GS-PAT's solution for one point, phase-only, in closed form: with one point R = 1, the
+    /// iterations leave x = a, and h_t = a·conj(F_t)/Σ|F|², so φ_t = −arg F_t (−k·d_t, π more
+    /// where the directivity or the gain is negative, 0 where F_t = 0), full amplitude. The
+    /// same phases as [`GsPat::solve`] to rounding (tests/gspat.rs), without the propagators'
+    /// sin/cos, the arg's atan2 or the iterations: what a robot's own trap asks for at every
+    /// focus move.
+    pub fn single_focus(&self, focus: [f64; 3]) -> Result<Vec<Activation>> {
         self.field.check_point(focus)?;
-        Ok((0..self.field.len())
-            .map(|t| Activation::on(-self.field.propagator(t, focus).arg()))
-            .collect())
+        let mut heard = false;
+        let acts = (0..self.field.len())
+            .map(|t| {
+                let g = self.gain[t];
+                let arg = match self.field.propagator_arg(t, focus) {
+                    Some(a) if g > 0.0 => a,
+                    Some(a) if g < 0.0 => wrap_pi(a + std::f64::consts::PI),
+                    _ => return Activation::on(0.0),
+                };
+                heard = true;
+                Activation::on(0.0 - arg)
+            })
+            .collect();
+        if !heard {
+            return Err(behind_every_face(focus));
+        }
+        Ok(acts)
     }
+}
+
+/// No transducer reaches `p`.
+fn behind_every_face(p: [f64; 3]) -> AcousticsError {
+    AcousticsError::NoSolution(format!(
+        "point {p:?} is behind every transducer's face: a board in a baffle radiates only in \
+         front of it"
+    ))
 }
 
 /// Checks a problem as both solvers take it: at least one point, one positive finite target

@@ -13,7 +13,7 @@ use crate::error::{AcousticsError, Result};
 use crate::field::{Activation, ArrayField};
 use crate::frame::{dequantise, quantise, QuantiseOptions};
 use crate::gorkov::{Gorkov, Particle};
-use crate::gspat::{GsPat, GsPatOptions};
+use crate::gspat::GsPat;
 use crate::medium::Acoustic;
 use crate::signature::Signature;
 
@@ -101,12 +101,11 @@ impl TrapModel {
         &self.gorkov
     }
 
-    /// Emitted activations for a single focus: GS-PAT for one point (phase-only), the signature
-    /// added, quantised and dequantised when `quantise` is set.
+    /// Emitted activations for a single focus: GS-PAT's one-point solution (phase-only, in
+    /// closed form: [`GsPat::single_focus`]), the signature added, quantised and dequantised
+    /// when `quantise` is set.
     pub fn activations(&mut self, focus: [f64; 3]) -> Result<Vec<Activation>> {
-        let mut acts = self
-            .solver
-            .solve(&[focus], &[1000.0], &GsPatOptions::default())?;
+        let mut acts = self.solver.single_focus(focus)?;
         let sig = self.signature.phases(&self.board, [focus[0], focus[1]]);
         for (a, s) in acts.iter_mut().zip(sig) {
             a.phase += s;

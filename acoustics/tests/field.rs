@@ -68,7 +68,7 @@ fn centred_focus_is_symmetric() {
     let b = Board::acoustobots_8x8();
     let m = Acoustic::default();
     let s = GsPat::new(&b, &m).unwrap();
-    let acts = s.naive_focus([0.0, 0.0, 0.05]).unwrap();
+    let acts = s.single_focus([0.0, 0.0, 0.05]).unwrap();
     let f = ArrayField::new(&b, &m, &acts).unwrap();
     let g = Gorkov::new(&Particle::eps(0.001), &m).unwrap();
     for &(x, y, z) in &[

@@ -35,15 +35,65 @@ fn spread(r: &[f64]) -> f64 {
     r.iter().map(|v| (v / mean - 1.0).abs()).fold(0.0, f64::max)
 }
 
+/// The closed form for one point gives GS-PAT's phases to rounding, the same bytes once
+/// quantised, off-axis and low over the board (where transducers see the point from the side)
+/// and on boards that are not flat (some transducers behind the point: silent, phase 0).
 #[test]
-fn one_point_is_the_naive_focus_and_hits_the_target() {
+fn the_single_focus_is_gs_pats_one_point_solution() {
+    let m = Acoustic::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut worst = 0.0f64;
+    let mut weak = Board::acoustobots_8x8();
+    for t in weak.transducers.iter_mut().step_by(7) {
+        t.amplitude_gain = 0.4;
+    }
+    // The pair 0.1 m apart: points above the top board are behind its faces.
+    for b in [weak, Board::openmpd_pair(0.1)] {
+        let mut s = GsPat::new(&b, &m).unwrap();
+        for p in random_points(&mut rng, 200, 0.06, (0.004, 0.2)) {
+            let closed = s.single_focus(p).unwrap();
+            let solved = s.solve(&[p], &[1000.0], &GsPatOptions::default()).unwrap();
+            for (c, g) in closed.iter().zip(&solved) {
+                assert_eq!(c.amplitude, 1.0);
+                let d = (c.phase - g.phase).rem_euclid(std::f64::consts::TAU);
+                worst = worst.max(d.min(std::f64::consts::TAU - d));
+                assert!(
+                    c.phase.abs() <= std::f64::consts::PI,
+                    "{} not wrapped",
+                    c.phase
+                );
+            }
+            let opts = QuantiseOptions::default();
+            let (qc, qs) = (
+                quantise(&b, &closed, opts).unwrap(),
+                quantise(&b, &solved, opts).unwrap(),
+            );
+            assert_eq!(qc.phase, qs.phase, "quantised phases differ at {p:?}");
+        }
+    }
+    println!("single focus against GS-PAT's one point: largest phase difference {worst:.2e} rad");
+    assert!(worst < 1e-12, "{worst}");
+    // Behind every face: the solver's error.
+    let s = GsPat::new(&Board::acoustobots_8x8(), &m).unwrap();
+    let behind = s.single_focus([0.0, 0.0, -0.05]).unwrap_err().to_string();
+    let solved = GsPat::new(&Board::acoustobots_8x8(), &m)
+        .unwrap()
+        .solve(&[[0.0, 0.0, -0.05]], &[1.0], &GsPatOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert_eq!(behind, solved);
+    assert!(s.single_focus([0.0, 0.0, f64::NAN]).is_err());
+}
+
+#[test]
+fn one_point_is_the_single_focus_and_hits_the_target() {
     let b = Board::acoustobots_8x8();
     let m = Acoustic::default();
     let mut s = GsPat::new(&b, &m).unwrap();
     let p = [0.004, -0.002, 0.05];
-    let naive = s.naive_focus(p).unwrap();
+    let single = s.single_focus(p).unwrap();
     let ph = s.solve(&[p], &[1.0], &GsPatOptions::default()).unwrap();
-    let f1 = ArrayField::new(&b, &m, &naive).unwrap().pressure(p).norm();
+    let f1 = ArrayField::new(&b, &m, &single).unwrap().pressure(p).norm();
     let f2 = ArrayField::new(&b, &m, &ph).unwrap().pressure(p).norm();
     assert!((f1 - f2).abs() < 1e-9 * f1);
     // Amplitude mode: a reachable target is met exactly (single point, no crosstalk).

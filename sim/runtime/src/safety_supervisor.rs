@@ -235,9 +235,10 @@ pub fn probes(cfg: &SupervisorConfig, c: [f64; 3]) -> Vec<[f64; 3]> {
 pub struct PressureCap {
     pub probes: Vec<[f64; 3]>,
     pub limit: f64,
-    /// Per probe, every transducer's full-drive field there (Pa): the probes sit still in the
-    /// array frame, so a frame's probe pressures are one weighted sum each.
-    units: Vec<Vec<C64>>,
+    /// Every transducer's full-drive field at each probe (Pa), transducer by transducer (the
+    /// probes' values of one transducer side by side): the probes sit still in the array frame,
+    /// so a frame's probe pressures are one weighted sum each.
+    units: Vec<C64>,
 }
 
 /// A frame after the cap: what is emitted and sent, its probe pressure, and the pressure and
@@ -256,13 +257,9 @@ impl PressureCap {
         let probes = probes(cfg, board.centre());
         let full = vec![Activation::on(0.0); board.len()];
         let f = ArrayField::new(board, model, &full).map_err(|e| e.to_string())?;
-        let units = probes
-            .iter()
-            .map(|&r| {
-                (0..f.len())
-                    .map(|t| f.coefficient(t) * f.propagator(t, r))
-                    .collect()
-            })
+        let units = (0..f.len())
+            .flat_map(|t| probes.iter().map(move |&r| (t, r)))
+            .map(|(t, r)| f.coefficient(t) * f.propagator(t, r))
             .collect();
         Ok(Self {
             probes,
@@ -273,15 +270,19 @@ impl PressureCap {
 
     /// Peak |p| (Pa) at the probes for `activations` (NaN when they are not one per transducer).
     pub fn pressure(&self, activations: &[Activation]) -> f64 {
-        if self.units.iter().any(|u| u.len() != activations.len()) {
+        let n = self.probes.len();
+        if n == 0 {
+            return 0.0;
+        }
+        if self.units.len() != n * activations.len() {
             return f64::NAN;
         }
         // Each transducer's phasor once (a sin/cos each), then every probe's sum in order.
-        let mut sums = vec![C64::new(0.0, 0.0); self.units.len()];
-        for (t, a) in activations.iter().enumerate() {
+        let mut sums = vec![C64::new(0.0, 0.0); n];
+        for (a, units) in activations.iter().zip(self.units.chunks_exact(n)) {
             let c = C64::from_polar(a.amplitude, a.phase);
-            for (sum, u) in sums.iter_mut().zip(&self.units) {
-                *sum += u[t] * c;
+            for (sum, u) in sums.iter_mut().zip(units) {
+                *sum += u * c;
             }
         }
         sums.iter().map(|p| p.norm()).fold(0.0, f64::max)
