@@ -174,7 +174,8 @@ struct Cell<const N: usize> {
     /// again).
     live: bool,
     direct: bool,
-    /// Node values, index (a·4 + b)·4 + c for offsets (a, b, c) − 1 along x, y, z.
+    /// Node values: the field's node by node, index (a·4 + b)·4 + c for offsets (a, b, c) − 1
+    /// along x, y, z; the force's by component ([`force_slot`]).
     v: Box<[[f64; N]; 64]>,
 }
 
@@ -184,7 +185,7 @@ const FLAT: usize = 2 * crate::field::UNIT_TERMS;
 // The interpolation compiled for the widest vector unit (it is most of a step's arithmetic: the
 // field's 20 values a node are 2½ AVX-512 vectors, or 10 of the baseline's two-lane ones); the
 // same operations in the same order, so the same bits on every instruction set.
-crate::isa::variants!(tricubic_force(v: &[[f64; 3]; 64], f: [f64; 3]) -> [f64; 3] => tricubic::<3>, tricubic::<3>);
+crate::isa::variants!(tricubic_force(v: &[[f64; 3]; 64], f: [f64; 3]) -> [f64; 3] => tricubic_by_component, tricubic_by_component);
 crate::isa::variants!(tricubic_field(v: &[[f64; FLAT]; 64], f: [f64; 3]) -> [f64; FLAT] => tricubic::<FLAT>, tricubic::<FLAT>);
 
 /// The tensor-product cubic through a cell's 4×4×4 node values at lattice fractions `f`
@@ -212,6 +213,73 @@ fn tricubic<const N: usize>(v: &[[f64; N]; 64], f: [f64; 3]) -> [f64; N] {
         }
     }
     out
+}
+
+/// Where a force cell keeps component `j` of node `k` (index (a·4 + b)·4 + c, as in [`Cell`]),
+/// its 192 values read flat: component by component, each in the order c, b, a, so that the
+/// interpolation's first pass runs over 16 contiguous values for each weight (4 AVX2 vectors,
+/// where the nodes' three components side by side filled three lanes of four).
+#[inline(always)]
+fn force_slot(k: usize, j: usize) -> usize {
+    let (a, b, c) = (k / 16, k / 4 % 4, k % 4);
+    j * 64 + (c * 4 + b) * 4 + a
+}
+
+/// [`tricubic`]`::<3>` of a force cell laid out by [`force_slot`]: the same products summed in
+/// the same order for each component (z, then y, then x, each from zero), so the same bits.
+#[inline(always)]
+fn tricubic_by_component(v: &[[f64; 3]; 64], f: [f64; 3]) -> [f64; 3] {
+    let w = [weights(f[0]), weights(f[1]), weights(f[2])];
+    let flat = v.as_flattened();
+    // Written out, not `from_fn`, whose closure was left out of line without the vector unit.
+    [
+        component(&flat[..64], &w),
+        component(&flat[64..128], &w),
+        component(&flat[128..], &w),
+    ]
+}
+
+/// One component of [`tricubic_by_component`] from its 64 values (order c, b, a) and the
+/// weights along x, y, z.
+#[inline(always)]
+fn component(comp: &[f64], [wx, wy, wz]: &[[f64; 4]; 3]) -> f64 {
+    // Four lanes a at a time: acc[a] += w·x[a] (one vector multiply and add).
+    #[inline(always)]
+    fn axpy(acc: &mut [f64; 4], w: f64, x: &[f64]) {
+        for (s, x) in acc.iter_mut().zip(x) {
+            *s += w * x;
+        }
+    }
+    // zb[b][a] = Σ_c w_c·v(a, b, c)
+    let mut zb = [[0.0; 4]; 4];
+    for (c, &wc) in wz.iter().enumerate() {
+        for (b, z) in zb.iter_mut().enumerate() {
+            axpy(z, wc, &comp[(c * 4 + b) * 4..(c * 4 + b) * 4 + 4]);
+        }
+    }
+    // ya[a] = Σ_b w_b·zb[b][a]
+    let mut ya = [0.0; 4];
+    for (&wb, z) in wy.iter().zip(&zb) {
+        axpy(&mut ya, wb, z);
+    }
+    let mut o = 0.0;
+    for (&wa, y) in wx.iter().zip(&ya) {
+        o += wa * y;
+    }
+    o
+}
+
+/// Puts node `k`'s force into a force cell ([`force_slot`]).
+fn put_force(v: &mut [[f64; 3]; 64], k: usize, node: &Node) {
+    let flat = v.as_flattened_mut();
+    for (j, &x) in node.force.iter().enumerate() {
+        flat[force_slot(k, j)] = x;
+    }
+}
+
+/// Puts node `k`'s field into a field cell (node by node).
+fn put_field(v: &mut [[f64; FLAT]; 64], k: usize, node: &Node) {
+    v[k] = node.derivs.to_flat();
 }
 
 /// The lattice and the cells last entered.
@@ -313,14 +381,7 @@ impl ForceCache {
     /// Force at the array-frame point `r` (N): interpolated, or direct near a source.
     #[inline]
     pub fn force(&mut self, field: &ArrayField, gorkov: &Gorkov, r: [f64; 3]) -> [f64; 3] {
-        match self.interpolate(
-            field,
-            gorkov,
-            r,
-            |c| &mut c.cell,
-            |n| n.force,
-            tricubic_force,
-        ) {
+        match self.interpolate(field, gorkov, r, |c| &mut c.cell, put_force, tricubic_force) {
             Some(f) => f,
             None => gorkov.force(&field.derivs(r)),
         }
@@ -332,14 +393,20 @@ impl ForceCache {
     /// Gor'kov force is taken, e.g. a neighbouring board's.
     #[inline]
     pub fn derivs(&mut self, field: &ArrayField, gorkov: &Gorkov, r: [f64; 3]) -> FieldDerivs {
-        let flat = |n: &Node| n.derivs.to_flat();
-        match self.interpolate(field, gorkov, r, |c| &mut c.dcell, flat, tricubic_field) {
+        match self.interpolate(
+            field,
+            gorkov,
+            r,
+            |c| &mut c.dcell,
+            put_field,
+            tricubic_field,
+        ) {
             Some(v) => FieldDerivs::from_flat(&v),
             None => field.derivs(r),
         }
     }
 
-    /// The tricubic interpolant at `r` of the node values `value` picks, in the cell `slot`
+    /// The tricubic interpolant at `r` of the node values `put` lays out, in the cell `slot`
     /// holds (entered, computing the nodes it lacks, when `r` is in another); None (counted as
     /// direct) near a source or far outside any sensible lattice (or NaN), where the caller
     /// evaluates directly.
@@ -350,7 +417,7 @@ impl ForceCache {
         gorkov: &Gorkov,
         r: [f64; 3],
         slot: fn(&mut ForceCache) -> &mut Vec<Cell<N>>,
-        value: fn(&Node) -> [f64; N],
+        put: fn(&mut [[f64; N]; 64], usize, &Node),
         interp: fn(Isa, &[[f64; N]; 64], [f64; 3]) -> [f64; N],
     ) -> Option<[f64; N]> {
         let s = [r[0] * self.inv_h, r[1] * self.inv_h, r[2] * self.inv_h];
@@ -370,7 +437,7 @@ impl ForceCache {
                     None if cells.len() >= RECENT_CELLS => cells.remove(0).v,
                     None => Box::new([[0.0; N]; 64]),
                 };
-                let direct = self.fill_nodes(field, gorkov, idx, |k, node| v[k] = value(node));
+                let direct = self.fill_nodes(field, gorkov, idx, |k, node| put(&mut v, k, node));
                 let cells = slot(self);
                 cells.push(Cell {
                     idx,
@@ -551,13 +618,17 @@ mod tests {
         };
         let mut field = Box::new([[0.0; FLAT]; 64]);
         let mut force = Box::new([[0.0; 3]; 64]);
+        let mut nodewise = Box::new([[0.0; 3]; 64]);
         for a in 0..4 {
             for b in 0..4 {
                 for c in 0..4 {
                     let (x, y, z) = ((a - 1) as f64, (b - 1) as f64, (c - 1) as f64);
                     let k = ((a * 4 + b) * 4 + c) as usize;
                     field[k] = std::array::from_fn(|m| cubic(x, y, z, m));
-                    force[k] = std::array::from_fn(|m| cubic(x, y, z, m));
+                    nodewise[k] = std::array::from_fn(|m| cubic(x, y, z, m));
+                    for m in 0..3 {
+                        force.as_flattened_mut()[force_slot(k, m)] = cubic(x, y, z, m);
+                    }
                 }
             }
         }
@@ -579,6 +650,8 @@ mod tests {
                 );
             }
             assert_eq!(g3[..], got[..3]);
+            // Laid out by component, the same sums as node by node.
+            assert_eq!(g3, tricubic::<3>(&nodewise, f));
         }
     }
 }
