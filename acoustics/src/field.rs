@@ -211,6 +211,30 @@ pub struct ArrayField {
 /// Whether two slices hold the same bits, `xor` giving each pair's differing bits. No early
 /// exit, so the loop vectorises: a neighbour's board is compared with what it was every step,
 /// and most of the time it is the same.
+/// e^{iφ}, as `C64::from_polar(1.0, φ)` gives it, kept for the phases this thread saw last: a
+/// board's drives come from its phase levels, so the same few hundred phases come back frame
+/// after frame, and a kept one costs a hash and a compare instead of a sin/cos. The same bits
+/// whether kept or not.
+pub fn unit_phasor(phase: f64) -> C64 {
+    use std::cell::RefCell;
+    const SLOTS: usize = 1024;
+    thread_local! {
+        // Every slot starts as φ = +0: e^{i0} = 1.
+        static KEPT: RefCell<Box<[(u64, C64)]>> =
+            RefCell::new(vec![(0, C64::new(1.0, 0.0)); SLOTS].into_boxed_slice());
+    }
+    let bits = phase.to_bits();
+    let slot = (bits.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 54) as usize % SLOTS;
+    KEPT.with(|kept| {
+        let mut kept = kept.borrow_mut();
+        let e = &mut kept[slot];
+        if e.0 != bits {
+            *e = (bits, C64::from_polar(1.0, phase));
+        }
+        e.1
+    })
+}
+
 /// `a` wrapped to (−π, π], as `atan2` gives an angle.
 pub fn wrap_pi(a: f64) -> f64 {
     use std::f64::consts::{PI, TAU};
@@ -472,7 +496,10 @@ impl ArrayField {
             }
         }
         for ((c, a), g) in self.coef.iter_mut().zip(activations).zip(&self.gain) {
-            *c = C64::from_polar(self.p_ref * g * a.amplitude, a.phase);
+            let u = unit_phasor(a.phase);
+            // from_polar(r, φ) is (r·cos φ, r·sin φ): the same products.
+            let r = self.p_ref * g * a.amplitude;
+            *c = C64::new(r * u.re, r * u.im);
         }
         self.drive.clear();
         self.drive.extend_from_slice(activations);

@@ -43,7 +43,7 @@ pub use bead::{
 pub use board::{Board, FrameFormat, Transducer};
 pub use controller::{AcousticController, ControllerConfig, ControllerPlan, PhaseUpdate};
 pub use error::{AcousticsError, Result};
-pub use field::{Activation, ArrayField, FieldDerivs, C64};
+pub use field::{unit_phasor, Activation, ArrayField, FieldDerivs, C64};
 pub use force_cache::{ForceCache, ForceCacheConfig, ForceCacheStats};
 pub use frame::{dequantise, off_frame, quantise, wire_frame, QuantiseOptions, Quantised};
 pub use gorkov::{Gorkov, Particle};

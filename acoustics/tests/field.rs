@@ -527,3 +527,28 @@ fn a_field_knows_when_it_is_given_the_sources_it_has() {
     louder[0].amplitude = louder[0].amplitude.next_up();
     assert!(!f.has_sources(&pos, &nor, None, &louder));
 }
+
+/// A kept phasor is the one `from_polar` makes, to the bit: first seen, seen again, after
+/// another phase took its slot, and on another thread (each keeps its own).
+#[test]
+fn kept_unit_phasors_are_from_polars_bits() {
+    let bits = |c: C64| (c.re.to_bits(), c.im.to_bits());
+    let levels: Vec<f64> = (0..128)
+        .map(|l| l as f64 / 128.0 * std::f64::consts::TAU - 0.3)
+        .chain([0.0, -0.0, 1e-300, 4000.5, -7.25])
+        .collect();
+    let check = move || {
+        for _ in 0..3 {
+            for &p in &levels {
+                assert_eq!(bits(unit_phasor(p)), bits(C64::from_polar(1.0, p)), "{p}");
+            }
+        }
+        // Many more phases than slots: every one evicts another, and none is served wrong.
+        for i in 0..5000 {
+            let p = i as f64 * 0.0123;
+            assert_eq!(bits(unit_phasor(p)), bits(C64::from_polar(1.0, p)), "{p}");
+        }
+    };
+    check();
+    std::thread::spawn(check).join().unwrap();
+}

@@ -280,7 +280,8 @@ impl PressureCap {
         // Each transducer's phasor once (a sin/cos each), then every probe's sum in order.
         let mut sums = vec![C64::new(0.0, 0.0); n];
         for (a, units) in activations.iter().zip(self.units.chunks_exact(n)) {
-            let c = C64::from_polar(a.amplitude, a.phase);
+            let u = acoustics::unit_phasor(a.phase);
+            let c = C64::new(a.amplitude * u.re, a.amplitude * u.im);
             for (sum, u) in sums.iter_mut().zip(units) {
                 *sum += u * c;
             }
