@@ -19,7 +19,7 @@ use crate::policy_node::{Policy, TeamView};
 use crate::referee::{mark_covered, Judged, RobotRecord};
 use crate::safety_supervisor::GateInput;
 use crate::telemetry_logger::TelemetryRow;
-use acoustics::C64;
+use acoustics::{PoseState, C64};
 use robots::{BackendError, Fleet, FleetEvent, Pose2, RobotView, Truth};
 use scenario::{Scenario, TaskKind};
 use world::mapper::{Coverage, FieldLayer, FloorMap};
@@ -347,12 +347,18 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
         let boards = &self.team.boards;
         let placements = &mut self.placements;
         let t0 = t - dt;
+        // Each board's pose at the step's two ends, once (every pair needs both boards').
+        let poses: Vec<Option<[PoseState; 2]>> = (0..boards.len())
+            .map(|i| {
+                let (b, tr) = (boards[i].as_deref()?, truths[i].as_ref()?);
+                Some([b.array_pose(&tr.motion, t0), b.array_pose(&tr.motion, t)])
+            })
+            .collect();
         (0..boards.len())
             .map(|i| {
-                let (Some(me), Some(my)) = (boards[i].as_deref(), truths[i].as_ref()) else {
+                let (Some([mine0, mine1]), Some(my)) = (&poses[i], truths[i].as_ref()) else {
                     return Vec::new();
                 };
-                let (mine0, mine1) = (me.array_pose(&my.motion, t0), me.array_pose(&my.motion, t));
                 (0..boards.len())
                     .filter(|&j| j != i)
                     .filter_map(|j| {
@@ -361,15 +367,14 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
                         let o = boards[j]
                             .as_deref()
                             .filter(|_| scale != [C64::default(); 2])?;
-                        let theirs0 = o.array_pose(&their.motion, t0);
-                        let theirs1 = o.array_pose(&their.motion, t);
+                        let [theirs0, theirs1] = poses[j].as_ref()?;
                         let geometry = &o.node().controller.planner().board;
                         let act = &o.node().activations;
                         Some(placements.neighbour(
                             (i, j),
                             (geometry, act),
-                            (&theirs0, &mine0),
-                            (&theirs1, &mine1),
+                            (theirs0, mine0),
+                            (theirs1, mine1),
                             scale,
                         ))
                     })
