@@ -101,6 +101,9 @@ pub struct ControllerPlan {
 #[derive(Debug, Clone)]
 pub struct AcousticController {
     planner: TrapModel,
+    /// The planner's board centre, where the focus sits laterally (a mean over the
+    /// transducers: taken once, not at every update).
+    centre: [f64; 3],
     config: ControllerConfig,
     rate: f64,
     /// (height, focus − height) for heights that can be held.
@@ -243,6 +246,7 @@ impl AcousticController {
         Ok(AcousticController {
             focus_z: h0 + table[0].1,
             command: h0,
+            centre: planner.board.centre(),
             planner,
             config,
             rate,
@@ -406,7 +410,7 @@ impl AcousticController {
             self.hold_off_from = t;
         }
         self.focus_z += (target - self.focus_z).clamp(-step, step);
-        let c = self.planner.board.centre();
+        let c = self.centre;
         let focus = [c[0], c[1], self.focus_z];
         let (activations, quantised, frame) = match &self.last {
             Some((z, a, q, f)) if (z - self.focus_z).abs() < FOCUS_REUSE => {
