@@ -61,6 +61,12 @@ fn bench(c: &mut Criterion) {
                     black_box(&out);
                 })
             });
+            if n == 1 {
+                // What the controller runs for its own trap: the one-point solution in closed form.
+                g.bench_function(id("single_focus"), |bch| {
+                    bch.iter(|| black_box(s.single_focus(black_box(pts[0])).unwrap()))
+                });
+            }
         }
     }
     g.finish();

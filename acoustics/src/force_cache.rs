@@ -179,6 +179,9 @@ struct Cell<const N: usize> {
     v: Box<[[f64; N]; 64]>,
 }
 
+/// A cell's 4×4×4 node values, N per node (laid out by [`put_force`] or [`put_field`]).
+type CellValues<const N: usize> = [[f64; N]; 64];
+
 /// f64 in a node's field as the interpolation sums it.
 const FLAT: usize = 2 * crate::field::UNIT_TERMS;
 
@@ -270,7 +273,7 @@ fn component(comp: &[f64], [wx, wy, wz]: &[[f64; 4]; 3]) -> f64 {
 }
 
 /// Puts node `k`'s force into a force cell ([`force_slot`]).
-fn put_force(v: &mut [[f64; 3]; 64], k: usize, node: &Node) {
+fn put_force(v: &mut CellValues<3>, k: usize, node: &Node) {
     let flat = v.as_flattened_mut();
     for (j, &x) in node.force.iter().enumerate() {
         flat[force_slot(k, j)] = x;
@@ -278,7 +281,7 @@ fn put_force(v: &mut [[f64; 3]; 64], k: usize, node: &Node) {
 }
 
 /// Puts node `k`'s field into a field cell (node by node).
-fn put_field(v: &mut [[f64; FLAT]; 64], k: usize, node: &Node) {
+fn put_field(v: &mut CellValues<FLAT>, k: usize, node: &Node) {
     v[k] = node.derivs.to_flat();
 }
 
@@ -417,8 +420,8 @@ impl ForceCache {
         gorkov: &Gorkov,
         r: [f64; 3],
         slot: fn(&mut ForceCache) -> &mut Vec<Cell<N>>,
-        put: fn(&mut [[f64; N]; 64], usize, &Node),
-        interp: fn(Isa, &[[f64; N]; 64], [f64; 3]) -> [f64; N],
+        put: fn(&mut CellValues<N>, usize, &Node),
+        interp: fn(Isa, &CellValues<N>, [f64; 3]) -> [f64; N],
     ) -> Option<[f64; N]> {
         let s = [r[0] * self.inv_h, r[1] * self.inv_h, r[2] * self.inv_h];
         if !s.iter().all(|v| v.abs() < 1e9) {
