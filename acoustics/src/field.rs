@@ -208,9 +208,6 @@ pub struct ArrayField {
     pub(crate) lanes: Option<crate::field_lanes::Lanes>,
 }
 
-/// Whether two slices hold the same bits, `xor` giving each pair's differing bits. No early
-/// exit, so the loop vectorises: a neighbour's board is compared with what it was every step,
-/// and most of the time it is the same.
 /// e^{iφ}, as `C64::from_polar(1.0, φ)` gives it, kept for the phases this thread saw last: a
 /// board's drives come from its phase levels, so the same few hundred phases come back frame
 /// after frame, and a kept one costs a hash and a compare instead of a sin/cos. The same bits
@@ -248,6 +245,9 @@ pub fn wrap_pi(a: f64) -> f64 {
     }
 }
 
+/// Whether two slices hold the same bits, `xor` giving each pair's differing bits. No early
+/// exit, so the loop vectorises: a neighbour's board is compared with what it was every step,
+/// and most of the time it is the same.
 fn same_bits<T>(a: &[T], b: &[T], xor: impl Fn(&T, &T) -> u64) -> bool {
     a.len() == b.len() && a.iter().zip(b).fold(0, |d, (x, y)| d | xor(x, y)) == 0
 }

@@ -167,7 +167,8 @@ impl Land {
     }
 
     /// The occupancy grid of `cols × rows` cells of side `cell`: a cell is free when at least
-    /// `min_fraction` of it is land by [`Land::cell_fraction`] with `k × k` samples.
+    /// `min_fraction` of it is land by [`Land::cell_fraction`] with `k × k` samples. The cells
+    /// are sampled in parallel (every command builds the map before anything else can start).
     pub fn grid(
         &self,
         cols: usize,
@@ -176,9 +177,12 @@ impl Land {
         k: usize,
         min_fraction: f64,
     ) -> OccupancyGrid {
-        OccupancyGrid::from_fn(cols, rows, cell, |c, r| {
-            self.cell_fraction(cell, (c, r), k) >= min_fraction
-        })
+        use rayon::prelude::*;
+        let free: Vec<bool> = (0..cols * rows)
+            .into_par_iter()
+            .map(|i| self.cell_fraction(cell, (i % cols, i / cols), k) >= min_fraction)
+            .collect();
+        OccupancyGrid::from_fn(cols, rows, cell, |c, r| free[r * cols + c])
     }
 }
 
