@@ -221,7 +221,7 @@ pub fn unit_phasor(phase: f64) -> C64 {
             RefCell::new(vec![(0, C64::new(1.0, 0.0)); SLOTS].into_boxed_slice());
     }
     let bits = phase.to_bits();
-    let slot = (bits.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 54) as usize % SLOTS;
+    let slot = (bits.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> (64 - SLOTS.trailing_zeros())) as usize;
     KEPT.with(|kept| {
         let mut kept = kept.borrow_mut();
         let e = &mut kept[slot];
@@ -233,7 +233,7 @@ pub fn unit_phasor(phase: f64) -> C64 {
 }
 
 /// `a` wrapped to (−π, π], as `atan2` gives an angle.
-pub fn wrap_pi(a: f64) -> f64 {
+fn wrap_pi(a: f64) -> f64 {
     use std::f64::consts::{PI, TAU};
     let w = a - TAU * (a / TAU).round();
     if w <= -PI {

@@ -176,7 +176,7 @@ struct Cell<const N: usize> {
     direct: bool,
     /// Node values: the field's node by node, index (a·4 + b)·4 + c for offsets (a, b, c) − 1
     /// along x, y, z; the force's by component ([`force_slot`]).
-    v: Box<[[f64; N]; 64]>,
+    v: Box<CellValues<N>>,
 }
 
 /// A cell's 4×4×4 node values, N per node (laid out by [`put_force`] or [`put_field`]).
@@ -188,7 +188,7 @@ const FLAT: usize = 2 * crate::field::UNIT_TERMS;
 // The interpolation compiled for the widest vector unit (it is most of a step's arithmetic: the
 // field's 20 values a node are 2½ AVX-512 vectors, or 10 of the baseline's two-lane ones); the
 // same operations in the same order, so the same bits on every instruction set.
-crate::isa::variants!(tricubic_force(v: &[[f64; 3]; 64], f: [f64; 3]) -> [f64; 3] => tricubic_by_component, tricubic_by_component);
+crate::isa::variants!(tricubic_force(v: &CellValues<3>, f: [f64; 3]) -> [f64; 3] => tricubic_by_component, tricubic_by_component);
 crate::isa::variants!(tricubic_field(v: &[[f64; FLAT]; 64], f: [f64; 3]) -> [f64; FLAT] => tricubic::<FLAT>, tricubic::<FLAT>);
 
 /// The tensor-product cubic through a cell's 4×4×4 node values at lattice fractions `f`
@@ -231,7 +231,7 @@ fn force_slot(k: usize, j: usize) -> usize {
 /// [`tricubic`]`::<3>` of a force cell laid out by [`force_slot`]: the same products summed in
 /// the same order for each component (z, then y, then x, each from zero), so the same bits.
 #[inline(always)]
-fn tricubic_by_component(v: &[[f64; 3]; 64], f: [f64; 3]) -> [f64; 3] {
+fn tricubic_by_component(v: &CellValues<3>, f: [f64; 3]) -> [f64; 3] {
     let w = [weights(f[0]), weights(f[1]), weights(f[2])];
     let flat = v.as_flattened();
     // Written out, not `from_fn`, whose closure was left out of line without the vector unit.

@@ -40,7 +40,7 @@ impl Default for QuantiseOptions {
 fn wrap_level(v: f64, levels: u32) -> u32 {
     if v.abs() < 1e15 {
         // The same integer as below, without the two library calls plain x86-64 makes.
-        return (round_small(v) as i64).rem_euclid(levels as i64) as u32 % levels;
+        return (round_small(v) as i64).rem_euclid(levels as i64) as u32;
     }
     let l = levels as f64;
     let r = v.round().rem_euclid(l);

@@ -1,4 +1,4 @@
-//! GS-PAT (Plasencia et al., ACM TOG 39(4):138, 2020) and a naive single focus.
+//! GS-PAT (Plasencia et al., ACM TOG 39(4):138, 2020) and its one-point solution in closed form.
 //!
 //! For N points and M transducers (physics.md §5, with the conjugation made explicit):
 //! 1. F[j,t] = g_t · D(θ)/d · exp(+i k d) (this crate's convention, see `field`);
@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::board::Board;
 use crate::error::{AcousticsError, Result};
-use crate::field::{wrap_pi, Activation, ArrayField, C64};
+use crate::field::{Activation, ArrayField, C64};
 use crate::medium::Acoustic;
 
 /// How the transducer amplitudes are chosen.
@@ -255,29 +255,22 @@ impl GsPat {
 
     /// GS-PAT's solution for one point, phase-only, in closed form: with one point R = 1, the
     /// iterations leave x = a, and h_t = a·conj(F_t)/Σ|F|², so φ_t = −arg F_t (−k·d_t, π more
-    /// where the directivity or the gain is negative, 0 where F_t = 0), full amplitude. The
-    /// same phases as [`GsPat::solve`] to rounding (tests/gspat.rs), without the propagators'
-    /// sin/cos, the arg's atan2 or the iterations: what a robot's own trap asks for at every
-    /// focus move.
+    /// where the directivity is negative, 0 where F_t = 0; a validated board's gains are
+    /// positive and turn no phase), full amplitude. The same phases as [`GsPat::solve`] to
+    /// rounding (2e-14 rad, tests/gspat.rs), without the propagators' sin/cos, the arg's atan2
+    /// or the iterations: what a robot's own trap asks for at every focus move.
     pub fn single_focus(&self, focus: [f64; 3]) -> Result<Vec<Activation>> {
         self.field.check_point(focus)?;
-        let mut heard = false;
-        let acts = (0..self.field.len())
-            .map(|t| {
-                let g = self.gain[t];
-                let arg = match self.field.propagator_arg(t, focus) {
-                    Some(a) if g > 0.0 => a,
-                    Some(a) if g < 0.0 => wrap_pi(a + std::f64::consts::PI),
-                    _ => return Activation::on(0.0),
-                };
-                heard = true;
-                Activation::on(0.0 - arg)
-            })
+        let phases: Vec<Option<f64>> = (0..self.field.len())
+            .map(|t| self.field.propagator_arg(t, focus))
             .collect();
-        if !heard {
+        if phases.iter().all(Option::is_none) {
             return Err(behind_every_face(focus));
         }
-        Ok(acts)
+        Ok(phases
+            .into_iter()
+            .map(|arg| Activation::on(arg.map_or(0.0, |a| 0.0 - a)))
+            .collect())
     }
 }
 

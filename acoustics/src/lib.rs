@@ -4,7 +4,7 @@
 //! - [`medium`]: every physical constant, with defaults and sources.
 //! - [`field`]: the piston field, its analytic gradient and Hessian.
 //! - [`gorkov`]: Gor'kov potential, radiation force, stiffness; EPS bead presets.
-//! - [`gspat`]: GS-PAT and the naive focus; [`gspat_f32`]: GS-PAT in f32 with SIMD chosen at
+//! - [`gspat`]: GS-PAT and its one-point solution in closed form; [`gspat_f32`]: GS-PAT in f32 with SIMD chosen at
 //!   run time; [`signature`]: twin, vortex, none.
 //! - [`frame`]: quantisation and the board's wire frame.
 //! - [`trap`]: the trap planner (focus for a height, what can be held).

@@ -36,21 +36,39 @@ fn spread(r: &[f64]) -> f64 {
 }
 
 /// The closed form for one point gives GS-PAT's phases to rounding, the same bytes once
-/// quantised, off-axis and low over the board (where transducers see the point from the side)
-/// and on boards that are not flat (some transducers behind the point: silent, phase 0).
+/// quantised, off-axis and low over the board (where transducers see the point from the side),
+/// with weaker transducers, where some transducers are behind the point (silent, phase 0), and
+/// with pistons wide enough (k·a = 5.1) that the directivity turns negative at wide angles.
 #[test]
 fn the_single_focus_is_gs_pats_one_point_solution() {
-    let m = Acoustic::default();
     let mut rng = ChaCha8Rng::seed_from_u64(5);
-    let mut worst = 0.0f64;
     let mut weak = Board::acoustobots_8x8();
     for t in weak.transducers.iter_mut().step_by(7) {
         t.amplitude_gain = 0.4;
     }
+    let mut wide = Acoustic::default();
+    wide.transducer.piston_radius = 0.007;
+    // J1's first zero: beyond it (q = (k·a·sin θ)² > 3.8317²) the piston's directivity is negative.
+    let sidelobe = |m: &Acoustic, b: &Board, p: [f64; 3]| {
+        let ka = m.wavenumber() * m.transducer.piston_radius;
+        b.transducers.iter().any(|t| {
+            let d: Vec<f64> = (0..3).map(|i| p[i] - t.position[i]).collect();
+            let r2: f64 = d.iter().map(|x| x * x).sum();
+            let z: f64 = (0..3).map(|i| d[i] * t.normal[i]).sum();
+            z > 0.0 && ka * ka * (1.0 - z * z / r2) > 3.8317f64.powi(2)
+        })
+    };
+    let mut worst = 0.0f64;
+    let mut negative = 0;
     // The pair 0.1 m apart: points above the top board are behind its faces.
-    for b in [weak, Board::openmpd_pair(0.1)] {
+    for (b, m) in [
+        (weak, Acoustic::default()),
+        (Board::openmpd_pair(0.1), Acoustic::default()),
+        (Board::acoustobots_8x8(), wide),
+    ] {
         let mut s = GsPat::new(&b, &m).unwrap();
         for p in random_points(&mut rng, 200, 0.06, (0.004, 0.2)) {
+            negative += sidelobe(&m, &b, p) as usize;
             let closed = s.single_focus(p).unwrap();
             let solved = s.solve(&[p], &[1000.0], &GsPatOptions::default()).unwrap();
             for (c, g) in closed.iter().zip(&solved) {
@@ -71,12 +89,19 @@ fn the_single_focus_is_gs_pats_one_point_solution() {
             assert_eq!(qc.phase, qs.phase, "quantised phases differ at {p:?}");
         }
     }
-    println!("single focus against GS-PAT's one point: largest phase difference {worst:.2e} rad");
+    println!(
+        "single focus against GS-PAT's one point: largest phase difference {worst:.2e} rad \
+         ({negative} points with a transducer in its sidelobe)"
+    );
     assert!(worst < 1e-12, "{worst}");
+    assert!(
+        negative > 20,
+        "the wide pistons' sidelobes were not reached: {negative}"
+    );
     // Behind every face: the solver's error.
-    let s = GsPat::new(&Board::acoustobots_8x8(), &m).unwrap();
+    let s = GsPat::new(&Board::acoustobots_8x8(), &Acoustic::default()).unwrap();
     let behind = s.single_focus([0.0, 0.0, -0.05]).unwrap_err().to_string();
-    let solved = GsPat::new(&Board::acoustobots_8x8(), &m)
+    let solved = GsPat::new(&Board::acoustobots_8x8(), &Acoustic::default())
         .unwrap()
         .solve(&[[0.0, 0.0, -0.05]], &[1.0], &GsPatOptions::default())
         .unwrap_err()

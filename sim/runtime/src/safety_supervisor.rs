@@ -233,7 +233,8 @@ pub fn probes(cfg: &SupervisorConfig, c: [f64; 3]) -> Vec<[f64; 3]> {
 /// (amplitudes re-quantised as the board will emit them, checked again) until it is not.
 #[derive(Debug, Clone)]
 pub struct PressureCap {
-    pub probes: Vec<[f64; 3]>,
+    /// Where the peak is taken (private: `units` is laid out for exactly these).
+    probes: Vec<[f64; 3]>,
     pub limit: f64,
     /// Every transducer's full-drive field at each probe (Pa), transducer by transducer (the
     /// probes' values of one transducer side by side): the probes sit still in the array frame,
