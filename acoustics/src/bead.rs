@@ -20,8 +20,9 @@
 //!   lazily filled lattice, interpolated tricubically ([`crate::force_cache`]); its nodes go
 //!   stale when the activations change and are evaluated again when a cell needs them
 //!   (set_activations with equal activations changes nothing); after a change of many
-//!   transducers it is used only once `warmup_evals` evaluations have passed without another,
-//!   and it is bypassed near the transducers.
+//!   transducers it is used only once `warmup_evals` evaluations have passed without another
+//!   (evaluated directly meanwhile, in f32 lanes: [`ArrayField::derivs_f32`]), and it is
+//!   bypassed near the transducers.
 //! - [`ForceEval::Exact`]: the analytic sum over the transducers at every evaluation.
 //!
 //! Neighbouring boards ([`BeadSim::set_neighbours`]): their transducers, already expressed in this
@@ -339,9 +340,10 @@ fn lattice_node(r: [f64; 3], s: f64) -> Option<([i32; 3], [f64; 3])> {
 }
 
 /// Board `f`'s share of a moving board's expansion about `centre`: its envelope's terms there,
-/// demodulated from its centre `o`.
+/// demodulated from its centre `o`. Its field and derivatives in f32 lanes: their error is under
+/// a thousandth of the expansion's.
 fn envelope_share(f: &ArrayField, centre: [f64; 3], o: [f64; 3], k: f64) -> Envelope {
-    let (d, s3) = f.third_terms(centre);
+    let (d, s3) = f.third_terms_f32(centre);
     envelope_terms((&d, &s3), centre, o, k)
 }
 
@@ -853,7 +855,7 @@ impl BeadSim {
                     self.cache = ForceCache::new(cfg);
                 }
                 if self.warming_up() {
-                    self.gorkov.force(&self.field.derivs(r))
+                    self.gorkov.force(&self.field.derivs_f32(r))
                 } else {
                     self.cache.force(&self.field, &self.gorkov, r)
                 }
@@ -880,7 +882,7 @@ impl BeadSim {
             return self.gorkov.force(&self.total_derivs(r));
         };
         let mut d = if self.warming_up() {
-            self.field.derivs(r)
+            self.field.derivs_f32(r)
         } else {
             self.cache.derivs(&self.field, &self.gorkov, r)
         };

@@ -6,6 +6,8 @@
 //! double precision); J2, J3 by upward recurrence for x ≥ 1 and by their power series below,
 //! where the recurrence would cancel.
 
+use crate::real::Real;
+
 /// Terms of the power series kept (q < [`Q_SERIES`]).
 const N_SERIES: usize = 20;
 
@@ -45,21 +47,43 @@ const C_G1: [f64; N_SERIES] = series_coefs(2, -0.25);
 const C_G2: [f64; N_SERIES] = series_coefs(3, 1.0 / 16.0);
 const C_G3: [f64; N_SERIES] = series_coefs(4, -1.0 / 64.0);
 
-/// Σ c_m wᵐ as four interleaved Horner chains in w⁴ (c_{4i+j} in chain j), joined by w, w²
-/// and w³: a dependency chain a quarter as long as plain Horner's, which is what bounds the
-/// cost of the field's inner loop.
+/// Σ c_m wᵐ over the first M terms as four interleaved Horner chains in w⁴ (c_{4i+j} in chain
+/// j), joined by w, w² and w³: a dependency chain a quarter as long as plain Horner's, which is
+/// what bounds the cost of the field's inner loop. M = [`N_SERIES`] in f64; in f32, 12 terms
+/// leave out less than 4·10⁻¹² (w = −q/4 ≥ −4).
 #[inline(always)]
-fn series(c: &[f64; N_SERIES], w: f64, w2: f64, w4: f64) -> f64 {
-    const { assert!(N_SERIES.is_multiple_of(4)) };
-    let mut acc = [0.0; 4];
-    let mut m = N_SERIES;
+pub(crate) fn series<T: Real, const M: usize>(c: &[f64; N_SERIES], w: T, w2: T, w4: T) -> T {
+    const { assert!(M.is_multiple_of(4) && M <= N_SERIES) };
+    let mut acc = [T::default(); 4];
+    let mut m = M;
     while m >= 4 {
         m -= 4;
         for (j, a) in acc.iter_mut().enumerate() {
-            *a = *a * w4 + c[m + j];
+            *a = *a * w4 + T::of(c[m + j]);
         }
     }
     (acc[0] + w * acc[1]) + w2 * (acc[2] + w * acc[3])
+}
+
+/// (G, G', G'') by the first M terms of the power series, for q < [`Q_SERIES`], in T.
+#[inline(always)]
+pub(crate) fn series_in<T: Real, const M: usize>(q: T) -> (T, T, T) {
+    let w = T::of(-0.25) * q.max(T::default());
+    let w2 = w * w;
+    let w4 = w2 * w2;
+    (
+        series::<T, M>(&C_G, w, w2, w4),
+        series::<T, M>(&C_G1, w, w2, w4),
+        series::<T, M>(&C_G2, w, w2, w4),
+    )
+}
+
+/// d³G/dq³ by the first M terms of its power series, in T.
+#[inline(always)]
+pub(crate) fn series_g3_in<T: Real, const M: usize>(q: T) -> T {
+    let w = T::of(-0.25) * q.max(T::default());
+    let w2 = w * w;
+    series::<T, M>(&C_G3, w, w2, w2 * w2)
 }
 
 /// (G, dG/dq, d²G/dq²) at q = x² ≥ 0.
@@ -80,23 +104,14 @@ pub fn directivity_q(q: f64) -> (f64, f64, f64) {
 /// call it where every q is known to be in range).
 #[inline(always)]
 pub fn directivity_series(q: f64) -> (f64, f64, f64) {
-    let w = -0.25 * q.max(0.0);
-    let w2 = w * w;
-    let w4 = w2 * w2;
-    (
-        series(&C_G, w, w2, w4),
-        series(&C_G1, w, w2, w4),
-        series(&C_G2, w, w2, w4),
-    )
+    series_in::<f64, N_SERIES>(q)
 }
 
 /// d³G/dq³ = −J4(x)/(4x⁴) by the power series, for q < [`Q_SERIES`] (the field's third
 /// derivatives).
 #[inline(always)]
 pub fn directivity_series_g3(q: f64) -> f64 {
-    let w = -0.25 * q.max(0.0);
-    let w2 = w * w;
-    series(&C_G3, w, w2, w2 * w2)
+    series_g3_in::<f64, N_SERIES>(q)
 }
 
 /// G(q) alone (see [`directivity_q`]).
@@ -106,7 +121,7 @@ pub fn directivity_g(q: f64) -> f64 {
     if q < Q_SERIES {
         let w = -0.25 * q;
         let w2 = w * w;
-        series(&C_G, w, w2, w2 * w2)
+        series::<f64, N_SERIES>(&C_G, w, w2, w2 * w2)
     } else {
         directivity(q.sqrt())
     }

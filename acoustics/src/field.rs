@@ -761,6 +761,30 @@ impl ArrayField {
         (self.derivs(r), self.third_by_differences(r, 1e-5))
     }
 
+    /// [`ArrayField::derivs`] in f32 lanes (summed in f64), for the bead's fast path (the force
+    /// cache's nodes, the warm-up after a new drive): each order within 5e-6 of what the
+    /// transducers bring to it (tests/field.rs), the force within 6e-5 of the bead's weight of
+    /// the f64 one near the traps (tests/fast_path.rs), against the cache's 1.8e-3. The f64
+    /// path where the lanes do not run.
+    pub fn derivs_f32(&self, r: [f64; 3]) -> FieldDerivs {
+        match &self.lanes {
+            Some(l) => from_terms(&l.derivs_f32(r)),
+            None => self.derivs(r),
+        }
+    }
+
+    /// [`ArrayField::third_terms`] in f32 lanes (summed in f64), for a neighbouring board's
+    /// share of a bead's field: within 2e-5 of what the transducers bring to each order up to
+    /// 1.5 m away (tests/field.rs), where the neighbours' expansion's own error is 10⁻⁴–10⁻² of
+    /// the bead's weight. The f64 path where the lanes do not run.
+    pub fn third_terms_f32(&self, r: [f64; 3]) -> (FieldDerivs, [C64; 10]) {
+        if let Some(l) = &self.lanes {
+            let (d, t3) = l.third_terms_f32(r);
+            return (from_terms(&d), t3);
+        }
+        self.third_terms(r)
+    }
+
     /// Third derivatives at `r` ([`SYM3`] order) by central differences of exact Hessians with
     /// step `h` (the three differences that give a component averaged).
     pub fn third_by_differences(&self, r: [f64; 3], h: f64) -> [C64; 10] {

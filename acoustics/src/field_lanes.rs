@@ -1,4 +1,5 @@
-//! The field, its gradient and its Hessian summed over transducers in lanes of f64: what
+//! The field, its gradient and its Hessian summed over transducers in lanes of f64 (or f32, for
+//! the bead's fast path and neighbours' shares: [`Lanes::derivs_f32`]): what
 //! [`crate::field::ArrayField::derivs`], `unit_terms_into` and `combine` run when the piston's
 //! directivity is within its power series (k·a < 4, every shipped transducer).
 //!
@@ -9,19 +10,20 @@
 //! in one fixed order, so every variant gives the same bits: results do not depend on the
 //! machine.
 
-use crate::directivity::{directivity_series, directivity_series_g3};
+use crate::directivity::{directivity_series, directivity_series_g3, series_g3_in, series_in};
 use crate::field::{C64, SYM, UNIT_TERMS};
 use crate::isa::Isa;
+use crate::real::Real;
 
 /// Transducers per chunk: the layout of the stores and of the sums' lanes.
 pub(crate) const L: usize = 8;
 
 /// Re and im of the ten unit terms (f, ∇f, Hessian in [`SYM`] order), lane by lane.
-type Terms<const N: usize> = ([V<N>; UNIT_TERMS], [V<N>; UNIT_TERMS]);
+type Terms<T, const N: usize> = ([V<T, N>; UNIT_TERMS], [V<T, N>; UNIT_TERMS]);
 
 #[inline(always)]
-fn zero_terms<const N: usize>() -> Terms<N> {
-    let z = V::<N>::splat(0.0);
+fn zero_terms<T: Lane, const N: usize>() -> Terms<T, N> {
+    let z = V::<T, N>::splat(0.0);
     ([z; UNIT_TERMS], [z; UNIT_TERMS])
 }
 
@@ -33,28 +35,67 @@ fn zero_terms<const N: usize>() -> Terms<N> {
 // neighbours' expansions, runs 1.8× faster: docs/benchmarks.md), and built beside the halves
 // the compiler left much of AVX-512's copy unvectorised; in halves both are vector code
 // throughout.
-crate::isa::variants!(derivs_in(s: &Lanes, r: [f64; 3]) -> [C64; UNIT_TERMS] => derivs_body::<4, 2>, derivs_body::<2, 4>);
+crate::isa::variants!(derivs_in(s: &Lanes, r: [f64; 3]) -> [C64; UNIT_TERMS] => derivs_body::<f64, 4, 2>, derivs_body::<f64, 2, 4>);
 crate::isa::variants!(unit_terms_in(s: &Lanes, r: [f64; 3], out: &mut [f64]) -> [C64; UNIT_TERMS] => unit_terms_body::<4, 2>, unit_terms_body::<2, 4>);
 crate::isa::variants!(combine_in(s: &Lanes, units: &[f64]) -> [C64; UNIT_TERMS] => combine_body::<4, 2>, combine_body::<2, 4>);
-crate::isa::variants!(expansion_in(s: &Lanes, r: [f64; 3]) -> ExpansionTerms => expansion_body::<4, 2, true>, expansion_body::<2, 4, true>);
-crate::isa::variants!(third_in(s: &Lanes, r: [f64; 3]) -> ([C64; UNIT_TERMS], [C64; 10]) => third_body::<4, 2>, third_body::<2, 4>);
+crate::isa::variants!(expansion_in(s: &Lanes, r: [f64; 3]) -> ExpansionTerms => expansion_body::<f64, 4, 2, true>, expansion_body::<f64, 2, 4, true>);
+crate::isa::variants!(third_in(s: &Lanes, r: [f64; 3]) -> ([C64; UNIT_TERMS], [C64; 10]) => third_body::<f64, 4, 2>, third_body::<f64, 2, 4>);
+// In f32 a chunk is one AVX2 vector (8 lanes), or two of the baseline's four.
+crate::isa::variants!(derivs_in_f32(s: &Lanes, r: [f64; 3]) -> [C64; UNIT_TERMS] => derivs_body::<f32, 8, 1>, derivs_body::<f32, 4, 2>);
+crate::isa::variants!(third_in_f32(s: &Lanes, r: [f64; 3]) -> ([C64; UNIT_TERMS], [C64; 10]) => third_body::<f32, 8, 1>, third_body::<f32, 4, 2>);
 
 /// p, ∇p and the Hessian ([`UNIT_TERMS`], as `derivs` gives them), the exact third derivatives
 /// ([`crate::field::SYM3`] order) and the far-field fourth ([`crate::field::SYM4`] order).
 pub(crate) type ExpansionTerms = ([C64; UNIT_TERMS], [C64; 10], [C64; 15]);
 
-/// Transducers as structure of arrays, padded to a multiple of [`L`] with silent ones (no drive,
-/// 1 m below, facing up); `cr`, `ci` the drive coefficients.
+/// Transducers as structure of arrays in one float type, padded to a multiple of [`L`] with
+/// silent ones (no drive, 1 m below, facing up); `cr`, `ci` the drive coefficients.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Geometry<T> {
+    px: Vec<T>,
+    py: Vec<T>,
+    pz: Vec<T>,
+    nx: Vec<T>,
+    ny: Vec<T>,
+    nz: Vec<T>,
+    cr: Vec<T>,
+    ci: Vec<T>,
+}
+
+impl<T: Real> Geometry<T> {
+    fn set(&mut self, pos: &[[f64; 3]], normal: &[[f64; 3]]) {
+        let mp = pos.len().div_ceil(L) * L;
+        // Generic, not `dyn Iterator`: a moving neighbour's board is set again every refresh.
+        fn fill<T: Real>(v: &mut Vec<T>, from: &[[f64; 3]], axis: usize, pad: f64, len: usize) {
+            v.clear();
+            v.extend(from.iter().map(|p| T::of(p[axis])));
+            v.resize(len, T::of(pad));
+        }
+        fill(&mut self.px, pos, 0, 0.0, mp);
+        fill(&mut self.py, pos, 1, 0.0, mp);
+        fill(&mut self.pz, pos, 2, -1.0, mp);
+        fill(&mut self.nx, normal, 0, 0.0, mp);
+        fill(&mut self.ny, normal, 1, 0.0, mp);
+        fill(&mut self.nz, normal, 2, 1.0, mp);
+    }
+
+    fn set_coefs(&mut self, coef: &[C64]) {
+        let mp = self.px.len();
+        self.cr.clear();
+        self.cr.extend(coef.iter().map(|c| T::of(c.re)));
+        self.cr.resize(mp, T::default());
+        self.ci.clear();
+        self.ci.extend(coef.iter().map(|c| T::of(c.im)));
+        self.ci.resize(mp, T::default());
+    }
+}
+
+/// The transducers in lanes of f64 (the field as the planner and the exact path take it) and of
+/// f32 (a fast path's own error is far larger: see [`Lanes::third_terms_f32`]).
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Lanes {
-    px: Vec<f64>,
-    py: Vec<f64>,
-    pz: Vec<f64>,
-    nx: Vec<f64>,
-    ny: Vec<f64>,
-    nz: Vec<f64>,
-    cr: Vec<f64>,
-    ci: Vec<f64>,
+    f64s: Geometry<f64>,
+    f32s: Geometry<f32>,
     pub k: f64,
     pub ka2: f64,
     pub min_d2: f64,
@@ -63,30 +104,19 @@ pub(crate) struct Lanes {
 
 impl Lanes {
     pub fn set_geometry(&mut self, pos: &[[f64; 3]], normal: &[[f64; 3]]) {
-        let mp = pos.len().div_ceil(L) * L;
-        // Generic, not `dyn Iterator`: a moving neighbour's board is set again every refresh.
-        fn fill(v: &mut Vec<f64>, from: &[[f64; 3]], axis: usize, pad: f64, len: usize) {
-            v.clear();
-            v.extend(from.iter().map(|p| p[axis]));
-            v.resize(len, pad);
-        }
-        fill(&mut self.px, pos, 0, 0.0, mp);
-        fill(&mut self.py, pos, 1, 0.0, mp);
-        fill(&mut self.pz, pos, 2, -1.0, mp);
-        fill(&mut self.nx, normal, 0, 0.0, mp);
-        fill(&mut self.ny, normal, 1, 0.0, mp);
-        fill(&mut self.nz, normal, 2, 1.0, mp);
+        self.f64s.set(pos, normal);
+        self.f32s.set(pos, normal);
         self.isa.get_or_insert_with(Isa::current);
     }
 
     pub fn set_coefs(&mut self, coef: &[C64]) {
-        let mp = self.px.len();
-        self.cr.clear();
-        self.cr.extend(coef.iter().map(|c| c.re));
-        self.cr.resize(mp, 0.0);
-        self.ci.clear();
-        self.ci.extend(coef.iter().map(|c| c.im));
-        self.ci.resize(mp, 0.0);
+        self.f64s.set_coefs(coef);
+        self.f32s.set_coefs(coef);
+    }
+
+    /// Lanes of transducers (padded), a multiple of [`L`].
+    fn len(&self) -> usize {
+        self.f64s.px.len()
     }
 
     fn isa(&self) -> Isa {
@@ -100,7 +130,7 @@ impl Lanes {
 
     /// f64 `unit_terms_into` fills: 20 per transducer, padded to whole chunks.
     pub fn store_len(&self) -> usize {
-        self.px.len() / L * CHUNK_F64
+        self.len() / L * CHUNK_F64
     }
 
     /// The same, every transducer's unit terms written to `out` ([`Lanes::store_len`] f64, in
@@ -121,6 +151,18 @@ impl Lanes {
         third_in(self.isa(), self, r)
     }
 
+    /// [`Lanes::derivs`] in f32 lanes (the sums of the lanes in f64).
+    pub fn derivs_f32(&self, r: [f64; 3]) -> [C64; UNIT_TERMS] {
+        derivs_in_f32(self.isa(), self, r)
+    }
+
+    /// [`Lanes::third_terms`] in f32 lanes (the sums of the lanes in f64): a chunk is one AVX2
+    /// vector, not two. Each order within 5e-6 (over the board) and 2e-5 (1.5 m away: the phase
+    /// k·d in f32) of what the transducers bring to it (tests/field.rs).
+    pub fn third_terms_f32(&self, r: [f64; 3]) -> ([C64; UNIT_TERMS], [C64; 10]) {
+        third_in_f32(self.isa(), self, r)
+    }
+
     /// The sum of the current drive over stored unit terms: the same products and sums as
     /// [`Lanes::derivs`] at the point they were stored at, so the same bits.
     pub fn combine(&self, units: &[f64]) -> [C64; UNIT_TERMS] {
@@ -128,11 +170,58 @@ impl Lanes {
     }
 }
 
+/// What the lanes need of their float beyond arithmetic: their copy of the transducers, sin/cos
+/// and the directivity's series to that float's precision.
+pub(crate) trait Lane: Real {
+    fn geometry(s: &Lanes) -> &Geometry<Self>;
+    fn sin_cos(x: Self) -> (Self, Self);
+    fn directivity(q: Self) -> (Self, Self, Self);
+    fn directivity_g3(q: Self) -> Self;
+}
+
+impl Lane for f64 {
+    #[inline(always)]
+    fn geometry(s: &Lanes) -> &Geometry<f64> {
+        &s.f64s
+    }
+    #[inline(always)]
+    fn sin_cos(x: f64) -> (f64, f64) {
+        sin_cos(x)
+    }
+    #[inline(always)]
+    fn directivity(q: f64) -> (f64, f64, f64) {
+        directivity_series(q)
+    }
+    #[inline(always)]
+    fn directivity_g3(q: f64) -> f64 {
+        directivity_series_g3(q)
+    }
+}
+
+impl Lane for f32 {
+    #[inline(always)]
+    fn geometry(s: &Lanes) -> &Geometry<f32> {
+        &s.f32s
+    }
+    #[inline(always)]
+    fn sin_cos(x: f32) -> (f32, f32) {
+        sin_cos_f32(x)
+    }
+    #[inline(always)]
+    fn directivity(q: f32) -> (f32, f32, f32) {
+        series_in::<f32, 12>(q)
+    }
+    #[inline(always)]
+    fn directivity_g3(q: f32) -> f32 {
+        series_g3_in::<f32, 12>(q)
+    }
+}
+
 /// For every group `h` of every chunk, `$body` with `$o` the group's first transducer.
 macro_rules! for_groups {
     ($s:expr, $n:expr, $g:expr, |$o:ident, $h:ident| $body:block) => {
         debug_assert_eq!($n * $g, L);
-        for c in 0..$s.px.len() / L {
+        for c in 0..$s.len() / L {
             for $h in 0..$g {
                 let $o = c * L + $h * $n;
                 $body
@@ -142,8 +231,11 @@ macro_rules! for_groups {
 }
 
 #[inline(always)]
-fn derivs_body<const N: usize, const G: usize>(s: &Lanes, r: [f64; 3]) -> [C64; UNIT_TERMS] {
-    let mut acc = [zero_terms::<N>(); G];
+fn derivs_body<T: Lane, const N: usize, const G: usize>(
+    s: &Lanes,
+    r: [f64; 3],
+) -> [C64; UNIT_TERMS] {
+    let mut acc = [zero_terms::<T, N>(); G];
     for_groups!(s, N, G, |o, h| {
         let u = chunk_terms(s, &Chunk::at(s, o, r));
         accumulate(&mut acc[h], s, o, &u);
@@ -168,7 +260,7 @@ fn unit_terms_body<const N: usize, const G: usize>(
     r: [f64; 3],
     out: &mut [f64],
 ) -> [C64; UNIT_TERMS] {
-    let mut acc = [zero_terms::<N>(); G];
+    let mut acc = [zero_terms::<f64, N>(); G];
     for_groups!(s, N, G, |o, h| {
         let u = chunk_terms(s, &Chunk::at(s, o, r));
         accumulate(&mut acc[h], s, o, &u);
@@ -185,10 +277,10 @@ fn unit_terms_body<const N: usize, const G: usize>(
 
 #[inline(always)]
 fn combine_body<const N: usize, const G: usize>(s: &Lanes, units: &[f64]) -> [C64; UNIT_TERMS] {
-    let mut acc = [zero_terms::<N>(); G];
+    let mut acc = [zero_terms::<f64, N>(); G];
     for_groups!(s, N, G, |o, h| {
-        let at = |k: usize| V::<N>::load(&units[stored::<N>(o, k)]);
-        let mut u = zero_terms::<N>();
+        let at = |k: usize| V::<f64, N>::load(&units[stored::<N>(o, k)]);
+        let mut u = zero_terms::<f64, N>();
         // Written out (see `accumulate`).
         macro_rules! load {
             ($($m:literal)*) => {$(
@@ -205,8 +297,8 @@ fn combine_body<const N: usize, const G: usize>(s: &Lanes, units: &[f64]) -> [C6
 /// The far-field fourth derivatives f·n̂n̂n̂n̂ ([`crate::field::SYM4`] order) of terms `f`
 /// (already multiplied by k⁴) arriving along `nh`.
 #[inline(always)]
-fn far_fourth<const N: usize>(f: Cx<N>, nh: &[V<N>; 3]) -> [Cx<N>; 15] {
-    let zero = V::<N>::splat(0.0);
+fn far_fourth<T: Lane, const N: usize>(f: Cx<T, N>, nh: &[V<T, N>; 3]) -> [Cx<T, N>; 15] {
+    let zero = V::<T, N>::splat(0.0);
     let mut t4 = [(zero, zero); 15];
     macro_rules! fourth {
         ($($m:literal)*) => {$({
@@ -221,19 +313,23 @@ fn far_fourth<const N: usize>(f: Cx<N>, nh: &[V<N>; 3]) -> [Cx<N>; 15] {
 /// With `FOURTH` false the fourth derivatives are not summed (and come back zero): the compiler
 /// leaves their arithmetic out of the pass.
 #[inline(always)]
-fn expansion_body<const N: usize, const G: usize, const FOURTH: bool>(
+fn expansion_body<T: Lane, const N: usize, const G: usize, const FOURTH: bool>(
     s: &Lanes,
     r: [f64; 3],
 ) -> ExpansionTerms {
-    let mut acc = [zero_terms::<N>(); G];
-    let zero = (V::<N>::splat(0.0), V::<N>::splat(0.0));
+    let mut acc = [zero_terms::<T, N>(); G];
+    let zero = (V::<T, N>::splat(0.0), V::<T, N>::splat(0.0));
     let (mut t3, mut t4) = ([[zero; 10]; G], [[zero; 15]; G]);
     for_groups!(s, N, G, |o, h| {
         let ch = Chunk::at(s, o, r);
         let u = chunk_terms(s, &ch);
         accumulate(&mut acc[h], s, o, &u);
         let (u3, u4) = chunk_higher(s, &ch);
-        let cf = (V::<N>::load(&s.cr[o..o + N]), V::<N>::load(&s.ci[o..o + N]));
+        let g = T::geometry(s);
+        let cf = (
+            V::<T, N>::load(&g.cr[o..o + N]),
+            V::<T, N>::load(&g.ci[o..o + N]),
+        );
         let (t3, t4) = (&mut t3[h], &mut t4[h]);
         // Written out (see `accumulate`).
         macro_rules! acc3 {
@@ -257,31 +353,33 @@ fn expansion_body<const N: usize, const G: usize, const FOURTH: bool>(
 
 /// [`expansion_body`] without the fourth derivatives.
 #[inline(always)]
-fn third_body<const N: usize, const G: usize>(
+fn third_body<T: Lane, const N: usize, const G: usize>(
     s: &Lanes,
     r: [f64; 3],
 ) -> ([C64; UNIT_TERMS], [C64; 10]) {
-    let (d, t3, _) = expansion_body::<N, G, false>(s, r);
+    let (d, t3, _) = expansion_body::<T, N, G, false>(s, r);
     (d, t3)
 }
 
 /// Complex sums kept by group, `[h][m]`, each added in the fixed tree of [`reduce`].
 #[inline(always)]
-fn reduce_cx<const N: usize, const G: usize, const M: usize>(t: &[[Cx<N>; M]; G]) -> [C64; M] {
-    reduce_parts::<N, G, M>(|h, m| t[h][m])
+fn reduce_cx<T: Lane, const N: usize, const G: usize, const M: usize>(
+    t: &[[Cx<T, N>; M]; G],
+) -> [C64; M] {
+    reduce_parts::<T, N, G, M>(|h, m| t[h][m])
 }
 
 /// M complex sums, sum m of group h being `part(h, m)` (re, im), each added in the fixed tree
 /// of [`reduce_lanes`]. A loop, not `from_fn`, which was left out of line (a call per pass).
 #[inline(always)]
-fn reduce_parts<const N: usize, const G: usize, const M: usize>(
-    part: impl Fn(usize, usize) -> Cx<N>,
+fn reduce_parts<T: Lane, const N: usize, const G: usize, const M: usize>(
+    part: impl Fn(usize, usize) -> Cx<T, N>,
 ) -> [C64; M] {
     let mut out = [C64::new(0.0, 0.0); M];
     for (m, o) in out.iter_mut().enumerate() {
         *o = C64::new(
-            reduce_lanes::<N, G>(|h| part(h, m).0),
-            reduce_lanes::<N, G>(|h| part(h, m).1),
+            reduce_lanes::<T, N, G>(|h| part(h, m).0),
+            reduce_lanes::<T, N, G>(|h| part(h, m).1),
         );
     }
     out
@@ -294,7 +392,10 @@ fn reduce_parts<const N: usize, const G: usize, const M: usize>(
 /// Eᵢⱼₗ = (E‴ − 3E″/d + 3E′/d²) r̂ᵢr̂ⱼr̂ₗ + (E″/d − E′/d²) Σ₃ δᵢⱼ r̂ₗ. Every index is a literal
 /// of the macros below, so each term is straight-line vector code.
 #[inline(always)]
-fn chunk_higher<const N: usize>(s: &Lanes, ch: &Chunk<N>) -> ([Cx<N>; 10], [Cx<N>; 15]) {
+fn chunk_higher<T: Lane, const N: usize>(
+    s: &Lanes,
+    ch: &Chunk<T, N>,
+) -> ([Cx<T, N>; 10], [Cx<T, N>; 15]) {
     let Chunk {
         n,
         rv,
@@ -314,13 +415,17 @@ fn chunk_higher<const N: usize>(s: &Lanes, ch: &Chunk<N>) -> ([Cx<N>; 10], [Cx<N
         w,
         ww,
     } = *ch;
-    let (zero, two, ka2) = (V::<N>::splat(0.0), V::<N>::splat(2.0), V::<N>::splat(s.ka2));
-    let g3 = q.map(directivity_series_g3);
+    let (zero, two, ka2) = (
+        V::<T, N>::splat(0.0),
+        V::<T, N>::splat(2.0),
+        V::<T, N>::splat(s.ka2),
+    );
+    let g3 = q.map(T::directivity_g3);
     let inv_d4 = inv_d2 * inv_d2;
     let inv_d6 = inv_d4 * inv_d2;
     // E‴ = E·(w³ + 3w/d² − 2/d³)
     let www = mul(ww, w);
-    let three_inv_d2 = V::<N>::splat(3.0) * inv_d2;
+    let three_inv_d2 = V::<T, N>::splat(3.0) * inv_d2;
     let e3 = mul(
         e,
         (
@@ -329,21 +434,21 @@ fn chunk_higher<const N: usize>(s: &Lanes, ch: &Chunk<N>) -> ([Cx<N>; 10], [Cx<N
         ),
     );
     let c_rrr = add(
-        add(e3, scale(e2, V::<N>::splat(-3.0) * inv_d)),
+        add(e3, scale(e2, V::<T, N>::splat(-3.0) * inv_d)),
         scale(e1, three_inv_d2),
     );
     let c_dr = add(scale(e2, inv_d), scale(e1, -inv_d2));
     let a_rad = add(e2, scale(e1, -inv_d));
     let b_rad = scale(e1, inv_d);
     // u = 1/d² and its derivatives; q = ka²(1 − z²u), z = n·(r − p); G's and E's derivatives.
-    let ui = xyz(|i| V::<N>::splat(-2.0) * rv[i] * inv_d4);
+    let ui = xyz(|i| V::<T, N>::splat(-2.0) * rv[i] * inv_d4);
     let gi = xyz(|i| g1 * qi[i]);
     let el = xyz(|i| scale(e1, rh[i]));
     let (mut uij, mut qij, mut gij) = ([[zero; 3]; 3], [[zero; 3]; 3], [[zero; 3]; 3]);
     let mut ejl = [[(zero, zero); 3]; 3];
     macro_rules! pair {
         ($($i:literal $j:literal)*) => {$({
-            let mut u = V::<N>::splat(8.0) * rv[$i] * rv[$j] * inv_d6;
+            let mut u = V::<T, N>::splat(8.0) * rv[$i] * rv[$j] * inv_d6;
             let mut ee = scale(a_rad, rh[$i] * rh[$j]);
             if $i == $j {
                 u = u - two * inv_d4;
@@ -373,8 +478,8 @@ fn chunk_higher<const N: usize>(s: &Lanes, ch: &Chunk<N>) -> ([Cx<N>; 10], [Cx<N
                     drh = drh + rh[x];
                 }
             }
-            let uijl = V::<N>::splat(8.0) * drv * inv_d6
-                - V::<N>::splat(48.0) * rv[i] * rv[j] * rv[l] * inv_d6 * inv_d2;
+            let uijl = V::<T, N>::splat(8.0) * drv * inv_d6
+                - V::<T, N>::splat(48.0) * rv[i] * rv[j] * rv[l] * inv_d6 * inv_d2;
             let qijl = -(ka2
                 * (two * (n[i] * n[j] * ui[l] + n[l] * n[i] * ui[j] + n[l] * n[j] * ui[i])
                     + two * z * (n[i] * uij[j][l] + n[j] * uij[i][l] + n[l] * uij[i][j])
@@ -392,24 +497,33 @@ fn chunk_higher<const N: usize>(s: &Lanes, ch: &Chunk<N>) -> ([Cx<N>; 10], [Cx<N
     third!(0 1 2 3 4 5 6 7 8 9);
     (
         t3,
-        far_fourth(scale(e, g * V::<N>::splat(s.k.powi(4))), &rh),
+        far_fourth(scale(e, g * V::<T, N>::splat(s.k.powi(4))), &rh),
     )
 }
 
 /// The eight lanes of one sum (group h's vector from `part(h)`) added in the fixed tree of
 /// [`reduce`].
 #[inline(always)]
-fn reduce_lanes<const N: usize, const G: usize>(part: impl Fn(usize) -> V<N>) -> f64 {
-    let groups: [V<N>; G] = std::array::from_fn(part);
-    let v: [f64; L] = std::array::from_fn(|l| groups[l / N].0[l % N]);
+fn reduce_lanes<T: Lane, const N: usize, const G: usize>(part: impl Fn(usize) -> V<T, N>) -> f64 {
+    let groups: [V<T, N>; G] = std::array::from_fn(part);
+    let v: [f64; L] = std::array::from_fn(|l| groups[l / N].0[l % N].wide());
     let a: [f64; 4] = std::array::from_fn(|i| v[i] + v[i + 4]);
     (a[0] + a[2]) + (a[1] + a[3])
 }
 
 /// acc += coef · u, lane by lane (the one place the drive meets the terms).
 #[inline(always)]
-fn accumulate<const N: usize>(acc: &mut Terms<N>, s: &Lanes, o: usize, u: &Terms<N>) {
-    let (cr, ci) = (V::<N>::load(&s.cr[o..o + N]), V::<N>::load(&s.ci[o..o + N]));
+fn accumulate<T: Lane, const N: usize>(
+    acc: &mut Terms<T, N>,
+    s: &Lanes,
+    o: usize,
+    u: &Terms<T, N>,
+) {
+    let g = T::geometry(s);
+    let (cr, ci) = (
+        V::<T, N>::load(&g.cr[o..o + N]),
+        V::<T, N>::load(&g.ci[o..o + N]),
+    );
     // Written out term by term: as a loop over the terms the compiler vectorises across them
     // (10, masked) instead of across the lanes.
     macro_rules! term {
@@ -423,63 +537,64 @@ fn accumulate<const N: usize>(acc: &mut Terms<N>, s: &Lanes, o: usize, u: &Terms
 
 /// The lanes summed in a fixed tree: (l, l+4), then (l, l+2), then (0, 1).
 #[inline(always)]
-fn reduce<const N: usize, const G: usize>(acc: &[Terms<N>; G]) -> [C64; UNIT_TERMS] {
-    reduce_parts::<N, G, UNIT_TERMS>(|h, m| (acc[h].0[m], acc[h].1[m]))
+fn reduce<T: Lane, const N: usize, const G: usize>(acc: &[Terms<T, N>; G]) -> [C64; UNIT_TERMS] {
+    reduce_parts::<T, N, G, UNIT_TERMS>(|h, m| (acc[h].0[m], acc[h].1[m]))
 }
 
 /// What every term of the N transducers of one vector at a point starts from: the geometry, the
 /// directivity G(q) with two derivatives and the propagator E(d) = exp(ikd)/d with two
 /// (silenced behind the face), and w = ik − 1/d (E′ = E·w).
 #[derive(Clone, Copy)]
-struct Chunk<const N: usize> {
-    n: [V<N>; 3],
-    rv: [V<N>; 3],
-    rh: [V<N>; 3],
-    inv_d: V<N>,
-    inv_d2: V<N>,
-    z: V<N>,
-    z2: V<N>,
-    q: V<N>,
+struct Chunk<T: Lane, const N: usize> {
+    n: [V<T, N>; 3],
+    rv: [V<T, N>; 3],
+    rh: [V<T, N>; 3],
+    inv_d: V<T, N>,
+    inv_d2: V<T, N>,
+    z: V<T, N>,
+    z2: V<T, N>,
+    q: V<T, N>,
     /// ∇q.
-    gq: [V<N>; 3],
-    g: V<N>,
-    g1: V<N>,
-    g2: V<N>,
-    e: Cx<N>,
-    e1: Cx<N>,
-    e2: Cx<N>,
-    w: Cx<N>,
-    ww: Cx<N>,
+    gq: [V<T, N>; 3],
+    g: V<T, N>,
+    g1: V<T, N>,
+    g2: V<T, N>,
+    e: Cx<T, N>,
+    e1: Cx<T, N>,
+    e2: Cx<T, N>,
+    w: Cx<T, N>,
+    ww: Cx<T, N>,
 }
 
-impl<const N: usize> Chunk<N> {
+impl<T: Lane, const N: usize> Chunk<T, N> {
     /// The N transducers of `s` from `o` on, seen from `r`.
     #[inline(always)]
-    fn at(s: &Lanes, o: usize, r: [f64; 3]) -> Chunk<N> {
-        let at = |v: &Vec<f64>| V::<N>::load(&v[o..o + N]);
-        let p = [at(&s.px), at(&s.py), at(&s.pz)];
-        let n = [at(&s.nx), at(&s.ny), at(&s.nz)];
-        let (k, ka2) = (V::<N>::splat(s.k), V::<N>::splat(s.ka2));
+    fn at(s: &Lanes, o: usize, r: [f64; 3]) -> Chunk<T, N> {
+        let at = |v: &[T]| V::<T, N>::load(&v[o..o + N]);
+        let g = T::geometry(s);
+        let p = [at(&g.px), at(&g.py), at(&g.pz)];
+        let n = [at(&g.nx), at(&g.ny), at(&g.nz)];
+        let (k, ka2) = (V::<T, N>::splat(s.k), V::<T, N>::splat(s.ka2));
         let rv = [
-            V::<N>::splat(r[0]) - p[0],
-            V::<N>::splat(r[1]) - p[1],
-            V::<N>::splat(r[2]) - p[2],
+            V::<T, N>::splat(r[0]) - p[0],
+            V::<T, N>::splat(r[1]) - p[1],
+            V::<T, N>::splat(r[2]) - p[2],
         ];
-        let d2 = (rv[0] * rv[0] + rv[1] * rv[1] + rv[2] * rv[2]).max(V::<N>::splat(s.min_d2));
-        let one = V::<N>::splat(1.0);
+        let d2 = (rv[0] * rv[0] + rv[1] * rv[1] + rv[2] * rv[2]).max(V::<T, N>::splat(s.min_d2));
+        let one = V::<T, N>::splat(1.0);
         let inv_d2 = one / d2;
         let d = d2.sqrt();
         let inv_d = one / d;
         let z = n[0] * rv[0] + n[1] * rv[1] + n[2] * rv[2];
-        let front = V::<N>::select_gt(z, V::<N>::splat(0.0), one, V::<N>::splat(0.0));
+        let front = V::<T, N>::select_gt(z, V::<T, N>::splat(0.0), one, V::<T, N>::splat(0.0));
         let z2 = z * z;
         let q = ka2 * (one - z2 * inv_d2);
-        let (g, g1, g2) = q.map3(directivity_series);
+        let (g, g1, g2) = q.map3(T::directivity);
         let inv_d4 = inv_d2 * inv_d2;
-        let a1 = V::<N>::splat(2.0) * z * inv_d2;
-        let a2 = V::<N>::splat(2.0) * z2 * inv_d4;
+        let a1 = V::<T, N>::splat(2.0) * z * inv_d2;
+        let a2 = V::<T, N>::splat(2.0) * z2 * inv_d4;
         let gq = xyz(|i| -(ka2 * (a1 * n[i] - a2 * rv[i])));
-        let (sn, cs) = (k * d).map2(sin_cos);
+        let (sn, cs) = (k * d).map2(T::sin_cos);
         // Behind the face the whole transducer is silenced through E.
         let e = (cs * inv_d * front, sn * inv_d * front);
         let w = (-inv_d, k);
@@ -513,7 +628,7 @@ impl<const N: usize> Chunk<N> {
 /// for the formulas: f = G·E with E = exp(ikd)/d, G the piston directivity in q = (ka sinθ)²),
 /// written in whole-vector operations so that each is one vector instruction.
 #[inline(always)]
-fn chunk_terms<const N: usize>(s: &Lanes, ch: &Chunk<N>) -> Terms<N> {
+fn chunk_terms<T: Lane, const N: usize>(s: &Lanes, ch: &Chunk<T, N>) -> Terms<T, N> {
     let Chunk {
         n,
         rv,
@@ -531,19 +646,19 @@ fn chunk_terms<const N: usize>(s: &Lanes, ch: &Chunk<N>) -> Terms<N> {
         rh,
         ..
     } = *ch;
-    let ka2 = V::<N>::splat(s.ka2);
+    let ka2 = V::<T, N>::splat(s.ka2);
     let inv_d4 = inv_d2 * inv_d2;
-    let c_nn = V::<N>::splat(2.0) * inv_d2;
-    let c_nr = V::<N>::splat(-4.0) * z * inv_d4;
-    let c_id = V::<N>::splat(-2.0) * z2 * inv_d4;
-    let c_rr = V::<N>::splat(8.0) * z2 * inv_d4 * inv_d2;
+    let c_nn = V::<T, N>::splat(2.0) * inv_d2;
+    let c_nr = V::<T, N>::splat(-4.0) * z * inv_d4;
+    let c_id = V::<T, N>::splat(-2.0) * z2 * inv_d4;
+    let c_rr = V::<T, N>::splat(8.0) * z2 * inv_d4 * inv_d2;
     let gg = [g1 * gq[0], g1 * gq[1], g1 * gq[2]];
     let e1_over_d = scale(e1, inv_d);
     let alpha = scale((e2.0 - e1_over_d.0, e2.1 - e1_over_d.1), g);
     let beta = scale(e1_over_d, g);
     let g1_ka2 = g1 * ka2;
     let mut out = zero_terms();
-    let mut put = |m: usize, v: Cx<N>| {
+    let mut put = |m: usize, v: Cx<T, N>| {
         out.0[m] = v.0;
         out.1[m] = v.1;
     };
@@ -577,53 +692,54 @@ fn chunk_terms<const N: usize>(s: &Lanes, ch: &Chunk<N>) -> Terms<N> {
     out
 }
 
-/// N f64 lanes; every operation is a loop over the lanes the compiler turns into one vector
+/// N lanes of T; every operation is a loop over the lanes the compiler turns into one vector
 /// instruction (or two, or N scalar ones, as the instruction set allows).
 #[derive(Debug, Clone, Copy)]
-struct V<const N: usize>([f64; N]);
+struct V<T, const N: usize>([T; N]);
 
-impl<const N: usize> V<N> {
+impl<T: Lane, const N: usize> V<T, N> {
     #[inline(always)]
-    fn splat(x: f64) -> V<N> {
-        V([x; N])
+    fn splat(x: f64) -> V<T, N> {
+        V([T::of(x); N])
     }
     #[inline(always)]
-    fn load(s: &[f64]) -> V<N> {
-        let mut v = [0.0; N];
+    fn load(s: &[T]) -> V<T, N> {
+        let mut v = [T::default(); N];
         v.copy_from_slice(s);
         V(v)
     }
     #[inline(always)]
-    fn map(self, f: impl Fn(f64) -> f64) -> V<N> {
+    fn map(self, f: impl Fn(T) -> T) -> V<T, N> {
         V(std::array::from_fn(|l| f(self.0[l])))
     }
     #[inline(always)]
-    fn map2(self, f: impl Fn(f64) -> (f64, f64)) -> (V<N>, V<N>) {
-        let (mut a, mut b) = ([0.0; N], [0.0; N]);
+    fn map2(self, f: impl Fn(T) -> (T, T)) -> (V<T, N>, V<T, N>) {
+        let (mut a, mut b) = ([T::default(); N], [T::default(); N]);
         for l in 0..N {
             (a[l], b[l]) = f(self.0[l]);
         }
         (V(a), V(b))
     }
     #[inline(always)]
-    fn map3(self, f: impl Fn(f64) -> (f64, f64, f64)) -> (V<N>, V<N>, V<N>) {
-        let (mut a, mut b, mut c) = ([0.0; N], [0.0; N], [0.0; N]);
+    fn map3(self, f: impl Fn(T) -> (T, T, T)) -> (V<T, N>, V<T, N>, V<T, N>) {
+        let z = [T::default(); N];
+        let (mut a, mut b, mut c) = (z, z, z);
         for l in 0..N {
             (a[l], b[l], c[l]) = f(self.0[l]);
         }
         (V(a), V(b), V(c))
     }
     #[inline(always)]
-    fn sqrt(self) -> V<N> {
-        self.map(f64::sqrt)
+    fn sqrt(self) -> V<T, N> {
+        self.map(T::sqrt)
     }
     #[inline(always)]
-    fn max(self, o: V<N>) -> V<N> {
+    fn max(self, o: V<T, N>) -> V<T, N> {
         V(std::array::from_fn(|l| self.0[l].max(o.0[l])))
     }
     /// a > b ? x : y, lane by lane.
     #[inline(always)]
-    fn select_gt(a: V<N>, b: V<N>, x: V<N>, y: V<N>) -> V<N> {
+    fn select_gt(a: V<T, N>, b: V<T, N>, x: V<T, N>, y: V<T, N>) -> V<T, N> {
         V(std::array::from_fn(|l| {
             if a.0[l] > b.0[l] {
                 x.0[l]
@@ -636,10 +752,10 @@ impl<const N: usize> V<N> {
 
 macro_rules! lanewise {
     ($tr:ident, $f:ident, $op:tt) => {
-        impl<const N: usize> std::ops::$tr for V<N> {
-            type Output = V<N>;
+        impl<T: Lane, const N: usize> std::ops::$tr for V<T, N> {
+            type Output = V<T, N>;
             #[inline(always)]
-            fn $f(self, o: V<N>) -> V<N> {
+            fn $f(self, o: V<T, N>) -> V<T, N> {
                 V(std::array::from_fn(|l| self.0[l] $op o.0[l]))
             }
         }
@@ -650,10 +766,10 @@ lanewise!(Sub, sub, -);
 lanewise!(Mul, mul, *);
 lanewise!(Div, div, /);
 
-impl<const N: usize> std::ops::Neg for V<N> {
-    type Output = V<N>;
+impl<T: Lane, const N: usize> std::ops::Neg for V<T, N> {
+    type Output = V<T, N>;
     #[inline(always)]
-    fn neg(self) -> V<N> {
+    fn neg(self) -> V<T, N> {
         self.map(|x| -x)
     }
 }
@@ -666,20 +782,20 @@ fn xyz<T>(f: impl Fn(usize) -> T) -> [T; 3] {
 }
 
 /// Complex numbers as (re, im) vectors, multiplied as `num_complex` does.
-type Cx<const N: usize> = (V<N>, V<N>);
+type Cx<T, const N: usize> = (V<T, N>, V<T, N>);
 
 #[inline(always)]
-fn mul<const N: usize>(a: Cx<N>, b: Cx<N>) -> Cx<N> {
+fn mul<T: Lane, const N: usize>(a: Cx<T, N>, b: Cx<T, N>) -> Cx<T, N> {
     (a.0 * b.0 - a.1 * b.1, a.0 * b.1 + a.1 * b.0)
 }
 
 #[inline(always)]
-fn scale<const N: usize>(a: Cx<N>, x: V<N>) -> Cx<N> {
+fn scale<T: Lane, const N: usize>(a: Cx<T, N>, x: V<T, N>) -> Cx<T, N> {
     (a.0 * x, a.1 * x)
 }
 
 #[inline(always)]
-fn add<const N: usize>(a: Cx<N>, b: Cx<N>) -> Cx<N> {
+fn add<T: Lane, const N: usize>(a: Cx<T, N>, b: Cx<T, N>) -> Cx<T, N> {
     (a.0 + b.0, a.1 + b.1)
 }
 
@@ -715,6 +831,31 @@ pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
     let pc = C.iter().fold(0.0, |acc, &c| acc * z + c);
     let s = r + r * z * ps;
     let c = 1.0 - 0.5 * z + z * z * pc;
+    let odd = quadrant == 1.0 || quadrant == 3.0;
+    let (sn, cs) = if odd { (c, s) } else { (s, c) };
+    let sn = if quadrant >= 2.0 { -sn } else { sn };
+    let cs = if quadrant == 1.0 || quadrant == 2.0 {
+        -cs
+    } else {
+        cs
+    };
+    (sn, cs)
+}
+
+/// [`sin_cos`] in f32 for 0 ≤ x ≲ 10⁴ (a board up to 13 m away): π/2 in three parts, the
+/// first two exact in f32 times any quadrant below 2¹³, and the Cephes single-precision
+/// polynomials on |r| ≤ π/4 (≈ 1 ulp of f32, beside the ulp of x itself: 6e-5 rad at 1000 rad).
+#[inline(always)]
+pub(crate) fn sin_cos_f32(x: f32) -> (f32, f32) {
+    const P1: f32 = 1.570_312_5;
+    const P2: f32 = 4.837_513e-4;
+    const P3: f32 = 7.549_79e-8;
+    let qf = (x * std::f32::consts::FRAC_2_PI).round_ties_even();
+    let quadrant = qf - 4.0 * (qf * 0.25).floor();
+    let r = ((x - qf * P1) - qf * P2) - qf * P3;
+    let z = r * r;
+    let s = ((-1.951_529_6e-4 * z + 8.332_161e-3) * z - 1.666_665_5e-1) * z * r + r;
+    let c = ((2.443_315_7e-5 * z - 1.388_731_6e-3) * z + 4.166_664_6e-2) * z * z - 0.5 * z + 1.0;
     let odd = quadrant == 1.0 || quadrant == 3.0;
     let (sn, cs) = if odd { (c, s) } else { (s, c) };
     let sn = if quadrant >= 2.0 { -sn } else { sn };
@@ -765,6 +906,8 @@ mod tests {
             assert_eq!(fast.combine(&store.0), plain.combine(&store.0));
             assert_eq!(fast.expansion_terms(r), plain.expansion_terms(r));
             assert_eq!(fast.third_terms(r), plain.third_terms(r));
+            assert_eq!(fast.third_terms_f32(r), plain.third_terms_f32(r));
+            assert_eq!(fast.derivs_f32(r), plain.derivs_f32(r));
         }
     }
 
@@ -781,20 +924,24 @@ mod tests {
                 0.0021 * k as f64 - 0.04,
                 0.005 + 0.006 * k as f64,
             ];
-            let d = derivs_body::<8, 1>(&s, r);
-            assert_eq!(d, derivs_body::<4, 2>(&s, r), "at {r:?}");
-            assert_eq!(d, derivs_body::<2, 4>(&s, r), "at {r:?}");
-            let e = expansion_body::<8, 1, true>(&s, r);
-            assert_eq!(e, expansion_body::<4, 2, true>(&s, r), "at {r:?}");
-            assert_eq!(e, expansion_body::<2, 4, true>(&s, r), "at {r:?}");
+            let d = derivs_body::<f64, 8, 1>(&s, r);
+            assert_eq!(d, derivs_body::<f64, 4, 2>(&s, r), "at {r:?}");
+            assert_eq!(d, derivs_body::<f64, 2, 4>(&s, r), "at {r:?}");
+            let e = expansion_body::<f64, 8, 1, true>(&s, r);
+            assert_eq!(e, expansion_body::<f64, 4, 2, true>(&s, r), "at {r:?}");
+            assert_eq!(e, expansion_body::<f64, 2, 4, true>(&s, r), "at {r:?}");
             assert_eq!(e.0, d, "the expansion's first terms are the field's");
-            let third = third_body::<4, 2>(&s, r);
+            let third = third_body::<f64, 4, 2>(&s, r);
             assert_eq!(
                 third,
                 (e.0, e.1),
                 "the third-order pass is the expansion's to the bit"
             );
-            assert_eq!(third, third_body::<2, 4>(&s, r), "at {r:?}");
+            assert_eq!(third, third_body::<f64, 2, 4>(&s, r), "at {r:?}");
+            let third32 = third_body::<f32, 8, 1>(&s, r);
+            assert_eq!(third32, third_body::<f32, 4, 2>(&s, r), "at {r:?}");
+            assert_eq!(third32, third_body::<f32, 2, 4>(&s, r), "at {r:?}");
+            assert_eq!(third32.0, derivs_body::<f32, 4, 2>(&s, r), "at {r:?}");
             let u = unit_terms_body::<8, 1>(&s, r, &mut s8);
             assert_eq!(u, unit_terms_body::<4, 2>(&s, r, &mut s4));
             assert_eq!(u, unit_terms_body::<2, 4>(&s, r, &mut s2));
@@ -816,5 +963,20 @@ mod tests {
             worst = worst.max((s - ws).abs()).max((c - wc).abs());
         }
         assert!(worst < 4e-16, "worst error {worst}");
+    }
+
+    /// The f32 sin/cos against libm's f64 at the f32 argument, to 1100 rad (k·d for a board
+    /// 1.5 m away): its own error, apart from the argument's rounding to f32.
+    #[test]
+    fn sin_cos_f32_is_within_two_ulp_of_f32_over_a_neighbours_phases() {
+        let mut worst = 0.0f64;
+        for k in 0..1_100_000 {
+            let x = k as f32 * 1e-3 + 1e-4 * (k % 7) as f32;
+            let (s, c) = sin_cos_f32(x);
+            let (ws, wc) = (x as f64).sin_cos();
+            worst = worst.max((s as f64 - ws).abs()).max((c as f64 - wc).abs());
+        }
+        println!("sin_cos_f32 to 1100 rad: worst error {worst:.2e}");
+        assert!(worst < 2.0 * f32::EPSILON as f64, "worst error {worst}");
     }
 }

@@ -2,8 +2,9 @@
 //! tricubically: the fast path of the bead's dynamics.
 //!
 //! The force F(r) of one board with fixed activations is a smooth function of the array-frame
-//! point (it varies on the scale 1/k ≈ 1.4 mm at 40 kHz). The cache samples it, with the exact
-//! analytic evaluation ([`Gorkov::force`] of [`ArrayField::derivs`]), on the lattice h·(i, j, k)
+//! point (it varies on the scale 1/k ≈ 1.4 mm at 40 kHz). The cache samples it, with the
+//! analytic evaluation in f32 lanes ([`Gorkov::force`] of [`ArrayField::derivs_f32`]: within
+//! 6e-5 of the bead's weight of the f64 one, tests/fast_path.rs), on the lattice h·(i, j, k)
 //! (i, j, k integers; fixed in the array frame, independent of the bead) *only where it is
 //! needed*, and interpolates inside a cell with the tensor-product cubic Lagrange polynomial on
 //! the 4×4×4 nodes around it: error O((k h)⁴) — measured (tests/fast_path.rs, 1 mm EPS,
@@ -23,7 +24,7 @@
 //! the Hessian) of each transducer at a node do not depend on it. Nodes can keep them (up to
 //! `memo_bytes`, off by default), so that after a new drive ([`ForceCache::invalidate`]) a node
 //! is brought up to date by recombining its stored terms with the new coefficients — the same
-//! sums in the same order as the direct evaluation, so the same bits, and only when a cell that
+//! sums in the same order as the f64 evaluation, so its bits, and only when a cell that
 //! needs it is entered. Recombining costs 0.20 µs a node against 1.07 µs for the direct sum
 //! (`cargo bench -p acoustics --bench bead -- field_`), but the terms take 10 KiB a node for 64
 //! transducers, and writing fresh memory (page faults, zeroing) costs more than the direct sum:
@@ -533,7 +534,7 @@ impl ForceCache {
                             field.unit_terms_into(r, &mut units[m..])
                         } else {
                             stats.node_evals += 1;
-                            field.derivs(r)
+                            field.derivs_f32(r)
                         };
                         node.force = gorkov.force(&node.derivs);
                         node.gen = gen;

@@ -28,6 +28,7 @@ pub mod gspat_f32;
 pub mod isa;
 pub mod link;
 pub mod medium;
+mod real;
 pub mod sensor;
 pub mod signature;
 pub mod trap;

@@ -427,3 +427,32 @@ fn closed_loop_hold_uses_the_cache_and_matches_exact() {
     );
     assert!((hf - he).abs() < 2e-5, "{hf} vs {he}");
 }
+
+/// The force from the field in f32 lanes (the fast path's warm-up and its cache's nodes)
+/// against f64, within ±2 mm of the traps of 1–4 cm.
+#[test]
+fn f32_field_force_is_within_a_small_part_of_the_caches_error() {
+    let mut worst = 0.0f64;
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    for h in [0.01, 0.02, 0.03, 0.04] {
+        let (_b, model, bead, trap, eq) = trap_at(h);
+        let g = Gorkov::new(&bead, &model).unwrap();
+        for _ in 0..2000 {
+            let half = 2e-3;
+            let r = [
+                rng.random_range(-half..half),
+                rng.random_range(-half..half),
+                eq + rng.random_range(-half..half),
+            ];
+            let (fa, fe) = (
+                g.force(&trap.field.derivs_f32(r)),
+                g.force(&trap.field.derivs(r)),
+            );
+            let e = ((fa[0] - fe[0]).powi(2) + (fa[1] - fe[1]).powi(2) + (fa[2] - fe[2]).powi(2))
+                .sqrt();
+            worst = worst.max(e / weight(&bead));
+        }
+        println!("trap {h} m: worst |ΔF|/mg so far {worst:.2e}");
+    }
+    assert!(worst < 1e-4, "{worst}");
+}

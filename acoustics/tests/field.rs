@@ -552,3 +552,83 @@ fn kept_unit_phasors_are_from_polars_bits() {
     check();
     std::thread::spawn(check).join().unwrap();
 }
+
+/// The f32 lanes (the bead's fast path and the neighbours' shares) against the f64 ones, order
+/// by order (p, ∇p, Hessian, third derivatives), from just above a board to a neighbour 1.5 m
+/// away, on every shipped board under random drives. Each error is taken relative to what the
+/// transducers bring to that order at that point: the same order of the field focused there
+/// with the same amplitudes (every term in phase), since a random drive's sum may nearly
+/// cancel where f32's rounding of each term does not.
+#[test]
+fn f32_lanes_agree_with_f64_to_f32_rounding_of_each_transducers_terms() {
+    let model = Acoustic::default();
+    let k = model.wavenumber();
+    let mut rng = ChaCha8Rng::seed_from_u64(32);
+    let mut worst = [[0.0f64; 4]; 2];
+    for b in [
+        Board::acoustobots_8x8(),
+        Board::openmpd_16x16(),
+        Board::openmpd_pair(0.2388),
+    ] {
+        let acts: Vec<Activation> = (0..b.len())
+            .map(|_| Activation {
+                amplitude: rng.random_range(0.2..1.0),
+                phase: rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
+            })
+            .collect();
+        let f = ArrayField::new(&b, &model, &acts).unwrap();
+        for n in 0..300 {
+            // Half of the points over the board, half where a neighbour's bead would be.
+            let reach = if n % 2 == 0 { 0.1 } else { 1.5 };
+            let r = [
+                rng.random_range(-reach..reach),
+                rng.random_range(-reach..reach),
+                rng.random_range(0.005..0.2),
+            ];
+            let focused: Vec<Activation> = acts
+                .iter()
+                .zip(&b.transducers)
+                .map(|(a, t)| {
+                    let d = (0..3).map(|i| (r[i] - t.position[i]).powi(2)).sum::<f64>();
+                    Activation {
+                        amplitude: a.amplitude,
+                        phase: -k * d.sqrt(),
+                    }
+                })
+                .collect();
+            let (scale, scale3) = ArrayField::new(&b, &model, &focused)
+                .unwrap()
+                .third_terms(r);
+            let (want, want3) = f.third_terms(r);
+            let (got, got3) = f.third_terms_f32(r);
+            assert_eq!(
+                f.derivs_f32(r),
+                got,
+                "the field alone is the third pass's at {r:?}"
+            );
+            let orders: [(Vec<C64>, Vec<C64>, Vec<C64>); 4] = [
+                (vec![got.p], vec![want.p], vec![scale.p]),
+                (got.grad.to_vec(), want.grad.to_vec(), scale.grad.to_vec()),
+                (got.hess.concat(), want.hess.concat(), scale.hess.concat()),
+                (got3.to_vec(), want3.to_vec(), scale3.to_vec()),
+            ];
+            for (w, (g, e, s)) in worst[n % 2].iter_mut().zip(&orders) {
+                let scale = s.iter().map(|v| v.norm()).fold(1e-300, f64::max);
+                let err = g
+                    .iter()
+                    .zip(e)
+                    .map(|(a, b)| (a - b).norm())
+                    .fold(0.0, f64::max);
+                *w = w.max(err / scale);
+            }
+        }
+    }
+    let show = |w: [f64; 4]| w.map(|e| format!("{e:.1e}")).join(", ");
+    println!(
+        "f32 lanes against f64, worst error by order: near {}; far {}",
+        show(worst[0]),
+        show(worst[1])
+    );
+    assert!(worst[0].iter().all(|&w| w < 1e-5), "{worst:?}"); // measured 5.0e-6
+    assert!(worst[1].iter().all(|&w| w < 5e-5), "{worst:?}"); // measured 1.7e-5: the phase k·d in f32
+}
