@@ -51,18 +51,30 @@ impl Pose2 {
     /// [`Pose2::advanced`] given the sin and cos of this pose's heading.
     pub(crate) fn advanced_from(&self, (sin, cos): (f64, f64), t: Twist, dt: f64) -> Pose2 {
         let dth = t.w * dt;
-        // sin(x)/x and (1-cos x)/x, with their series near 0 so straight lines stay exact.
-        let (s, c) = if dth.abs() < 1e-6 {
-            (1.0 - dth * dth / 6.0, dth / 2.0)
-        } else {
-            (dth.sin() / dth, (1.0 - dth.cos()) / dth)
-        };
+        let (s, c) = arc_factors(dth);
         let d = t.v * dt;
         Pose2 {
             x: self.x + d * (cos * s - sin * c),
             y: self.y + d * (sin * s + cos * c),
             theta: wrap_angle(self.theta + dth),
         }
+    }
+}
+
+/// sin(x)/x and (1 − cos x)/x: by their Taylor series for |x| < 0.05 (every turn a robot makes
+/// in a 10 ms step: the first term left out is below 3e-21, and straight lines stay exact), from
+/// libm's sin above. The bead's step asks for the array's pose some forty times a robot step.
+fn arc_factors(x: f64) -> (f64, f64) {
+    if x.abs() < 0.05 {
+        let x2 = x * x;
+        let s = 1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0 * (1.0 - x2 / 72.0)));
+        let c =
+            x / 2.0 * (1.0 - x2 / 12.0 * (1.0 - x2 / 30.0 * (1.0 - x2 / 56.0 * (1.0 - x2 / 90.0))));
+        (s, c)
+    } else {
+        // 1 − cos x = 2 sin²(x/2), without the cancellation.
+        let h = (0.5 * x).sin();
+        (x.sin() / x, 2.0 * h * h / x)
     }
 }
 
@@ -137,6 +149,25 @@ pub trait RobotBackend {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The series against libm's sin: sin(x)/x, and (1 − cos x)/x as 2·sin²(x/2)/x (no
+    /// cancellation), to rounding; they meet libm's at the switch.
+    #[test]
+    fn arc_factors_series_are_libms_to_rounding() {
+        let mut worst = 0.0f64;
+        for k in 1..5000 {
+            let x = k as f64 * 1e-5;
+            for x in [x, -x] {
+                let (s, c) = arc_factors(x);
+                let (ws, wc) = (x.sin() / x, 2.0 * (0.5 * x).sin().powi(2) / x);
+                worst = worst.max(((s - ws) / ws).abs()).max(((c - wc) / wc).abs());
+            }
+        }
+        assert!(worst < 1e-15, "{worst}"); // measured 4.4e-16
+        let (below, above) = (arc_factors(0.05 - 1e-15), arc_factors(0.05));
+        assert!((below.0 - above.0).abs() < 1e-15 && (below.1 - above.1).abs() < 1e-15);
+        assert_eq!(arc_factors(0.0), (1.0, 0.0), "straight lines stay straight");
+    }
 
     #[test]
     fn arc_matches_small_step_integration() {

@@ -6,7 +6,7 @@
 
 use acoustics::bead::{BeadConfig, DropCause, PoseState};
 use acoustics::{Activation, Board, HeightReport, TrapModel, C64};
-use nalgebra::{Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{Quaternion, Rotation3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 use robots::StepMotion;
 use serde::{Deserialize, Serialize};
@@ -485,7 +485,9 @@ pub fn array_pose(
 ) -> PoseState {
     let p = motion.pose_at(t);
     let v = motion.velocity_at(t);
-    let (s, c) = p.theta.sin_cos();
+    // One sin/cos, of the half angle, for both the quaternion and the heading.
+    let (sh, ch) = (0.5 * p.theta).sin_cos();
+    let (s, c) = (2.0 * sh * ch, (ch - sh) * (ch + sh));
     let lift = |q: [f64; 2]| floor.bumps.iter().map(|b| b.lift(q)).sum::<f64>();
     let (shake, shake_rate) = vib.at(t);
     // Vertical rate of the bump lift along the direction of travel (central difference, 1 mm).
@@ -493,7 +495,8 @@ pub fn array_pose(
     let dz_ds = (lift([p.x + h * c, p.y + h * s]) - lift([p.x - h * c, p.y - h * s])) / (2.0 * h);
     PoseState {
         position: Vector3::new(p.x, p.y, mount + lift(p.xy()) + shake),
-        orientation: UnitQuaternion::from_axis_angle(&Vector3::z_axis(), p.theta),
+        // What `from_axis_angle` about z makes of θ.
+        orientation: UnitQuaternion::new_unchecked(Quaternion::new(ch, 0.0, 0.0, sh)),
         velocity: Vector3::new(v.v * c, v.v * s, v.v * dz_ds + shake_rate),
         angular_velocity: Vector3::new(0.0, 0.0, v.w),
     }
