@@ -213,6 +213,10 @@ fn bench(c: &mut Criterion) {
     g.bench_function("field_derivs_64", |b| {
         b.iter(|| black_box(s.trap.field.derivs(black_box([0.0005, 0.0, s.eq]))))
     });
+    // The same in f32 lanes (the bead's fast path: the force cache's nodes, the warm-up).
+    g.bench_function("field_derivs_64_f32", |b| {
+        b.iter(|| black_box(s.trap.field.derivs_f32(black_box([0.0005, 0.0, s.eq]))))
+    });
     // The same one transducer at a time with libm (the path before the eight-lane kernel).
     g.bench_function("field_derivs_64_reference", |b| {
         b.iter(|| {
@@ -230,6 +234,14 @@ fn bench(c: &mut Criterion) {
     let far = [0.0005, 0.25, s.eq];
     g.bench_function("field_expansion_share_64", |b| {
         b.iter(|| black_box(s.trap.field.expansion_terms(black_box(far))))
+    });
+    // A moving neighbour's share: the field and its third derivatives, in f64 and in f32 (what
+    // the bead uses).
+    g.bench_function("field_third_share_64", |b| {
+        b.iter(|| black_box(s.trap.field.third_terms(black_box(far))))
+    });
+    g.bench_function("field_third_share_64_f32", |b| {
+        b.iter(|| black_box(s.trap.field.third_terms_f32(black_box(far))))
     });
     g.bench_function("field_expansion_share_64_differences", |b| {
         b.iter(|| {

@@ -340,8 +340,9 @@ fn lattice_node(r: [f64; 3], s: f64) -> Option<([i32; 3], [f64; 3])> {
 }
 
 /// Board `f`'s share of a moving board's expansion about `centre`: its envelope's terms there,
-/// demodulated from its centre `o`. Its field and derivatives in f32 lanes: their error is under
-/// a thousandth of the expansion's.
+/// demodulated from its centre `o`. Its field and derivatives in f32 lanes (each order within
+/// 2e-5 of what the transducers bring to it): a moving board's force error is the span's
+/// interpolation's, 1.9e-2 of the weight, and stays so (tests/neighbour_fast.rs).
 fn envelope_share(f: &ArrayField, centre: [f64; 3], o: [f64; 3], k: f64) -> Envelope {
     let (d, s3) = f.third_terms_f32(centre);
     envelope_terms((&d, &s3), centre, o, k)

@@ -50,7 +50,7 @@ const C_G3: [f64; N_SERIES] = series_coefs(4, -1.0 / 64.0);
 /// Σ c_m wᵐ over the first M terms as four interleaved Horner chains in w⁴ (c_{4i+j} in chain
 /// j), joined by w, w² and w³: a dependency chain a quarter as long as plain Horner's, which is
 /// what bounds the cost of the field's inner loop. M = [`N_SERIES`] in f64; in f32, 12 terms
-/// leave out less than 4·10⁻¹² (w = −q/4 ≥ −4).
+/// leave out less than 6·10⁻¹² (the first dropped term of G at w = −q/4 = −4, 4¹²/(12!·13!)).
 #[inline(always)]
 pub(crate) fn series<T: Real, const M: usize>(c: &[f64; N_SERIES], w: T, w2: T, w4: T) -> T {
     const { assert!(M.is_multiple_of(4) && M <= N_SERIES) };

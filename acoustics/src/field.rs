@@ -775,8 +775,9 @@ impl ArrayField {
 
     /// [`ArrayField::third_terms`] in f32 lanes (summed in f64), for a neighbouring board's
     /// share of a bead's field: within 2e-5 of what the transducers bring to each order up to
-    /// 1.5 m away (tests/field.rs), where the neighbours' expansion's own error is 10⁻⁴–10⁻² of
-    /// the bead's weight. The f64 path where the lanes do not run.
+    /// 1.5 m away (tests/field.rs), where a moving board's force is known to 1.9e-2 of the
+    /// bead's weight (the span's interpolation, tests/neighbour_fast.rs). The f64 path where
+    /// the lanes do not run.
     pub fn third_terms_f32(&self, r: [f64; 3]) -> (FieldDerivs, [C64; 10]) {
         if let Some(l) = &self.lanes {
             let (d, t3) = l.third_terms_f32(r);

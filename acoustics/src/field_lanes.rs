@@ -151,12 +151,12 @@ impl Lanes {
         third_in(self.isa(), self, r)
     }
 
-    /// [`Lanes::derivs`] in f32 lanes (the sums of the lanes in f64).
+    /// [`Lanes::derivs`] in f32 lanes (their partial sums added in f64).
     pub fn derivs_f32(&self, r: [f64; 3]) -> [C64; UNIT_TERMS] {
         derivs_in_f32(self.isa(), self, r)
     }
 
-    /// [`Lanes::third_terms`] in f32 lanes (the sums of the lanes in f64): a chunk is one AVX2
+    /// [`Lanes::third_terms`] in f32 lanes (their partial sums added in f64): a chunk is one AVX2
     /// vector, not two. Each order within 5e-6 (over the board) and 2e-5 (1.5 m away: the phase
     /// k·d in f32) of what the transducers bring to it (tests/field.rs).
     pub fn third_terms_f32(&self, r: [f64; 3]) -> ([C64; UNIT_TERMS], [C64; 10]) {
@@ -205,7 +205,8 @@ impl Lane for f32 {
     }
     #[inline(always)]
     fn sin_cos(x: f32) -> (f32, f32) {
-        sin_cos_f32(x)
+        // GS-PAT's f32 sin/cos, unfused (the lanes' bits must not depend on the instruction set).
+        crate::gspat_f32::sin_cos::<false>(x)
     }
     #[inline(always)]
     fn directivity(q: f32) -> (f32, f32, f32) {
@@ -842,31 +843,6 @@ pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
     (sn, cs)
 }
 
-/// [`sin_cos`] in f32 for 0 ≤ x ≲ 10⁴ (a board up to 13 m away): π/2 in three parts, the
-/// first two exact in f32 times any quadrant below 2¹³, and the Cephes single-precision
-/// polynomials on |r| ≤ π/4 (≈ 1 ulp of f32, beside the ulp of x itself: 6e-5 rad at 1000 rad).
-#[inline(always)]
-pub(crate) fn sin_cos_f32(x: f32) -> (f32, f32) {
-    const P1: f32 = 1.570_312_5;
-    const P2: f32 = 4.837_513e-4;
-    const P3: f32 = 7.549_79e-8;
-    let qf = (x * std::f32::consts::FRAC_2_PI).round_ties_even();
-    let quadrant = qf - 4.0 * (qf * 0.25).floor();
-    let r = ((x - qf * P1) - qf * P2) - qf * P3;
-    let z = r * r;
-    let s = ((-1.951_529_6e-4 * z + 8.332_161e-3) * z - 1.666_665_5e-1) * z * r + r;
-    let c = ((2.443_315_7e-5 * z - 1.388_731_6e-3) * z + 4.166_664_6e-2) * z * z - 0.5 * z + 1.0;
-    let odd = quadrant == 1.0 || quadrant == 3.0;
-    let (sn, cs) = if odd { (c, s) } else { (s, c) };
-    let sn = if quadrant >= 2.0 { -sn } else { sn };
-    let cs = if quadrant == 1.0 || quadrant == 2.0 {
-        -cs
-    } else {
-        cs
-    };
-    (sn, cs)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -965,14 +941,14 @@ mod tests {
         assert!(worst < 4e-16, "worst error {worst}");
     }
 
-    /// The f32 sin/cos against libm's f64 at the f32 argument, to 1100 rad (k·d for a board
-    /// 1.5 m away): its own error, apart from the argument's rounding to f32.
+    /// The f32 lanes' sin/cos against libm's f64 at the f32 argument, to 1100 rad (k·d for a
+    /// board 1.5 m away): its own error, apart from the argument's rounding to f32.
     #[test]
     fn sin_cos_f32_is_within_two_ulp_of_f32_over_a_neighbours_phases() {
         let mut worst = 0.0f64;
         for k in 0..1_100_000 {
             let x = k as f32 * 1e-3 + 1e-4 * (k % 7) as f32;
-            let (s, c) = sin_cos_f32(x);
+            let (s, c) = <f32 as Lane>::sin_cos(x);
             let (ws, wc) = (x as f64).sin_cos();
             worst = worst.max((s as f64 - ws).abs()).max((c as f64 - wc).abs());
         }

@@ -444,7 +444,7 @@ fn madd<const F: bool>(a: f32, b: f32, c: f32) -> f32 {
 /// (sin x, cos x) for 0 ≤ x ≲ 10⁴: x = q·π/2 + r (Cody–Waite, π/2 in three parts), then the
 /// Cephes minimax polynomials on |r| ≤ π/4 (error ≈ 1e-7) and the quadrant by selects.
 #[inline(always)]
-fn sin_cos<const F: bool>(x: f32) -> (f32, f32) {
+pub(crate) fn sin_cos<const F: bool>(x: f32) -> (f32, f32) {
     const P1: f32 = 1.570_312_5;
     const P2: f32 = 4.837_512_969_970_703e-4;
     const P3: f32 = 7.549_789_954_891_882e-8;
