@@ -112,6 +112,25 @@ fn random_field(seed: u64) -> (ArrayField, Vec<[f64; 3]>) {
     )
 }
 
+/// Every shipped board.
+fn shipped_boards() -> [Board; 3] {
+    [
+        Board::acoustobots_8x8(),
+        Board::openmpd_16x16(),
+        Board::openmpd_pair(0.2388),
+    ]
+}
+
+/// `n` transducers' drive, amplitudes in 0.2..1 and phases anywhere.
+fn random_drive(rng: &mut ChaCha8Rng, n: usize) -> Vec<Activation> {
+    (0..n)
+        .map(|_| Activation {
+            amplitude: rng.random_range(0.2..1.0),
+            phase: rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
+        })
+        .collect()
+}
+
 /// The eight-lane path (polynomial sin/cos, lanes summed in a tree) against the reference one
 /// transducer at a time with libm, on every shipped board and behind it: the same field to
 /// rounding.
@@ -119,17 +138,8 @@ fn random_field(seed: u64) -> (ArrayField, Vec<[f64; 3]>) {
 fn eight_lane_field_matches_the_one_at_a_time_reference() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let mut worst = 0.0f64;
-    for b in [
-        Board::acoustobots_8x8(),
-        Board::openmpd_16x16(),
-        Board::openmpd_pair(0.2388),
-    ] {
-        let acts: Vec<Activation> = (0..b.len())
-            .map(|_| Activation {
-                amplitude: rng.random_range(0.2..1.0),
-                phase: rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
-            })
-            .collect();
+    for b in shipped_boards() {
+        let acts = random_drive(&mut rng, b.len());
         let f = ArrayField::new(&b, &Acoustic::default(), &acts).unwrap();
         for _ in 0..200 {
             let r = [
@@ -565,17 +575,8 @@ fn f32_lanes_agree_with_f64_to_f32_rounding_of_each_transducers_terms() {
     let k = model.wavenumber();
     let mut rng = ChaCha8Rng::seed_from_u64(32);
     let mut worst = [[0.0f64; 4]; 2];
-    for b in [
-        Board::acoustobots_8x8(),
-        Board::openmpd_16x16(),
-        Board::openmpd_pair(0.2388),
-    ] {
-        let acts: Vec<Activation> = (0..b.len())
-            .map(|_| Activation {
-                amplitude: rng.random_range(0.2..1.0),
-                phase: rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
-            })
-            .collect();
+    for b in shipped_boards() {
+        let acts = random_drive(&mut rng, b.len());
         let f = ArrayField::new(&b, &model, &acts).unwrap();
         for n in 0..300 {
             // Half of the points over the board, half where a neighbour's bead would be.
