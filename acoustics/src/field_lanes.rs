@@ -62,14 +62,14 @@ pub(crate) struct Geometry<T> {
     ci: Vec<T>,
 }
 
-impl<T: Real> Geometry<T> {
+impl Geometry<f64> {
     fn set(&mut self, pos: &[[f64; 3]], normal: &[[f64; 3]]) {
         let mp = pos.len().div_ceil(L) * L;
         // Generic, not `dyn Iterator`: a moving neighbour's board is set again every refresh.
-        fn fill<T: Real>(v: &mut Vec<T>, from: &[[f64; 3]], axis: usize, pad: f64, len: usize) {
+        fn fill(v: &mut Vec<f64>, from: &[[f64; 3]], axis: usize, pad: f64, len: usize) {
             v.clear();
-            v.extend(from.iter().map(|p| T::of(p[axis])));
-            v.resize(len, T::of(pad));
+            v.extend(from.iter().map(|p| p[axis]));
+            v.resize(len, pad);
         }
         fill(&mut self.px, pos, 0, 0.0, mp);
         fill(&mut self.py, pos, 1, 0.0, mp);
@@ -82,12 +82,35 @@ impl<T: Real> Geometry<T> {
     fn set_coefs(&mut self, coef: &[C64]) {
         let mp = self.px.len();
         self.cr.clear();
-        self.cr.extend(coef.iter().map(|c| T::of(c.re)));
-        self.cr.resize(mp, T::default());
+        self.cr.extend(coef.iter().map(|c| c.re));
+        self.cr.resize(mp, 0.0);
         self.ci.clear();
-        self.ci.extend(coef.iter().map(|c| T::of(c.im)));
-        self.ci.resize(mp, T::default());
+        self.ci.extend(coef.iter().map(|c| c.im));
+        self.ci.resize(mp, 0.0);
     }
+}
+
+impl Geometry<f32> {
+    /// The f64 lanes' transducers (padding included), rounded: contiguous conversions.
+    fn narrow_geometry(&mut self, g: &Geometry<f64>) {
+        narrow(&mut self.px, &g.px);
+        narrow(&mut self.py, &g.py);
+        narrow(&mut self.pz, &g.pz);
+        narrow(&mut self.nx, &g.nx);
+        narrow(&mut self.ny, &g.ny);
+        narrow(&mut self.nz, &g.nz);
+    }
+
+    /// The f64 lanes' drive coefficients, rounded.
+    fn narrow_coefs(&mut self, g: &Geometry<f64>) {
+        narrow(&mut self.cr, &g.cr);
+        narrow(&mut self.ci, &g.ci);
+    }
+}
+
+fn narrow(v: &mut Vec<f32>, from: &[f64]) {
+    v.clear();
+    v.extend(from.iter().map(|&x| x as f32));
 }
 
 /// The transducers in lanes of f64 (the field as the planner and the exact path take it) and of
@@ -105,13 +128,13 @@ pub(crate) struct Lanes {
 impl Lanes {
     pub fn set_geometry(&mut self, pos: &[[f64; 3]], normal: &[[f64; 3]]) {
         self.f64s.set(pos, normal);
-        self.f32s.set(pos, normal);
+        self.f32s.narrow_geometry(&self.f64s);
         self.isa.get_or_insert_with(Isa::current);
     }
 
     pub fn set_coefs(&mut self, coef: &[C64]) {
         self.f64s.set_coefs(coef);
-        self.f32s.set_coefs(coef);
+        self.f32s.narrow_coefs(&self.f64s);
     }
 
     /// Lanes of transducers (padded), a multiple of [`L`].
