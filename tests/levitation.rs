@@ -2,7 +2,7 @@
 //! across thread counts and finite telemetry. Scenarios are built in memory and run through the
 //! public API (`Scenario::from_str`, `Twin::run`).
 
-use acoustics::{Acoustic, Board, Particle, Signature, TrapModel};
+use acoustics::{Acoustic, Board, DropCause, Particle, Signature, TrapModel};
 use rayon::prelude::*;
 use sim::events::{EventKind, Safety};
 use sim::scenario::Scenario;
@@ -364,55 +364,123 @@ fn height_gap(a: &RunOutput, b: &RunOutput) -> (f64, f64) {
     (max, gaps.iter().sum::<f64>() / gaps.len() as f64)
 }
 
-/// The bead step chosen when the scenario gives none: 0.2/ω of the stiffest trap (116 Hz at
-/// 1 cm), dividing the 1300 Hz update period: a third of it, 0.256 ms. Over the paper's route,
-/// every level change included, run open loop (no height feedback, no sensor noise) so that
-/// only the integration differs: within 2 µm of a run at a step 16 times smaller, and halving
-/// the step divides the error by about four. Velocity Verlet is second order; a drive switched
-/// in mid-step, or a force taken at the wrong instant, would show first order.
+/// Velocity Verlet at a fine step: the reference the integrators are measured against.
+const FINE_VERLET: &str = "integrator = \"velocity-verlet\"\nbead_dt = 1.61e-5";
+
+/// The bead step chosen when the scenario gives none, with the trap-split integrator: one step
+/// a phase update (0.769 ms at 1300 Hz, ω·dt = 0.56 for the stiffest trap, 116 Hz at 1 cm) while
+/// the bead swings within λ/16 of its trap, Verlet's step (0.2/ω, a third of the update
+/// period) beyond. Over the paper's route, every level change included, run open loop (no
+/// height feedback, no sensor noise) so that only the integration differs: within 2 µm of
+/// Verlet at a step 48 times smaller (measured 1.04 µm, mean 0.08; Verlet at its own automatic
+/// step, three times as many, 0.97 µm, mean 0.15), and with every step long, halving the step
+/// divides the error by about four: second order. A drive switched in mid-step, or a force
+/// taken at the wrong instant, would show first order.
 #[test]
 fn the_automatic_bead_step_is_within_micrometres_and_second_order() {
     let open = "feedback_gain = 0.0\nheight_noise = 0.0";
     let auto = route_with(open);
-    let half = route_with(&format!("{open}\nbead_dt = 1.29e-4"));
-    let fine = route_with(&format!("{open}\nbead_dt = 1.61e-5"));
+    let long = route_with(&format!("{open}\nbead_dt = 7.7e-4"));
+    let half = route_with(&format!("{open}\nbead_dt = 3.85e-4"));
+    let verlet = route_with(&format!("{open}\nintegrator = \"velocity-verlet\""));
+    let fine = route_with(&format!("{open}\n{FINE_VERLET}"));
     let period = 1.0 / 1300.0;
-    for (out, n) in [(&auto, 3.0), (&half, 6.0), (&fine, 48.0)] {
+    for (out, n, far) in [
+        (&auto, 1.0, 3.0),
+        (&long, 1.0, 1.0),
+        (&half, 2.0, 2.0),
+        (&verlet, 3.0, 3.0),
+        (&fine, 48.0, 48.0),
+    ] {
         let l = lev(out);
         assert!((l.bead_dt - period / n).abs() < 1e-12, "{}", l.bead_dt);
+        assert!(
+            (l.bead_dt_far - period / far).abs() < 1e-12,
+            "{}",
+            l.bead_dt_far
+        );
         assert!(l.survived);
     }
     let (e_auto, mean_auto) = height_gap(&auto, &fine);
+    let (e_long, mean_long) = height_gap(&long, &fine);
     let (e_half, mean_half) = height_gap(&half, &fine);
+    let (e_verlet, mean_verlet) = height_gap(&verlet, &fine);
     println!(
-        "open loop, against 0.016 ms steps: 0.256 ms largest {:.2} µm (mean {:.3}), \
-         0.128 ms {:.2} µm (mean {:.3})",
+        "open loop, against Verlet at 0.016 ms: automatic {:.2} µm (mean {:.3}) in {} steps, \
+         every step 0.769 ms {:.2} µm (mean {:.3}), 0.385 ms {:.2} µm (mean {:.3}); Verlet at \
+         0.256 ms {:.2} µm (mean {:.3}) in {} steps",
         e_auto * 1e6,
         mean_auto * 1e6,
+        lev(&auto).bead_steps,
+        e_long * 1e6,
+        mean_long * 1e6,
         e_half * 1e6,
-        mean_half * 1e6
+        mean_half * 1e6,
+        e_verlet * 1e6,
+        mean_verlet * 1e6,
+        lev(&verlet).bead_steps
     );
     assert!(e_auto < 2e-6, "{e_auto}");
-    let order = (e_auto / e_half).log2();
+    assert!(
+        mean_auto < mean_verlet,
+        "{mean_auto} against Verlet's {mean_verlet}"
+    );
+    assert!(lev(&auto).bead_steps * 2 < lev(&verlet).bead_steps);
+    let order = (e_long / e_half).log2();
     assert!((1.6..2.5).contains(&order), "error ratio 2^{order:.2}");
-    assert!((1.6..2.5).contains(&(mean_auto / mean_half).log2()));
+    assert!((1.6..2.5).contains(&(mean_long / mean_half).log2()));
+}
+
+/// A bead shaken loose by a trap moved too fast (0.39 m/s between levels,
+/// scenarios/stress/trap-move-rate.toml): it swings wide before it leaves, and the automatic
+/// step, Verlet's while it swings beyond λ/16, lets it go at the swing a fine step shows
+/// (measured 1.8 ms after it, a step of the update period; every step long, it leaves 28 ms
+/// later, at the opposite swing).
+#[test]
+fn a_bead_shaken_loose_leaves_at_the_swing_a_fine_step_shows() {
+    let shaken = |levitation: &str| {
+        run(&scenario(&format!(
+            "duration = 5.0\n[task]\nkind = \"script\"\n[[robots]]\nid = \"tb3_0\"\n\
+             start_pose = [2.14, 0.61, 180.0]\nscript = [[0.0, 0.1, 0.0], [4.5, 0.0, 0.0]]\n\
+             [supervisor]\ngate = false\n[levitation]\nmax_focus_step = 3e-4\n{levitation}\n"
+        )))
+    };
+    let drop = |out: &RunOutput| {
+        let d = lev(out).dropped.clone().expect("the bead is shaken loose");
+        match d.cause {
+            DropCause::LeftCaptureRegion { axial, .. } => (d.t, axial),
+            other => panic!("{other:?}"),
+        }
+    };
+    let (t_fine, axial_fine) = drop(&shaken(FINE_VERLET));
+    let (t_auto, axial_auto) = drop(&shaken(""));
+    println!(
+        "dropped at {t_auto:.4} s ({:+.2} mm), fine {t_fine:.4} s ({:+.2} mm)",
+        axial_auto * 1e3,
+        axial_fine * 1e3
+    );
+    assert!(
+        (t_auto - t_fine).abs() < 1.0 / 1300.0 * 3.0,
+        "{t_auto} against {t_fine}"
+    );
+    assert_eq!(axial_auto.signum(), axial_fine.signum());
 }
 
 /// Closed loop the height feedback reaches the bead through the quantised trap, a relay, and
 /// a relay can turn any difference (the step, the last bit of a sum) into another switching
 /// sequence: in a pressure-limited turn at 9.2 s single samples of runs at 0.256 and 0.025 ms
-/// steps were seen 0.22 mm apart (at 0.192 against 0.025 ms, 13 µm; at 0.256 against 0.016 ms,
-/// 1.1 µm). The run's outcome and statistics must not depend on the step.
+/// steps were seen 0.22 mm apart (with the trap split's automatic step against Verlet at
+/// 0.016 ms, 33 µm, mean 1.3 µm). The run's outcome and statistics must not depend on the step.
 #[test]
 fn closed_loop_the_automatic_step_keeps_the_routes_statistics() {
     let auto = route_with("");
-    let fine = route_with("bead_dt = 1.61e-5");
+    let fine = route_with(FINE_VERLET);
     let (la, lf) = (lev(&auto), lev(&fine));
     assert!(la.survived && lf.survived);
     assert_eq!(auto.telemetry.len(), fine.telemetry.len());
     let (max, mean) = height_gap(&auto, &fine);
     println!(
-        "closed loop, 0.256 against 0.016 ms: largest gap {:.1} µm, mean {:.2} µm; mean error \
+        "closed loop, automatic against 0.016 ms: largest gap {:.1} µm, mean {:.2} µm; mean error \
          {:.4} against {:.4} mm",
         max * 1e6,
         mean * 1e6,
@@ -440,19 +508,18 @@ fn a_bead_step_too_long_for_the_stiffest_trap_is_refused() {
 
 #[test]
 fn bead_steps_divide_the_update_period() {
-    use sim::levitation::aligned_step;
-    let base = acoustics::BeadConfig::for_model(&Acoustic::default());
+    use sim::levitation::steps_per_period;
     let period = 1.0 / 1300.0;
     for (dt, n) in [
-        (2.5e-4, 4.0),
-        (1e-4, 8.0),
-        (period, 1.0),
-        (period / 3.0, 3.0),
-        (1.0, 1.0),
+        (2.5e-4, 4),
+        (1e-4, 8),
+        (period, 1),
+        (period / 3.0, 3),
+        (1.0, 1),
     ] {
-        let got = aligned_step(acoustics::BeadConfig { dt, ..base }, 1300.0).dt;
-        assert!((got - period / n).abs() < 1e-15, "{dt}: {got}");
-        assert!(got <= dt * (1.0 + 1e-9) || dt > period);
+        let got = steps_per_period(dt, period);
+        assert_eq!(got, n, "{dt}");
+        assert!(period / got as f64 <= dt * (1.0 + 1e-9) || dt > period);
     }
 }
 
@@ -465,7 +532,14 @@ fn the_summary_reports_the_force_caches_counters() {
     let l = lev(&out);
     assert!(l.survived, "the gated run keeps its bead");
     let c = l.force_cache.expect("a simulated board reports its cache");
-    let steps = (out.summary.sim_time / l.bead_dt).round() as u64;
+    let steps = l.bead_steps;
+    let t = out.summary.sim_time;
+    assert!(
+        (t / l.bead_dt).floor() as u64 <= steps && steps <= (t / l.bead_dt_far).ceil() as u64,
+        "{steps} steps of {} to {} s in {t} s",
+        l.bead_dt,
+        l.bead_dt_far
+    );
     assert!(
         c.interpolated as f64 > 0.9 * steps as f64 && c.interpolated <= steps + 1,
         "{c:?} over {steps} bead steps"

@@ -405,6 +405,19 @@ fn bad_levitation_keys_name_their_field() {
         let e = invalid_at(&text, 13, field);
         assert!(e.contains(msg), "{with}: {e}");
     }
+    // An integrator that does not exist names those that do.
+    let (file, err) = refused(&format!("{BASE}[levitation]\nintegrator = \"leapfrog\"\n"));
+    says(
+        &err,
+        &file,
+        13,
+        "integrator",
+        &[
+            "unknown variant `leapfrog`",
+            "`trap-split`",
+            "`velocity-verlet`",
+        ],
+    );
 }
 
 #[test]

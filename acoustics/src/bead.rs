@@ -13,6 +13,11 @@
 //!   per step; the drag in the closing kick uses a predicted velocity, which keeps 2nd order.
 //!   Symplectic for the conservative part: no numerical damping or energy drift of the trap
 //!   oscillation; stable for ω·dt < 2 (trap frequencies ≲ 3 kHz at 0.1 ms; real traps ~10–200 Hz).
+//! - [`Integrator::TrapSplit`]: velocity Verlet with the trap's linear part integrated exactly
+//!   ([`crate::trap_split`]; the trap given by [`BeadSim::set_linear_trap`]): one force
+//!   evaluation per step, second order, its error that of the remainder the linear part leaves
+//!   (about ε² times Verlet's at the same step for a stiffness ε off), so a step 3× longer is
+//!   more accurate than Verlet's. Velocity Verlet when no trap is given.
 //! - [`Integrator::Rk4`]: classical 4th order, four force evaluations per step.
 //!
 //! Force evaluation ([`BeadConfig::force_eval`]):
@@ -46,6 +51,7 @@ use crate::force_cache::{floor_small, ForceCache, ForceCacheConfig, ForceCacheSt
 use crate::gorkov::{Gorkov, Particle};
 use crate::medium::Acoustic;
 use crate::trap::G0;
+use crate::trap_split::{self, mid_rotation, Flow, LinearTrap, StepTrap};
 
 /// Pose of the array in the world and its rates (world frame).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -111,6 +117,7 @@ impl ArrayMotion for StaticArray {
 pub enum Integrator {
     #[default]
     VelocityVerlet,
+    TrapSplit,
     Rk4,
 }
 
@@ -118,7 +125,7 @@ impl Integrator {
     /// Order of accuracy.
     pub fn order(&self) -> u32 {
         match self {
-            Integrator::VelocityVerlet => 2,
+            Integrator::VelocityVerlet | Integrator::TrapSplit => 2,
             Integrator::Rk4 => 4,
         }
     }
@@ -361,6 +368,9 @@ pub struct BeadSim {
     pub config: BeadConfig,
     /// Trap centre for the capture test (array frame).
     pub capture_centre: [f64; 3],
+    /// The trap's linear part for [`Integrator::TrapSplit`], and its flow over the last step.
+    trap: LinearTrap,
+    flow: Option<Flow>,
     pub state: BeadState,
     acc: Option<Vector3<f64>>,
     dropped: Option<Dropped>,
@@ -479,6 +489,8 @@ impl BeadSim {
             gravity: Vector3::from(config.gravity),
             config,
             capture_centre: [0.0, 0.0, 0.0],
+            trap: LinearTrap::default(),
+            flow: None,
             state,
             acc: None,
             dropped: None,
@@ -992,6 +1004,11 @@ impl BeadSim {
                 self.acc = Some(a1);
                 (x1, v1)
             }
+            Integrator::TrapSplit => {
+                let (x1, v1, ra) = self.split_step(motion, t, dt, x, v);
+                ra1 = Some(ra);
+                (x1, v1)
+            }
             Integrator::Rk4 => {
                 let p0 = motion.pose_at(t);
                 let ph = motion.pose_at(t + 0.5 * dt);
@@ -1051,6 +1068,75 @@ impl BeadSim {
             return Ok(Some(d));
         }
         Ok(None)
+    }
+
+    /// The trap's linear part that [`Integrator::TrapSplit`] integrates exactly: its array-frame
+    /// centre and ω² along the array's axes (the bead's acceleration per metre off the
+    /// centre). Only how small the remainder is depends on it, not what the bead feels; set it
+    /// when the trap moves. Not finite: an error, and the trap is unchanged.
+    pub fn set_linear_trap(&mut self, trap: LinearTrap) -> Result<()> {
+        if !trap
+            .centre
+            .iter()
+            .chain(&trap.omega2)
+            .all(|v| v.is_finite())
+        {
+            return Err(AcousticsError::NonFinite {
+                context: format!("linear trap {trap:?}"),
+            });
+        }
+        self.trap = trap;
+        Ok(())
+    }
+
+    /// The amplitude of the bead's oscillation about the linear trap ([`LinearTrap::amplitude`])
+    /// with the array at `pose`: how far the bead swings from the trap's centre.
+    pub fn trap_amplitude(&self, pose: &PoseState) -> f64 {
+        let BeadState {
+            position, velocity, ..
+        } = self.state;
+        let r = pose.to_array(position);
+        let w = pose
+            .orientation
+            .inverse_transform_vector(&(velocity - pose.point_velocity(r)));
+        self.trap.amplitude(r, w)
+    }
+
+    /// One [`Integrator::TrapSplit`] step: the new position and velocity, and the array-frame
+    /// point of the force evaluation at its end.
+    fn split_step(
+        &mut self,
+        motion: &impl ArrayMotion,
+        t: f64,
+        dt: f64,
+        x: Vector3<f64>,
+        v: Vector3<f64>,
+    ) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+        let (p0, p1) = (motion.pose_at(t), motion.pose_at(t + dt));
+        self.now = t;
+        let a0 = match self.acc {
+            Some(a) => a,
+            None => self.accel(&p0, x, v),
+        };
+        self.now = t + dt;
+        let flow = match self.flow {
+            Some(f) if f.is(self.trap.omega2, dt) => f,
+            _ => *self.flow.insert(Flow::new(self.trap.omega2, dt)),
+        };
+        let centre = Vector3::from(self.trap.centre);
+        let trap = StepTrap {
+            c0: p0.to_world(centre),
+            c1: p1.to_world(centre),
+            axes: mid_rotation(&p0.orientation, &p1.orientation),
+        };
+        let mut ra = Vector3::zeros();
+        let (x1, v1, a1) = trap_split::step(&flow, &trap, x, v, a0, |x1, vp| {
+            let (a, r) = self.accel_at(&p1, x1, vp);
+            ra = r;
+            a
+        });
+        self.acc = Some(a1);
+        (x1, v1, ra)
     }
 
     /// Steps until `t_end` (or a drop). Returns the drop event, if any.

@@ -32,6 +32,7 @@ mod real;
 pub mod sensor;
 pub mod signature;
 pub mod trap;
+pub mod trap_split;
 pub mod udp_link;
 
 pub use bead::{
@@ -56,4 +57,5 @@ pub use medium::{Acoustic, Medium, TransducerModel};
 pub use sensor::HeightSensor;
 pub use signature::Signature;
 pub use trap::{HeightReport, Trap, TrapModel};
+pub use trap_split::LinearTrap;
 pub use udp_link::UdpLink;

@@ -115,6 +115,53 @@ fn integrator_error_falls_at_its_order() {
     }
 }
 
+/// The trap split on the board's own 2 cm trap (exact force), the array driving at 0.1 m/s and
+/// turning at 1.5 rad/s, the bead released 0.5 mm off across the twin node and 0.2 mm below:
+/// at one step a 1300 Hz update (ω·dt = 0.48 across the node) it is more than ten times nearer
+/// an RK4 reference than Verlet at a third of that step (measured 3.3e-7 m against 8.6e-6), and
+/// it converges at second order. Its linear trap is the planner's stiffness, as the twin gives
+/// it.
+#[test]
+fn the_trap_split_at_an_update_period_beats_verlet_at_a_third_of_it() {
+    let motion = |t: f64| {
+        let w = 1.5;
+        PoseState {
+            position: Vector3::new(0.1 * t, 0.0, 0.0),
+            orientation: UnitQuaternion::from_euler_angles(0.0, 0.0, w * t),
+            velocity: Vector3::new(0.1, 0.0, 0.0),
+            angular_velocity: Vector3::new(0.0, 0.0, w),
+        }
+    };
+    let run = |dt: f64, integ: Integrator| {
+        let (mut sim, eq, k) = setup(|c| {
+            c.dt = dt;
+            c.integrator = integ;
+            c.force_eval = ForceEval::Exact;
+        });
+        let m = Particle::eps(0.001).mass();
+        let trap = LinearTrap {
+            centre: [0.0, 0.0, eq],
+            omega2: [0, 1, 2].map(|i| -k[(i, i)] / m),
+        };
+        sim.set_linear_trap(trap).unwrap();
+        sim.state = BeadSim::release_in_array(&motion, 0.0, [0.0005, 0.0, eq - 0.0002]);
+        assert!(sim.run_until(0.05, &motion).unwrap().is_none(), "dropped");
+        sim.position_in_array(&motion)
+    };
+    let period = 1.0 / 1300.0;
+    let reference = run(1e-4 / 16.0, Integrator::Rk4);
+    let split = (run(period, Integrator::TrapSplit) - reference).norm();
+    let split_half = (run(period / 2.0, Integrator::TrapSplit) - reference).norm();
+    let verlet = (run(period / 3.0, Integrator::VelocityVerlet) - reference).norm();
+    println!(
+        "after 0.05 s: trap split at 0.769 ms {split:.2e} m, at 0.385 ms {split_half:.2e} m; \
+         Verlet at 0.256 ms {verlet:.2e} m"
+    );
+    assert!(split < 0.1 * verlet, "{split:e} against {verlet:e}");
+    let order = (split / split_half).log2();
+    assert!((1.6..2.5).contains(&order), "2^{order:.2}");
+}
+
 #[test]
 fn sustained_acceleration_beyond_the_hold_drops_the_bead_with_time_and_cause() {
     let (mut sim, eq, _) = setup(|_| {});

@@ -48,7 +48,10 @@ pub struct BoardState {
 pub struct BoardReport {
     pub dropped: Option<DropRecord>,
     pub fidelity: Fidelity,
+    /// The bead's step near its trap and while it swings wide (s), and the steps taken.
     pub bead_dt: f64,
+    pub bead_dt_far: f64,
+    pub bead_steps: u64,
     pub max_trap_offset: f64,
     /// False for a real board (no simulated bead).
     pub bead_simulated: bool,
@@ -261,6 +264,8 @@ impl Board for LinkedBoard {
             dropped: None,
             fidelity: Fidelity::default(),
             bead_dt: 0.0,
+            bead_dt_far: 0.0,
+            bead_steps: 0,
             max_trap_offset: 0.0,
             bead_simulated: false,
             force_cache: None,

@@ -4,7 +4,7 @@
 //! pose (plus floor bumps and vibration), so braking, turning, bumps and impacts act on it
 //! through the physics alone.
 
-use acoustics::bead::{BeadConfig, DropCause, PoseState};
+use acoustics::bead::{DropCause, Integrator, PoseState};
 use acoustics::{Activation, Board, HeightReport, TrapModel, C64};
 use nalgebra::{Quaternion, Rotation3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
@@ -117,6 +117,26 @@ impl LevelTable {
             fixed,
             omega_max,
         })
+    }
+
+    /// The holdable levels' traps as the trap-split integrator takes them: (equilibrium height,
+    /// ω² along the array's x, y, z), by height.
+    pub fn linear_traps(&self) -> Vec<(f64, [f64; 3])> {
+        let mut traps: Vec<(f64, [f64; 3])> = self
+            .levels
+            .iter()
+            .filter(|l| l.holdable)
+            .filter_map(|l| {
+                let f = l.report.frequency_hz?;
+                Some((
+                    l.report.equilibrium_z?,
+                    f.map(|f| (std::f64::consts::TAU * f).powi(2)),
+                ))
+            })
+            .filter(|(z, w)| z.is_finite() && w.iter().all(|w| w.is_finite()))
+            .collect();
+        traps.sort_by(|a, b| a.0.total_cmp(&b.0));
+        traps
     }
 
     /// The level whose height level `level` shows: itself when holdable, else the holdable
@@ -393,6 +413,13 @@ impl Placements {
 /// speed two TurtleBot3s reach (0.44 m/s) turns its field's phase at the bead by k·v ≈ 320 rad/s,
 /// 0.3 rad a millisecond.
 pub const MAX_AUTO_BEAD_DT: f64 = 1e-3;
+/// ω·dt of the stiffest trap that the automatic step allows for [`Integrator::TrapSplit`], which
+/// integrates the trap's linear part exactly: its error is that of the remainder (the trap's
+/// anharmonicity, the stiffness table's interpolation, the pressure cap's scaling), not of ω·dt.
+/// Measured on the paper's route run open loop (tests/levitation.rs): at one step per update
+/// (ω·dt = 0.56 at 1300 Hz) the bead's height is nearer a fine Verlet run than Verlet's own at
+/// its automatic step, three times as many.
+pub const AUTO_OMEGA_DT_SPLIT: f64 = 0.6;
 /// ω·dt of the stiffest trap that the automatic step allows: velocity Verlet's frequency comes
 /// out (ω·dt)²/24 ≈ 0.2 % high. Measured on the paper's route run open loop
 /// (tests/levitation.rs): the bead's height within 1 µm (0.97; the test allows 2) of a run at a
@@ -406,13 +433,18 @@ pub const MAX_OMEGA_DT: f64 = 1.0;
 pub const STEPS_PER_VIBRATION_PERIOD: f64 = 20.0;
 
 /// The bead step when the scenario gives none: at most [`MAX_AUTO_BEAD_DT`], ω_max·dt ≤
-/// [`AUTO_OMEGA_DT`] for the stiffest trap (ω_max rad/s), and [`STEPS_PER_VIBRATION_PERIOD`]
-/// steps per period of the floor's highest vibration tone. (tests/levitation.rs measures the
-/// error of a run at this step against runs at smaller ones.)
-pub fn auto_bead_dt(omega_max: f64, floor: &Floor) -> f64 {
+/// [`AUTO_OMEGA_DT`] for the stiffest trap (ω_max rad/s; [`AUTO_OMEGA_DT_SPLIT`] with the
+/// trap-split integrator), and [`STEPS_PER_VIBRATION_PERIOD`] steps per period of the floor's
+/// highest vibration tone. (tests/levitation.rs measures the error of a run at this step
+/// against runs at smaller ones.)
+pub fn auto_bead_dt(omega_max: f64, floor: &Floor, integrator: Integrator) -> f64 {
     let mut dt = MAX_AUTO_BEAD_DT;
     if omega_max > 0.0 {
-        dt = dt.min(AUTO_OMEGA_DT / omega_max);
+        let omega_dt = match integrator {
+            Integrator::TrapSplit => AUTO_OMEGA_DT_SPLIT,
+            Integrator::VelocityVerlet | Integrator::Rk4 => AUTO_OMEGA_DT,
+        };
+        dt = dt.min(omega_dt / omega_max);
     }
     if floor.vibration.rms > 0.0 && floor.vibration.f_hi > 0.0 {
         dt = dt.min(1.0 / (STEPS_PER_VIBRATION_PERIOD * floor.vibration.f_hi));
@@ -420,15 +452,74 @@ pub fn auto_bead_dt(omega_max: f64, floor: &Floor) -> f64 {
     dt
 }
 
-/// The bead settings with the largest step ≤ `config.dt` that divides the controller's update
-/// period, so that every phase update falls on a step boundary: a drive switched in mid-step
-/// would make the integration first order in the step.
-pub fn aligned_step(config: BeadConfig, update_rate: f64) -> BeadConfig {
-    let period = 1.0 / update_rate;
-    let n = (period / config.dt * (1.0 - 1e-9)).ceil().max(1.0);
-    BeadConfig {
-        dt: period / n,
-        ..config
+/// ω² of the trap whose equilibrium is at height `z`, interpolated linearly between the
+/// [`LevelTable::linear_traps`] about it (the nearest one's beyond them; none: 0, which makes
+/// the trap-split integrator velocity Verlet).
+pub fn omega2_at(traps: &[(f64, [f64; 3])], z: f64) -> [f64; 3] {
+    let i = traps.partition_point(|t| t.0 < z);
+    match (i.checked_sub(1).and_then(|j| traps.get(j)), traps.get(i)) {
+        (Some(&(za, wa)), Some(&(zb, wb))) => {
+            let s = ((z - za) / (zb - za)).clamp(0.0, 1.0);
+            std::array::from_fn(|k| wa[k] + s * (wb[k] - wa[k]))
+        }
+        (Some(&(_, w)), None) | (None, Some(&(_, w))) => w,
+        (None, None) => [0.0; 3],
+    }
+}
+
+/// The fewest steps of at most `dt` that make up the controller's update `period`: steps divide
+/// it so that every phase update falls on a step boundary (a drive switched in mid-step would
+/// make the integration first order in the step).
+pub fn steps_per_period(dt: f64, period: f64) -> u32 {
+    (period / dt * (1.0 - 1e-9))
+        .ceil()
+        .clamp(1.0, u32::MAX as f64) as u32
+}
+
+/// The amplitude, in wavelengths, of the bead's swing about its trap within which the
+/// trap-split integrator takes its long step: within ±λ/16 the trap's axial force, sinusoidal
+/// with period λ/2, is within 30 % of linear (1 − cos(π/4)), and the split's error, about ε²
+/// times Verlet's at the same step for a stiffness a fraction ε off, is then below Verlet's at a
+/// third of the step. Beyond it, as for a bead shaken loose, the update period is taken in
+/// Verlet's steps, and a drop is timed to them.
+pub const LONG_STEP_AMPLITUDE_WAVELENGTHS: f64 = 1.0 / 16.0;
+
+/// The bead's steps per update period: `near` while it swings within `amplitude` (m) of its
+/// trap, `far` beyond (the same when the scenario fixes the step or the integrator is not the
+/// trap split).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepPlan {
+    pub period: f64,
+    pub near: u32,
+    pub far: u32,
+    pub amplitude: f64,
+}
+
+impl StepPlan {
+    /// The plan for `spec` on `floor`, its stiffest trap at ω_max (rad/s), at `update_rate`.
+    pub fn new(spec: &LevitationSpec, omega_max: f64, floor: &Floor, update_rate: f64) -> Self {
+        let period = 1.0 / update_rate;
+        let n = |integrator| {
+            let dt = spec
+                .bead_dt
+                .unwrap_or_else(|| auto_bead_dt(omega_max, floor, integrator));
+            steps_per_period(dt, period)
+        };
+        StepPlan {
+            period,
+            near: n(spec.bead.integrator),
+            far: n(Integrator::VelocityVerlet),
+            amplitude: LONG_STEP_AMPLITUDE_WAVELENGTHS * spec.model.wavelength(),
+        }
+    }
+
+    /// Steps for the next update period, for a bead swinging `amplitude` (m) about its trap.
+    pub fn steps(&self, amplitude: f64) -> u32 {
+        if self.near < self.far && amplitude <= self.amplitude {
+            self.near
+        } else {
+            self.far.max(self.near)
+        }
     }
 }
 

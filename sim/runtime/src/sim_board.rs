@@ -5,12 +5,12 @@
 
 use crate::board::{Board, BoardNode, BoardReport, BoardState, BoardStep};
 use crate::levitation::{
-    aligned_step, array_pose, auto_bead_dt, DropRecord, Fidelity, Floor, LevelTable,
-    LevitationSpec, Neighbour, Placed, Shake,
+    array_pose, omega2_at, DropRecord, Fidelity, Floor, LevelTable, LevitationSpec, Neighbour,
+    Placed, Shake, StepPlan,
 };
 use crate::safety_supervisor::PressureCap;
 use acoustics::bead::{ArrayMotion, BeadConfig, BeadSim, BeadState, PoseState};
-use acoustics::{AcousticController, BoardLink, HeightSensor};
+use acoustics::{AcousticController, BoardLink, HeightSensor, LinearTrap};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use robots::StepMotion;
@@ -41,6 +41,13 @@ pub struct SimBoard {
     sums: FidelitySums,
     /// The level each level shows ([`LevelTable::shown`]).
     shown: Vec<usize>,
+    /// The holdable traps' ω² by equilibrium height, for the trap-split integrator
+    /// ([`LevelTable::linear_traps`]).
+    traps: Vec<(f64, [f64; 3])>,
+    /// The bead's steps per update period, and how many are left of the current one.
+    plan: StepPlan,
+    left: u32,
+    steps: u64,
 }
 
 /// The axial equilibrium on the board's axis of what `node` emits now, if it has one.
@@ -107,13 +114,11 @@ impl SimBoard {
         let eq = emitted_equilibrium(&node, c).unwrap_or(planned);
         let motion = |t: f64| array_pose(start, t, spec.mount_height, floor, &vib);
         let state: BeadState = BeadSim::release_in_array(&motion, start.t0, [c[0], c[1], eq]);
-        let dt = spec
-            .bead_dt
-            .unwrap_or_else(|| auto_bead_dt(table.omega_max, floor));
-        let config = aligned_step(
-            BeadConfig { dt, ..spec.bead },
-            node.controller.update_rate(),
-        );
+        let plan = StepPlan::new(spec, table.omega_max, floor, node.controller.update_rate());
+        let config = BeadConfig {
+            dt: plan.period / plan.steps(f64::INFINITY) as f64,
+            ..spec.bead
+        };
         let mut bead = BeadSim::new(
             &spec.board,
             &spec.model,
@@ -123,7 +128,13 @@ impl SimBoard {
             state,
         )
         .map_err(|e| e.to_string())?;
+        let traps = table.linear_traps();
         bead.capture_centre = [c[0], c[1], eq];
+        bead.set_linear_trap(LinearTrap {
+            centre: bead.capture_centre,
+            omega2: omega2_at(&traps, eq),
+        })
+        .map_err(|e| e.to_string())?;
         Ok(Self {
             node,
             bead,
@@ -138,6 +149,10 @@ impl SimBoard {
                 ..Default::default()
             },
             shown: (0..table.levels.len()).map(|k| table.shown(k)).collect(),
+            traps,
+            plan,
+            left: 0,
+            steps: 0,
         })
     }
 
@@ -180,7 +195,7 @@ impl SimBoard {
     ) -> Result<Option<DropRecord>, String> {
         let dt = self.bead.config.dt;
         let h = self.bead.position_in_array(m).z;
-        // Steps divide the update period (`aligned_step`): an update due within half a step
+        // Steps divide the update period (`StepPlan`): an update due within half a step
         // is applied at this step boundary, which is where it falls up to rounding.
         let update = self
             .node
@@ -191,7 +206,14 @@ impl SimBoard {
             // The capture region follows the moving trap: the equilibrium of the focus where it
             // is now, not of the level it is heading for.
             let c = &self.node.controller;
-            self.bead.capture_centre[2] = c.equilibrium_for_focus(c.focus_z());
+            let eq = c.equilibrium_for_focus(c.focus_z());
+            self.bead.capture_centre[2] = eq;
+            self.bead
+                .set_linear_trap(LinearTrap {
+                    centre: self.bead.capture_centre,
+                    omega2: omega2_at(&self.traps, eq),
+                })
+                .map_err(|e| e.to_string())?;
             // Held, not just its address: a freed drive's memory could come back as the new one.
             let before = self.node.activations.clone();
             self.node.apply(u);
@@ -228,6 +250,14 @@ impl SimBoard {
         s.time_at_level[self.shown[self.node.level]] += dt;
     }
 
+    /// At an update period's start: its steps, long while the bead swings near its trap.
+    fn plan_period(&mut self, m: &impl ArrayMotion) {
+        let amplitude = self.bead.trap_amplitude(&m.pose_at(self.bead.state.t));
+        let n = self.plan.steps(amplitude);
+        self.bead.config.dt = self.plan.period / n as f64;
+        self.left = n;
+    }
+
     /// Integrates the bead over the step, the neighbours' fields interpolated across it.
     fn integrate(
         &mut self,
@@ -257,10 +287,17 @@ impl SimBoard {
                 p
             }
         };
-        let dt = self.bead.config.dt;
         let mut result = Ok(());
-        while self.bead.state.t + 0.5 * dt < t1 {
-            let t = self.bead.state.t;
+        loop {
+            if self.left == 0 {
+                self.plan_period(&m);
+            }
+            let (t, dt) = (self.bead.state.t, self.bead.config.dt);
+            if t + 0.5 * dt >= t1 {
+                break;
+            }
+            self.left -= 1;
+            self.steps += 1;
             match self.bead_step(t, motion, &m) {
                 Ok(None) => self.record(&m, target, dt),
                 Ok(Some(d)) => {
@@ -325,7 +362,9 @@ impl Board for SimBoard {
                 within_5mm: share(s.within),
                 time_at_level: s.time_at_level.clone(),
             },
-            bead_dt: self.bead.config.dt,
+            bead_dt: self.plan.period / self.plan.near as f64,
+            bead_dt_far: self.plan.period / self.plan.far.max(self.plan.near) as f64,
+            bead_steps: self.steps,
             max_trap_offset: s.max_trap_offset,
             bead_simulated: true,
             force_cache: Some(self.bead.cache_stats()),

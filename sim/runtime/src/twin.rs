@@ -475,8 +475,14 @@ pub struct LevitationSummary {
     /// Smallest trap margin seen at a policy step (1 − demand/hold).
     pub min_margin: f64,
     pub interventions: u32,
-    /// The bead's integration step (s), as chosen for the run.
+    /// The bead's integration step (s), as chosen for the run: while it swings near its trap,
+    /// and beyond ([`crate::levitation::LONG_STEP_AMPLITUDE_WAVELENGTHS`]), and the steps
+    /// taken.
     pub bead_dt: f64,
+    #[serde(default)]
+    pub bead_dt_far: f64,
+    #[serde(default)]
+    pub bead_steps: u64,
     /// Largest distance of the bead from its trap's equilibrium (the board's axis laterally,
     /// the current focus's equilibrium vertically), m, at every bead step while it was held.
     pub max_trap_offset: f64,
@@ -1062,6 +1068,8 @@ impl<'m> Twin<'m> {
                 min_margin: safety.min_margin,
                 interventions: safety.interventions,
                 bead_dt: rep.bead_dt,
+                bead_dt_far: rep.bead_dt_far,
+                bead_steps: rep.bead_steps,
                 max_trap_offset: rep.max_trap_offset,
                 bead_simulated: rep.bead_simulated,
                 force_cache: rep.force_cache,

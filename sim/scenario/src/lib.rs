@@ -170,6 +170,9 @@ pub struct LevitationSection {
     /// Largest bead integration step (s); absent: chosen from the stiffest trap and the floor's
     /// vibration (`levitation::auto_bead_dt`).
     pub bead_dt: Option<f64>,
+    /// The bead's integrator: "trap-split" (the trap's linear part exact,
+    /// `acoustics::trap_split`), "velocity-verlet" or "rk4".
+    pub integrator: acoustics::bead::Integrator,
     /// Evaluate the radiation force exactly at every step instead of the cached lattice.
     pub exact_force: bool,
     /// Pin the display to the level nearest this height (m), whatever φ says (tests, sweeps).
@@ -199,6 +202,7 @@ impl Default for LevitationSection {
             height_noise: 2e-4,
             feedback_gain: 2.0,
             bead_dt: None,
+            integrator: acoustics::bead::Integrator::TrapSplit,
             exact_force: false,
             fixed_height: None,
             neighbour_range: 1.0,

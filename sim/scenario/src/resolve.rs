@@ -527,6 +527,7 @@ fn resolve_levitation(
     let mut model = Acoustic::default();
     model.transducer.p_ref = l.p_ref.unwrap_or(model.transducer.p_ref);
     let mut bead = BeadConfig::for_model(&model);
+    bead.integrator = l.integrator;
     if l.exact_force {
         bead.force_eval = ForceEval::Exact;
     }

@@ -138,6 +138,7 @@ struct ShownBoard {
     feedback_gain: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
     bead_dt: Option<f64>,
+    integrator: acoustics::bead::Integrator,
     exact_force: bool,
     #[serde(skip_serializing_if = "Option::is_none")]
     fixed_height: Option<f64>,
@@ -268,6 +269,7 @@ fn shown_board(l: &LevitationSpec) -> ShownBoard {
         height_noise: l.height_noise,
         feedback_gain: l.controller.feedback_gain,
         bead_dt: l.bead_dt,
+        integrator: l.bead.integrator,
         exact_force: l.bead.force_eval == acoustics::bead::ForceEval::Exact,
         fixed_height: l.fixed_height,
         neighbour_range: l.neighbour_range,

@@ -596,12 +596,17 @@ fn print_levitation(l: &crate::twin::LevitationSummary) {
         print_pressure(l);
         return;
     }
-    let bead = format!(
-        "{} on {}, step {} ms",
-        l.bead,
-        l.board,
-        num(l.bead_dt * 1e3, 3)
-    );
+    let step = if l.bead_dt_far < l.bead_dt {
+        format!(
+            "step {} ms, {} ms while swinging wide; {} steps",
+            num(l.bead_dt * 1e3, 3),
+            num(l.bead_dt_far * 1e3, 3),
+            l.bead_steps
+        )
+    } else {
+        format!("step {} ms", num(l.bead_dt * 1e3, 3))
+    };
+    let bead = format!("{} on {}, {step}", l.bead, l.board);
     match &l.dropped {
         None => println!("    bead ({bead}): held the whole run"),
         Some(d) => println!(
