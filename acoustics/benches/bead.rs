@@ -24,7 +24,17 @@ struct Setup {
     bead: Particle,
     trap: Trap,
     eq: f64,
+    /// The trap's linear part for the trap split: the planner's stiffness over the bead's mass.
+    linear: LinearTrap,
 }
+
+/// The integrators compared, each at the step the twin gives it: 0.1 ms for Verlet and RK4 (the
+/// bench's long-standing figure), one 1300 Hz update for the trap split.
+const INTEGRATORS: [(Integrator, f64); 3] = [
+    (Integrator::VelocityVerlet, 1e-4),
+    (Integrator::TrapSplit, 1.0 / 1300.0),
+    (Integrator::Rk4, 1e-4),
+];
 
 fn setup() -> Setup {
     let board = Board::acoustobots_8x8();
@@ -32,12 +42,18 @@ fn setup() -> Setup {
     let bead = Particle::eps(0.001);
     let mut tm = TrapModel::new(board.clone(), model, bead, Signature::default()).unwrap();
     let (trap, eq) = tm.plan(0.02).unwrap();
+    let k = tm.stiffness(&trap, [0.0, 0.0, eq]).unwrap();
+    let linear = LinearTrap {
+        centre: [0.0, 0.0, eq],
+        omega2: [0, 1, 2].map(|i| -k[(i, i)] / bead.mass()),
+    };
     Setup {
         board,
         model,
         bead,
         trap,
         eq,
+        linear,
     }
 }
 
@@ -45,6 +61,7 @@ fn make_sim(s: &Setup, cfg: BeadConfig) -> BeadSim {
     let st = BeadSim::release_in_array(&motion, 0.0, [0.0005, 0.0, s.eq]);
     let mut sim = BeadSim::new(&s.board, &s.model, &s.bead, &s.trap.activations, cfg, st).unwrap();
     sim.capture_centre = [0.0, 0.0, s.eq];
+    sim.set_linear_trap(s.linear).unwrap();
     sim
 }
 
@@ -53,10 +70,10 @@ fn report(s: &Setup) {
     println!("bead steps per second, 1 s simulated per run, median of 7 (one core):");
     println!("| path | integrator | dt | µs/step | steps/s | real-time factor |");
     println!("|---|---|---|---|---|---|");
-    for integ in [Integrator::VelocityVerlet, Integrator::Rk4] {
+    for (integ, dt) in INTEGRATORS {
         for (name, exact) in [("exact", true), ("fast (cached)", false)] {
             let mut cfg = BeadConfig::for_model(&s.model);
-            cfg.integrator = integ;
+            (cfg.integrator, cfg.dt) = (integ, dt);
             if exact {
                 cfg = cfg.exact();
             }
@@ -76,7 +93,7 @@ fn report(s: &Setup) {
             let med = times[times.len() / 2];
             let steps = (1.0 / cfg.dt).round();
             println!(
-                "| {name} | {integ:?} | {:.1} ms | {:.3} | {:.0} | {:.0}× |",
+                "| {name} | {integ:?} | {:.3} ms | {:.3} | {:.0} | {:.0}× |",
                 cfg.dt * 1e3,
                 med / steps * 1e6,
                 steps / med,
@@ -262,10 +279,10 @@ fn bench(c: &mut Criterion) {
     g.bench_function("field_combine_64", |b| {
         b.iter(|| black_box(s.trap.field.combine(black_box(&units))))
     });
-    for integ in [Integrator::VelocityVerlet, Integrator::Rk4] {
+    for (integ, dt) in INTEGRATORS {
         for (name, exact) in [("exact", true), ("fast", false)] {
             let mut cfg = BeadConfig::for_model(&s.model);
-            cfg.integrator = integ;
+            (cfg.integrator, cfg.dt) = (integ, dt);
             if exact {
                 cfg = cfg.exact();
             }

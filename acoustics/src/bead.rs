@@ -16,8 +16,9 @@
 //! - [`Integrator::TrapSplit`]: velocity Verlet with the trap's linear part integrated exactly
 //!   ([`crate::trap_split`]; the trap given by [`BeadSim::set_linear_trap`]): one force
 //!   evaluation per step, second order, its error that of the remainder the linear part leaves
-//!   (about ε² times Verlet's at the same step for a stiffness ε off), so a step 3× longer is
-//!   more accurate than Verlet's. Velocity Verlet when no trap is given.
+//!   (about ε² times Verlet's at the same step for a stiffness ε off), so at a step 3× longer
+//!   it is as accurate as Verlet or more (tests/bead.rs: 26 times nearer an RK4 reference in
+//!   the board's own trap). Velocity Verlet when no trap is given.
 //! - [`Integrator::Rk4`]: classical 4th order, four force evaluations per step.
 //!
 //! Force evaluation ([`BeadConfig::force_eval`]):

@@ -138,16 +138,18 @@ pub fn step(
     mut accel: impl FnMut(Vector3<f64>, Vector3<f64>) -> Vector3<f64>,
 ) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
     let h = 0.5 * flow.dt;
-    let q = &trap.axes;
+    // Seven turns a step: as a matrix (one conversion, then nine products each way).
+    let q = trap.axes.to_rotation_matrix();
+    let qt = q.inverse();
     let u = (trap.c1 - trap.c0) / flow.dt;
     // In the trap's axes, relative to its centre moving at u (c̈ = 0, so ÿ = ẍ).
-    let y0 = q.inverse_transform_vector(&(x - trap.c0));
-    let g0 = flow.remainder(q.inverse_transform_vector(&a0), y0);
-    let (y1, w1) = flow.apply(y0, q.inverse_transform_vector(&(v - u)) + h * g0);
-    let x1 = trap.c1 + q.transform_vector(&y1);
-    let a1 = accel(x1, u + q.transform_vector(&(w1 + h * g0)));
-    let g1 = flow.remainder(q.inverse_transform_vector(&a1), y1);
-    (x1, u + q.transform_vector(&(w1 + h * g1)), a1)
+    let y0 = qt * (x - trap.c0);
+    let g0 = flow.remainder(qt * a0, y0);
+    let (y1, w1) = flow.apply(y0, qt * (v - u) + h * g0);
+    let x1 = trap.c1 + q * y1;
+    let a1 = accel(x1, u + q * (w1 + h * g0));
+    let g1 = flow.remainder(qt * a1, y1);
+    (x1, u + q * (w1 + h * g1), a1)
 }
 
 #[cfg(test)]
@@ -282,8 +284,13 @@ mod tests {
         let vh = v + 0.5 * dt * a0;
         let xv = x + dt * vh;
         let vv = vh + 0.5 * dt * accel(xv, v + dt * a0);
+        // To rounding: the turns into the trap's axes and back, of offsets 0.3 m from its centre.
         assert!((x1 - xv).norm() < 1e-15, "{:e}", (x1 - xv).norm());
-        assert!((v1 - vv).norm() < 1e-15, "{:e}", (v1 - vv).norm());
+        assert!(
+            (v1 - vv).norm() < 1e-13 * vv.norm(),
+            "{:e}",
+            (v1 - vv).norm()
+        );
     }
 
     #[test]

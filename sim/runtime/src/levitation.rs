@@ -417,8 +417,9 @@ pub const MAX_AUTO_BEAD_DT: f64 = 1e-3;
 /// integrates the trap's linear part exactly: its error is that of the remainder (the trap's
 /// anharmonicity, the stiffness table's interpolation, the pressure cap's scaling), not of ω·dt.
 /// Measured on the paper's route run open loop (tests/levitation.rs): at one step per update
-/// (ω·dt = 0.56 at 1300 Hz) the bead's height is nearer a fine Verlet run than Verlet's own at
-/// its automatic step, three times as many.
+/// throughout (ω·dt = 0.56 at 1300 Hz) the bead's height is within 1.23 µm of a fine Verlet run
+/// (mean 0.13 µm), Verlet at its automatic step, three times as many, within 0.97 µm (mean
+/// 0.15 µm).
 pub const AUTO_OMEGA_DT_SPLIT: f64 = 0.6;
 /// ω·dt of the stiffest trap that the automatic step allows: velocity Verlet's frequency comes
 /// out (ω·dt)²/24 ≈ 0.2 % high. Measured on the paper's route run open loop
