@@ -38,14 +38,8 @@ impl LinearTrap {
             } else {
                 f64::INFINITY
             };
-            // NaN compares false: a non-finite state reads as infinitely far.
-            a = if ai <= a {
-                a
-            } else if ai.is_nan() {
-                f64::INFINITY
-            } else {
-                ai
-            };
+            // A non-finite state reads as infinitely far (`max` would pass over a NaN).
+            a = a.max(if ai.is_nan() { f64::INFINITY } else { ai });
         }
         a
     }
@@ -56,7 +50,9 @@ impl LinearTrap {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Flow {
     dt: f64,
+    /// ω² as given (what [`Flow::is`] compares) and as used (0 where not positive).
     omega2: [f64; 3],
+    used: [f64; 3],
     cos: [f64; 3],
     sin_by_w: [f64; 3],
     w_sin: [f64; 3],
@@ -67,6 +63,7 @@ impl Flow {
         let mut f = Flow {
             dt,
             omega2,
+            used: [0.0; 3],
             cos: [1.0; 3],
             sin_by_w: [dt; 3],
             w_sin: [0.0; 3],
@@ -76,7 +73,7 @@ impl Flow {
             if w2 > 0.0 {
                 let w = w2.sqrt();
                 let (s, c) = (w * dt).sin_cos();
-                (f.cos[i], f.sin_by_w[i], f.w_sin[i]) = (c, s / w, w * s);
+                (f.used[i], f.cos[i], f.sin_by_w[i], f.w_sin[i]) = (w2, c, s / w, w * s);
             }
         }
         f
@@ -85,15 +82,6 @@ impl Flow {
     /// Whether this is the flow of `omega2` over `dt`.
     pub fn is(&self, omega2: [f64; 3], dt: f64) -> bool {
         self.dt == dt && self.omega2 == omega2
-    }
-
-    /// ω² along the axes as the flow uses them (0 where not positive).
-    fn omega2_used(&self, i: usize) -> f64 {
-        if self.omega2[i] > 0.0 {
-            self.omega2[i]
-        } else {
-            0.0
-        }
     }
 
     /// (y, ẏ) carried over the step.
@@ -105,7 +93,7 @@ impl Flow {
 
     /// The remainder g = a + diag(ω²)·y, in the trap's axes.
     fn remainder(&self, a: Vector3<f64>, y: Vector3<f64>) -> Vector3<f64> {
-        Vector3::from_fn(|i, _| a[i] + self.omega2_used(i) * y[i])
+        Vector3::from_fn(|i, _| a[i] + self.used[i] * y[i])
     }
 }
 
