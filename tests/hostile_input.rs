@@ -617,3 +617,36 @@ fn summaries_never_show_nan_infinities_or_negative_zero() {
         assert_eq!(bad_numbers(&out), Vec::<String>::new(), "{args:?}: {out}");
     }
 }
+
+/// A reader that goes before the summary is printed (`acoustobots run … --json | head -c 0`):
+/// the run ends as `cat` would, by the pipe's signal, with its outputs written and no panic.
+#[cfg(unix)]
+#[test]
+fn a_reader_that_closes_the_pipe_ends_the_run_quietly() {
+    use std::os::unix::process::ExitStatusExt;
+    use std::process::Stdio;
+    let dir = TempDir::new("hostile");
+    std::fs::write(
+        dir.0.join("pipe.toml"),
+        with("[levitation]\nenabled = false"),
+    )
+    .expect("write");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_acoustobots"))
+        .args(["run", "pipe.toml", "-q", "--json", "--out", "out"])
+        .current_dir(&dir.0)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("starts");
+    // The read end closed before the run has printed anything.
+    drop(child.stdout.take());
+    let o = child.wait_with_output().expect("ends");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    // SIGPIPE is 13 on Linux, macOS and the BSDs.
+    assert_eq!(o.status.signal(), Some(13), "{:?}: {err}", o.status);
+    assert!(
+        dir.0.join("out").join("summary.json").is_file(),
+        "outputs written first"
+    );
+}

@@ -140,6 +140,13 @@ fn man_page() -> anyhow::Result<()> {
 }
 
 fn main() -> std::process::ExitCode {
+    // Rust ignores SIGPIPE, so printing to a reader that has gone (`… --json | head`) would
+    // panic; the default ends the process quietly, as it ends `cat` (outputs are written first).
+    #[cfg(unix)]
+    // SAFETY: before any thread starts; SIG_DFL is a valid disposition for SIGPIPE.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(a) => cli::run_cmd::run(&a),
