@@ -245,6 +245,10 @@ fn wrap_pi(a: f64) -> f64 {
     }
 }
 
+/// q = (ka·sinθ)² below which the piston directivity 2J₁(x)/x is positive whatever θ: J₁'s first
+/// zero is at x = 3.8317 (q = 14.68); at q = 14 (x = 3.74) G is still 0.02, far from rounding.
+const DIRECTIVITY_POSITIVE_BELOW: f64 = 14.0;
+
 /// Whether two slices hold the same bits, `xor` giving each pair's differing bits. No early
 /// exit, so the loop vectorises: a neighbour's board is compared with what it was every step,
 /// and most of the time it is the same.
@@ -532,6 +536,17 @@ impl ArrayField {
     /// The propagator's argument, arg(D(θ)/d · exp(i k d)) in (−π, π] (None where it is 0),
     /// without its sin/cos and atan2: k·d, and π more where the directivity is negative.
     pub fn propagator_arg(&self, t: usize, r: [f64; 3]) -> Option<f64> {
+        if self.ka2 < DIRECTIVITY_POSITIVE_BELOW {
+            // The directivity is positive in every direction (ka below its first zero): only
+            // the face decides, and the series need not be summed for its sign.
+            let (p, n) = (self.pos[t], self.normal[t]);
+            let (rx, ry, rz) = (r[0] - p[0], r[1] - p[1], r[2] - p[2]);
+            if n[0] * rx + n[1] * ry + n[2] * rz <= 0.0 {
+                return None;
+            }
+            let d = (rx * rx + ry * ry + rz * rz).max(self.min_d2).sqrt();
+            return Some(wrap_pi(self.k * d));
+        }
         let (m, kd) = self.propagator_polar(t, r);
         match m {
             m if m > 0.0 => Some(wrap_pi(kd)),

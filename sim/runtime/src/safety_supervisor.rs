@@ -216,9 +216,9 @@ pub fn gate(
 
 /// Probe points in the array frame: a ring of 8 at `probe_height` above a board centred at `c`.
 pub fn probes(cfg: &SupervisorConfig, c: [f64; 3]) -> Vec<[f64; 3]> {
-    (0..8)
+    (0..PROBES)
         .map(|k| {
-            let a = std::f64::consts::TAU * k as f64 / 8.0;
+            let a = std::f64::consts::TAU * k as f64 / PROBES as f64;
             [
                 c[0] + cfg.probe_radius * a.cos(),
                 c[1] + cfg.probe_radius * a.sin(),
@@ -228,18 +228,22 @@ pub fn probes(cfg: &SupervisorConfig, c: [f64; 3]) -> Vec<[f64; 3]> {
         .collect()
 }
 
+/// Probes on the ring about the focus where the cap takes its peak.
+const PROBES: usize = 8;
+
+/// One transducer's full-drive field at every probe, real parts then imaginary (Pa): a frame's
+/// probe pressures are then whole-array multiply-adds, which the compiler vectorises.
+type ProbeUnits = [[f64; PROBES]; 2];
+
 /// The pressure cap, applied to every frame before it leaves: the peak |p| at the probes of the
 /// activations about to be emitted is computed, and a frame over the limit is scaled down
 /// (amplitudes re-quantised as the board will emit them, checked again) until it is not.
 #[derive(Debug, Clone)]
 pub struct PressureCap {
-    /// Where the peak is taken (private: `units` is laid out for exactly these).
-    probes: Vec<[f64; 3]>,
     pub limit: f64,
-    /// Every transducer's full-drive field at each probe (Pa), transducer by transducer (the
-    /// probes' values of one transducer side by side): the probes sit still in the array frame,
-    /// so a frame's probe pressures are one weighted sum each.
-    units: Vec<C64>,
+    /// Every transducer's full-drive field at the probes: the probes sit still in the array
+    /// frame, so a frame's probe pressures are one weighted sum each.
+    units: Vec<ProbeUnits>,
 }
 
 /// A frame after the cap: what is emitted and sent, its probe pressure, and the pressure and
@@ -259,11 +263,13 @@ impl PressureCap {
         let full = vec![Activation::on(0.0); board.len()];
         let f = ArrayField::new(board, model, &full).map_err(|e| e.to_string())?;
         let units = (0..f.len())
-            .flat_map(|t| probes.iter().map(move |&r| (t, r)))
-            .map(|(t, r)| f.coefficient(t) * f.propagator(t, r))
+            .map(|t| {
+                let at = |r: [f64; 3]| f.coefficient(t) * f.propagator(t, r);
+                let u: [C64; PROBES] = std::array::from_fn(|k| at(probes[k]));
+                [u.map(|u| u.re), u.map(|u| u.im)]
+            })
             .collect();
         Ok(Self {
-            probes,
             limit: cfg.pressure_limit,
             units,
         })
@@ -271,23 +277,23 @@ impl PressureCap {
 
     /// Peak |p| (Pa) at the probes for `activations` (NaN when they are not one per transducer).
     pub fn pressure(&self, activations: &[Activation]) -> f64 {
-        let n = self.probes.len();
-        if n == 0 {
-            return 0.0;
-        }
-        if self.units.len() != n * activations.len() {
+        if self.units.len() != activations.len() {
             return f64::NAN;
         }
-        // Each transducer's phasor once (a sin/cos each), then every probe's sum in order.
-        let mut sums = vec![C64::new(0.0, 0.0); n];
-        for (a, units) in activations.iter().zip(self.units.chunks_exact(n)) {
+        // Each transducer's phasor once (a sin/cos each), then every probe's sum in order: the
+        // complex product u·c written out as num-complex does it, so the same bits.
+        let (mut re, mut im) = ([0.0; PROBES], [0.0; PROBES]);
+        for (a, [ur, ui]) in activations.iter().zip(&self.units) {
             let u = acoustics::unit_phasor(a.phase);
-            let c = C64::new(a.amplitude * u.re, a.amplitude * u.im);
-            for (sum, u) in sums.iter_mut().zip(units) {
-                *sum += u * c;
+            let (cr, ci) = (a.amplitude * u.re, a.amplitude * u.im);
+            for k in 0..PROBES {
+                re[k] += ur[k] * cr - ui[k] * ci;
+                im[k] += ur[k] * ci + ui[k] * cr;
             }
         }
-        sums.iter().map(|p| p.norm()).fold(0.0, f64::max)
+        (0..PROBES)
+            .map(|k| C64::new(re[k], im[k]).norm())
+            .fold(0.0, f64::max)
     }
 
     /// `activations` (with `frame`, their wire frame) as they may leave: unchanged when within
