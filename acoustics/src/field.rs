@@ -539,13 +539,8 @@ impl ArrayField {
         if self.ka2 < DIRECTIVITY_POSITIVE_BELOW {
             // The directivity is positive in every direction (ka below its first zero): only
             // the face decides, and the series need not be summed for its sign.
-            let (p, n) = (self.pos[t], self.normal[t]);
-            let (rx, ry, rz) = (r[0] - p[0], r[1] - p[1], r[2] - p[2]);
-            if n[0] * rx + n[1] * ry + n[2] * rz <= 0.0 {
-                return None;
-            }
-            let d = (rx * rx + ry * ry + rz * rz).max(self.min_d2).sqrt();
-            return Some(wrap_pi(self.k * d));
+            let (d2, z) = self.seen_from(t, r);
+            return (z > 0.0).then(|| wrap_pi(self.k * d2.sqrt()));
         }
         let (m, kd) = self.propagator_polar(t, r);
         match m {
@@ -555,15 +550,20 @@ impl ArrayField {
         }
     }
 
+    /// d² (at least the near-field floor) and z = n·(r − p) of transducer `t` seen from `r`.
+    #[inline(always)]
+    fn seen_from(&self, t: usize, r: [f64; 3]) -> (f64, f64) {
+        let (p, n) = (self.pos[t], self.normal[t]);
+        let (rx, ry, rz) = (r[0] - p[0], r[1] - p[1], r[2] - p[2]);
+        let d2 = (rx * rx + ry * ry + rz * rz).max(self.min_d2);
+        (d2, n[0] * rx + n[1] * ry + n[2] * rz)
+    }
+
     /// D(θ)/d and k·d of transducer `t` at `r` (0 and 0 behind its face).
     #[inline(always)]
     fn propagator_polar(&self, t: usize, r: [f64; 3]) -> (f64, f64) {
-        let p = self.pos[t];
-        let n = self.normal[t];
-        let (rx, ry, rz) = (r[0] - p[0], r[1] - p[1], r[2] - p[2]);
-        let d2 = (rx * rx + ry * ry + rz * rz).max(self.min_d2);
+        let (d2, z) = self.seen_from(t, r);
         let d = d2.sqrt();
-        let z = n[0] * rx + n[1] * ry + n[2] * rz;
         if z <= 0.0 {
             // Behind its face: a transducer in a baffle does not radiate backwards.
             return (0.0, 0.0);
