@@ -49,7 +49,7 @@ fn wrap_level(v: f64, levels: u32) -> u32 {
 
 /// `x.round()` (half away from zero) for |x| < 2⁵², which x86-64 without SSE4.1 calls the
 /// library for: x − trunc(x) is exact there, so the tie test is too.
-fn round_small(x: f64) -> f64 {
+pub(crate) fn round_small(x: f64) -> f64 {
     let t = x as i64 as f64;
     let r = if (x - t).abs() >= 0.5 {
         t + x.signum()
@@ -99,17 +99,27 @@ pub fn quantise(board: &Board, emitted: &[Activation], opts: QuantiseOptions) ->
         phase: Vec::with_capacity(board.len()),
         amplitude: Vec::with_capacity(board.len()),
     };
+    // Most frames give every transducer one amplitude: its byte and phase shift once.
+    let mut last: Option<(u64, f64, f64)> = None;
     for (t, a) in board.transducers.iter().zip(emitted) {
         if !(a.phase.is_finite() && a.amplitude.is_finite()) {
             return Err(AcousticsError::NonFinite {
                 context: "activation given to quantise".into(),
             });
         }
-        let amp = a.amplitude.clamp(0.0, 1.0);
-        let ab = round_small(la * duty(amp)).clamp(0.0, la / 2.0);
+        let (ab, shift) = match last {
+            Some((bits, ab, shift)) if bits == a.amplitude.to_bits() => (ab, shift),
+            _ => {
+                let amp = a.amplitude.clamp(0.0, 1.0);
+                let ab = round_small(la * duty(amp)).clamp(0.0, la / 2.0);
+                let shift = (la / 2.0 - ab) / 2.0 * lp / la;
+                last = Some((a.amplitude.to_bits(), ab, shift));
+                (ab, shift)
+            }
+        };
         let mut level = (a.phase - t.phase_offset) / (2.0 * PI) * lp;
         if opts.duty_phase_compensation {
-            level += (la / 2.0 - ab) / 2.0 * lp / la;
+            level += shift;
         }
         q.phase.push(wrap_level(level, board.phase_levels) as u8);
         q.amplitude.push(ab as u8);
