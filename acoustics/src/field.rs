@@ -235,14 +235,7 @@ pub fn unit_phasor(phase: f64) -> C64 {
 /// `a` wrapped to (−π, π], as `atan2` gives an angle.
 fn wrap_pi(a: f64) -> f64 {
     use std::f64::consts::{PI, TAU};
-    let q = a / TAU;
-    // `round` without the library call plain x86-64 makes for it (the same integer below 2⁵²).
-    let q = if q.abs() < 1e15 {
-        crate::frame::round_small(q)
-    } else {
-        q.round()
-    };
-    let w = a - TAU * q;
+    let w = a - TAU * (a / TAU).round();
     if w <= -PI {
         w + TAU
     } else if w > PI {

@@ -49,7 +49,7 @@ fn wrap_level(v: f64, levels: u32) -> u32 {
 
 /// `x.round()` (half away from zero) for |x| < 2⁵², which x86-64 without SSE4.1 calls the
 /// library for: x − trunc(x) is exact there, so the tie test is too.
-pub(crate) fn round_small(x: f64) -> f64 {
+fn round_small(x: f64) -> f64 {
     let t = x as i64 as f64;
     let r = if (x - t).abs() >= 0.5 {
         t + x.signum()
