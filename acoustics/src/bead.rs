@@ -203,6 +203,15 @@ fn lattice_spacing(rho: f64, model: &Acoustic) -> f64 {
     2.0 / 3f64.sqrt() * rho * model.wavelength()
 }
 
+/// ρ, in wavelengths, of the envelope expansion of a moving board `d` m away (centre to
+/// centre): its band's ([`MOVING_NEIGHBOUR_BANDS`]).
+pub fn moving_recentre_wavelengths(d: f64) -> f64 {
+    MOVING_NEIGHBOUR_BANDS
+        .iter()
+        .find(|&&(from, _)| d >= from)
+        .map_or(MOVING_NEIGHBOUR_RECENTRE_WAVELENGTHS, |&(_, rho)| rho)
+}
+
 /// The mean of `positions`.
 fn centroid(positions: &[[f64; 3]]) -> [f64; 3] {
     let n = positions.len().max(1) as f64;
@@ -322,6 +331,24 @@ pub const FAR_NEIGHBOUR_M: f64 = 0.15;
 /// The distance (m) between board centres beyond which neighbours count as distant.
 pub const DISTANT_NEIGHBOUR_M: f64 = 0.25;
 
+/// ρ, in wavelengths, of a moving board's envelope expansion by its own distance: (from, ρ),
+/// farthest band first. Its envelope varies on a scale that grows with its distance
+/// (1/(k·sin α), α the half-angle it subtends), so a farther board takes a wider lattice, and a
+/// ringing bead moves on to another node, which costs a new share of every transducer's terms,
+/// less often. Every band is as accurate at its near edge, in p, ∇p and the Hessian alike, as
+/// p expanded itself at λ/40 (λ/80 for the nearest: the unit tests of [`crate::expansion`]).
+pub const MOVING_NEIGHBOUR_BANDS: [(f64, f64); 6] = [
+    (1.0, 1.0 / 4.0),
+    (0.5, 1.0 / 6.0),
+    (0.4, 1.0 / 8.0),
+    (
+        DISTANT_NEIGHBOUR_M,
+        DISTANT_MOVING_NEIGHBOUR_RECENTRE_WAVELENGTHS,
+    ),
+    (FAR_NEIGHBOUR_M, FAR_MOVING_NEIGHBOUR_RECENTRE_WAVELENGTHS),
+    (0.0, MOVING_NEIGHBOUR_RECENTRE_WAVELENGTHS),
+];
+
 /// One board's shares of the neighbours' expansions, by lattice node: of p (while it stands
 /// still) and of its envelope (while it moves).
 #[derive(Debug, Clone, Default)]
@@ -397,10 +424,10 @@ pub struct BeadSim {
     span: Option<SpanState>,
     /// The time of the force evaluation in progress (the step sets it), within the span.
     now: f64,
-    /// The lattices' spacings, m, for still and moving boards (by how near the nearest
-    /// neighbour is).
+    /// The lattices' spacings, m: the still boards' one (by how near the nearest neighbour
+    /// is), and each moving board's own (by how near it is itself).
     expansion_spacing: f64,
-    moving_spacing: f64,
+    moving_spacing: Vec<f64>,
     /// This board's centre (the mean of its transducers' positions), array frame.
     own_centre: [f64; 3],
 }
@@ -515,7 +542,7 @@ impl BeadSim {
             now: state.t,
             still_sums: None,
             expansion_spacing: lattice_spacing(NEIGHBOUR_RECENTRE_WAVELENGTHS, model),
-            moving_spacing: lattice_spacing(MOVING_NEIGHBOUR_RECENTRE_WAVELENGTHS, model),
+            moving_spacing: Vec::new(),
             own_centre,
         })
     }
@@ -578,36 +605,35 @@ impl BeadSim {
         self.set_neighbours_over([t, t], &spans)
     }
 
-    /// The expansions' lattices for neighbours whose board centres are at `centres`: the wider
-    /// the farther the nearest is ([`FAR_NEIGHBOUR_M`], [`DISTANT_NEIGHBOUR_M`]). A change of
-    /// lattice drops the shares.
-    fn choose_lattice(&mut self, centres: &[[f64; 3]]) {
-        let nearest = centres
-            .iter()
-            .map(|&c| distance(c, self.own_centre))
-            .fold(f64::INFINITY, f64::min);
-        let (still, moving) = if nearest >= DISTANT_NEIGHBOUR_M {
-            (
-                FAR_NEIGHBOUR_RECENTRE_WAVELENGTHS,
-                DISTANT_MOVING_NEIGHBOUR_RECENTRE_WAVELENGTHS,
-            )
-        } else if nearest >= FAR_NEIGHBOUR_M {
-            (
-                FAR_NEIGHBOUR_RECENTRE_WAVELENGTHS,
-                FAR_MOVING_NEIGHBOUR_RECENTRE_WAVELENGTHS,
-            )
-        } else {
-            (
-                NEIGHBOUR_RECENTRE_WAVELENGTHS,
-                MOVING_NEIGHBOUR_RECENTRE_WAVELENGTHS,
-            )
+    /// The expansions' lattices for neighbours whose board centres are at `centres` (each
+    /// neighbour's at the span's two ends): the still boards' the wider the farther the
+    /// nearest is ([`FAR_NEIGHBOUR_M`]), each moving board's the wider the farther it is itself
+    /// ([`moving_recentre_wavelengths`]). A change of lattice drops the shares made on it.
+    fn choose_lattice(&mut self, centres: &[[[f64; 3]; 2]]) {
+        let away = |c: &[[f64; 3]; 2]| {
+            distance(c[0], self.own_centre).min(distance(c[1], self.own_centre))
         };
-        let spacing = [still, moving].map(|rho| lattice_spacing(rho, &self.model));
-        if spacing != [self.expansion_spacing, self.moving_spacing] {
-            [self.expansion_spacing, self.moving_spacing] = spacing;
+        let nearest = centres.iter().map(away).fold(f64::INFINITY, f64::min);
+        let still = if nearest >= FAR_NEIGHBOUR_M {
+            FAR_NEIGHBOUR_RECENTRE_WAVELENGTHS
+        } else {
+            NEIGHBOUR_RECENTRE_WAVELENGTHS
+        };
+        let spacing = lattice_spacing(still, &self.model);
+        if spacing != self.expansion_spacing {
+            self.expansion_spacing = spacing;
             self.still_sums = None;
-            self.shares.iter_mut().for_each(BoardShares::clear);
-            self.far_shares.iter_mut().for_each(BoardShares::clear);
+            self.shares.iter_mut().for_each(|s| s.still.clear());
+            self.far_shares.iter_mut().for_each(|s| s.still.clear());
+        }
+        self.moving_spacing.resize(centres.len(), 0.0);
+        for (i, c) in centres.iter().enumerate() {
+            let spacing = lattice_spacing(moving_recentre_wavelengths(away(c)), &self.model);
+            if spacing != self.moving_spacing[i] {
+                self.moving_spacing[i] = spacing;
+                self.shares[i].moving.clear();
+                self.far_shares[i].moving.clear();
+            }
         }
     }
 
@@ -617,9 +643,9 @@ impl BeadSim {
         0.5 * 3f64.sqrt() * self.expansion_spacing
     }
 
-    /// The same for the moving neighbours' envelopes.
-    pub fn moving_neighbour_expansion_radius(&self) -> f64 {
-        0.5 * 3f64.sqrt() * self.moving_spacing
+    /// The same for moving neighbour `i`'s envelope (None before it is set).
+    pub fn moving_neighbour_expansion_radius(&self, i: usize) -> Option<f64> {
+        self.moving_spacing.get(i).map(|h| 0.5 * 3f64.sqrt() * h)
     }
 
     /// Sets the neighbouring boards over the span of time `t` (a robot step; positions and
@@ -664,7 +690,7 @@ impl BeadSim {
             let still = (kept && was_still.get(i) == Some(&true)) || self.neighbours[i].is(&sp.end);
             state.still.push(still);
         }
-        let centres: Vec<[f64; 3]> = state.centre.iter().flatten().copied().collect();
+        let centres = state.centre.clone();
         self.span = Some(state);
         self.still_sums = None;
         self.n_neighbours = spans.len();
@@ -777,9 +803,9 @@ impl BeadSim {
             total += plain_at(&e, centre, r);
         }
         if any_moving {
-            let node = lattice_node(r, self.moving_spacing)?;
             for i in 0..self.n_neighbours {
                 if !self.span.as_ref().is_some_and(|sp| sp.still[i]) {
+                    let node = lattice_node(r, self.moving_spacing[i])?;
                     total += self.moving_expanded(i, node, s, r);
                 }
             }

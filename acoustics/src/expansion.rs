@@ -519,10 +519,12 @@ mod tests {
         }
     }
 
-    /// The radii the bead uses: for a board 0.25 m away the envelope at λ/12, and for one
-    /// 0.15 m away at λ/20, is at least as accurate, in p, ∇p and the Hessian alike, as p
-    /// expanded itself at λ/40 (the radius used before); for a board facing the bead 6 cm
-    /// above, at λ/100 as p at λ/80.
+    /// The radii the bead uses: for a board 0.25 m away the envelope at λ/12, for one 0.15 m
+    /// away at λ/20, and for one in each wider band of `MOVING_NEIGHBOUR_BANDS` at its own
+    /// (0.4 m: λ/8, 0.5 m: λ/6, 1 m: λ/4) is at least as accurate, in p, ∇p and the Hessian
+    /// alike, as p expanded itself at λ/40 (the radius used before); for a board facing the
+    /// bead 6 cm above, at λ/100 as p at λ/80. Each band is checked at its near edge, where its
+    /// envelope varies fastest.
     #[test]
     fn the_envelope_at_the_wider_radius_is_as_accurate_as_the_plain_expansion_was() {
         let model = Acoustic::default();
@@ -563,6 +565,24 @@ mod tests {
                 80.0,
             ),
         ];
+        // The bands beyond the distant one, each at its near edge: abreast (the bead at 5 and
+        // 1 cm) and on the diagonal (at 3 cm).
+        let bands = crate::bead::MOVING_NEIGHBOUR_BANDS
+            .iter()
+            .filter(|&&(from, _)| from > crate::bead::DISTANT_NEIGHBOUR_M)
+            .flat_map(|&(d, rho)| {
+                let diag = d / 2f64.sqrt();
+                [
+                    (format!("{d} m abreast"), [0.0, d, 0.0], 0.05),
+                    (format!("{d} m abreast, bead at 1 cm"), [0.0, d, 0.0], 0.01),
+                    (format!("{d} m on the diagonal"), [diag, diag, 0.0], 0.03),
+                ]
+                .map(|(name, o, h)| (name, o, true, h, 1.0 / rho, 40.0))
+            });
+        let cases = cases
+            .into_iter()
+            .map(|(name, o, up, h, e, p)| (name.to_string(), o, up, h, e, p))
+            .chain(bands);
         for (name, o, up, h, env_div, plain_div) in cases {
             let focus = if up { [o[0], o[1], h] } else { [0.0, 0.0, h] };
             let f = board_at(&model, o, up, focus);

@@ -275,7 +275,9 @@ fn a_passing_board_is_interpolated_across_the_step() {
     // A board that moves is served by its envelope, on the wider lattice (0.25 m away and
     // more: distant).
     let lambda = model.wavelength();
-    let radius = fast.moving_neighbour_expansion_radius();
+    let radius = fast
+        .moving_neighbour_expansion_radius(0)
+        .expect("one neighbour");
     let want = 1.0 / DISTANT_MOVING_NEIGHBOUR_RECENTRE_WAVELENGTHS;
     assert!(
         (lambda / radius - want).abs() < 1e-9,
