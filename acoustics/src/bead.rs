@@ -337,8 +337,9 @@ pub const DISTANT_NEIGHBOUR_M: f64 = 0.25;
 /// ringing bead moves on to another node, which costs a new share of every transducer's terms,
 /// less often. Every band is as accurate at its near edge, in p, ∇p and the Hessian alike, as
 /// p expanded itself at λ/40 (λ/80 for the nearest: the unit tests of [`crate::expansion`]).
-pub const MOVING_NEIGHBOUR_BANDS: [(f64, f64); 6] = [
+pub const MOVING_NEIGHBOUR_BANDS: [(f64, f64); 7] = [
     (1.0, 1.0 / 4.0),
+    (0.75, 1.0 / 5.0),
     (0.5, 1.0 / 6.0),
     (0.4, 1.0 / 8.0),
     (
