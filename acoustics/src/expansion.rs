@@ -521,10 +521,10 @@ mod tests {
 
     /// The radii the bead uses: for a board 0.25 m away the envelope at λ/12, for one 0.15 m
     /// away at λ/20, and for one in each wider band of `MOVING_NEIGHBOUR_BANDS` at its own
-    /// (0.4 m: λ/8, 0.5 m: λ/6, 0.75 m: λ/5, 1 m: λ/4) is at least as accurate, in p, ∇p and the Hessian
-    /// alike, as p expanded itself at λ/40 (the radius used before); for a board facing the
-    /// bead 6 cm above, at λ/100 as p at λ/80. Each band is checked at its near edge, where its
-    /// envelope varies fastest.
+    /// (0.4 m: λ/8, 0.5 m: λ/6, 0.75 m: λ/5, 1 m: λ/4) is at least as accurate, in p, ∇p and
+    /// the Hessian alike, as p expanded itself at λ/40 (the radius used before); for a board
+    /// facing the bead 6 cm above, at λ/100 as p at λ/80. Each band is checked at its near
+    /// edge, where its envelope varies fastest.
     #[test]
     fn the_envelope_at_the_wider_radius_is_as_accurate_as_the_plain_expansion_was() {
         let model = Acoustic::default();
