@@ -519,6 +519,23 @@ mod tests {
         }
     }
 
+    /// A moving board takes the band its own distance falls in: the bands run from the farthest
+    /// in, each finer than the one beyond it, and a board just inside a band's edge takes the
+    /// finer band's radius (the one its accuracy was checked for), never a wider one.
+    #[test]
+    fn a_moving_board_takes_the_band_of_its_distance() {
+        use crate::bead::{moving_recentre_wavelengths as rho_at, MOVING_NEIGHBOUR_BANDS as B};
+        for w in B.windows(2) {
+            let ((far, wide), (near, fine)) = (w[0], w[1]);
+            assert!(far > near && wide > fine, "{w:?}");
+            assert_eq!(rho_at(far), wide);
+            assert_eq!(rho_at(far - 1e-9), fine);
+            assert_eq!(rho_at(near), fine);
+        }
+        assert_eq!(rho_at(10.0), B[0].1);
+        assert_eq!(B[B.len() - 1].0, 0.0);
+    }
+
     /// The radii the bead uses: for a board 0.25 m away the envelope at λ/12, for one 0.15 m
     /// away at λ/20, and for one in each wider band of `MOVING_NEIGHBOUR_BANDS` at its own
     /// (0.4 m: λ/8, 0.5 m: λ/6, 0.75 m: λ/5, 1 m: λ/4) is at least as accurate, in p, ∇p and

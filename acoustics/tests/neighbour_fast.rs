@@ -272,8 +272,8 @@ fn a_passing_board_is_interpolated_across_the_step() {
             effect = effect.max(gap(alone));
         }
     }
-    // A board that moves is served by its envelope, on the wider lattice (0.25 m away and
-    // more: distant).
+    // A board that moves is served by its envelope, on the lattice of its own distance's band
+    // (it ends the span between 0.25 and 0.4 m away: distant).
     let lambda = model.wavelength();
     let radius = fast
         .moving_neighbour_expansion_radius(0)

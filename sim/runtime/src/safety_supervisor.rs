@@ -280,7 +280,7 @@ impl PressureCap {
         if self.units.len() != activations.len() {
             return f64::NAN;
         }
-        // Each transducer's phasor once (a sin/cos each), then every probe's sum in order: the
+        // Each transducer's phasor once (kept, or a sin/cos), then every probe's sum in order: the
         // complex product u·c written out as num-complex does it, so the same bits.
         let (mut re, mut im) = ([0.0; PROBES], [0.0; PROBES]);
         for (a, [ur, ui]) in activations.iter().zip(&self.units) {
