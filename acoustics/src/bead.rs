@@ -433,11 +433,14 @@ pub struct BeadSim {
     own_centre: [f64; 3],
 }
 
-/// A neighbour's field and the stamp it was set with ([`NeighbourBoard::stamp`]).
+/// A neighbour's field, the stamp it was set with ([`NeighbourBoard::stamp`]) and its
+/// sources' centroid (taken once a placing: a board that did not move is handed on for many
+/// steps).
 #[derive(Debug, Clone)]
 struct Held {
     field: ArrayField,
     stamp: Option<u64>,
+    centre: [f64; 3],
 }
 
 impl Held {
@@ -471,12 +474,14 @@ fn set_board(
         h.field
             .set_sources(b.positions, b.normals, b.gains, b.activations)?;
         h.stamp = b.stamp;
+        h.centre = centroid(b.positions);
     } else {
         let field =
             ArrayField::from_sources(model, b.positions, b.normals, b.gains, b.activations)?;
         fields.push(Held {
             field,
             stamp: b.stamp,
+            centre: centroid(b.positions),
         });
     }
     Ok(true)
@@ -684,9 +689,10 @@ impl BeadSim {
         for (i, sp) in spans.iter().enumerate() {
             let kept = self.set_span_ends(i, sp, same_count)?;
             state.scale.push(sp.scale);
+            // The two ends' fields hold this span's sources now (set or kept as they were).
             state
                 .centre
-                .push([centroid(sp.start.positions), centroid(sp.end.positions)]);
+                .push([self.neighbours[i].centre, self.far[i].centre]);
             // Still where it was still and where the last span ended: no compare needed.
             let still = (kept && was_still.get(i) == Some(&true)) || self.neighbours[i].is(&sp.end);
             state.still.push(still);
