@@ -616,10 +616,18 @@ impl BeadSim {
     /// nearest is ([`FAR_NEIGHBOUR_M`]), each moving board's the wider the farther it is itself
     /// ([`moving_recentre_wavelengths`]). A change of lattice drops the shares made on it.
     fn choose_lattice(&mut self, centres: &[[[f64; 3]; 2]]) {
-        let away = |c: &[[f64; 3]; 2]| {
-            distance(c[0], self.own_centre).min(distance(c[1], self.own_centre))
-        };
-        let nearest = centres.iter().map(away).fold(f64::INFINITY, f64::min);
+        let mut nearest = f64::INFINITY;
+        self.moving_spacing.resize(centres.len(), 0.0);
+        for (i, c) in centres.iter().enumerate() {
+            let away = distance(c[0], self.own_centre).min(distance(c[1], self.own_centre));
+            nearest = nearest.min(away);
+            let spacing = lattice_spacing(moving_recentre_wavelengths(away), &self.model);
+            if spacing != self.moving_spacing[i] {
+                self.moving_spacing[i] = spacing;
+                self.shares[i].moving.clear();
+                self.far_shares[i].moving.clear();
+            }
+        }
         let still = if nearest >= FAR_NEIGHBOUR_M {
             FAR_NEIGHBOUR_RECENTRE_WAVELENGTHS
         } else {
@@ -631,15 +639,6 @@ impl BeadSim {
             self.still_sums = None;
             self.shares.iter_mut().for_each(|s| s.still.clear());
             self.far_shares.iter_mut().for_each(|s| s.still.clear());
-        }
-        self.moving_spacing.resize(centres.len(), 0.0);
-        for (i, c) in centres.iter().enumerate() {
-            let spacing = lattice_spacing(moving_recentre_wavelengths(away(c)), &self.model);
-            if spacing != self.moving_spacing[i] {
-                self.moving_spacing[i] = spacing;
-                self.shares[i].moving.clear();
-                self.far_shares[i].moving.clear();
-            }
         }
     }
 
@@ -697,11 +696,10 @@ impl BeadSim {
             let still = (kept && was_still.get(i) == Some(&true)) || self.neighbours[i].is(&sp.end);
             state.still.push(still);
         }
-        let centres = state.centre.clone();
+        self.choose_lattice(&state.centre);
         self.span = Some(state);
         self.still_sums = None;
         self.n_neighbours = spans.len();
-        self.choose_lattice(&centres);
         Ok(())
     }
 
