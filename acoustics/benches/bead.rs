@@ -166,13 +166,12 @@ fn closed_loop(s: &Setup, exact: bool) {
 /// Steps/s with a neighbouring board 0.25 m away along y (driving its own 2 cm trap), neighbours
 /// set every 100 steps (10 ms) as the twin does: exact total field vs the fast path.
 fn neighbour_report(s: &Setup) {
-    let pos: Vec<[f64; 3]> = s
-        .board
-        .transducers
-        .iter()
-        .map(|t| [t.position[0], t.position[1] + 0.25, t.position[2]])
-        .collect();
+    let pos: Vec<[f64; 3]> = s.board.transducers.iter().map(|t| t.position).collect();
     let nor: Vec<[f64; 3]> = s.board.transducers.iter().map(|t| t.normal).collect();
+    let neighbour = std::sync::Arc::new(
+        ArrayField::from_sources(&s.model, &pos, &nor, None, &s.trap.activations).unwrap(),
+    );
+    let frame = BoardFrame::new(nalgebra::Rotation3::identity(), [0.0, 0.25, 0.0]);
     println!(
         "| with a neighbour at 0.25 m | integrator | dt | µs/step | steps/s | real-time factor |"
     );
@@ -189,11 +188,8 @@ fn neighbour_report(s: &Setup) {
             let t0 = Instant::now();
             for _ in 0..100 {
                 sim.set_neighbours(&[NeighbourBoard {
-                    positions: &pos,
-                    normals: &nor,
-                    gains: None,
-                    activations: &s.trap.activations,
-                    stamp: None,
+                    field: &neighbour,
+                    frame,
                 }])
                 .unwrap();
                 for _ in 0..100 {

@@ -31,21 +31,25 @@
 //!   bypassed near the transducers.
 //! - [`ForceEval::Exact`]: the analytic sum over the transducers at every evaluation.
 //!
-//! Neighbouring boards ([`BeadSim::set_neighbours`]): their transducers, already expressed in this
-//! bead's array frame, add coherently to the field (same frequency); the Gor'kov force uses the
+//! Neighbouring boards ([`BeadSim::set_neighbours`]): each one's field, in its own array frame,
+//! placed in this bead's array frame ([`BoardFrame`]), adds coherently to the field (same
+//! frequency); the Gor'kov force uses the
 //! total p, ∇p and Hessian (fast path: the own field interpolated from the cache, the
 //! neighbours' as local expansions, [`crate::expansion`]; see [`BeadSim::radiation_force_fast`]).
 //!
 //! The bead is "dropped" when it touches the board (array-frame z ≤ radius) or leaves the capture
 //! region around the trap centre (defaults: λ/2 laterally and axially), with the time and cause.
 
+use std::sync::Arc;
+
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::board::Board;
+use crate::board_frame::{turned_derivs, BoardFrame};
 use crate::error::{AcousticsError, Result};
 use crate::expansion::{
-    envelope_at, envelope_terms, plain_at, plain_terms, AddScaled, Envelope, Plain, Shares,
+    envelope_at, envelope_terms, plain_at, plain_terms, turned, AddScaled, Envelope, Plain, Shares,
 };
 use crate::field::{Activation, ArrayField, FieldDerivs, C64};
 use crate::force_cache::{floor_small, ForceCache, ForceCacheConfig, ForceCacheStats};
@@ -148,21 +152,15 @@ impl Default for ForceEval {
     }
 }
 
-/// A neighbouring board as seen from this bead's array: its transducers' positions and unit
-/// normals *in this bead's array frame* (the caller transforms them), optional channel gains
-/// (1 when `None`), and what each transducer emits.
+/// A neighbouring board: its field in its own array frame (its transducers where its board has
+/// them, emitting its drive; in the same medium as this bead's) and where that frame sits in this
+/// bead's array frame. Its field is taken in its own frame and turned, so a board that moves is
+/// never placed transducer by transducer; one handed on with the same field (the same `Arc`, or
+/// equal sources) and the same frame, to the bit, keeps what was made of it.
 #[derive(Debug, Clone, Copy)]
 pub struct NeighbourBoard<'a> {
-    pub positions: &'a [[f64; 3]],
-    pub normals: &'a [[f64; 3]],
-    pub gains: Option<&'a [f64]>,
-    pub activations: &'a [Activation],
-    /// A promise from the caller, for the bead's whole life: boards given with the same stamp
-    /// have the same positions, normals and gains (a board placed once and handed on while it
-    /// does not move), so the bead compares only their drives. A stamp reused for another
-    /// placing would leave the bead feeling the old one, unchecked. `None`: everything is
-    /// compared.
-    pub stamp: Option<u64>,
+    pub field: &'a Arc<ArrayField>,
+    pub frame: BoardFrame,
 }
 
 /// A neighbouring board over a span of time (a robot step, [`BeadSim::set_neighbours_over`]):
@@ -375,15 +373,6 @@ fn lattice_node(r: [f64; 3], s: f64) -> Option<([i32; 3], [f64; 3])> {
     })
 }
 
-/// Board `f`'s share of a moving board's expansion about `centre`: its envelope's terms there,
-/// demodulated from its centre `o`. Its field and derivatives in f32 lanes (each order within
-/// 2e-5 of what the transducers bring to it): a moving board's force error is the span's
-/// interpolation's, 1.9e-2 of the weight, and stays so (tests/neighbour_fast.rs).
-fn envelope_share(f: &ArrayField, centre: [f64; 3], o: [f64; 3], k: f64) -> Envelope {
-    let (d, s3) = f.third_terms_f32(centre);
-    envelope_terms((&d, &s3), centre, o, k)
-}
-
 /// A bead in the field of one board.
 #[derive(Debug, Clone)]
 pub struct BeadSim {
@@ -433,31 +422,81 @@ pub struct BeadSim {
     own_centre: [f64; 3],
 }
 
-/// A neighbour's field, the stamp it was set with ([`NeighbourBoard::stamp`]) and its
-/// sources' centroid (taken once a placing: a board that did not move is handed on for many
-/// steps).
+/// A neighbour: its field in its own frame, where that frame is, the frame's turn as a matrix,
+/// and its sources' centroid in its own frame and in this bead's (taken once a board and once a
+/// placing: a board that did not move is handed on for many steps).
 #[derive(Debug, Clone)]
 struct Held {
-    field: ArrayField,
-    stamp: Option<u64>,
+    source: Arc<ArrayField>,
+    frame: BoardFrame,
+    turn: [[f64; 3]; 3],
+    own_centre: [f64; 3],
     centre: [f64; 3],
 }
 
 impl Held {
-    /// Whether this is board `b`: by the stamps and the drive when both have a stamp and they
-    /// agree, else by comparing everything.
-    fn is(&self, b: &NeighbourBoard<'_>) -> bool {
-        match (self.stamp, b.stamp) {
-            (Some(x), Some(y)) if x == y => self.field.has_drive(b.activations),
-            _ => self
-                .field
-                .has_sources(b.positions, b.normals, b.gains, b.activations),
+    fn new(b: &NeighbourBoard<'_>) -> Held {
+        let own_centre = centroid(b.field.positions());
+        Held {
+            source: b.field.clone(),
+            frame: b.frame,
+            turn: b.frame.matrix(),
+            own_centre,
+            centre: b.frame.place(own_centre),
         }
+    }
+
+    /// Whether this is board `b`: the same frame to the bit, and the same field (shared, or with
+    /// the same sources and drive).
+    fn is(&self, b: &NeighbourBoard<'_>) -> bool {
+        let f = &b.field;
+        self.frame.bits() == b.frame.bits()
+            && (Arc::ptr_eq(&self.source, f)
+                || self.source.has_sources(
+                    f.positions(),
+                    f.given_normals(),
+                    Some(f.gains()),
+                    f.drive(),
+                ))
+    }
+
+    /// p, ∇p and the Hessian at `r` (this bead's frame).
+    fn derivs(&self, r: [f64; 3]) -> FieldDerivs {
+        turned_derivs(&self.source.derivs(self.frame.to_own(r)), &self.turn)
+    }
+
+    /// Its share of the still boards' expansion about `centre` (this bead's frame).
+    fn plain_share(&self, centre: [f64; 3]) -> Plain {
+        let c = self.frame.to_own(centre);
+        turned(&plain_terms(self.source.expansion_terms(c)), &self.turn)
+    }
+
+    /// Its share of a moving board's expansion about `centre`: its envelope's terms there,
+    /// demodulated from its centre. Its field and derivatives in f32 lanes (each order within
+    /// 2e-5 of what the transducers bring to it): a moving board's force error is the span's
+    /// interpolation's, 1.9e-2 of the weight, and stays so (tests/neighbour_fast.rs).
+    fn envelope_share(&self, centre: [f64; 3], k: f64) -> Envelope {
+        let c = self.frame.to_own(centre);
+        let (d, s3) = self.source.third_terms_f32(c);
+        turned(
+            &envelope_terms((&d, &s3), c, self.own_centre, k),
+            &self.turn,
+        )
+    }
+
+    /// Its transducers' positions in this bead's frame.
+    fn placed_positions(&self) -> Vec<[f64; 3]> {
+        self.source
+            .positions()
+            .iter()
+            .map(|&p| self.frame.place(p))
+            .collect()
     }
 }
 
 /// Sets `fields[i]` to board `b`, pushing it when `i` is new. Returns whether it changed: a
-/// board that neither moved nor changed its drive is kept when `keep` allows.
+/// board that neither moved nor changed its drive is kept when `keep` allows. A frame that is not
+/// finite, or a field of another wavenumber than `model`'s, is refused.
 fn set_board(
     fields: &mut Vec<Held>,
     i: usize,
@@ -465,24 +504,28 @@ fn set_board(
     b: &NeighbourBoard<'_>,
     keep: bool,
 ) -> Result<bool> {
-    if let Some(h) = fields.get_mut(i) {
-        if keep && h.is(b) {
-            return Ok(false);
-        }
-        // No stamp while the sources are half set (a refused board leaves them so).
-        h.stamp = None;
-        h.field
-            .set_sources(b.positions, b.normals, b.gains, b.activations)?;
-        h.stamp = b.stamp;
-        h.centre = centroid(b.positions);
-    } else {
-        let field =
-            ArrayField::from_sources(model, b.positions, b.normals, b.gains, b.activations)?;
-        fields.push(Held {
-            field,
-            stamp: b.stamp,
-            centre: centroid(b.positions),
+    if !b.frame.is_finite() {
+        return Err(AcousticsError::NonFinite {
+            context: format!("neighbour {i}'s frame {:?}", b.frame),
         });
+    }
+    let (k, theirs) = (model.wavenumber(), b.field.wavenumber());
+    if k != theirs {
+        return Err(AcousticsError::InvalidParameter {
+            name: "neighbour wavenumber",
+            value: theirs,
+            reason: "a neighbour's field must be in this bead's medium, at its frequency",
+        });
+    }
+    match fields.get_mut(i) {
+        Some(h) if keep && h.is(b) => return Ok(false),
+        Some(h) if Arc::ptr_eq(&h.source, b.field) => {
+            // The same board moved: its centroid in its own frame is as it was.
+            (h.frame, h.turn) = (b.frame, b.frame.matrix());
+            h.centre = b.frame.place(h.own_centre);
+        }
+        Some(h) => *h = Held::new(b),
+        None => fields.push(Held::new(b)),
     }
     Ok(true)
 }
@@ -592,11 +635,10 @@ impl BeadSim {
     }
 
     /// Sets the neighbouring boards whose fields this bead also feels (replacing the previous
-    /// set; `&[]` removes them). Positions and normals must be in this bead's array frame; call
+    /// set; `&[]` removes them), each placed by its frame in this bead's array frame; call
     /// it each step with the neighbours as they are at the *end* of the coming step (t + dt).
     /// They stand still: a span of [`BeadSim::set_neighbours_over`] that starts and ends there.
-    /// The fields' storage is reused once the sizes have been seen, and a board that neither
-    /// moved nor changed its drive keeps its shares of the expansion.
+    /// A board that neither moved nor changed its drive keeps its shares of the expansion.
     pub fn set_neighbours(&mut self, boards: &[NeighbourBoard<'_>]) -> Result<()> {
         // Boards that stand still: a span that starts and ends where they are, now.
         let spans: Vec<NeighbourSpan<'_>> = boards
@@ -653,8 +695,8 @@ impl BeadSim {
         self.moving_spacing.get(i).map(|h| 0.5 * 3f64.sqrt() * h)
     }
 
-    /// Sets the neighbouring boards over the span of time `t` (a robot step; positions and
-    /// normals in this bead's array frame at both ends). A force evaluated at a time within it
+    /// Sets the neighbouring boards over the span of time `t` (a robot step; each placed in this
+    /// bead's array frame at both ends). A force evaluated at a time within it
     /// feels each moving neighbour's field interpolated between the two ends: its envelopes
     /// there (the phase k|r − o| from its board's centre o taken out,
     /// [`crate::expansion`]), linearly interpolated, and the phase put back from where the centre
@@ -734,11 +776,9 @@ impl BeadSim {
         lattice_node(r, self.expansion_spacing).map(|(_, c)| c)
     }
 
-    /// The active neighbour fields.
-    pub fn neighbours(&self) -> impl ExactSizeIterator<Item = &ArrayField> {
-        self.neighbours[..self.n_neighbours]
-            .iter()
-            .map(|h| &h.field)
+    /// How many neighbouring boards this bead feels.
+    pub fn neighbour_count(&self) -> usize {
+        self.n_neighbours
     }
 
     /// Force-cache counters (interpolations, node evaluations, …).
@@ -754,7 +794,7 @@ impl BeadSim {
             for i in 0..self.n_neighbours {
                 d += if span.still[i] {
                     let [ca, cb] = span.scale[i];
-                    self.neighbours[i].field.derivs(r) * (ca * (1.0 - s) + cb * s)
+                    self.neighbours[i].derivs(r) * (ca * (1.0 - s) + cb * s)
                 } else {
                     self.exact_span_derivs(span, i, s, r)
                 };
@@ -767,17 +807,18 @@ impl BeadSim {
     /// (positions linear between the ends, as the robots' motion within a step is taken) and
     /// its factor interpolated: the direct sum that the span's interpolation stands in for.
     fn exact_span_derivs(&self, span: &SpanState, i: usize, s: f64, r: [f64; 3]) -> FieldDerivs {
-        let (a, b) = (&self.neighbours[i].field, &self.far[i].field);
+        let (a, b) = (&self.neighbours[i], &self.far[i]);
         let pos: Vec<[f64; 3]> = a
-            .positions()
+            .placed_positions()
             .iter()
-            .zip(b.positions())
+            .zip(b.placed_positions())
             .map(|(p, q)| std::array::from_fn(|k| p[k] + s * (q[k] - p[k])))
             .collect();
+        let f = &b.source;
+        let normals: Vec<[f64; 3]> = f.given_normals().iter().map(|&n| b.frame.turn(n)).collect();
         let [ca, cb] = span.scale[i];
-        let mut g = b.clone();
-        match g.set_sources(&pos, b.given_normals(), Some(b.gains()), b.drive()) {
-            Ok(()) => g.derivs(r) * (ca * (1.0 - s) + cb * s),
+        match ArrayField::from_sources(&self.model, &pos, &normals, Some(f.gains()), f.drive()) {
+            Ok(g) => g.derivs(r) * (ca * (1.0 - s) + cb * s),
             // Only a non-finite position gets here: let the NaN reach the step's guard.
             Err(_) => FieldDerivs {
                 p: C64::new(f64::NAN, f64::NAN),
@@ -825,10 +866,8 @@ impl BeadSim {
             let span = self.span.as_ref().expect("a span is set");
             let mut sums = [Plain::zero(), Plain::zero()];
             for i in (0..self.n_neighbours).filter(|&i| span.still[i]) {
-                let f = &self.neighbours[i].field;
-                let part = self.shares[i]
-                    .still
-                    .about(key, || plain_terms(f.expansion_terms(centre)));
+                let h = &self.neighbours[i];
+                let part = self.shares[i].still.about(key, || h.plain_share(centre));
                 for (sum, c) in sums.iter_mut().zip(span.scale[i]) {
                     sum.add_scaled(part, c);
                 }
@@ -853,12 +892,12 @@ impl BeadSim {
         let k = self.model.wavenumber();
         let [ca, cb] = span.scale[i];
         let [oa, ob] = span.centre[i];
-        let (near, far) = (&self.neighbours[i].field, &self.far[i].field);
+        let (near, far) = (&self.neighbours[i], &self.far[i]);
         // Each end's share only where it has weight (s = 0 or 1 at the span's ends).
         let start = if s < 1.0 {
             let part = self.shares[i]
                 .moving
-                .about(key, || envelope_share(near, centre, oa, k));
+                .about(key, || near.envelope_share(centre, k));
             Some((part, ca * (1.0 - s)))
         } else {
             None
@@ -866,7 +905,7 @@ impl BeadSim {
         let end = if s > 0.0 {
             let part = self.far_shares[i]
                 .moving
-                .about(key, || envelope_share(far, centre, ob, k));
+                .about(key, || far.envelope_share(centre, k));
             Some((part, cb * s))
         } else {
             None

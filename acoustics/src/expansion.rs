@@ -174,6 +174,65 @@ fn mix_body<const N: usize>((a, wa): (&Terms<N>, C64), (b, wb): (&Terms<N>, C64)
     out
 }
 
+/// Terms taken in a board's own frame, turned by `m` ([`crate::board_frame::BoardFrame::matrix`])
+/// into the frame it is placed in: every derivative is a symmetric tensor, each index turned by
+/// M (an expansion about a point is one about the placed point, and the envelope's phase
+/// k|r − o| does not change under a rigid map). Each index in turn, on the full tensor.
+pub(crate) fn turned<const N: usize>(t: &Terms<N>, m: &[[f64; 3]; 3]) -> Terms<N> {
+    Terms {
+        re: turned_parts(&t.re, m),
+        im: turned_parts(&t.im, m),
+    }
+}
+
+/// [`turned`] for the real or the imaginary parts (the map is real).
+fn turned_parts<const N: usize>(v: &[f64; N], m: &[[f64; 3]; 3]) -> [f64; N] {
+    let mut out = [0.0; N];
+    out[0] = v[0];
+    for a in 0..3 {
+        out[1 + a] = m[a][0] * v[1] + m[a][1] * v[2] + m[a][2] * v[3];
+    }
+    let h: [f64; 9] = std::array::from_fn(|q| v[4 + q]);
+    out[4..13].copy_from_slice(&turn_each_index(h, m));
+    if N >= S4_AT {
+        let full: [f64; 27] = std::array::from_fn(|c| v[S3_AT + AT3[c / 9][c / 3 % 3][c % 3]]);
+        let full = turn_each_index(full, m);
+        for (q, &[i, j, l]) in SYM3.iter().enumerate() {
+            out[S3_AT + q] = full[9 * i + 3 * j + l];
+        }
+    }
+    if N >= S4_AT + 15 {
+        let full: [f64; 81] =
+            std::array::from_fn(|c| v[S4_AT + AT4[c / 27][c / 9 % 3][c / 3 % 3][c % 3]]);
+        let full = turn_each_index(full, m);
+        for (q, s) in SYM4.iter().enumerate() {
+            out[S4_AT + q] = full[27 * s[0] + 9 * s[1] + 3 * s[2] + s[3]];
+        }
+    }
+    out
+}
+
+/// A full tensor of L = 3ⁿ components (row-major, n indices of 3) with every index turned by
+/// `m`: one index at a time, 3·L products each (the index of stride `stride` runs in the middle
+/// of each block of 3·stride components).
+#[inline(always)]
+fn turn_each_index<const L: usize>(mut cur: [f64; L], m: &[[f64; 3]; 3]) -> [f64; L] {
+    let mut stride = L / 3;
+    while stride >= 1 {
+        let prev = cur;
+        for block in (0..L).step_by(3 * stride) {
+            for inner in block..block + stride {
+                let x = [prev[inner], prev[inner + stride], prev[inner + 2 * stride]];
+                for (a, row) in m.iter().enumerate() {
+                    cur[inner + a * stride] = row[0] * x[0] + row[1] * x[1] + row[2] * x[2];
+                }
+            }
+        }
+        stride /= 3;
+    }
+    cur
+}
+
 /// Packs what [`crate::field::ArrayField::expansion_terms`] gives.
 pub(crate) fn plain_terms((d, s3, s4): (FieldDerivs, [C64; 10], [C64; 15])) -> Plain {
     let mut t = Plain::zero();
@@ -432,6 +491,49 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A board's terms taken in its own frame and turned are the terms of the board placed
+    /// (its transducers moved and turned) at the placed point: p's to fourth order, the
+    /// envelope's to third, to rounding against their size.
+    #[test]
+    fn terms_in_the_own_frame_turned_are_those_of_the_placed_board() {
+        use crate::board_frame::BoardFrame;
+        use nalgebra::Rotation3;
+        let model = Acoustic::default();
+        let k = model.wavenumber();
+        let own = board_at(&model, [0.0; 3], true, [0.01, 0.0, 0.03]);
+        let frame = BoardFrame::new(
+            Rotation3::from_euler_angles(0.2, -0.15, 2.3),
+            [0.21, -0.12, 0.01],
+        );
+        let pos: Vec<[f64; 3]> = own.positions().iter().map(|&p| frame.place(p)).collect();
+        let nor: Vec<[f64; 3]> = own.given_normals().iter().map(|&n| frame.turn(n)).collect();
+        let placed = ArrayField::from_sources(&model, &pos, &nor, None, own.drive()).unwrap();
+        let m = frame.matrix();
+        // A point in front of the placed board, off its axis (behind it a piston sends nothing).
+        let c = frame.place([0.03, -0.02, 0.05]);
+        let c_own = frame.to_own(c);
+        let close = |a: &[f64], b: &[f64], what: &str| {
+            let size = b.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+            for (q, (x, y)) in a.iter().zip(b).enumerate() {
+                assert!(
+                    (x - y).abs() < 1e-9 * size,
+                    "{what} term {q}: {x:e} against {y:e}"
+                );
+            }
+        };
+        let want = plain_terms(placed.expansion_terms(c));
+        let got = turned(&plain_terms(own.expansion_terms(c_own)), &m);
+        close(&got.re, &want.re, "plain re");
+        close(&got.im, &want.im, "plain im");
+        let o_own = [0.0, 0.0, 0.0];
+        let (d, s3) = placed.third_terms(c);
+        let want = envelope_terms((&d, &s3), c, frame.place(o_own), k);
+        let (d, s3) = own.third_terms(c_own);
+        let got = turned(&envelope_terms((&d, &s3), c_own, o_own, k), &m);
+        close(&got.re, &want.re, "envelope re");
+        close(&got.im, &want.im, "envelope im");
     }
 
     /// An 8×8 board centred at `o`, facing `up` or down, focused at `focus`.

@@ -9,11 +9,14 @@
 //! - [`frame`]: quantisation and the board's wire frame.
 //! - [`trap`]: the trap planner (focus for a height, what can be held).
 //! - [`force_cache`]: the lazily filled, interpolated force lattice (the bead's fast path).
+//! - [`board_frame`]: where one board sits in another's frame (neighbours' fields taken in their
+//!   own frames and turned).
 //! - [`bead`]: the bead's dynamics in the world frame, with drop detection.
 //! - [`controller`]: the acoustic controller (height command → phases).
 
 pub mod bead;
 pub mod board;
+pub mod board_frame;
 pub mod controller;
 pub mod directivity;
 pub mod error;
@@ -43,6 +46,7 @@ pub use bead::{
     MOVING_NEIGHBOUR_BANDS, MOVING_NEIGHBOUR_RECENTRE_WAVELENGTHS, NEIGHBOUR_RECENTRE_WAVELENGTHS,
 };
 pub use board::{Board, FrameFormat, Transducer};
+pub use board_frame::BoardFrame;
 pub use controller::{AcousticController, ControllerConfig, ControllerPlan, PhaseUpdate};
 pub use error::{AcousticsError, Result};
 pub use field::{unit_phasor, Activation, ArrayField, FieldDerivs, C64};

@@ -3,7 +3,7 @@
 mod common;
 
 use acoustics::*;
-use common::{placed, trap_at, weight};
+use common::{framed, placed, trap_at, weight};
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -276,12 +276,10 @@ fn neighbours_sum_coherently_like_one_array_over_the_union() {
             velocity: Vector3::zeros(),
         };
         let mut s = BeadSim::new(&board, &model, &bead, &trap.activations, cfg, st).unwrap();
+        let (field, frame) = framed(&board, &model, (angle, shift), &acts);
         s.set_neighbours(&[NeighbourBoard {
-            positions: &pos,
-            normals: &nor,
-            gains: None,
-            activations: &acts,
-            stamp: None,
+            field: &field,
+            frame,
         }])
         .unwrap();
         let ub = union_board(&board, &pos, &nor);
@@ -325,17 +323,13 @@ fn neighbours_sum_coherently_like_one_array_over_the_union() {
 #[test]
 fn a_far_neighbour_changes_nothing_measurable() {
     let (board, model, bead, trap, eq) = trap_at(0.02);
-    // The same board with the same trap, 20 m away along x, facing the bead (normal −x).
-    let rot = |v: [f64; 3]| [-v[2], v[1], v[0]];
-    let pos: Vec<[f64; 3]> = board
-        .transducers
-        .iter()
-        .map(|t| {
-            let p = rot(t.position);
-            [p[0] + 20.0, p[1], p[2] + eq]
-        })
-        .collect();
-    let nor: Vec<[f64; 3]> = board.transducers.iter().map(|t| rot(t.normal)).collect();
+    // The same board with the same trap, 20 m away along x, facing the bead (normal −x: turned
+    // a quarter about y).
+    let (field, _) = framed(&board, &model, (0.0, [0.0; 3]), &trap.activations);
+    let turn =
+        nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), -std::f64::consts::FRAC_PI_2);
+    let frame = BoardFrame::new(turn, [20.0, 0.0, eq]);
+    assert!((Vector3::from(frame.turn([0.0, 0.0, 1.0])) + Vector3::x()).norm() < 1e-15);
     let st = BeadState {
         t: 0.0,
         position: Vector3::new(0.0, 0.0, eq),
@@ -352,11 +346,8 @@ fn a_far_neighbour_changes_nothing_measurable() {
     .unwrap();
     let f0 = s.radiation_force([2e-4, 0.0, eq]).unwrap();
     s.set_neighbours(&[NeighbourBoard {
-        positions: &pos,
-        normals: &nor,
-        gains: None,
-        activations: &trap.activations,
-        stamp: None,
+        field: &field,
+        frame,
     }])
     .unwrap();
     let f1 = s.radiation_force([2e-4, 0.0, eq]).unwrap();

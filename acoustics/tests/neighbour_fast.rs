@@ -4,31 +4,31 @@
 mod common;
 
 use acoustics::*;
-use common::{placed, trap_at, weight};
+use common::{framed, placed, trap_at, weight};
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use std::sync::Arc;
 
-type Layout = Vec<(Vec<[f64; 3]>, Vec<[f64; 3]>, Vec<Activation>)>;
+type Layout = Vec<(Arc<ArrayField>, BoardFrame)>;
 
 /// Cases: a side-by-side neighbour 0.25 m away along y driving its own 2 cm trap; the same plus a
 /// facing board 6 cm above (random drive at half amplitude).
-fn layouts(board: &Board, trap: &Trap) -> Vec<(&'static str, Layout)> {
+fn layouts(board: &Board, model: &Acoustic, trap: &Trap) -> Vec<(&'static str, Layout)> {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
-    let (p1, n1) = placed(board, 0.0, [0.0, 0.25, 0.0]);
-    let (p2, n2) = placed(board, std::f64::consts::PI, [0.0, 0.0, 0.06]);
-    let a2: Vec<Activation> = (0..p2.len())
+    let a2: Vec<Activation> = (0..board.len())
         .map(|_| Activation {
             amplitude: rng.random_range(0.2..0.5),
             phase: rng.random_range(0.0..std::f64::consts::TAU),
         })
         .collect();
-    let side = (p1, n1, trap.activations.clone());
+    let side = framed(board, model, (0.0, [0.0, 0.25, 0.0]), &trap.activations);
+    let facing = framed(board, model, (std::f64::consts::PI, [0.0, 0.0, 0.06]), &a2);
     vec![
         ("neighbour at 0.25 m", vec![side.clone()]),
         (
             "neighbour at 0.25 m + facing board at 6 cm",
-            vec![side, (p2, n2, a2)],
+            vec![side, facing],
         ),
     ]
 }
@@ -44,14 +44,32 @@ fn at_rest(eq: f64) -> BeadState {
 
 fn boards(l: &Layout) -> Vec<NeighbourBoard<'_>> {
     l.iter()
-        .map(|(p, n, a)| NeighbourBoard {
-            positions: p,
-            normals: n,
-            gains: None,
-            activations: a,
-            stamp: None,
+        .map(|(field, frame)| NeighbourBoard {
+            field,
+            frame: *frame,
         })
         .collect()
+}
+
+/// A board over a span: its fields and frames at the two ends, its factor 1.
+fn span<'a>([a, b]: [&'a Arc<ArrayField>; 2], [fa, fb]: [BoardFrame; 2]) -> NeighbourSpan<'a> {
+    NeighbourSpan {
+        start: NeighbourBoard {
+            field: a,
+            frame: fa,
+        },
+        end: NeighbourBoard {
+            field: b,
+            frame: fb,
+        },
+        scale: [C64::new(1.0, 0.0); 2],
+    }
+}
+
+/// `f` with another drive.
+fn driven(model: &Acoustic, f: &ArrayField, acts: &[Activation]) -> Arc<ArrayField> {
+    let g = ArrayField::from_sources(model, f.positions(), f.given_normals(), None, acts);
+    Arc::new(g.unwrap())
 }
 
 /// A neighbour that changes its drive has its share of the expansion made again about the same
@@ -62,11 +80,20 @@ fn a_changed_neighbour_is_expanded_again_and_the_others_are_kept() {
     let (board, model, bead, trap, eq) = trap_at(0.02);
     let st = at_rest(eq);
     let cfg = BeadConfig::for_model(&model);
-    let (_, l) = layouts(&board, &trap).pop().expect("two-neighbour layout");
+    let (_, l) = layouts(&board, &model, &trap)
+        .pop()
+        .expect("two-neighbour layout");
     let mut changed = l.clone();
-    for a in changed[1].2.iter_mut() {
-        a.phase += 0.4;
-    }
+    let turned: Vec<Activation> = l[1]
+        .0
+        .drive()
+        .iter()
+        .map(|a| Activation {
+            phase: a.phase + 0.4,
+            ..*a
+        })
+        .collect();
+    changed[1].0 = driven(&model, &l[1].0, &turned);
     let mut kept = BeadSim::new(&board, &model, &bead, &trap.activations, cfg, st).unwrap();
     // c a node of the expansions' lattice, r within its cell: both served by the one centre.
     let c = kept.neighbour_expansion_centre([1e-5, 0.0, eq]).unwrap();
@@ -92,7 +119,7 @@ fn fast_neighbour_force_matches_exact_total_within_0_5_percent_of_weight() {
     let w = weight(&bead);
     let lambda = model.wavelength();
     let mut rng = ChaCha8Rng::seed_from_u64(5);
-    for (name, l) in layouts(&board, &trap) {
+    for (name, l) in layouts(&board, &model, &trap) {
         let st = at_rest(eq);
         let cfg = BeadConfig::for_model(&model);
         let mut fast = BeadSim::new(&board, &model, &bead, &trap.activations, cfg, st).unwrap();
@@ -159,7 +186,7 @@ fn fast_neighbour_trajectory_matches_exact_over_one_second() {
         velocity: Vector3::new(0.1, 0.0, 0.0),
         ..PoseState::at_rest(Vector3::zeros())
     };
-    for (name, l) in layouts(&board, &trap) {
+    for (name, l) in layouts(&board, &model, &trap) {
         let cfg = BeadConfig::for_model(&model);
         let st = BeadSim::release_in_array(&moving, 0.0, [5e-4, 0.0, eq]);
         let mut fast = BeadSim::new(&board, &model, &bead, &trap.activations, cfg, st).unwrap();
@@ -218,6 +245,17 @@ fn a_passing_board_is_interpolated_across_the_step() {
         BeadSim::new(&board, &model, &bead, &trap.activations, cfg.exact(), st).unwrap();
     let at = |t: f64| placed(&board, 0.0, [0.44 * t, 0.25, 0.0]);
     let normals = at(0.0).1;
+    // The board's own field, placed by a frame at each end of a span; the truth below is the
+    // board with its transducers moved.
+    let frame_at = |t: f64| {
+        framed(
+            &board,
+            &model,
+            (0.0, [0.44 * t, 0.25, 0.0]),
+            &trap.activations,
+        )
+    };
+    let own = frame_at(0.0).0;
     let r = [0.0, 0.0, eq];
     // And a corner of the moving board's lattice cell about r, just inside its radius from the
     // node: where its envelope is farthest from its centre.
@@ -235,21 +273,14 @@ fn a_passing_board_is_interpolated_across_the_step() {
     let (dt, scale) = (0.01, [C64::new(1.0, 0.0); 2]);
     for step in -30..30 {
         let (t0, t1) = (step as f64 * dt, (step + 1) as f64 * dt);
-        let (p0, p1) = (at(t0).0, at(t1).0);
         let span = [NeighbourSpan {
             start: NeighbourBoard {
-                positions: &p0,
-                normals: &normals,
-                gains: None,
-                activations: &trap.activations,
-                stamp: None,
+                field: &own,
+                frame: frame_at(t0).1,
             },
             end: NeighbourBoard {
-                positions: &p1,
-                normals: &normals,
-                gains: None,
-                activations: &trap.activations,
-                stamp: None,
+                field: &own,
+                frame: frame_at(t1).1,
             },
             scale,
         }];
@@ -292,13 +323,9 @@ fn a_passing_board_is_interpolated_across_the_step() {
     // The direct sums take the board at its true position: only rounding is left.
     assert!(worst_exact < 1e-9, "{worst_exact}");
     // A board standing still over the span: as set with `set_neighbours`.
-    let (p, _) = at(0.0);
     let still = NeighbourBoard {
-        positions: &p,
-        normals: &normals,
-        gains: None,
-        activations: &trap.activations,
-        stamp: None,
+        field: &own,
+        frame: frame_at(0.0).1,
     };
     let mut held = BeadSim::new(&board, &model, &bead, &trap.activations, cfg, st).unwrap();
     held.set_neighbours(&[still]).unwrap();
@@ -322,16 +349,17 @@ fn a_passing_board_is_interpolated_across_the_step() {
     assert!(gap < 1e-12, "{gap}");
 }
 
-/// Boards handed on with stamps (the same stamp for the same placing, as the twin's run loop
-/// gives them) are felt exactly as boards compared in full: a board that drives past, stops,
-/// changes its drive while it stands (the same stamp, a new drive) and drives on gives the same
-/// forces to the bit at every instant.
+/// Boards handed on as the twin's run loop hands them (one shared field while the drive holds,
+/// a new one when it changes, placed by a frame each step) are felt exactly as boards given
+/// afresh each step (equal fields, never shared, compared in full): a board that drives past,
+/// stops, changes its drive while it stands and drives on gives the same forces to the bit at
+/// every instant.
 #[test]
-fn stamped_boards_are_felt_as_boards_compared_in_full() {
+fn shared_boards_are_felt_as_boards_compared_in_full() {
     let (board, model, bead, trap, eq) = trap_at(0.02);
     let st = at_rest(eq);
     let cfg = BeadConfig::for_model(&model);
-    let mut stamped = BeadSim::new(&board, &model, &bead, &trap.activations, cfg, st).unwrap();
+    let mut shared = BeadSim::new(&board, &model, &bead, &trap.activations, cfg, st).unwrap();
     let mut compared = BeadSim::new(&board, &model, &bead, &trap.activations, cfg, st).unwrap();
     // Where the board is at the end of each 10 ms step: moving, standing for four steps, moving.
     let x_at = |step: i32| 0.0044 * f64::from(step.clamp(-8, 0) + (step - 4).max(0));
@@ -343,52 +371,34 @@ fn stamped_boards_are_felt_as_boards_compared_in_full() {
             phase: a.phase + 0.3,
         })
         .collect();
-    let normals = placed(&board, 0.0, [0.0, 0.25, 0.0]).1;
+    let place = |x: f64| framed(&board, &model, (0.0, [x, 0.25, 0.0]), &trap.activations).1;
+    let (plain, other) = (
+        framed(&board, &model, (0.0, [0.0; 3]), &trap.activations).0,
+        framed(&board, &model, (0.0, [0.0; 3]), &turned).0,
+    );
     let r = [2e-5, -1e-5, eq];
     for step in -8..8 {
         let (t0, t1) = (f64::from(step) * 0.01, f64::from(step + 1) * 0.01);
-        let (x0, x1) = (x_at(step), x_at(step + 1));
-        let (p0, p1) = (
-            placed(&board, 0.0, [x0, 0.25, 0.0]).0,
-            placed(&board, 0.0, [x1, 0.25, 0.0]).0,
-        );
         // The drive turns while the board stands (steps 2 and 3).
-        let acts = if step == 2 || step == 3 {
-            &turned
+        let (field, acts) = if step == 2 || step == 3 {
+            (&other, &turned)
         } else {
-            &trap.activations
+            (&plain, &trap.activations)
         };
-        // One stamp per placing: by where the board is (the twin hands on what did not move).
-        let stamp = |x: f64| Some(x.to_bits());
-        let span = |s0: Option<u64>, s1: Option<u64>| NeighbourSpan {
-            start: NeighbourBoard {
-                positions: &p0,
-                normals: &normals,
-                gains: None,
-                activations: acts,
-                stamp: s0,
-            },
-            end: NeighbourBoard {
-                positions: &p1,
-                normals: &normals,
-                gains: None,
-                activations: acts,
-                stamp: s1,
-            },
-            scale: [C64::new(1.0, 0.0); 2],
-        };
-        stamped
-            .set_neighbours_over([t0, t1], &[span(stamp(x0), stamp(x1))])
+        let fresh = [0, 1].map(|_| driven(&model, field, acts));
+        let frames = [place(x_at(step)), place(x_at(step + 1))];
+        shared
+            .set_neighbours_over([t0, t1], &[span([field, field], frames)])
             .unwrap();
         compared
-            .set_neighbours_over([t0, t1], &[span(None, None)])
+            .set_neighbours_over([t0, t1], &[span([&fresh[0], &fresh[1]], frames)])
             .unwrap();
         for q in 0..=4 {
             let t = t0 + f64::from(q) * 2.5e-3;
-            stamped.set_evaluation_time(t);
+            shared.set_evaluation_time(t);
             compared.set_evaluation_time(t);
             let (a, b) = (
-                stamped.radiation_force_fast(r),
+                shared.radiation_force_fast(r),
                 compared.radiation_force_fast(r),
             );
             assert_eq!(

@@ -35,3 +35,17 @@ pub fn placed(board: &Board, angle: f64, shift: [f64; 3]) -> (Vec<[f64; 3]>, Vec
         })
         .unzip()
 }
+
+/// `board`'s field in its own frame emitting `acts`, and the frame that places it as [`placed`]
+/// places its transducers (rotated by `angle` about x, then shifted).
+pub fn framed(
+    board: &Board,
+    model: &Acoustic,
+    (angle, shift): (f64, [f64; 3]),
+    acts: &[Activation],
+) -> (std::sync::Arc<ArrayField>, BoardFrame) {
+    let (pos, nor) = placed(board, 0.0, [0.0; 3]);
+    let field = ArrayField::from_sources(model, &pos, &nor, None, acts).unwrap();
+    let turn = nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::x_axis(), angle);
+    (field.into(), BoardFrame::new(turn, shift))
+}

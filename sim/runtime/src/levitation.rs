@@ -5,8 +5,8 @@
 //! through the physics alone.
 
 use acoustics::bead::{DropCause, Integrator, PoseState};
-use acoustics::{Activation, Board, HeightReport, TrapModel, C64};
-use nalgebra::{Quaternion, Rotation3, UnitQuaternion, Vector3};
+use acoustics::{Activation, ArrayField, BoardFrame, HeightReport, TrapModel, C64};
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 use robots::StepMotion;
 use serde::{Deserialize, Serialize};
@@ -299,25 +299,14 @@ pub struct Fidelity {
 /// Another board near a bead, in that bead's array frame.
 #[derive(Debug, Clone)]
 pub struct Neighbour {
-    /// Where its transducers are at the start and at the end of the step (the bead's array
-    /// frame then).
-    pub start: Placed,
-    pub end: Placed,
-    /// Its drive, as its board emits it.
-    pub activations: Arc<[Activation]>,
+    /// Its field in its own array frame, emitting its drive as its board emits it.
+    pub field: Arc<ArrayField>,
+    /// Where its array frame sits in the bead's at the start and at the end of the step.
+    pub start: BoardFrame,
+    pub end: BoardFrame,
     /// The factor its field carries at the step's start and end: [`neighbour_weight`] and
     /// the fade-in, turned by its clock's phase against the bead's board.
     pub scale: [C64; 2],
-}
-
-/// A board's transducer positions and normals placed in another board's array frame.
-#[derive(Debug, Clone)]
-pub struct Placed {
-    pub positions: Arc<[[f64; 3]]>,
-    pub normals: Arc<[[f64; 3]]>,
-    /// Unique to one placing: what has the same stamp has the same positions and normals
-    /// ([`acoustics::NeighbourBoard::stamp`]).
-    pub stamp: u64,
 }
 
 /// How much of another board's field a bead feels, by centre distance `d`: all of it within
@@ -330,82 +319,42 @@ pub fn neighbour_weight(d: f64, range: f64) -> f64 {
     0.5 * (1.0 + (std::f64::consts::PI * u).cos())
 }
 
-/// One rigid map from one board's array frame to another's: a matrix and a shift (not two
-/// quaternion rotations per transducer).
-type FrameMap = (Rotation3<f64>, Vector3<f64>);
-
-/// The map from `theirs`' array frame into `mine`'s at one instant.
-fn frame_map(theirs: &PoseState, mine: &PoseState) -> FrameMap {
-    let inv = mine.orientation.inverse();
-    let rot = (inv * theirs.orientation).to_rotation_matrix();
-    (rot, inv * (theirs.position - mine.position))
-}
-
-/// Every bit of a map, to tell whether a board moved.
-fn map_bits((rot, shift): &FrameMap) -> [u64; 12] {
-    let m = rot.matrix();
-    std::array::from_fn(|k| if k < 9 { m[k] } else { shift[k - 9] }.to_bits())
-}
-
-/// Stamps of placings, unique in the process (a bead may outlive a run).
-static NEXT_STAMP: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
-
-/// Where each board was last placed in each other board's frame, by (bead's board, board):
-/// a board that did not move against a bead is handed on as it was, stamp and all, and the
-/// start of a step is where the last step ended.
+/// Each board's field in its own array frame with the drive it emits, made again only when the
+/// drive changes: every bead that feels the board takes its field from there and places it by a
+/// frame ([`BoardFrame`]), with no transducer moved.
 #[derive(Debug, Default)]
-pub struct Placements(std::collections::HashMap<(usize, usize), ([u64; 12], Placed)>);
+pub struct Emitters(Vec<Option<Emitted>>);
 
-impl Placements {
-    /// Board `j` (`board`, emitting `activations`) as board `i`'s bead sees it over a step:
-    /// placed at the step's start (`theirs0` and `mine0`: its array's pose and the bead's
-    /// array's, then) and end (`theirs1`, `mine1`), its field carrying the factor `scale` at
-    /// each (a weight, turned by its clock's lead on the bead's board's: −2π·Δf·t for a
-    /// carrier Δf above).
-    pub fn neighbour(
+/// A drive and the field that emits it.
+type Emitted = (Arc<[Activation]>, Arc<ArrayField>);
+
+impl Emitters {
+    /// Board `j`'s field (`planner`'s board in its medium) emitting `activations`.
+    pub fn field(
         &mut self,
-        (i, j): (usize, usize),
-        (board, activations): (&Board, &Arc<[Activation]>),
-        (theirs0, mine0): (&PoseState, &PoseState),
-        (theirs1, mine1): (&PoseState, &PoseState),
-        scale: [C64; 2],
-    ) -> Neighbour {
-        let start = self.place((i, j), board, &frame_map(theirs0, mine0));
-        let end = self.place((i, j), board, &frame_map(theirs1, mine1));
-        Neighbour {
-            start,
-            end,
-            activations: activations.clone(),
-            scale,
+        j: usize,
+        planner: &TrapModel,
+        activations: &Arc<[Activation]>,
+    ) -> Result<Arc<ArrayField>, String> {
+        if self.0.len() <= j {
+            self.0.resize(j + 1, None);
         }
-    }
-
-    /// `board` mapped by `map` into pair `pair`'s bead frame: as last placed if the map is the
-    /// same to the bit, else placed afresh (and kept).
-    fn place(&mut self, pair: (usize, usize), board: &Board, map: &FrameMap) -> Placed {
-        let bits = map_bits(map);
-        if let Some((b, placed)) = self.0.get(&pair) {
-            if *b == bits {
-                return placed.clone();
+        // Held, so its address cannot come back as another drive's; a new drive with the same
+        // values keeps the field too.
+        if let Some((a, f)) = &self.0[j] {
+            if Arc::ptr_eq(a, activations) || f.has_drive(activations) {
+                return Ok(f.clone());
             }
         }
-        let (rot, shift) = map;
-        let tr = &board.transducers;
-        let seen = |r: [f64; 3]| {
-            let p = rot * Vector3::from(r) + shift;
-            [p.x, p.y, p.z]
-        };
-        let turned = |n: [f64; 3]| {
-            let n = rot * Vector3::from(n);
-            [n.x, n.y, n.z]
-        };
-        let placed = Placed {
-            positions: tr.iter().map(|t| seen(t.position)).collect(),
-            normals: tr.iter().map(|t| turned(t.normal)).collect(),
-            stamp: NEXT_STAMP.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
-        };
-        self.0.insert(pair, (bits, placed.clone()));
-        placed
+        let tr = &planner.board.transducers;
+        let positions: Vec<[f64; 3]> = tr.iter().map(|t| t.position).collect();
+        let normals: Vec<[f64; 3]> = tr.iter().map(|t| t.normal).collect();
+        let field =
+            ArrayField::from_sources(&planner.model, &positions, &normals, None, activations)
+                .map_err(|e| format!("board {j}'s field as its neighbours feel it: {e}"))?;
+        let field = Arc::new(field);
+        self.0[j] = Some((activations.clone(), field.clone()));
+        Ok(field)
     }
 }
 
@@ -598,39 +547,38 @@ pub fn array_pose(
 mod tests {
     use super::*;
 
-    /// A board that did not move against a bead is handed on as it was placed, stamp and all;
-    /// one that moved is placed afresh with a new stamp, where the map puts it; and the start
-    /// of a step is the end of the last.
+    /// A board's field is made once a drive: handed on while the drive is the same (the same
+    /// `Arc`, or equal values), made again for a new one, and placed by its frame where its
+    /// transducers would be.
     #[test]
-    fn a_board_is_placed_again_only_when_it_moved() {
-        let board = Board::acoustobots_8x8();
-        let acts: Arc<[Activation]> = vec![Activation::default(); board.len()].into();
+    fn a_board_field_is_made_again_only_for_a_new_drive() {
+        let planner = TrapModel::new(
+            acoustics::Board::acoustobots_8x8(),
+            acoustics::Acoustic::default(),
+            acoustics::Particle::eps(0.5e-3),
+            acoustics::Signature::default(),
+        )
+        .unwrap();
+        let acts: Arc<[Activation]> = vec![Activation::default(); planner.board.len()].into();
+        let mut emitters = Emitters::default();
+        let a = emitters.field(1, &planner, &acts).unwrap();
+        let same: Arc<[Activation]> = acts.to_vec().into();
+        assert!(Arc::ptr_eq(
+            &a,
+            &emitters.field(1, &planner, &same).unwrap()
+        ));
+        let turned: Arc<[Activation]> = vec![Activation::on(0.5); planner.board.len()].into();
+        let b = emitters.field(1, &planner, &turned).unwrap();
+        assert!(!Arc::ptr_eq(&a, &b));
+        assert!(b.has_drive(&turned));
         let mine = PoseState::at_rest(Vector3::new(1.0, 1.0, 0.2));
-        let at = |x: f64| PoseState::at_rest(Vector3::new(x, 1.25, 0.2));
-        let mut places = Placements::default();
-        let scale = [C64::new(1.0, 0.0); 2];
-        let mut step = |a: f64, b: f64| {
-            places.neighbour(
-                (0, 1),
-                (&board, &acts),
-                (&at(a), &mine),
-                (&at(b), &mine),
-                scale,
-            )
-        };
-        let still = step(1.0, 1.0);
-        assert_eq!(still.start.stamp, still.end.stamp);
-        assert!(Arc::ptr_eq(&still.start.positions, &still.end.positions));
-        let moving = step(1.0, 1.004);
-        assert_eq!(moving.start.stamp, still.end.stamp);
-        assert_ne!(moving.end.stamp, moving.start.stamp);
-        let on = step(1.004, 1.008);
-        assert_eq!(on.start.stamp, moving.end.stamp);
-        // Placed where the map puts it: shifted by 1.004 − 1 along x from where it stood.
-        for (p, q) in moving.end.positions.iter().zip(still.end.positions.iter()) {
-            assert!((p[0] - q[0] - 0.004).abs() < 1e-12 && p[1] == q[1] && p[2] == q[2]);
+        let theirs = PoseState::at_rest(Vector3::new(1.004, 1.25, 0.2));
+        let frame = BoardFrame::between(&theirs, &mine);
+        for (p, t) in b.positions().iter().zip(&planner.board.transducers) {
+            let q = frame.place(*p);
+            let want = mine.to_array(theirs.to_world(Vector3::from(t.position)));
+            assert!((Vector3::from(q) - want).norm() < 1e-15);
         }
-        assert_eq!(moving.end.normals[0], board.transducers[0].normal);
     }
 
     #[test]

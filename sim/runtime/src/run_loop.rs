@@ -14,14 +14,15 @@
 
 use crate::board::{Board, BoardStep};
 use crate::events::{Event, EventKind};
-use crate::levitation::{fade_in, neighbour_weight, LevelTable, Neighbour, Placements};
+use crate::levitation::{fade_in, neighbour_weight, Emitters, LevelTable, Neighbour};
 use crate::policy_node::{Policy, TeamView};
 use crate::referee::{mark_covered, Judged, RobotRecord};
 use crate::safety_supervisor::GateInput;
 use crate::telemetry_logger::TelemetryRow;
-use acoustics::{PoseState, C64};
+use acoustics::{ArrayField, BoardFrame, PoseState, C64};
 use robots::{BackendError, Fleet, FleetEvent, Pose2, RobotView, Truth};
 use scenario::{Scenario, TaskKind};
+use std::sync::Arc;
 use world::mapper::{Coverage, FieldLayer, FloorMap};
 
 pub use crate::telemetry_logger::RunObserver;
@@ -89,8 +90,9 @@ struct Run<'s, 't, 'o> {
     step: u64,
     /// Where the referee put each robot at the end of the last step.
     judged_before: Vec<Pose2>,
-    /// Where each board was last placed in each other's frame (simulated fields only).
-    placements: Placements,
+    /// Each board's field in its own frame with its drive, for the beads that feel it
+    /// (simulated fields only).
+    emitters: Emitters,
 }
 
 /// Runs `team` for the scenario's duration, or until every robot is done.
@@ -201,7 +203,7 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
             .collect();
         Self {
             judged_before,
-            placements: Placements::default(),
+            emitters: Emitters::default(),
             spec,
             team,
             observer,
@@ -343,9 +345,13 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
 
     /// What each board's bead feels of the other boards over the step (simulated fields only:
     /// it needs both robots' true motion).
-    fn neighbours(&mut self, t: f64, dt: f64, truths: &[Option<Truth>]) -> Vec<Vec<Neighbour>> {
+    fn neighbours(
+        &mut self,
+        t: f64,
+        dt: f64,
+        truths: &[Option<Truth>],
+    ) -> Result<Vec<Vec<Neighbour>>, LoopError> {
         let boards = &self.team.boards;
-        let placements = &mut self.placements;
         let t0 = t - dt;
         // Each board's pose at the step's two ends, once (every pair needs both boards').
         let poses: Vec<Option<[PoseState; 2]>> = (0..boards.len())
@@ -354,33 +360,73 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
                 Some([b.array_pose(&tr.motion, t0), b.array_pose(&tr.motion, t)])
             })
             .collect();
-        (0..boards.len())
-            .map(|i| {
-                let (Some([mine0, mine1]), Some(my)) = (&poses[i], truths[i].as_ref()) else {
-                    return Vec::new();
-                };
-                (0..boards.len())
-                    .filter(|&j| j != i)
-                    .filter_map(|j| {
-                        let their = truths[j].as_ref()?;
-                        let scale = neighbour_scale(self.spec, (i, my), (j, their), t0, t);
-                        let o = boards[j]
-                            .as_deref()
-                            .filter(|_| scale != [C64::default(); 2])?;
-                        let [theirs0, theirs1] = poses[j].as_ref()?;
-                        let geometry = &o.node().controller.planner().board;
-                        let act = &o.node().activations;
-                        Some(placements.neighbour(
-                            (i, j),
-                            (geometry, act),
-                            (theirs0, mine0),
-                            (theirs1, mine1),
-                            scale,
-                        ))
-                    })
-                    .collect()
-            })
-            .collect()
+        let pairs = self.pairs_in_range(t0, t, truths, &poses);
+        let fields = self.fields_felt(&pairs)?;
+        let mut felt = vec![Vec::new(); poses.len()];
+        for (i, j, scale) in pairs {
+            let ([mine0, mine1], [theirs0, theirs1]) = match (&poses[i], &poses[j]) {
+                (Some(m), Some(o)) => (m, o),
+                _ => continue,
+            };
+            if let Some(field) = &fields[j] {
+                felt[i].push(Neighbour {
+                    field: field.clone(),
+                    start: BoardFrame::between(theirs0, mine0),
+                    end: BoardFrame::between(theirs1, mine1),
+                    scale,
+                });
+            }
+        }
+        Ok(felt)
+    }
+
+    /// The pairs (bead's board i, board j) whose fields reach, with j's factor at i's bead at
+    /// the step's ends `t0` and `t`.
+    fn pairs_in_range(
+        &self,
+        t0: f64,
+        t: f64,
+        truths: &[Option<Truth>],
+        poses: &[Option<[PoseState; 2]>],
+    ) -> Vec<(usize, usize, [C64; 2])> {
+        let n = poses.len();
+        let mut pairs = Vec::new();
+        for (i, j) in (0..n).flat_map(|i| (0..n).map(move |j| (i, j))) {
+            let (Some(my), Some(their)) = (truths[i].as_ref(), truths[j].as_ref()) else {
+                continue;
+            };
+            if i == j || poses[i].is_none() || poses[j].is_none() {
+                continue;
+            }
+            let scale = neighbour_scale(self.spec, (i, my), (j, their), t0, t);
+            if scale != [C64::default(); 2] {
+                pairs.push((i, j, scale));
+            }
+        }
+        pairs
+    }
+
+    /// The field of each board some bead of `pairs` feels (None for the others), in its own
+    /// frame with its drive.
+    fn fields_felt(
+        &mut self,
+        pairs: &[(usize, usize, [C64; 2])],
+    ) -> Result<Vec<Option<Arc<ArrayField>>>, LoopError> {
+        let boards = &self.team.boards;
+        let mut fields = vec![None; boards.len()];
+        for &(_, j, _) in pairs {
+            if let (None, Some(o)) = (&fields[j], boards[j].as_deref()) {
+                let node = o.node();
+                let f = self
+                    .emitters
+                    .field(j, node.controller.planner(), &node.activations);
+                fields[j] = Some(f.map_err(|why| LoopError::Board {
+                    robot: self.out.records[j].id.clone(),
+                    why,
+                })?);
+            }
+        }
+        Ok(fields)
     }
 
     /// Boards: each takes its level from φ at its robot's estimate and advances over the step
@@ -396,7 +442,7 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
         let Some(table) = self.spec.display else {
             return Ok(());
         };
-        let neighbours = self.neighbours(t, dt, truths);
+        let neighbours = self.neighbours(t, dt, truths)?;
         let field = self.spec.field;
         for i in 0..self.len() {
             let Some(board) = self.team.boards[i].as_deref_mut() else {

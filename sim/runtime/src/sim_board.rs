@@ -6,7 +6,7 @@
 use crate::board::{Board, BoardNode, BoardReport, BoardState, BoardStep};
 use crate::levitation::{
     array_pose, omega2_at, DropRecord, Fidelity, Floor, LevelTable, LevitationSpec, Neighbour,
-    Placed, Shake, StepPlan,
+    Shake, StepPlan,
 };
 use crate::safety_supervisor::PressureCap;
 use acoustics::bead::{ArrayMotion, BeadConfig, BeadSim, BeadState, PoseState};
@@ -163,20 +163,17 @@ impl SimBoard {
         motion: &StepMotion,
         neighbours: &[Neighbour],
     ) -> Result<(), String> {
-        fn board<'a>(at: &'a Placed, nb: &'a Neighbour) -> acoustics::NeighbourBoard<'a> {
-            acoustics::NeighbourBoard {
-                positions: &at.positions,
-                normals: &at.normals,
-                gains: None,
-                activations: &nb.activations,
-                stamp: Some(at.stamp),
-            }
-        }
         let spans: Vec<acoustics::NeighbourSpan<'_>> = neighbours
             .iter()
             .map(|nb| acoustics::NeighbourSpan {
-                start: board(&nb.start, nb),
-                end: board(&nb.end, nb),
+                start: acoustics::NeighbourBoard {
+                    field: &nb.field,
+                    frame: nb.start,
+                },
+                end: acoustics::NeighbourBoard {
+                    field: &nb.field,
+                    frame: nb.end,
+                },
                 scale: nb.scale,
             })
             .collect();
@@ -267,7 +264,7 @@ impl SimBoard {
     ) -> Result<(), String> {
         if !neighbours.is_empty() {
             self.set_neighbours(motion, neighbours)?;
-        } else if self.bead.neighbours().next().is_some() {
+        } else if self.bead.neighbour_count() > 0 {
             self.bead.set_neighbours(&[]).map_err(|e| e.to_string())?;
         }
         let t1 = motion.t0 + motion.dt;
