@@ -316,6 +316,13 @@ pub struct Neighbour {
 /// millimetre; faded in over 0.5·range it does not.
 pub fn neighbour_weight(d: f64, range: f64) -> f64 {
     let u = ((d - range) / (0.5 * range)).clamp(0.0, 1.0);
+    // Inside the range and beyond the fade (most pairs) without a cosine: the same values.
+    if u == 0.0 {
+        return 1.0;
+    }
+    if u == 1.0 {
+        return 0.0;
+    }
     0.5 * (1.0 + (std::f64::consts::PI * u).cos())
 }
 
@@ -491,6 +498,11 @@ pub struct Shake {
 /// vibration or a neighbour's field present in full from the first step would kick them.
 pub fn fade_in(since: f64) -> (f64, f64) {
     let u = (since / VIBRATION_RAMP_S).clamp(0.0, 1.0);
+    // Faded in (every step after the first half second) without a sine or cosine: the same
+    // values (cos π = −1 in f64).
+    if u == 1.0 {
+        return (1.0, 0.0);
+    }
     let rate = if u < 1.0 {
         0.5 * std::f64::consts::PI / VIBRATION_RAMP_S * (std::f64::consts::PI * u).sin()
     } else {
@@ -579,6 +591,26 @@ mod tests {
             let want = mine.to_array(theirs.to_world(Vector3::from(t.position)));
             assert!((Vector3::from(q) - want).norm() < 1e-15);
         }
+    }
+
+    /// The weight by distance and the fade-in are the raised cosines they are said to be, to
+    /// the bit, on their flat ends too (where no cosine is taken).
+    #[test]
+    fn the_weight_and_the_fade_in_are_raised_cosines_to_the_bit() {
+        use std::f64::consts::PI;
+        let weight = |u: f64| 0.5 * (1.0 + (PI * u.clamp(0.0, 1.0)).cos());
+        for d in [0.0, 0.5, 1.0, 1.1, 1.25, 1.4999, 1.5, 2.0, 30.0] {
+            let want = weight((d - 1.0) / 0.5);
+            assert_eq!(neighbour_weight(d, 1.0).to_bits(), want.to_bits(), "{d}");
+        }
+        assert!(neighbour_weight(f64::NAN, 1.0).is_nan());
+        for t in [0.0, 0.1, 0.25, 0.4999, 0.5, 0.7, 100.0] {
+            let u = (t / VIBRATION_RAMP_S).clamp(0.0, 1.0);
+            let want = 0.5 * (1.0 - (PI * u).cos());
+            assert_eq!(fade_in(t).0.to_bits(), want.to_bits(), "{t}");
+        }
+        assert_eq!(fade_in(0.7).1, 0.0);
+        assert!(fade_in(0.25).1 > 0.0);
     }
 
     #[test]

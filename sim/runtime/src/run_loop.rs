@@ -614,7 +614,14 @@ fn neighbour_scale(
     let range = spec.neighbour_range;
     let at = |tt: f64, d: f64| {
         let w = neighbour_weight(d, range) * fade_in(tt).0;
-        C64::from_polar(w, clock_phase(spec, i, j, tt))
+        let phase = clock_phase(spec, i, j, tt);
+        // Clocks that agree (the usual case) turn nothing: no sin/cos, the same bits as
+        // `from_polar` (cos 0 = 1, sin ±0 = ±0).
+        if phase == 0.0 {
+            C64::new(w, w * phase)
+        } else {
+            C64::from_polar(w, phase)
+        }
     };
     let d0 = their.motion.start.distance_to(my.motion.start.xy());
     let d1 = their.pose.distance_to(my.pose.xy());
