@@ -494,31 +494,30 @@ impl Held {
     }
 }
 
-/// Sets `fields[i]` to board `b`, pushing it when `i` is new. Returns whether it changed: a
-/// board that neither moved nor changed its drive is kept when `keep` allows. A frame that is not
-/// finite, or a field of another wavenumber than `model`'s, is refused.
-fn set_board(
-    fields: &mut Vec<Held>,
-    i: usize,
-    model: &Acoustic,
-    b: &NeighbourBoard<'_>,
-    keep: bool,
-) -> Result<bool> {
+/// Refuses neighbour `i`'s board `b` when its frame is not finite or its field is at another
+/// wavenumber than `model`'s.
+fn check_board(model: &Acoustic, i: usize, b: &NeighbourBoard<'_>) -> Result<()> {
     if !b.frame.is_finite() {
         return Err(AcousticsError::NonFinite {
             context: format!("neighbour {i}'s frame {:?}", b.frame),
         });
     }
-    let (k, theirs) = (model.wavenumber(), b.field.wavenumber());
-    if k != theirs {
+    let theirs = b.field.wavenumber();
+    if theirs != model.wavenumber() {
         return Err(AcousticsError::InvalidParameter {
             name: "neighbour wavenumber",
             value: theirs,
             reason: "a neighbour's field must be in this bead's medium, at its frequency",
         });
     }
+    Ok(())
+}
+
+/// Sets `fields[i]` to board `b`, pushing it when `i` is new. Returns whether it changed: a
+/// board that neither moved nor changed its drive is kept when `keep` allows.
+fn set_board(fields: &mut Vec<Held>, i: usize, b: &NeighbourBoard<'_>, keep: bool) -> bool {
     match fields.get_mut(i) {
-        Some(h) if keep && h.is(b) => return Ok(false),
+        Some(h) if keep && h.is(b) => return false,
         Some(h) if Arc::ptr_eq(&h.source, b.field) => {
             // The same board moved: its centroid in its own frame is as it was.
             (h.frame, h.turn) = (b.frame, b.frame.matrix());
@@ -527,7 +526,7 @@ fn set_board(
         Some(h) => *h = Held::new(b),
         None => fields.push(Held::new(b)),
     }
-    Ok(true)
+    true
 }
 
 impl BeadSim {
@@ -714,6 +713,11 @@ impl BeadSim {
                 reason: "its times must be finite and in order",
             });
         }
+        // Every board checked before anything is set: a refused set leaves the last one in force.
+        for (i, sp) in spans.iter().enumerate() {
+            check_board(&self.model, i, &sp.start)?;
+            check_board(&self.model, i, &sp.end)?;
+        }
         let same_count = spans.len() == self.n_neighbours && self.span.is_some();
         if !same_count {
             self.shares.clear();
@@ -728,7 +732,7 @@ impl BeadSim {
         state.centre.clear();
         let was_still = std::mem::take(&mut state.still);
         for (i, sp) in spans.iter().enumerate() {
-            let kept = self.set_span_ends(i, sp, same_count)?;
+            let kept = self.set_span_ends(i, sp, same_count);
             state.scale.push(sp.scale);
             // The two ends' fields hold this span's sources now (set or kept as they were).
             state
@@ -748,26 +752,21 @@ impl BeadSim {
     /// Neighbour `i`'s two ends: the last span's end becomes this one's start when it is where
     /// this one starts (a board driving on), with its shares. True when both ends are as they
     /// were: the start where the last span ended, the end where it started.
-    fn set_span_ends(
-        &mut self,
-        i: usize,
-        sp: &NeighbourSpan<'_>,
-        same_count: bool,
-    ) -> Result<bool> {
+    fn set_span_ends(&mut self, i: usize, sp: &NeighbourSpan<'_>, same_count: bool) -> bool {
         let a = &sp.start;
         let continues = same_count && self.far[i].is(a);
         if continues {
             // Already compared: the start is where the last span ended.
             std::mem::swap(&mut self.neighbours[i], &mut self.far[i]);
             std::mem::swap(&mut self.shares[i], &mut self.far_shares[i]);
-        } else if set_board(&mut self.neighbours, i, &self.model, a, same_count)? {
+        } else if set_board(&mut self.neighbours, i, a, same_count) {
             self.shares[i].clear();
         }
-        let far_changed = set_board(&mut self.far, i, &self.model, &sp.end, same_count)?;
+        let far_changed = set_board(&mut self.far, i, &sp.end, same_count);
         if far_changed {
             self.far_shares[i].clear();
         }
-        Ok(continues && !far_changed)
+        continues && !far_changed
     }
 
     /// The centre of the still neighbours' expansion that serves a bead at `r` (array frame):

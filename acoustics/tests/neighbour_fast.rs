@@ -409,3 +409,43 @@ fn shared_boards_are_felt_as_boards_compared_in_full() {
         }
     }
 }
+
+/// A neighbour placed by a frame that is not finite, or in another medium, is refused with an
+/// error naming it, and the bead goes on feeling the boards it felt, to the bit.
+#[test]
+fn a_refused_neighbour_leaves_the_last_ones_in_force() {
+    let (board, model, bead, trap, eq) = trap_at(0.02);
+    let cfg = BeadConfig::for_model(&model);
+    let (_, l) = layouts(&board, &model, &trap)
+        .pop()
+        .expect("two-neighbour layout");
+    let mut s = BeadSim::new(&board, &model, &bead, &trap.activations, cfg, at_rest(eq)).unwrap();
+    s.set_neighbours(&boards(&l)).unwrap();
+    let r = [1e-5, 0.0, eq];
+    let before = s.radiation_force_fast(r);
+    let mut lost = boards(&l);
+    lost[1].frame.shift.x = f64::NAN;
+    match s.set_neighbours(&lost) {
+        Err(AcousticsError::NonFinite { context }) => assert!(context.contains("neighbour 1")),
+        other => panic!("a NaN frame was taken: {other:?}"),
+    }
+    let mut warm = model;
+    warm.medium.sound_speed += 5.0;
+    let elsewhere = framed(&board, &warm, (0.0, [0.0, 0.25, 0.0]), &trap.activations);
+    let mixed = [
+        boards(&l)[0],
+        NeighbourBoard {
+            field: &elsewhere.0,
+            frame: elsewhere.1,
+        },
+    ];
+    assert!(matches!(
+        s.set_neighbours(&mixed),
+        Err(AcousticsError::InvalidParameter {
+            name: "neighbour wavenumber",
+            ..
+        })
+    ));
+    assert_eq!(s.neighbour_count(), 2);
+    assert_eq!(s.radiation_force_fast(r), before);
+}

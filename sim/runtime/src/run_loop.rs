@@ -90,6 +90,8 @@ struct Run<'s, 't, 'o> {
     step: u64,
     /// Where the referee put each robot at the end of the last step.
     judged_before: Vec<Pose2>,
+    /// Where each robot last marked the cells it covers.
+    covered_from: Vec<Option<[f64; 2]>>,
     /// Each board's field in its own frame with its drive, for the beads that feel it
     /// (simulated fields only).
     emitters: Emitters,
@@ -203,6 +205,7 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
             .collect();
         Self {
             judged_before,
+            covered_from: vec![None; team.fleet.len()],
             emitters: Emitters::default(),
             spec,
             team,
@@ -502,14 +505,12 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
             let before = std::mem::replace(&mut self.judged_before[i], now.pose);
             let done = self.team.policies[i].done(t);
             self.out.coverage.visit(now.pose.xy());
-            if sc.task == TaskKind::Coverage {
+            // A robot that has not moved covers the cells it has marked already.
+            let xy = now.pose.xy();
+            if sc.task == TaskKind::Coverage && self.covered_from[i] != Some(xy) {
                 let grid = &self.spec.map.grid;
-                mark_covered(
-                    grid,
-                    now.pose.xy(),
-                    sc.sensing_radius,
-                    &mut self.out.covered,
-                );
+                mark_covered(grid, xy, sc.sensing_radius, &mut self.out.covered);
+                self.covered_from[i] = Some(xy);
             }
             let events = self.out.records[i].judge(t, before, now, done, sc.tolerance);
             self.out.events.extend(events);
