@@ -128,7 +128,12 @@ impl Hasher for NodeHasher {
     }
     #[inline]
     fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
+        // The keys' i32s arrive as their bytes (integer slices hash so): a word at a time.
+        let mut words = bytes.chunks_exact(4);
+        for w in &mut words {
+            self.write_u64(u32::from_ne_bytes([w[0], w[1], w[2], w[3]]) as u64);
+        }
+        for &b in words.remainder() {
             self.write_u64(b as u64);
         }
     }
@@ -550,6 +555,28 @@ impl ForceCache {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Every key of a 24³ block of the lattice about the origin hashes apart (the map never
+    /// degenerates into a list), and the key's words are all read: a key hashed by its bytes is
+    /// hashed as by its three words.
+    #[test]
+    fn lattice_keys_hash_apart_word_by_word() {
+        use std::hash::{BuildHasher, Hash};
+        let build = BuildHasherDefault::<NodeHasher>::default();
+        let mut seen = std::collections::HashSet::new();
+        for i in -12..12 {
+            for j in -12..12 {
+                for k in -12..12 {
+                    assert!(seen.insert(build.hash_one([i, j, k])), "{i} {j} {k}");
+                }
+            }
+        }
+        let key = [3i32, -7, 1 << 20];
+        let mut by_words = NodeHasher::default();
+        key.len().hash(&mut by_words);
+        key.iter().for_each(|&w| by_words.write_i32(w));
+        assert_eq!(build.hash_one(key), by_words.finish());
+    }
 
     /// A cell entered again is served from the kept ones as a cache filled afresh serves it,
     /// and after a new drive none of them is: to the bit.
