@@ -194,14 +194,15 @@ fn turned_parts<const N: usize>(v: &[f64; N], m: &[[f64; 3]; 3]) -> [f64; N] {
     }
     let h: [f64; 9] = std::array::from_fn(|q| v[4 + q]);
     out[4..13].copy_from_slice(&turn_each_index(h, m));
-    if N >= S4_AT {
+    // Third derivatives, when the terms have them; then fourth.
+    if N > S3_AT {
         let full: [f64; 27] = std::array::from_fn(|c| v[S3_AT + AT3[c / 9][c / 3 % 3][c % 3]]);
         let full = turn_each_index(full, m);
         for (q, &[i, j, l]) in SYM3.iter().enumerate() {
             out[S3_AT + q] = full[9 * i + 3 * j + l];
         }
     }
-    if N >= S4_AT + 15 {
+    if N > S4_AT {
         let full: [f64; 81] =
             std::array::from_fn(|c| v[S4_AT + AT4[c / 27][c / 9 % 3][c / 3 % 3][c % 3]]);
         let full = turn_each_index(full, m);

@@ -296,7 +296,7 @@ pub struct Fidelity {
     pub time_at_level: Vec<f64>,
 }
 
-/// Another board near a bead, in that bead's array frame.
+/// Another board near a bead: its field, and where it sits in that bead's array frame.
 #[derive(Debug, Clone)]
 pub struct Neighbour {
     /// Its field in its own array frame, emitting its drive as its board emits it.
