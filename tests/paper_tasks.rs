@@ -48,12 +48,14 @@ fn every_shipped_scenario_succeeds_over_several_seeds() {
 }
 
 /// The ten-robot fleet: every target city reached, no collision, every bead held through the
-/// neighbours' fields.
+/// neighbours' fields, and interference on for most pairs, as the scenario says (64 of the 90
+/// ordered pairs start within 1.5 m, the range's fade).
 #[test]
 fn the_ten_robot_fleet_covers_its_cities_and_keeps_every_bead() {
     for s in run_seeds("scenarios/fleet-ten-robots.toml", 1..=2) {
         assert!(s.success, "seed {}: {:#?}", s.seed, s.coverage);
         assert_eq!(s.robots.len(), 10);
+        let mut felt = 0.0;
         for r in &s.robots {
             assert_eq!(r.collisions, 0, "seed {} robot {}", s.seed, r.id);
             let lev = r.levitation.as_ref().expect("levitation is on");
@@ -62,7 +64,17 @@ fn the_ten_robot_fleet_covers_its_cities_and_keeps_every_bead() {
                 "seed {} robot {}: {:?}",
                 s.seed, r.id, lev.dropped
             );
+            // Every bead feels some neighbour; none more than the nine there are.
+            assert!(
+                (1.0..=9.0).contains(&lev.neighbours_felt),
+                "seed {} robot {}: {}",
+                s.seed,
+                r.id,
+                lev.neighbours_felt
+            );
+            felt += lev.neighbours_felt;
         }
+        assert!(felt > 45.0, "seed {}: {felt} of 90 pairs felt", s.seed);
     }
 }
 

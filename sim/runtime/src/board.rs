@@ -52,6 +52,8 @@ pub struct BoardReport {
     pub bead_dt: f64,
     pub bead_dt_far: f64,
     pub bead_steps: u64,
+    /// How many other boards' fields the bead felt, on average over the robot steps.
+    pub neighbours_felt: f64,
     pub max_trap_offset: f64,
     /// False for a real board (no simulated bead).
     pub bead_simulated: bool,
@@ -266,6 +268,7 @@ impl Board for LinkedBoard {
             bead_dt: 0.0,
             bead_dt_far: 0.0,
             bead_steps: 0,
+            neighbours_felt: 0.0,
             max_trap_offset: 0.0,
             bead_simulated: false,
             force_cache: None,

@@ -48,6 +48,9 @@ pub struct SimBoard {
     plan: StepPlan,
     left: u32,
     steps: u64,
+    /// Robot steps advanced, and the neighbouring boards felt over them (summed).
+    robot_steps: u64,
+    felt: u64,
 }
 
 /// The axial equilibrium on the board's axis of what `node` emits now, if it has one.
@@ -153,6 +156,8 @@ impl SimBoard {
             plan,
             left: 0,
             steps: 0,
+            robot_steps: 0,
+            felt: 0,
         })
     }
 
@@ -262,6 +267,8 @@ impl SimBoard {
         target: f64,
         neighbours: &[Neighbour],
     ) -> Result<(), String> {
+        self.robot_steps += 1;
+        self.felt += neighbours.len() as u64;
         if !neighbours.is_empty() {
             self.set_neighbours(motion, neighbours)?;
         } else if self.bead.neighbour_count() > 0 {
@@ -362,6 +369,7 @@ impl Board for SimBoard {
             bead_dt: self.plan.period / self.plan.near as f64,
             bead_dt_far: self.plan.period / self.plan.far.max(self.plan.near) as f64,
             bead_steps: self.steps,
+            neighbours_felt: self.felt as f64 / self.robot_steps.max(1) as f64,
             max_trap_offset: s.max_trap_offset,
             bead_simulated: true,
             force_cache: Some(self.bead.cache_stats()),

@@ -483,6 +483,10 @@ pub struct LevitationSummary {
     pub bead_dt_far: f64,
     #[serde(default)]
     pub bead_steps: u64,
+    /// How many other boards' fields the bead felt (within `levitation.neighbour_range`, or
+    /// fading out beyond it), on average over the robot steps.
+    #[serde(default)]
+    pub neighbours_felt: f64,
     /// Largest distance of the bead from its trap's equilibrium (the board's axis laterally,
     /// the current focus's equilibrium vertically), m, at every bead step while it was held.
     pub max_trap_offset: f64,
@@ -1070,6 +1074,7 @@ impl<'m> Twin<'m> {
                 bead_dt: rep.bead_dt,
                 bead_dt_far: rep.bead_dt_far,
                 bead_steps: rep.bead_steps,
+                neighbours_felt: rep.neighbours_felt,
                 max_trap_offset: rep.max_trap_offset,
                 bead_simulated: rep.bead_simulated,
                 force_cache: rep.force_cache,

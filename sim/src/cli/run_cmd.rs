@@ -637,6 +637,12 @@ fn print_levitation(l: &crate::twin::LevitationSummary) {
         levels.join(", ")
     };
     println!("    time at level: {levels}");
+    if l.neighbours_felt > 0.0 {
+        println!(
+            "    interference: the fields of {} other boards felt on average",
+            num(l.neighbours_felt, 1)
+        );
+    }
     print_pressure(l);
 }
 
