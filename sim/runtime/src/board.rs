@@ -52,7 +52,7 @@ pub struct BoardReport {
     pub bead_dt: f64,
     pub bead_dt_far: f64,
     pub bead_steps: u64,
-    /// How many other boards' fields the bead felt, on average over the robot steps.
+    /// How many other boards' fields the bead felt, on average over the robot steps it was held.
     pub neighbours_felt: f64,
     pub max_trap_offset: f64,
     /// False for a real board (no simulated bead).

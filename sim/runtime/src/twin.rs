@@ -484,7 +484,7 @@ pub struct LevitationSummary {
     #[serde(default)]
     pub bead_steps: u64,
     /// How many other boards' fields the bead felt (within `levitation.neighbour_range`, or
-    /// fading out beyond it), on average over the robot steps.
+    /// fading out beyond it), on average over the robot steps it was held.
     #[serde(default)]
     pub neighbours_felt: f64,
     /// Largest distance of the bead from its trap's equilibrium (the board's axis laterally,
