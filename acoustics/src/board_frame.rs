@@ -2,7 +2,7 @@
 //! field, computed in its own frame where its transducers never move, into a bead's frame.
 //! A moving neighbour then costs no placing of its transducers: its field is evaluated in its own
 //! frame and its derivatives turned ([`turned_derivs`]; the expansions' terms in
-//! [`crate::expansion`]).
+//! `src/expansion.rs`).
 
 use nalgebra::{Rotation3, Vector3};
 
@@ -59,7 +59,7 @@ impl BoardFrame {
             .into()
     }
 
-    /// The rotation's rows: m[a][i] turns own axis i into this frame's axis a.
+    /// The rotation's rows: `m[a][i]` turns own axis i into this frame's axis a.
     pub fn matrix(&self) -> [[f64; 3]; 3] {
         let m = self.rotation.matrix();
         std::array::from_fn(|a| std::array::from_fn(|i| m[(a, i)]))
