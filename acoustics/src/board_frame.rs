@@ -7,7 +7,7 @@
 use nalgebra::{Rotation3, Vector3};
 
 use crate::bead::PoseState;
-use crate::field::{FieldDerivs, C64};
+use crate::field::FieldDerivs;
 
 /// The map x ↦ R·x + s from a board's own array frame into another frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -82,23 +82,16 @@ impl BoardFrame {
 }
 
 /// p, ∇p and the Hessian taken in a board's own frame, turned by `m` ([`BoardFrame::matrix`])
-/// into the frame it is placed in: ∇p′ = M∇p, H′ = M·H·Mᵀ (p is a scalar).
+/// into the frame it is placed in: ∇p′ = M∇p, H′ = M·H·Mᵀ (p is a scalar). The expansions'
+/// turning, on these terms alone.
 pub fn turned_derivs(d: &FieldDerivs, m: &[[f64; 3]; 3]) -> FieldDerivs {
-    let z = C64::new(0.0, 0.0);
-    let grad = std::array::from_fn(|a| (0..3).fold(z, |s, i| s + d.grad[i] * m[a][i]));
-    // (M·H)[a][j], then (M·H·Mᵀ)[a][b].
-    let mh: [[C64; 3]; 3] = std::array::from_fn(|a| {
-        std::array::from_fn(|j| (0..3).fold(z, |s, i| s + d.hess[i][j] * m[a][i]))
-    });
-    let hess = std::array::from_fn(|a| {
-        std::array::from_fn(|b| (0..3).fold(z, |s, j| s + mh[a][j] * m[b][j]))
-    });
-    FieldDerivs { p: d.p, grad, hess }
+    crate::expansion::turned_derivs(d, m)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::field::C64;
     use nalgebra::UnitQuaternion;
 
     #[test]

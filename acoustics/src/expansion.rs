@@ -185,6 +185,18 @@ pub(crate) fn turned<const N: usize>(t: &Terms<N>, m: &[[f64; 3]; 3]) -> Terms<N
     }
 }
 
+/// [`turned`] for p, ∇p and the Hessian alone.
+pub(crate) fn turned_derivs(d: &FieldDerivs, m: &[[f64; 3]; 3]) -> FieldDerivs {
+    let mut t = Terms::<D_TERMS>::zero();
+    let all = std::iter::once(&d.p)
+        .chain(&d.grad)
+        .chain(d.hess.iter().flatten());
+    for (k, c) in all.enumerate() {
+        t.set(k, *c);
+    }
+    turned(&t, m).derivs()
+}
+
 /// [`turned`] for the real or the imaginary parts (the map is real).
 fn turned_parts<const N: usize>(v: &[f64; N], m: &[[f64; 3]; 3]) -> [f64; N] {
     let mut out = [0.0; N];

@@ -367,18 +367,18 @@ impl<'s, 't, 'o> Run<'s, 't, 'o> {
         let fields = self.fields_felt(&pairs)?;
         let mut felt = vec![Vec::new(); poses.len()];
         for (i, j, scale) in pairs {
-            let ([mine0, mine1], [theirs0, theirs1]) = match (&poses[i], &poses[j]) {
-                (Some(m), Some(o)) => (m, o),
-                _ => continue,
+            // Both poses and the field are there for every pair in range.
+            let (Some([mine0, mine1]), Some([theirs0, theirs1]), Some(field)) =
+                (&poses[i], &poses[j], &fields[j])
+            else {
+                continue;
             };
-            if let Some(field) = &fields[j] {
-                felt[i].push(Neighbour {
-                    field: field.clone(),
-                    start: BoardFrame::between(theirs0, mine0),
-                    end: BoardFrame::between(theirs1, mine1),
-                    scale,
-                });
-            }
+            felt[i].push(Neighbour {
+                field: field.clone(),
+                start: BoardFrame::between(theirs0, mine0),
+                end: BoardFrame::between(theirs1, mine1),
+                scale,
+            });
         }
         Ok(felt)
     }
