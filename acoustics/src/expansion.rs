@@ -17,7 +17,7 @@
 //! below), so a ringing bead moves on to another node, which costs a new share of every
 //! transducer's terms, far less often.
 
-use crate::field::{FieldDerivs, C64, SYM, SYM3, SYM4};
+use crate::field::{FieldDerivs, C64, SYM3, SYM4};
 use crate::isa::Isa;
 
 /// Terms of p, ∇p and the Hessian row by row (or of A's), before the third derivatives
@@ -81,6 +81,36 @@ const AT4: [[[[usize; 3]; 3]; 3]; 3] = {
     }
     t
 };
+
+/// `$body` once for each (i, j) of [`crate::field::SYM`], in its order, with i and j bound to literals: every
+/// index into the tables is then a constant (a loop over it was left rolled, each index
+/// loaded).
+macro_rules! each_sym {
+    (|$i:ident, $j:ident| $body:block) => {
+        each_sym!(@ $i $j $body; 0 0, 1 1, 2 2, 0 1, 0 2, 1 2)
+    };
+    (@ $i:ident $j:ident $body:block; $($a:literal $b:literal),*) => {
+        $({
+            let ($i, $j): (usize, usize) = ($a, $b);
+            $body
+        })*
+    };
+}
+
+/// `$body` once for each (i, j, l) of [`SYM3`], m its place there, all bound to literals (as
+/// [`each_sym`]).
+macro_rules! each_sym3 {
+    (|$m:ident, $i:ident, $j:ident, $l:ident| $body:block) => {
+        each_sym3!(@ $m $i $j $l $body;
+            0 0 0 0, 1 0 0 1, 2 0 0 2, 3 0 1 1, 4 0 1 2, 5 0 2 2, 6 1 1 1, 7 1 1 2, 8 1 2 2, 9 2 2 2)
+    };
+    (@ $m:ident $i:ident $j:ident $l:ident $body:block; $($n:literal $a:literal $b:literal $c:literal),*) => {
+        $({
+            let ($m, $i, $j, $l): (usize, usize, usize, usize) = ($n, $a, $b, $c);
+            $body
+        })*
+    };
+}
 
 /// The complex terms of an expansion, or of one board's share of it, re and im apart: the
 /// weighted sums of shares that force evaluations make are then plain vector arithmetic.
@@ -263,26 +293,35 @@ pub(crate) fn plain_terms((d, s3, s4): (FieldDerivs, [C64; 10], [C64; 15])) -> P
 
 /// The field at `r` of a [`Plain`] expansion about `c`: p to fourth order in r − c, ∇p to third
 /// and the Hessian to second.
+#[inline]
 pub(crate) fn plain_at(t: &Plain, c: [f64; 3], r: [f64; 3]) -> FieldDerivs {
+    plain_at_in(Isa::current(), t, c, r)
+}
+
+// Compiled for the wider instruction sets too (more registers, three-operand forms): the same
+// operations in the same order, so the same bits on every CPU.
+crate::isa::variants!(plain_at_in(t: &Plain, c: [f64; 3], r: [f64; 3]) -> FieldDerivs => plain_at_body, plain_at_body);
+crate::isa::variants!(envelope_at_in(a: &Envelope, c: [f64; 3], o: [f64; 3], k: f64, r: [f64; 3]) -> FieldDerivs => envelope_at_body, envelope_at_body);
+
+#[inline(always)]
+fn plain_at_body(t: &Plain, c: [f64; 3], r: [f64; 3]) -> FieldDerivs {
     let dl = [r[0] - c[0], r[1] - c[1], r[2] - c[2]];
     let z = C64::new(0.0, 0.0);
     // Contractions with δ: q1 = Q·δ, q2 = Q·δδ, q3 = Q·δδδ; t1 = T·δ, t2 = T·δδ.
     let mut q2 = [[z; 3]; 3];
     let mut t1 = [[z; 3]; 3];
-    for i in 0..3 {
-        for j in i..3 {
-            let mut acc2 = z;
-            let mut acc1 = z;
-            for k in 0..3 {
-                let q = |l: usize| t.at(S4_AT + AT4[i][j][k][l]);
-                let q1 = q(0) * dl[0] + q(1) * dl[1] + q(2) * dl[2];
-                acc2 += q1 * dl[k];
-                acc1 += t.at(S3_AT + AT3[i][j][k]) * dl[k];
-            }
-            (q2[i][j], q2[j][i]) = (acc2, acc2);
-            (t1[i][j], t1[j][i]) = (acc1, acc1);
+    each_sym!(|i, j| {
+        let mut acc2 = z;
+        let mut acc1 = z;
+        for k in 0..3 {
+            let q = |l: usize| t.at(S4_AT + AT4[i][j][k][l]);
+            let q1 = q(0) * dl[0] + q(1) * dl[1] + q(2) * dl[2];
+            acc2 += q1 * dl[k];
+            acc1 += t.at(S3_AT + AT3[i][j][k]) * dl[k];
         }
-    }
+        (q2[i][j], q2[j][i]) = (acc2, acc2);
+        (t1[i][j], t1[j][i]) = (acc1, acc1);
+    });
     let d = t.derivs();
     let h = &d.hess;
     let mut out = FieldDerivs::default();
@@ -326,10 +365,10 @@ impl Phase {
         let u = [v[0] * inv, v[1] * inv, v[2] * inv];
         let kr = k * inv;
         let mut d2 = [[0.0; 3]; 3];
-        for &(i, j) in &SYM {
+        each_sym!(|i, j| {
             let x = kr * (if i == j { 1.0 } else { 0.0 } - u[i] * u[j]);
             (d2[i][j], d2[j][i]) = (x, x);
-        }
+        });
         Phase {
             d1: [k * u[0], k * u[1], k * u[2]],
             d2,
@@ -353,8 +392,22 @@ impl Phase {
 /// ([`SYM3`] order) there, for a board centred at `o` (wavenumber `k`): the derivatives of
 /// A = p·e^{−iφ} by Leibniz, e^{−iφ}'s being e^{−iφ} times
 /// e₁ = −iφᵢ, e₂ = −iφᵢⱼ − φᵢφⱼ, e₃ = −iφᵢⱼₗ − Σ₃φᵢⱼφₗ + iφᵢφⱼφₗ.
+#[inline]
 pub(crate) fn envelope_terms(
     (d, s3): (&FieldDerivs, &[C64; 10]),
+    c: [f64; 3],
+    o: [f64; 3],
+    k: f64,
+) -> Envelope {
+    envelope_terms_in(Isa::current(), d, s3, c, o, k)
+}
+
+crate::isa::variants!(envelope_terms_in(d: &FieldDerivs, s3: &[C64; 10], c: [f64; 3], o: [f64; 3], k: f64) -> Envelope => envelope_terms_body, envelope_terms_body);
+
+#[inline(always)]
+fn envelope_terms_body(
+    d: &FieldDerivs,
+    s3: &[C64; 10],
     c: [f64; 3],
     o: [f64; 3],
     k: f64,
@@ -373,7 +426,7 @@ pub(crate) fn envelope_terms(
             t.set(4 + 3 * i + j, a * back);
         }
     }
-    for (m, &[i, j, l]) in SYM3.iter().enumerate() {
+    each_sym3!(|m, i, j, l| {
         let sum3 = f2[i][j] * f1[l] + f2[i][l] * f1[j] + f2[j][l] * f1[i];
         let e3 = C64::new(-sum3, -ph.d3([i, j, l]) + f1[i] * f1[j] * f1[l]);
         let h = &d.hess;
@@ -386,13 +439,14 @@ pub(crate) fn envelope_terms(
             + d.grad[l] * e2(i, j)
             + d.p * e3;
         t.set(S3_AT + m, a * back);
-    }
+    });
     t
 }
 
 /// The field at `r` (p, ∇p, Hessian) of a board centred at `o` whose envelope about `c` has the
 /// terms `a`: the envelope to third order in r − c, its gradient to second and its Hessian to
 /// first, times the exact phase e^{ik|r − o|} and its derivatives.
+#[inline]
 pub(crate) fn envelope_at(
     a: &Envelope,
     c: [f64; 3],
@@ -400,15 +454,20 @@ pub(crate) fn envelope_at(
     k: f64,
     r: [f64; 3],
 ) -> FieldDerivs {
+    envelope_at_in(Isa::current(), a, c, o, k, r)
+}
+
+#[inline(always)]
+fn envelope_at_body(a: &Envelope, c: [f64; 3], o: [f64; 3], k: f64, r: [f64; 3]) -> FieldDerivs {
     let dl = [r[0] - c[0], r[1] - c[1], r[2] - c[2]];
     let z = C64::new(0.0, 0.0);
     // t1 = T·δ (the third derivatives contracted once), t2 = T·δδ, h1 = H·δ.
     let mut t1 = [[z; 3]; 3];
-    for &(i, j) in &SYM {
+    each_sym!(|i, j| {
         let t = |l: usize| a.at(S3_AT + AT3[i][j][l]);
         let v = t(0) * dl[0] + t(1) * dl[1] + t(2) * dl[2];
         (t1[i][j], t1[j][i]) = (v, v);
-    }
+    });
     let hess = |i: usize, j: usize| a.at(4 + 3 * i + j);
     let (mut t2, mut h1) = ([z; 3], [z; 3]);
     for i in 0..3 {
@@ -434,13 +493,13 @@ pub(crate) fn envelope_at(
     for i in 0..3 {
         out.grad[i] = (grad[i] + i_env * f1[i]) * turn;
     }
-    for &(i, j) in &SYM {
+    each_sym!(|i, j| {
         let cross = grad[i] * f1[j] + grad[j] * f1[i];
         let h = hess(i, j) + t1[i][j] + C64::new(-cross.im, cross.re) + i_env * f2[i][j]
             - env * (f1[i] * f1[j]);
         let h = h * turn;
         (out.hess[i][j], out.hess[j][i]) = (h, h);
-    }
+    });
     out
 }
 
@@ -486,6 +545,24 @@ mod tests {
     use crate::board::Board;
     use crate::field::{Activation, ArrayField};
     use crate::medium::Acoustic;
+
+    /// The unrolled index lists are the tables, in their order.
+    #[test]
+    fn the_unrolled_index_lists_are_the_tables() {
+        let mut pairs = Vec::new();
+        each_sym!(|i, j| {
+            pairs.push((i, j));
+        });
+        assert_eq!(pairs, crate::field::SYM.to_vec());
+        let mut triples = Vec::new();
+        each_sym3!(|m, i, j, l| {
+            triples.push((m, [i, j, l]));
+        });
+        assert_eq!(
+            triples,
+            SYM3.iter().copied().enumerate().collect::<Vec<_>>()
+        );
+    }
 
     /// Every component of the full index tensors finds its independent one: the sorted indices.
     #[test]
