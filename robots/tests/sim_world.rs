@@ -194,12 +194,16 @@ fn motion_is_continuous_across_steps_and_ends_at_the_world_pose() {
             end.distance_to(w.true_pose(0).xy()) < 1e-12
                 && (end.theta - w.true_pose(0).theta).abs() < 1e-12
         );
+        // Asked for at the world's clock (as the run loop asks, its step's ends t − dt and t,
+        // which are not t0 and t0 + dt to the bit), the step ends at the world's pose exactly.
+        let (t, dt) = (w.time(), m.dt);
+        assert_eq!(m.pose_at(t), w.true_pose(0), "step {k}");
         if let Some(p) = prev {
-            // Pose and velocity join up at the step boundary.
-            let (a, b) = (p.pose_at(p.t0 + p.dt), m.pose_at(m.t0));
-            assert!(a.distance_to(b.xy()) < 1e-12);
-            let (va, vb) = (p.velocity_at(p.t0 + p.dt), m.velocity_at(m.t0));
-            assert!((va.v - vb.v).abs() < 1e-12 && (va.w - vb.w).abs() < 1e-12);
+            // Pose and velocity join up at the step boundary, to the bit.
+            assert_eq!(p.pose_at(t - dt), m.pose_at(t - dt), "step {k}");
+            assert_eq!(p.pose_at(p.t0 + p.dt), m.pose_at(m.t0), "step {k}");
+            let (va, vb) = (p.velocity_at(t - dt), m.velocity_at(t - dt));
+            assert_eq!((va.v, va.w), (vb.v, vb.w), "step {k}");
             // Position is the integral of velocity: compare with fine quadrature of the mid-step pose.
             let mid = m.pose_at(m.t0 + 0.5 * m.dt);
             let q = m

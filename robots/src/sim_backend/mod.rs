@@ -98,9 +98,13 @@ pub struct ContactEvent {
     pub speed: f64,
 }
 
+/// Fractions of a step this near its ends are its ends (far above the clock's rounding, some
+/// 1e-13 of a step after 10⁴ s; 1e-9 of a 10 ms step moves a robot by picometres).
+const END_SNAP: f64 = 1e-9;
+
 /// The motion of a robot during one step: speed and turn rate change linearly from `v0` to `v1`
 /// (base_ctrl's acceleration is constant within its step), so pose and velocity are continuous
-/// across steps; heading is exact, position second-order in the step.
+/// across steps (to the bit: the end is the next start); heading is exact, position second-order in the step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepMotion {
     pub t0: f64,
@@ -130,7 +134,17 @@ impl StepMotion {
     }
     fn fraction(&self, t: f64) -> f64 {
         if self.dt > 0.0 {
-            ((t - self.t0) / self.dt).clamp(0.0, 1.0)
+            let u = ((t - self.t0) / self.dt).clamp(0.0, 1.0);
+            // The step's ends exactly, whichever way the clock rounded t (a step of the world's
+            // clock is not t0 + dt to the bit): the pose at the end is then the next step's
+            // start to the bit, and a neighbour's board placed there is recognised as the same.
+            if u >= 1.0 - END_SNAP {
+                1.0
+            } else if u <= END_SNAP {
+                0.0
+            } else {
+                u
+            }
         } else {
             1.0
         }
