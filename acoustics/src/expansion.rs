@@ -345,6 +345,14 @@ fn plain_at_body(t: &Plain, c: [f64; 3], r: [f64; 3]) -> FieldDerivs {
     out
 }
 
+/// e^{iφ} for a phase φ = k|r − o| ≥ 0, by the lanes' sin/cos (within 4e-16 of libm's; inline
+/// in the evaluation's own instruction set, where libm's was a call each time).
+#[inline(always)]
+fn unit_phase(phi: f64) -> C64 {
+    let (s, c) = crate::field_lanes::sin_cos(phi);
+    C64::new(c, s)
+}
+
 /// The phase φ = k|r − o| at r: its gradient, Hessian and third derivatives, and |r − o|.
 struct Phase {
     d1: [f64; 3],
@@ -416,7 +424,7 @@ fn envelope_terms_body(
     let (f1, f2) = (&ph.d1, &ph.d2);
     let e1 = f1.map(|x| C64::new(0.0, -x));
     let e2 = |i: usize, j: usize| C64::new(-f1[i] * f1[j], -f2[i][j]);
-    let back = C64::from_polar(1.0, -k * ph.dist);
+    let back = unit_phase(k * ph.dist).conj();
     let mut t = Envelope::zero();
     t.set(0, d.p * back);
     for i in 0..3 {
@@ -484,7 +492,7 @@ fn envelope_at_body(a: &Envelope, c: [f64; 3], o: [f64; 3], k: f64, r: [f64; 3])
     }
     let ph = Phase::at(r, o, k);
     let (f1, f2) = (&ph.d1, &ph.d2);
-    let turn = C64::from_polar(1.0, k * ph.dist);
+    let turn = unit_phase(k * ph.dist);
     let i_env = C64::new(-env.im, env.re);
     let mut out = FieldDerivs {
         p: env * turn,

@@ -955,8 +955,9 @@ mod tests {
     #[test]
     fn sin_cos_is_within_two_ulp_of_libm_over_a_boards_phases() {
         let mut worst = 0.0f64;
-        for k in 0..400_000 {
-            let x = k as f64 * 2.5e-3 + 1e-7 * (k % 7) as f64; // 0 … 1000 rad
+        // To 1200 rad: k·d for a neighbour 1.5 m away, with room.
+        for k in 0..480_000 {
+            let x = k as f64 * 2.5e-3 + 1e-7 * (k % 7) as f64;
             let (s, c) = sin_cos(x);
             let (ws, wc) = x.sin_cos();
             worst = worst.max((s - ws).abs()).max((c - wc).abs());
