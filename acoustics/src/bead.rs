@@ -418,6 +418,8 @@ pub struct BeadSim {
     /// is), and each moving board's own (by how near it is itself).
     expansion_spacing: f64,
     moving_spacing: Vec<f64>,
+    /// The node serving each moving board's envelope (see [`BeadSim::moving_node`]).
+    moving_node: Vec<Option<[i32; 3]>>,
     /// This board's centre (the mean of its transducers' positions), array frame.
     own_centre: [f64; 3],
 }
@@ -591,6 +593,7 @@ impl BeadSim {
             still_sums: None,
             expansion_spacing: lattice_spacing(NEIGHBOUR_RECENTRE_WAVELENGTHS, model),
             moving_spacing: Vec::new(),
+            moving_node: Vec::new(),
             own_centre,
         })
     }
@@ -659,12 +662,14 @@ impl BeadSim {
     fn choose_lattice(&mut self, centres: &[[[f64; 3]; 2]]) {
         let mut nearest = f64::INFINITY;
         self.moving_spacing.resize(centres.len(), 0.0);
+        self.moving_node.resize(centres.len(), None);
         for (i, c) in centres.iter().enumerate() {
             let away = distance(c[0], self.own_centre).min(distance(c[1], self.own_centre));
             nearest = nearest.min(away);
             let spacing = lattice_spacing(moving_recentre_wavelengths(away), &self.model);
             if spacing != self.moving_spacing[i] {
                 self.moving_spacing[i] = spacing;
+                self.moving_node[i] = None;
                 self.shares[i].moving.clear();
                 self.far_shares[i].moving.clear();
             }
@@ -692,6 +697,13 @@ impl BeadSim {
     /// The same for moving neighbour `i`'s envelope (None before it is set).
     pub fn moving_neighbour_expansion_radius(&self, i: usize) -> Option<f64> {
         self.moving_spacing.get(i).map(|h| 0.5 * 3f64.sqrt() * h)
+    }
+
+    /// The centre of moving neighbour `i`'s envelope that served the last force evaluation
+    /// (None before one): the node it served before while the bead stays within the radius.
+    pub fn moving_neighbour_expansion_centre(&self, i: usize) -> Option<[f64; 3]> {
+        let (key, h) = (self.moving_node.get(i).copied()??, self.moving_spacing[i]);
+        Some(key.map(|k| k as f64 * h))
     }
 
     /// Sets the neighbouring boards over the span of time `t` (a robot step; each placed in this
@@ -850,12 +862,30 @@ impl BeadSim {
         if any_moving {
             for i in 0..self.n_neighbours {
                 if !self.span.as_ref().is_some_and(|sp| sp.still[i]) {
-                    let node = lattice_node(r, self.moving_spacing[i])?;
+                    let node = self.moving_node(i, r)?;
                     total += self.moving_expanded(i, node, s, r);
                 }
             }
         }
         Some(total)
+    }
+
+    /// The node whose envelope of moving neighbour `i` serves a bead at `r`: the one that served
+    /// it last while `r` is within ρ of it (the farthest the nearest node can be), else the
+    /// nearest. A bead ringing across a cell's face keeps its node, and the shares made there,
+    /// instead of one more share each time it crosses; no bead is farther from its node than
+    /// before, so the expansion's error bound holds.
+    fn moving_node(&mut self, i: usize, r: [f64; 3]) -> Option<([i32; 3], [f64; 3])> {
+        let h = self.moving_spacing[i];
+        if let Some(key) = self.moving_node[i] {
+            let c = key.map(|k| k as f64 * h);
+            if distance(c, r) <= 0.5 * 3f64.sqrt() * h {
+                return Some((key, c));
+            }
+        }
+        let node = lattice_node(r, h)?;
+        self.moving_node[i] = Some(node.0);
+        Some(node)
     }
 
     /// The still neighbours' shares about the node `key` (at `centre`), summed with the factors

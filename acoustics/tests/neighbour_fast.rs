@@ -349,6 +349,70 @@ fn a_passing_board_is_interpolated_across_the_step() {
     assert!(gap < 1e-12, "{gap}");
 }
 
+/// A bead ringing across the face between two cells of a moving board's lattice keeps the node
+/// that served it while it is within the radius ρ (the farthest the nearest node can be) instead
+/// of a new share at each crossing, and the force there stays within the passing board's bound
+/// of the board where it truly is; beyond ρ the nearest node serves.
+#[test]
+fn a_bead_crossing_a_cell_face_keeps_its_moving_neighbours_node() {
+    let (board, model, bead, trap, eq) = trap_at(0.02);
+    let w = weight(&bead);
+    let gorkov = Gorkov::new(&bead, &model).unwrap();
+    let cfg = BeadConfig::for_model(&model);
+    let mut fast =
+        BeadSim::new(&board, &model, &bead, &trap.activations, cfg, at_rest(eq)).unwrap();
+    // A board 0.25 m off passing at 0.44 m/s, over one robot step.
+    let frame_at = |t: f64| {
+        framed(
+            &board,
+            &model,
+            (0.0, [0.44 * t, 0.25, 0.0]),
+            &trap.activations,
+        )
+    };
+    let own = frame_at(0.0).0;
+    let end = |t: f64| NeighbourBoard {
+        field: &own,
+        frame: frame_at(t).1,
+    };
+    let span = NeighbourSpan {
+        start: end(0.0),
+        end: end(0.01),
+        scale: [C64::new(1.0, 0.0); 2],
+    };
+    fast.set_neighbours_over([0.0, 0.01], &[span]).unwrap();
+    let t = 0.005;
+    fast.set_evaluation_time(t);
+    let (p, normals) = placed(&board, 0.0, [0.44 * t, 0.25, 0.0]);
+    let truth = ArrayField::from_sources(&model, &p, &normals, None, &trap.activations).unwrap();
+    let rho = fast.moving_neighbour_expansion_radius(0).unwrap();
+    let h = 2.0 * rho / 3f64.sqrt();
+    // Node A nearest the trap; the face to +x half a spacing on.
+    let a = [0.0, 0.0, eq].map(|x| (x / h).round() * h);
+    let across = |dx: f64| [a[0] + 0.5 * h + dx, a[1], a[2]];
+    let mut worst = 0.0f64;
+    let mut force_at = |fast: &mut BeadSim, r: [f64; 3]| {
+        let f = fast.radiation_force_fast(r);
+        let mut d = trap.field.derivs(r);
+        d += truth.derivs(r);
+        let ft = gorkov.force(&d);
+        worst = worst.max((0..3).map(|i| (f[i] - ft[i]).powi(2)).sum::<f64>().sqrt() / w);
+        fast.moving_neighbour_expansion_centre(0)
+    };
+    assert_eq!(force_at(&mut fast, across(-0.1 * h)), Some(a));
+    // Back and forth across the face, up to 0.7 h from A (< ρ = 0.87 h): A serves throughout.
+    for dx in [0.1, -0.1, 0.2, -0.2, 0.1] {
+        assert_eq!(force_at(&mut fast, across(dx * h)), Some(a), "{dx}");
+    }
+    // 0.95 h from A: beyond ρ, so the nearest node, one spacing along x.
+    let b = [a[0] + h, a[1], a[2]];
+    assert_eq!(force_at(&mut fast, across(0.45 * h)), Some(b));
+    // And B keeps serving back across the face.
+    assert_eq!(force_at(&mut fast, across(-0.2 * h)), Some(b));
+    println!("across a face: worst |F − F_true| / mg = {worst:.2e}");
+    assert!(worst < 2.5e-2, "{worst}");
+}
+
 /// Boards handed on as the twin's run loop hands them (one shared field while the drive holds,
 /// a new one when it changes, placed by a frame each step) are felt exactly as boards given
 /// afresh each step (equal fields, never shared, compared in full): a board that drives past,
