@@ -82,9 +82,9 @@ const AT4: [[[[usize; 3]; 3]; 3]; 3] = {
     t
 };
 
-/// `$body` once for each (i, j) of [`crate::field::SYM`], in its order, with i and j bound to literals: every
-/// index into the tables is then a constant (a loop over it was left rolled, each index
-/// loaded).
+/// `$body` once for each (i, j) of [`crate::field::SYM`], in its order, with i and j bound to
+/// literals: every index into the tables is then a constant (a loop over it was left rolled,
+/// each index loaded).
 macro_rules! each_sym {
     (|$i:ident, $j:ident| $body:block) => {
         each_sym!(@ $i $j $body; 0 0, 1 1, 2 2, 0 1, 0 2, 1 2)

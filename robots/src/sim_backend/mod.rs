@@ -98,13 +98,15 @@ pub struct ContactEvent {
     pub speed: f64,
 }
 
-/// Fractions of a step this near its ends are its ends (far above the clock's rounding, some
-/// 1e-13 of a step after 10⁴ s; 1e-9 of a 10 ms step moves a robot by picometres).
+/// Fractions of a step this near its ends are its ends: above the clock's rounding (about 1e-10
+/// of a 10 ms step after 10⁴ s; beyond ten times that an end is merely within rounding of the
+/// next start, as before) and far below anything physical (1e-9 of a step is picometres).
 const END_SNAP: f64 = 1e-9;
 
 /// The motion of a robot during one step: speed and turn rate change linearly from `v0` to `v1`
 /// (base_ctrl's acceleration is constant within its step), so pose and velocity are continuous
-/// across steps (to the bit: the end is the next start); heading is exact, position second-order in the step.
+/// across steps (to the bit: the end is the next start); heading is exact, position second-order
+/// in the step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepMotion {
     pub t0: f64,
