@@ -228,6 +228,12 @@ fn fast_neighbour_trajectory_matches_exact_over_one_second() {
     }
 }
 
+/// Where the passing board of these tests is at time `t`: 0.25 m off along y, driving along x
+/// at 0.44 m/s (two TurtleBot3s passing at full speed).
+fn passing_at(t: f64) -> [f64; 3] {
+    [0.44 * t, 0.25, 0.0]
+}
+
 /// A board passing 0.25 m abreast at 0.44 m/s relative (both robots at full speed), set over
 /// 10 ms spans as the twin sets it each robot step: at any time within a span the force is that
 /// with the board where it really is then, to 2.5e-2 of the weight (the interpolation between
@@ -243,18 +249,11 @@ fn a_passing_board_is_interpolated_across_the_step() {
     let mut fast = BeadSim::new(&board, &model, &bead, &trap.activations, cfg, st).unwrap();
     let mut exact =
         BeadSim::new(&board, &model, &bead, &trap.activations, cfg.exact(), st).unwrap();
-    let at = |t: f64| placed(&board, 0.0, [0.44 * t, 0.25, 0.0]);
+    let at = |t: f64| placed(&board, 0.0, passing_at(t));
     let normals = at(0.0).1;
     // The board's own field, placed by a frame at each end of a span; the truth below is the
     // board with its transducers moved.
-    let frame_at = |t: f64| {
-        framed(
-            &board,
-            &model,
-            (0.0, [0.44 * t, 0.25, 0.0]),
-            &trap.activations,
-        )
-    };
+    let frame_at = |t: f64| framed(&board, &model, (0.0, passing_at(t)), &trap.activations);
     let own = frame_at(0.0).0;
     let r = [0.0, 0.0, eq];
     // And a corner of the moving board's lattice cell about r, just inside its radius from the
@@ -361,15 +360,8 @@ fn a_bead_crossing_a_cell_face_keeps_its_moving_neighbours_node() {
     let cfg = BeadConfig::for_model(&model);
     let mut fast =
         BeadSim::new(&board, &model, &bead, &trap.activations, cfg, at_rest(eq)).unwrap();
-    // A board 0.25 m off passing at 0.44 m/s, over one robot step.
-    let frame_at = |t: f64| {
-        framed(
-            &board,
-            &model,
-            (0.0, [0.44 * t, 0.25, 0.0]),
-            &trap.activations,
-        )
-    };
+    // The passing board, over one robot step.
+    let frame_at = |t: f64| framed(&board, &model, (0.0, passing_at(t)), &trap.activations);
     let own = frame_at(0.0).0;
     let end = |t: f64| NeighbourBoard {
         field: &own,
@@ -383,7 +375,7 @@ fn a_bead_crossing_a_cell_face_keeps_its_moving_neighbours_node() {
     fast.set_neighbours_over([0.0, 0.01], &[span]).unwrap();
     let t = 0.005;
     fast.set_evaluation_time(t);
-    let (p, normals) = placed(&board, 0.0, [0.44 * t, 0.25, 0.0]);
+    let (p, normals) = placed(&board, 0.0, passing_at(t));
     let truth = ArrayField::from_sources(&model, &p, &normals, None, &trap.activations).unwrap();
     let rho = fast.moving_neighbour_expansion_radius(0).unwrap();
     let h = 2.0 * rho / 3f64.sqrt();
