@@ -201,6 +201,11 @@ fn lattice_spacing(rho: f64, model: &Acoustic) -> f64 {
     2.0 / 3f64.sqrt() * rho * model.wavelength()
 }
 
+/// The radius ρ (m) of a lattice of spacing `h`: the farthest any point is from its nearest node.
+fn lattice_radius(h: f64) -> f64 {
+    0.5 * 3f64.sqrt() * h
+}
+
 /// ρ, in wavelengths, of the envelope expansion of a moving board `d` m away (centre to
 /// centre): its band's ([`MOVING_NEIGHBOUR_BANDS`]).
 pub fn moving_recentre_wavelengths(d: f64) -> f64 {
@@ -691,12 +696,12 @@ impl BeadSim {
     /// The radius (m) within which the still neighbours' expansion serves a bead: no point is
     /// farther from the centre that serves it.
     pub fn neighbour_expansion_radius(&self) -> f64 {
-        0.5 * 3f64.sqrt() * self.expansion_spacing
+        lattice_radius(self.expansion_spacing)
     }
 
     /// The same for moving neighbour `i`'s envelope (None before it is set).
     pub fn moving_neighbour_expansion_radius(&self, i: usize) -> Option<f64> {
-        self.moving_spacing.get(i).map(|h| 0.5 * 3f64.sqrt() * h)
+        self.moving_spacing.get(i).copied().map(lattice_radius)
     }
 
     /// The centre of moving neighbour `i`'s envelope that served the last force evaluation
@@ -879,7 +884,7 @@ impl BeadSim {
         let h = self.moving_spacing[i];
         if let Some(key) = self.moving_node[i] {
             let c = key.map(|k| k as f64 * h);
-            if distance(c, r) <= 0.5 * 3f64.sqrt() * h {
+            if distance(c, r) <= lattice_radius(h) {
                 return Some((key, c));
             }
         }

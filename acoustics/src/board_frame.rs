@@ -7,7 +7,6 @@
 use nalgebra::{Rotation3, Vector3};
 
 use crate::bead::PoseState;
-use crate::field::FieldDerivs;
 
 /// The map x ↦ R·x + s from a board's own array frame into another frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -81,17 +80,14 @@ impl BoardFrame {
     }
 }
 
-/// p, ∇p and the Hessian taken in a board's own frame, turned by `m` ([`BoardFrame::matrix`])
-/// into the frame it is placed in: ∇p′ = M∇p, H′ = M·H·Mᵀ (p is a scalar). The expansions'
-/// turning, on these terms alone.
-pub fn turned_derivs(d: &FieldDerivs, m: &[[f64; 3]; 3]) -> FieldDerivs {
-    crate::expansion::turned_derivs(d, m)
-}
+/// p, ∇p and the Hessian taken in a board's own frame, turned into the frame it is placed in
+/// (the expansions' own turning, on these terms alone).
+pub use crate::expansion::turned_derivs;
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::field::C64;
+    use crate::field::{FieldDerivs, C64};
     use nalgebra::UnitQuaternion;
 
     #[test]

@@ -215,8 +215,10 @@ pub(crate) fn turned<const N: usize>(t: &Terms<N>, m: &[[f64; 3]; 3]) -> Terms<N
     }
 }
 
-/// [`turned`] for p, ∇p and the Hessian alone.
-pub(crate) fn turned_derivs(d: &FieldDerivs, m: &[[f64; 3]; 3]) -> FieldDerivs {
+/// p, ∇p and the Hessian taken in a board's own frame, turned by `m`
+/// ([`crate::BoardFrame::matrix`]) into the frame it is placed in: ∇p′ = M∇p, H′ = M·H·Mᵀ (p is
+/// a scalar): the expansions' turning, on these terms alone.
+pub fn turned_derivs(d: &FieldDerivs, m: &[[f64; 3]; 3]) -> FieldDerivs {
     let mut t = Terms::<D_TERMS>::zero();
     let all = std::iter::once(&d.p)
         .chain(&d.grad)
