@@ -369,13 +369,14 @@ const FINE_VERLET: &str = "integrator = \"velocity-verlet\"\nbead_dt = 1.61e-5";
 
 /// The bead step chosen when the scenario gives none, with the trap-split integrator: one step
 /// a phase update (0.769 ms at 1300 Hz, ω·dt = 0.56 for the stiffest trap, 116 Hz at 1 cm) while
-/// the bead swings within λ/16 of its trap, Verlet's step (0.2/ω, a third of the update
+/// the bead swings within λ/4 of its trap, Verlet's step (0.2/ω, a third of the update
 /// period) beyond. Over the paper's route, every level change included, run open loop (no
 /// height feedback, no sensor noise) so that only the integration differs: within 2 µm of
-/// Verlet at a step 48 times smaller (measured 1.04 µm, mean 0.08; Verlet at its own automatic
-/// step, three times as many, 0.97 µm, mean 0.15), and with every step long, halving the step
-/// divides the error by about four: second order. A drive switched in mid-step, or a force
-/// taken at the wrong instant, would show first order.
+/// Verlet at a step 48 times smaller (measured 1.23 µm, mean 0.13; 1.04 µm, mean 0.08, when the
+/// long step ended at λ/16; Verlet at its own automatic step, three times as many, 0.97 µm, mean
+/// 0.15), and with every step long, halving the step divides the error by about four: second
+/// order. A drive switched in mid-step, or a force taken at the wrong instant, would show first
+/// order.
 #[test]
 fn the_automatic_bead_step_is_within_micrometres_and_second_order() {
     let open = "feedback_gain = 0.0\nheight_noise = 0.0";
@@ -433,9 +434,9 @@ fn the_automatic_bead_step_is_within_micrometres_and_second_order() {
 
 /// A bead shaken loose by a trap moved too fast (0.39 m/s between levels,
 /// scenarios/stress/trap-move-rate.toml): it swings wide before it leaves, and the automatic
-/// step, Verlet's while it swings beyond λ/16, lets it go at the swing a fine step shows
-/// (measured 1.8 ms after it, a step of the update period; every step long, it leaves 28 ms
-/// later, at the opposite swing).
+/// step, Verlet's while it swings beyond λ/4, lets it go at the swing a fine step shows
+/// (measured 1.8 ms after it, a step of the update period, the same step as with the threshold
+/// anywhere from λ/16 to λ/2; every step long, it leaves 28 ms later, at the opposite swing).
 #[test]
 fn a_bead_shaken_loose_leaves_at_the_swing_a_fine_step_shows() {
     let shaken = |levitation: &str| {
