@@ -396,6 +396,10 @@ pub struct BeadSim {
     flow: Option<Flow>,
     pub state: BeadState,
     acc: Option<Vector3<f64>>,
+    /// The last step's end (t, world position) and its array-frame position there.
+    end: Option<(f64, Vector3<f64>, Vector3<f64>)>,
+    /// The field's coefficients before the last new drive (kept storage).
+    old_coefs: Vec<C64>,
     dropped: Option<Dropped>,
     model: Acoustic,
     activations: Vec<Activation>,
@@ -576,6 +580,8 @@ impl BeadSim {
             flow: None,
             state,
             acc: None,
+            end: None,
+            old_coefs: Vec::new(),
             dropped: None,
             model: *model,
             activations: activations.to_vec(),
@@ -612,6 +618,8 @@ impl BeadSim {
         if activations == self.activations.as_slice() {
             return Ok(());
         }
+        self.old_coefs.clear();
+        self.old_coefs.extend_from_slice(self.field.coefficients());
         self.field.set_activations(activations)?;
         let changed = self
             .activations
@@ -621,7 +629,7 @@ impl BeadSim {
             .count();
         self.activations.clear();
         self.activations.extend_from_slice(activations);
-        self.cache.invalidate();
+        self.cache.new_drive(&self.field, &self.old_coefs);
         if let ForceEval::Cached(c) = self.config.force_eval {
             if changed > c.keep_warm_changes {
                 // Rent, then buy: a new drive is evaluated directly for about what entering a
@@ -1143,6 +1151,7 @@ impl BeadSim {
         };
         // Verlet's last force evaluation was at this very point (same pose, same position).
         let ra = ra1.unwrap_or_else(|| motion.pose_at(t1).to_array(x1));
+        self.end = Some((t1, x1, ra));
         let finite = x1.iter().chain(v1.iter()).all(|c| c.is_finite());
         let cause = if !finite {
             Some(DropCause::NonFinite {
@@ -1197,10 +1206,12 @@ impl BeadSim {
     /// The amplitude of the bead's oscillation about the linear trap ([`LinearTrap::amplitude`])
     /// with the array at `pose`: how far the bead swings from the trap's centre.
     pub fn trap_amplitude(&self, pose: &PoseState) -> f64 {
-        let BeadState {
-            position, velocity, ..
-        } = self.state;
-        let r = pose.to_array(position);
+        self.trap_amplitude_at(pose, pose.to_array(self.state.position))
+    }
+
+    /// [`BeadSim::trap_amplitude`] for the bead at array-frame point `r` (where it is at `pose`).
+    pub fn trap_amplitude_at(&self, pose: &PoseState, r: Vector3<f64>) -> f64 {
+        let velocity = self.state.velocity;
         let w = pose
             .orientation
             .inverse_transform_vector(&(velocity - pose.point_velocity(r)));
@@ -1268,5 +1279,15 @@ impl BeadSim {
     /// Array-frame position of the bead now.
     pub fn position_in_array(&self, motion: &impl ArrayMotion) -> Vector3<f64> {
         motion.pose_at(self.state.t).to_array(self.state.position)
+    }
+
+    /// [`BeadSim::position_in_array`] for the motion the last step was given, as that step
+    /// found it (no turn into the array frame again): None when the state is no longer where
+    /// that step left it. The caller vouches that the motion is the same.
+    pub fn position_in_array_after_step(&self) -> Option<Vector3<f64>> {
+        let BeadState { t, position, .. } = self.state;
+        self.end
+            .filter(|(t1, x1, _)| t1.to_bits() == t.to_bits() && *x1 == position)
+            .map(|(.., ra)| ra)
     }
 }

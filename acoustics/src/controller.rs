@@ -106,6 +106,9 @@ pub struct AcousticController {
     centre: [f64; 3],
     config: ControllerConfig,
     rate: f64,
+    /// The feedback filter's gain per update, 1 − e^(−period/τ) (1 with no filter): the same
+    /// every update, so taken once.
+    filter_gain: f64,
     /// (height, focus − height) for heights that can be held.
     table: Vec<(f64, f64)>,
     /// (focus, focus − equilibrium of the quantised trap there) for the same heights: the board
@@ -243,6 +246,12 @@ impl AcousticController {
             None => config.update_rate_hz,
         };
         let h0 = table[0].0;
+        let tau = config.feedback_filter_s;
+        let filter_gain = if tau > 0.0 {
+            1.0 - (-(1.0 / rate) / tau).exp()
+        } else {
+            1.0
+        };
         Ok(AcousticController {
             focus_z: h0 + table[0].1,
             command: h0,
@@ -250,6 +259,7 @@ impl AcousticController {
             planner,
             config,
             rate,
+            filter_gain,
             table,
             sag,
             correction: 0.0,
@@ -382,11 +392,7 @@ impl AcousticController {
         }
         let tau = self.config.feedback_filter_s;
         if let Some(hm) = measured {
-            let a = if tau > 0.0 {
-                1.0 - (-period / tau).exp()
-            } else {
-                1.0
-            };
+            let a = self.filter_gain;
             let f = match self.filtered {
                 Some(f) => f + a * (hm - f),
                 None => {

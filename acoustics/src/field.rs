@@ -208,6 +208,28 @@ pub struct ArrayField {
     pub(crate) lanes: Option<crate::field_lanes::Lanes>,
 }
 
+/// What a new drive changed in a field ([`ArrayField::change_since`]): the transducers whose
+/// coefficient changed, driven by the change (new − old). The field is linear in the drive, so
+/// a point's field under the old drive plus this one's there is its field under the new: a
+/// feedback re-solve that flips a few phase levels costs the chunks of the few, not the board's.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct DriveChange {
+    lanes: crate::field_lanes::Lanes,
+    pos: Vec<[f64; 3]>,
+    normal: Vec<[f64; 3]>,
+    coef: Vec<C64>,
+    /// Σ|Δc| over Σ|c| of the new drive: how large a part of the field changed.
+    pub weight: f64,
+}
+
+impl DriveChange {
+    /// The change's field, gradient and Hessian at `r`, in f32 lanes as
+    /// [`ArrayField::derivs_f32`] takes a whole board's.
+    pub fn derivs_f32(&self, r: [f64; 3]) -> FieldDerivs {
+        from_terms(&self.lanes.derivs_f32(r))
+    }
+}
+
 /// e^{iφ}, as `C64::from_polar(1.0, φ)` gives it, kept for the phases this thread saw last: a
 /// board's drives come from its phase levels, so the same few hundred phases come back frame
 /// after frame, and a kept one costs a hash and a compare instead of a sin/cos. The same bits
@@ -667,6 +689,45 @@ impl ArrayField {
     /// Complex drive coefficient of transducer `t`: P_ref · gain · A · e^{iφ} (Pa·m).
     pub fn coefficient(&self, t: usize) -> C64 {
         self.coef[t]
+    }
+
+    /// Every transducer's drive coefficient, in order.
+    pub(crate) fn coefficients(&self) -> &[C64] {
+        &self.coef
+    }
+
+    /// The change from the coefficients `old` (this field's before its last `set_activations`)
+    /// to its own, into `out`. False (`out` then unusable) where the lanes do not run, nothing
+    /// changed, or more than half the transducers did (a whole evaluation is as cheap then).
+    pub(crate) fn change_since(&self, old: &[C64], out: &mut DriveChange) -> bool {
+        let Some(l) = &self.lanes else {
+            return false;
+        };
+        let changed = self.coef.iter().zip(old).filter(|(c, o)| c != o).count();
+        if old.len() != self.coef.len() || changed == 0 || 2 * changed > self.coef.len() {
+            return false;
+        }
+        let (mut moved, mut whole) = (0.0, 0.0);
+        out.pos.clear();
+        out.normal.clear();
+        out.coef.clear();
+        for (t, (&c, &o)) in self.coef.iter().zip(old).enumerate() {
+            whole += c.norm();
+            if c != o {
+                out.pos.push(self.pos[t]);
+                out.normal.push(self.normal[t]);
+                out.coef.push(c - o);
+                moved += (c - o).norm();
+            }
+        }
+        if !(whole > 0.0 && moved.is_finite()) {
+            return false;
+        }
+        out.weight = moved / whole;
+        (out.lanes.k, out.lanes.ka2, out.lanes.min_d2) = (l.k, l.ka2, l.min_d2);
+        out.lanes.set_geometry(&out.pos, &out.normal);
+        out.lanes.set_coefs(&out.coef);
+        true
     }
 
     /// Pressure, gradient and Hessian at `r`, analytic. Allocation-free.

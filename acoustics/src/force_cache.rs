@@ -37,7 +37,7 @@ use std::hash::{BuildHasherDefault, Hasher};
 
 use serde::{Deserialize, Serialize};
 
-use crate::field::{ArrayField, FieldDerivs};
+use crate::field::{ArrayField, DriveChange, FieldDerivs, C64};
 use crate::gorkov::Gorkov;
 use crate::isa::Isa;
 
@@ -95,6 +95,10 @@ pub struct ForceCacheStats {
     pub node_evals: u64,
     /// Nodes brought up to date from their stored unit terms after a new drive.
     pub recombined: u64,
+    /// Nodes brought up to date by adding the field of a small change of drive (a few
+    /// transducers' phase levels) to their field under the drive before.
+    #[serde(default)]
+    pub updated: u64,
     /// Cells entered (stencils gathered).
     pub cells: u64,
     /// Evaluations that fell back to the direct sum (near a source).
@@ -152,14 +156,22 @@ impl Hasher for NodeHasher {
 }
 
 /// A node: the field (p, ∇p, Hessian) there and its force, valid for drive generation `gen`,
-/// and where its unit terms are kept (`NO_MEMO`: not kept).
+/// where its unit terms are kept (`NO_MEMO`: not kept), and the summed weights of the changes
+/// of drive added to it since it was last evaluated whole (infinite: never evaluated).
 #[derive(Debug, Clone, Copy)]
 struct Node {
     derivs: FieldDerivs,
     force: [f64; 3],
     gen: u64,
     memo: u32,
+    drift: f64,
 }
+
+/// The most a node's field may be brought up to date by added changes of drive before it is
+/// evaluated whole again: changes summing to the drive's own size (Σ|Δc| ≤ Σ|c|). Each change
+/// is evaluated in f32 like the node itself, so a node's rounding stays within twice a whole
+/// evaluation's (5e-6 of what the transducers bring to each order, tests/field.rs).
+const MAX_DRIFT: f64 = 1.0;
 
 const NO_MEMO: u32 = u32::MAX;
 
@@ -303,6 +315,10 @@ pub struct ForceCache {
     n_sources: usize,
     /// Drive generation: nodes of another generation are stale.
     gen: u64,
+    /// The change of drive into generation `gen` when it was small (a node of `gen − 1` plus
+    /// its field is the node of `gen`), and whether it is known.
+    change: DriveChange,
+    change_known: bool,
     cell: Vec<Cell<3>>,
     dcell: Vec<Cell<FLAT>>,
     stats: ForceCacheStats,
@@ -334,6 +350,8 @@ impl ForceCache {
             units: Vec::new(),
             n_sources: 0,
             gen: 0,
+            change: DriveChange::default(),
+            change_known: false,
             cell: Vec::new(),
             dcell: Vec::new(),
             stats: ForceCacheStats::default(),
@@ -383,8 +401,17 @@ impl ForceCache {
     /// (or recombined from its kept unit terms) when a cell needs it.
     pub fn invalidate(&mut self) {
         self.gen += 1;
+        self.change_known = false;
         self.stats.invalidations += 1;
         self.retire_cells();
+    }
+
+    /// [`ForceCache::invalidate`] for a new drive of `field`, whose coefficients were `old`:
+    /// when few transducers changed, a node of the drive before is brought up to date by adding
+    /// the change's field (their chunks only), not evaluated whole.
+    pub(crate) fn new_drive(&mut self, field: &ArrayField, old: &[C64]) {
+        self.invalidate();
+        self.change_known = field.change_since(old, &mut self.change);
     }
 
     /// Force at the array-frame point `r` (N): interpolated, or direct near a source.
@@ -513,8 +540,11 @@ impl ForceCache {
             nodes,
             units,
             stats,
+            change,
+            change_known,
             ..
         } = self;
+        let change = change_known.then_some(&*change);
         for a in 0..4 {
             for b in 0..4 {
                 for c in 0..4 {
@@ -524,13 +554,21 @@ impl ForceCache {
                         force: [0.0; 3],
                         gen: gen.wrapping_sub(1),
                         memo: NO_MEMO,
+                        drift: f64::INFINITY,
                     });
                     if node.gen != gen {
                         let r = [key[0] as f64 * h, key[1] as f64 * h, key[2] as f64 * h];
+                        let small = change.filter(|c| {
+                            node.gen == gen.wrapping_sub(1) && node.drift + c.weight <= MAX_DRIFT
+                        });
                         node.derivs = if node.memo != NO_MEMO {
                             stats.recombined += 1;
                             let m = node.memo as usize * n;
                             field.combine(&units[m..m + n])
+                        } else if let Some(c) = small {
+                            stats.updated += 1;
+                            node.drift += c.weight;
+                            node.derivs + c.derivs_f32(r)
                         } else if units.len() + n <= memo_cap {
                             stats.node_evals += 1;
                             let m = units.len();
@@ -539,6 +577,7 @@ impl ForceCache {
                             field.unit_terms_into(r, &mut units[m..])
                         } else {
                             stats.node_evals += 1;
+                            node.drift = 0.0;
                             field.derivs_f32(r)
                         };
                         node.force = gorkov.force(&node.derivs);
@@ -623,6 +662,83 @@ mod tests {
             "{:?}",
             kept.stats()
         );
+    }
+
+    /// A new drive that changes a few transducers brings the nodes of the drive before up to
+    /// date by adding the change's field: within f32 rounding of a fresh cache's whole
+    /// evaluations (the same nodes, the same lattice), counted as `updated`. Changes adding up
+    /// past the drive's own size, or of more than half the board, evaluate nodes whole again:
+    /// then the bits of a fresh cache.
+    #[test]
+    fn a_small_change_of_drive_is_added_to_the_nodes_and_a_large_one_is_not() {
+        use crate::{Acoustic, Activation, ArrayField, Board, Gorkov, Particle};
+        let model = Acoustic::default();
+        let board = Board::acoustobots_8x8();
+        let gorkov = Gorkov::new(&Particle::eps(0.001), &model).unwrap();
+        let cfg = ForceCacheConfig::for_wavelength(model.wavelength());
+        let h = cfg.spacing;
+        let points: Vec<[f64; 3]> = (0..6)
+            .map(|i| [(i as f64 + 0.3) * h, -0.6 * h, 0.02 + 0.2 * h * i as f64])
+            .collect();
+        let mut acts: Vec<Activation> = (0..board.len())
+            .map(|t| Activation::on(0.37 * t as f64))
+            .collect();
+        let mut field = ArrayField::new(&board, &model, &acts).unwrap();
+        let mut kept = ForceCache::new(cfg);
+        // Visits every point's cell, so that each node is of the current drive.
+        let visit = |kept: &mut ForceCache, field: &ArrayField| -> Vec<FieldDerivs> {
+            points
+                .iter()
+                .map(|&r| kept.derivs(field, &gorkov, r))
+                .collect()
+        };
+        let fresh = |field: &ArrayField| visit(&mut ForceCache::new(cfg), field);
+        visit(&mut kept, &field);
+        // Each step changes transducers 0, 3, 6, … (mod 64): `n` of them, their phase by `dphi`.
+        let mut change = |field: &mut ArrayField, kept: &mut ForceCache, n: usize, dphi: f64| {
+            let old = field.coefficients().to_vec();
+            for i in 0..n {
+                let t = 3 * i % acts.len();
+                acts[t].phase += dphi;
+            }
+            field.set_activations(&acts).unwrap();
+            kept.new_drive(field, &old);
+        };
+        let gap = |a: &[FieldDerivs], b: &[FieldDerivs]| -> f64 {
+            let scale = b.iter().map(|d| d.p.norm()).fold(0.0, f64::max);
+            let d = a
+                .iter()
+                .zip(b)
+                .map(|(x, y)| (x.p - y.p).norm())
+                .fold(0.0, f64::max);
+            d / scale
+        };
+        // One phase level (2π/128) on 12 transducers, three times: a few percent of the drive.
+        for _ in 0..3 {
+            change(&mut field, &mut kept, 12, std::f64::consts::TAU / 128.0);
+            let before = kept.stats();
+            let got = visit(&mut kept, &field);
+            let s = kept.stats();
+            assert_eq!(s.node_evals, before.node_evals, "{s:?}");
+            assert!(s.updated > before.updated, "{s:?}");
+            let e = gap(&got, &fresh(&field));
+            println!("nodes with the change added: |Δp| {e:.1e} of the largest |p|");
+            assert!(e < 2e-6, "{e:e}");
+        }
+        // Half a turn on 21 transducers weighs 0.66 of the drive: added once, then whole again.
+        change(&mut field, &mut kept, 21, std::f64::consts::PI);
+        let before = kept.stats();
+        visit(&mut kept, &field);
+        assert!(kept.stats().updated > before.updated);
+        change(&mut field, &mut kept, 21, std::f64::consts::PI);
+        let before = kept.stats();
+        assert_eq!(visit(&mut kept, &field), fresh(&field));
+        assert_eq!(kept.stats().updated, before.updated);
+        // 33 of 64 changed: more than half the board, evaluated whole.
+        change(&mut field, &mut kept, 33, 0.1);
+        let before = kept.stats();
+        assert_eq!(visit(&mut kept, &field), fresh(&field));
+        assert_eq!(kept.stats().updated, before.updated);
     }
 
     /// The cast floor equals the library's, at integers, just beside them and on both sides of 0.

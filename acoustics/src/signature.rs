@@ -69,6 +69,11 @@ impl Signature {
     /// The phase this signature adds to each transducer of `board` for a focus whose
     /// projection on the board is (cx, cy).
     pub fn phases(&self, board: &Board, centre: [f64; 2]) -> Vec<f64> {
+        // The twin's dividing line once, not per transducer (a solve at every focus move).
+        let (cos, sin) = match *self {
+            Signature::Twin { angle } => (angle.cos(), angle.sin()),
+            _ => (1.0, 0.0),
+        };
         board
             .transducers
             .iter()
@@ -77,8 +82,8 @@ impl Signature {
                 let dy = t.position[1] - centre[1];
                 match *self {
                     Signature::None => 0.0,
-                    Signature::Twin { angle } => {
-                        if dx * angle.cos() + dy * angle.sin() > 0.0 {
+                    Signature::Twin { .. } => {
+                        if dx * cos + dy * sin > 0.0 {
                             std::f64::consts::PI
                         } else {
                             0.0

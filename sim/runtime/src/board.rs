@@ -136,21 +136,28 @@ impl BoardNode {
     /// Takes a phase update: the pressure cap passes or scales it, then its frame is sent and
     /// its activations are what the board emits.
     pub fn apply(&mut self, u: PhaseUpdate) {
-        let capped = match (&self.cap, &self.last) {
-            // The same drive again (shared with the controller's last solution, or equal).
-            (_, Some((raw, c))) if Arc::ptr_eq(raw, &u.activations) || *raw == u.activations => {
-                c.clone()
-            }
-            (Some(cap), _) => {
-                let board = &self.controller.planner().board;
-                cap.apply(board, u.activations.clone(), u.frame)
-            }
-            (None, _) => Capped {
-                activations: u.activations.clone(),
-                frame: u.frame,
-                pressure: f64::NAN,
-                scaled: None,
-            },
+        // The same drive again (shared with the controller's last solution, or equal): what the
+        // cap made of it stands, and nothing is cloned.
+        let same = matches!(&self.last, Some((raw, _))
+            if Arc::ptr_eq(raw, &u.activations) || *raw == u.activations);
+        if !same {
+            let capped = match &self.cap {
+                Some(cap) => {
+                    let board = &self.controller.planner().board;
+                    cap.apply(board, u.activations.clone(), u.frame)
+                }
+                None => Capped {
+                    activations: u.activations.clone(),
+                    frame: u.frame,
+                    pressure: f64::NAN,
+                    scaled: None,
+                },
+            };
+            self.activations = capped.activations.clone();
+            self.last = Some((u.activations, capped));
+        }
+        let Some((_, capped)) = &self.last else {
+            return;
         };
         match (capped.scaled, self.capping) {
             (Some((pressure, scale)), false) => {
@@ -177,8 +184,6 @@ impl BoardNode {
                 }
             }
         }
-        self.activations = capped.activations.clone();
-        self.last = Some((u.activations, capped));
     }
 
     /// The end of a base step: a pacing link sends its newest frame.

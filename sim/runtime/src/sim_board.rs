@@ -11,6 +11,7 @@ use crate::levitation::{
 use crate::safety_supervisor::PressureCap;
 use acoustics::bead::{ArrayMotion, BeadConfig, BeadSim, BeadState, PoseState};
 use acoustics::{AcousticController, BoardLink, HeightSensor, LinearTrap};
+use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use robots::StepMotion;
@@ -51,6 +52,8 @@ pub struct SimBoard {
     /// Robot steps advanced, and the neighbouring boards felt over them (summed).
     robot_steps: u64,
     felt: u64,
+    /// Whether the bead has stepped in the current base step (under its motion).
+    stepped_here: bool,
 }
 
 /// The axial equilibrium on the board's axis of what `node` emits now, if it has one.
@@ -158,6 +161,7 @@ impl SimBoard {
             steps: 0,
             robot_steps: 0,
             felt: 0,
+            stepped_here: false,
         })
     }
 
@@ -194,9 +198,9 @@ impl SimBoard {
         t: f64,
         motion: &StepMotion,
         m: &impl ArrayMotion,
+        h: f64,
     ) -> Result<Option<DropRecord>, String> {
         let dt = self.bead.config.dt;
-        let h = self.bead.position_in_array(m).z;
         // Steps divide the update period (`StepPlan`): an update due within half a step
         // is applied at this step boundary, which is where it falls up to rounding.
         let update = self
@@ -236,7 +240,7 @@ impl SimBoard {
 
     /// Adds one held bead step of `dt` to the fidelity sums, against `target`.
     fn record(&mut self, m: &impl ArrayMotion, target: f64, dt: f64) {
-        let ra = self.bead.position_in_array(m);
+        let ra = self.bead_in_array(m);
         let c = self.bead.capture_centre;
         let offset = ((ra.x - c[0]).powi(2) + (ra.y - c[1]).powi(2) + (ra.z - c[2]).powi(2)).sqrt();
         let s = &mut self.sums;
@@ -252,9 +256,20 @@ impl SimBoard {
         s.time_at_level[self.shown[self.node.level]] += dt;
     }
 
+    /// The bead's array-frame position now under `m`: as the last step found it when that
+    /// step was given `m` too (the caller's word), else turned into the array frame.
+    fn bead_in_array(&self, m: &impl ArrayMotion) -> Vector3<f64> {
+        self.bead
+            .position_in_array_after_step()
+            .filter(|_| self.stepped_here)
+            .unwrap_or_else(|| self.bead.position_in_array(m))
+    }
+
     /// At an update period's start: its steps, long while the bead swings near its trap.
-    fn plan_period(&mut self, m: &impl ArrayMotion) {
-        let amplitude = self.bead.trap_amplitude(&m.pose_at(self.bead.state.t));
+    fn plan_period(&mut self, m: &impl ArrayMotion, ra: Vector3<f64>) {
+        let amplitude = self
+            .bead
+            .trap_amplitude_at(&m.pose_at(self.bead.state.t), ra);
         let n = self.plan.steps(amplitude);
         self.bead.config.dt = self.plan.period / n as f64;
         self.left = n;
@@ -292,9 +307,13 @@ impl SimBoard {
             }
         };
         let mut result = Ok(());
+        // Steps before this one were given another motion: their array-frame positions stand
+        // for this motion's only up to rounding.
+        self.stepped_here = false;
         loop {
+            let ra = self.bead_in_array(&m);
             if self.left == 0 {
-                self.plan_period(&m);
+                self.plan_period(&m, ra);
             }
             let (t, dt) = (self.bead.state.t, self.bead.config.dt);
             if t + 0.5 * dt >= t1 {
@@ -302,7 +321,9 @@ impl SimBoard {
             }
             self.left -= 1;
             self.steps += 1;
-            match self.bead_step(t, motion, &m) {
+            let step = self.bead_step(t, motion, &m, ra.z);
+            self.stepped_here = true;
+            match step {
                 Ok(None) => self.record(&m, target, dt),
                 Ok(Some(d)) => {
                     self.dropped = Some(d);

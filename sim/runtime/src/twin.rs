@@ -495,7 +495,8 @@ pub struct LevitationSummary {
     #[serde(default = "yes")]
     pub bead_simulated: bool,
     /// How the simulated bead's force was evaluated: interpolations, lattice nodes evaluated
-    /// and recombined, cells entered, direct evaluations near a source, new drives, clears
+    /// whole, recombined and brought up to date by a small change of drive, cells entered, direct
+    /// evaluations near a source, new drives, clears
     /// (the force cache's counters; absent on a real board).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub force_cache: Option<acoustics::ForceCacheStats>,
