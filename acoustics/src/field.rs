@@ -700,11 +700,11 @@ impl ArrayField {
     /// to its own, into `out`. False (`out` then unusable) where the lanes do not run, nothing
     /// changed, or more than half the transducers did (a whole evaluation is as cheap then).
     pub(crate) fn change_since(&self, old: &[C64], out: &mut DriveChange) -> bool {
-        let Some(l) = &self.lanes else {
+        let Some(l) = self.lanes.as_ref().filter(|_| old.len() == self.coef.len()) else {
             return false;
         };
         let changed = self.coef.iter().zip(old).filter(|(c, o)| c != o).count();
-        if old.len() != self.coef.len() || changed == 0 || 2 * changed > self.coef.len() {
+        if changed == 0 || 2 * changed > self.coef.len() {
             return false;
         }
         let (mut moved, mut whole) = (0.0, 0.0);

@@ -157,7 +157,8 @@ impl Hasher for NodeHasher {
 
 /// A node: the field (p, ∇p, Hessian) there and its force, valid for drive generation `gen`,
 /// where its unit terms are kept (`NO_MEMO`: not kept), and the summed weights of the changes
-/// of drive added to it since it was last evaluated whole (infinite: never evaluated).
+/// of drive added to it since it was last evaluated whole (infinite: never evaluated whole in
+/// f32, so never to be updated; a node with unit terms is recombined instead).
 #[derive(Debug, Clone, Copy)]
 struct Node {
     derivs: FieldDerivs,
@@ -666,12 +667,14 @@ mod tests {
 
     /// A new drive that changes a few transducers brings the nodes of the drive before up to
     /// date by adding the change's field: within f32 rounding of a fresh cache's whole
-    /// evaluations (the same nodes, the same lattice), counted as `updated`. Changes adding up
-    /// past the drive's own size, or of more than half the board, evaluate nodes whole again:
-    /// then the bits of a fresh cache.
+    /// evaluations (p, ∇p and the Hessian; the same nodes, the same lattice), counted as
+    /// `updated`. Whole again, to a fresh cache's bits: nodes a generation further back, a drive
+    /// set by plain `invalidate`, changes adding up past the drive's own size, a change of more
+    /// than half the board; nodes with kept unit terms are recombined, never updated.
     #[test]
     fn a_small_change_of_drive_is_added_to_the_nodes_and_a_large_one_is_not() {
         use crate::{Acoustic, Activation, ArrayField, Board, Gorkov, Particle};
+        use std::f64::consts::{PI, TAU};
         let model = Acoustic::default();
         let board = Board::acoustobots_8x8();
         let gorkov = Gorkov::new(&Particle::eps(0.001), &model).unwrap();
@@ -684,61 +687,100 @@ mod tests {
             .map(|t| Activation::on(0.37 * t as f64))
             .collect();
         let mut field = ArrayField::new(&board, &model, &acts).unwrap();
-        let mut kept = ForceCache::new(cfg);
-        // Visits every point's cell, so that each node is of the current drive.
+        // Visits every point's cell, so that each of its nodes is of the current drive.
         let visit = |kept: &mut ForceCache, field: &ArrayField| -> Vec<FieldDerivs> {
             points
                 .iter()
                 .map(|&r| kept.derivs(field, &gorkov, r))
                 .collect()
         };
-        let fresh = |field: &ArrayField| visit(&mut ForceCache::new(cfg), field);
-        visit(&mut kept, &field);
-        // Each step changes transducers 0, 3, 6, … (mod 64): `n` of them, their phase by `dphi`.
-        let mut change = |field: &mut ArrayField, kept: &mut ForceCache, n: usize, dphi: f64| {
+        let fresh = |field: &ArrayField, cfg| visit(&mut ForceCache::new(cfg), field);
+        // Transducers 0, 3, 6, … (mod 64): `n` of them, their phase by `dphi`; the cache told
+        // of the change (`new_drive`), or only that the drive changed (`invalidate`).
+        let mut change = |field: &mut ArrayField, kept: &mut ForceCache, n, dphi, told: bool| {
             let old = field.coefficients().to_vec();
             for i in 0..n {
                 let t = 3 * i % acts.len();
                 acts[t].phase += dphi;
             }
             field.set_activations(&acts).unwrap();
-            kept.new_drive(field, &old);
+            if told {
+                kept.new_drive(field, &old);
+            } else {
+                kept.invalidate();
+            }
         };
+        // The largest gap of p, ∇p and the Hessian, each against its largest size.
         let gap = |a: &[FieldDerivs], b: &[FieldDerivs]| -> f64 {
-            let scale = b.iter().map(|d| d.p.norm()).fold(0.0, f64::max);
-            let d = a
-                .iter()
-                .zip(b)
-                .map(|(x, y)| (x.p - y.p).norm())
-                .fold(0.0, f64::max);
-            d / scale
+            let parts = |d: &FieldDerivs| {
+                let mut v = vec![d.p];
+                v.extend(d.grad);
+                v.extend(d.hess.iter().flatten());
+                v
+            };
+            let (pa, pb): (Vec<_>, Vec<_>) =
+                (a.iter().map(parts).collect(), b.iter().map(parts).collect());
+            let order = |k: std::ops::Range<usize>| {
+                let size = pb
+                    .iter()
+                    .flat_map(|v| &v[k.clone()])
+                    .map(|c| c.norm())
+                    .fold(0.0, f64::max);
+                let d = pa
+                    .iter()
+                    .zip(&pb)
+                    .flat_map(|(x, y)| k.clone().map(|i| (x[i] - y[i]).norm()));
+                d.fold(0.0, f64::max) / size
+            };
+            order(0..1).max(order(1..4)).max(order(4..13))
         };
+        let mut kept = ForceCache::new(cfg);
+        visit(&mut kept, &field);
         // One phase level (2π/128) on 12 transducers, three times: a few percent of the drive.
         for _ in 0..3 {
-            change(&mut field, &mut kept, 12, std::f64::consts::TAU / 128.0);
+            change(&mut field, &mut kept, 12, TAU / 128.0, true);
             let before = kept.stats();
             let got = visit(&mut kept, &field);
             let s = kept.stats();
             assert_eq!(s.node_evals, before.node_evals, "{s:?}");
             assert!(s.updated > before.updated, "{s:?}");
-            let e = gap(&got, &fresh(&field));
-            println!("nodes with the change added: |Δp| {e:.1e} of the largest |p|");
+            let e = gap(&got, &fresh(&field, cfg));
+            println!("nodes with the change added: p, ∇p, Hessian within {e:.1e} of their largest");
             assert!(e < 2e-6, "{e:e}");
         }
+        let whole = |kept: &mut ForceCache, field: &ArrayField| {
+            let before = kept.stats();
+            assert_eq!(visit(kept, field), fresh(field, cfg));
+            assert_eq!(kept.stats().updated, before.updated);
+        };
+        // Two small changes, the nodes visited after the second only: a generation too far back.
+        change(&mut field, &mut kept, 12, TAU / 128.0, true);
+        change(&mut field, &mut kept, 12, TAU / 128.0, true);
+        whole(&mut kept, &field);
+        // A small change the cache is not told of.
+        change(&mut field, &mut kept, 12, TAU / 128.0, false);
+        whole(&mut kept, &field);
         // Half a turn on 21 transducers weighs 0.66 of the drive: added once, then whole again.
-        change(&mut field, &mut kept, 21, std::f64::consts::PI);
+        change(&mut field, &mut kept, 21, PI, true);
         let before = kept.stats();
         visit(&mut kept, &field);
         assert!(kept.stats().updated > before.updated);
-        change(&mut field, &mut kept, 21, std::f64::consts::PI);
-        let before = kept.stats();
-        assert_eq!(visit(&mut kept, &field), fresh(&field));
-        assert_eq!(kept.stats().updated, before.updated);
-        // 33 of 64 changed: more than half the board, evaluated whole.
-        change(&mut field, &mut kept, 33, 0.1);
-        let before = kept.stats();
-        assert_eq!(visit(&mut kept, &field), fresh(&field));
-        assert_eq!(kept.stats().updated, before.updated);
+        change(&mut field, &mut kept, 21, PI, true);
+        whole(&mut kept, &field);
+        // 33 of 64 changed: more than half the board.
+        change(&mut field, &mut kept, 33, 0.1, true);
+        whole(&mut kept, &field);
+        // Kept unit terms: recombined (the f64 evaluation's bits), never updated.
+        let memo = ForceCacheConfig {
+            memo_bytes: 1 << 24,
+            ..cfg
+        };
+        let mut kept = ForceCache::new(memo);
+        visit(&mut kept, &field);
+        change(&mut field, &mut kept, 12, TAU / 128.0, true);
+        assert_eq!(visit(&mut kept, &field), fresh(&field, memo));
+        let s = kept.stats();
+        assert!(s.updated == 0 && s.recombined > 0, "{s:?}");
     }
 
     /// The cast floor equals the library's, at integers, just beside them and on both sides of 0.

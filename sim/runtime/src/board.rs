@@ -137,9 +137,16 @@ impl BoardNode {
     /// its activations are what the board emits.
     pub fn apply(&mut self, u: PhaseUpdate) {
         // The same drive again (shared with the controller's last solution, or equal): what the
-        // cap made of it stands, and nothing is cloned.
-        let same = matches!(&self.last, Some((raw, _))
-            if Arc::ptr_eq(raw, &u.activations) || *raw == u.activations);
+        // cap made of it stands, and nothing is cloned. An equal drive in another `Arc` is kept
+        // as the one to compare with, so that its repeats are found by address.
+        let same = match &mut self.last {
+            Some((raw, _)) if Arc::ptr_eq(raw, &u.activations) => true,
+            Some((raw, _)) if *raw == u.activations => {
+                *raw = u.activations.clone();
+                true
+            }
+            _ => false,
+        };
         if !same {
             let capped = match &self.cap {
                 Some(cap) => {
@@ -156,6 +163,7 @@ impl BoardNode {
             self.activations = capped.activations.clone();
             self.last = Some((u.activations, capped));
         }
+        // Set above when it was not the same drive.
         let Some((_, capped)) = &self.last else {
             return;
         };

@@ -435,15 +435,16 @@ pub fn steps_per_period(dt: f64, period: f64) -> u32 {
 
 /// The amplitude, in wavelengths, of the bead's swing about its trap within which the
 /// trap-split integrator takes its long step: λ/4, half the capture region's axial reach (λ/2),
-/// where a standing wave's axial force falls to zero (its potential's crest). Beyond it, as for a bead shaken loose,
-/// the update period is taken in Verlet's steps, and a drop is timed to them. What decides it is
-/// measured, not the force's linearity (within λ/16 it is within 30 % of linear): over the
-/// paper's route run open loop the split's error is 1.23 µm at λ/4 against 1.04 µm at λ/16
-/// (Verlet at its own step 0.97 µm), and of the fifteen stress sweeps' 979 cells every verdict
-/// and every drop time is the same as at λ/16 but one, 4 phase levels at 4 cm, whose bead leaves
-/// 3.8 ms (five updates) before a fine Verlet run's where λ/16 is 0.03 ms off; a bead shaken
-/// loose leaves at the step it leaves at λ/16 for any threshold up to λ/2 (tests/levitation.rs).
-/// After the main job's focus moves the bead rings at up to 1.4 mm, within it: 4.5 k fewer steps.
+/// where a standing wave's axial force falls to zero (its potential's crest). Beyond it, as for a
+/// bead shaken loose, the update period is taken in Verlet's steps, and a drop is timed to them.
+/// What decides it is measured, not the force's linearity (within λ/16 it is within 30 % of
+/// linear): over the paper's route run open loop the split's error is 1.23 µm at λ/4 against
+/// 1.04 µm at λ/16 (Verlet at its own step 0.97 µm), and of the fifteen stress sweeps' 979
+/// cells every verdict and every drop time is the same as at λ/16 but one, 4 phase levels at
+/// 4 cm, whose bead leaves 3.8 ms (five updates) before a fine Verlet run's where λ/16 is
+/// 0.03 ms off; a bead shaken loose leaves at the step it leaves at λ/16 for any threshold up to
+/// λ/2 (tests/levitation.rs). After the main job's focus moves the bead rings at up to 1.4 mm,
+/// within it: 4.5 k fewer steps.
 pub const LONG_STEP_AMPLITUDE_WAVELENGTHS: f64 = 1.0 / 4.0;
 
 /// The bead's steps per update period: `near` while it swings within `amplitude` (m) of its
