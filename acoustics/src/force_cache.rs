@@ -31,6 +31,11 @@
 //! in the shipped scenarios a node is evaluated again under 1.3–2.3 later drives on average, so
 //! the memo made them slower (whole runs 1.15–1.2× faster without it). It pays where a bead
 //! revisits the same nodes under many drives.
+//!
+//! A new drive that changes few transducers (a feedback re-solve flipping some phase levels)
+//! needs neither: by the same linearity a node of the drive before plus the changed
+//! transducers' own field, driven by new − old, is the node of the new one
+//! ([`ForceCache::new_drive`]; whole again once the added changes reach the drive's size).
 
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
