@@ -35,7 +35,7 @@
 //! A new drive that changes few transducers (a feedback re-solve flipping some phase levels)
 //! needs neither: by the same linearity a node of the drive before plus the changed
 //! transducers' own field, driven by new − old, is the node of the new one
-//! ([`ForceCache::new_drive`]; whole again once the added changes reach the drive's size).
+//! (`ForceCache::new_drive`; whole again once the added changes reach the drive's size).
 
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
