@@ -611,15 +611,19 @@ impl BeadSim {
 
     /// New activations (e.g. from the controller). No allocation after the first call.
     /// Activations equal to the current ones change nothing (the force cache and the kept
-    /// acceleration stay valid). Otherwise the cache's nodes go stale (evaluated again, or
-    /// recombined from kept unit terms, when needed), and a change of more than `keep_warm_changes`
-    /// transducers — the focus moving — restarts the warm-up.
+    /// acceleration stay valid). Otherwise the cache's nodes go stale (evaluated again,
+    /// recombined from kept unit terms, or, after a change of at most half the transducers,
+    /// brought up to date by adding the change, when needed), and a change of more than
+    /// `keep_warm_changes` transducers — the focus moving — restarts the warm-up.
     pub fn set_activations(&mut self, activations: &[Activation]) -> Result<()> {
         if activations == self.activations.as_slice() {
             return Ok(());
         }
-        self.old_coefs.clear();
-        self.old_coefs.extend_from_slice(self.field.coefficients());
+        let cached = matches!(self.config.force_eval, ForceEval::Cached(_));
+        if cached {
+            self.old_coefs.clear();
+            self.old_coefs.extend_from_slice(self.field.coefficients());
+        }
         self.field.set_activations(activations)?;
         let changed = self
             .activations
@@ -629,7 +633,11 @@ impl BeadSim {
             .count();
         self.activations.clear();
         self.activations.extend_from_slice(activations);
-        self.cache.new_drive(&self.field, &self.old_coefs);
+        if cached {
+            self.cache.new_drive(&self.field, &self.old_coefs);
+        } else {
+            self.cache.invalidate();
+        }
         if let ForceEval::Cached(c) = self.config.force_eval {
             if changed > c.keep_warm_changes {
                 // Rent, then buy: a new drive is evaluated directly for about what entering a
